@@ -60,7 +60,7 @@ def serve_pose_tool(announce: Callable[[str], None] = print, **kwargs) -> None:
     until interrupted (Ctrl-C)."""
     server = open_pose_tool(**kwargs)
     try:
-        announce(tunnel_hint(server.port, server.host))
+        announce(tunnel_hint(server.port, server.host, server.token))
         announce(f"saving to {server.session.init_path}; Ctrl-C stops the tool")
         server.serve_forever()
     except KeyboardInterrupt:

@@ -16,8 +16,19 @@ Routes (JSON bodies and answers; every POST answers ``{"state": ..., "result": .
     POST /api/save    {}                write init.json (to the path given at start)
 
 Errors answer ``{"error": "..."}`` with 400 (bad request: malformed JSON, a missing or wrong field, a
-pixel without depth), 404 (unknown path), 405 (wrong method), 409 (not possible yet: e.g. nudging an
-object without a pose), 413 (body too large) or 500 (a bug: the message, and a traceback on stderr).
+pixel without depth), 403 (refused, see below), 404 (unknown path), 405 (wrong method), 409 (not possible
+yet: e.g. nudging an object without a pose), 413 (body too large) or 500 (a bug: the message, and a
+traceback on stderr).
+
+Cross-site protection: any web page open in the same browser can send requests to localhost, so
+  - every request must carry a Host header naming this server: ``localhost``, ``127.0.0.1`` or
+    ``[::1]`` (or the address it was started on) with its port; anything else (DNS rebinding: a foreign
+    name resolved to 127.0.0.1) is refused with 403;
+  - every POST must have ``Content-Type: application/json`` (a cross-site form or ``text/plain`` fetch
+    cannot set it without a CORS preflight, which this server does not answer), an ``Origin``, where the
+    browser sends one, of this server, and the header ``X-Ycbv-Token`` equal to the random token of this
+    server (``ToolServer.token``), which is written into the page it serves and printed at start;
+    anything else is refused with 403.
 
 Threads: requests are served by a ThreadingHTTPServer, but every session call runs in one dedicated
 thread that also created the session's OpenGL renderer (an OpenGL context belongs to one thread).
@@ -25,7 +36,9 @@ thread that also created the session's OpenGL renderer (an OpenGL context belong
 
 from __future__ import annotations
 
+import hmac
 import json
+import secrets
 import sys
 import threading
 import traceback
@@ -40,6 +53,9 @@ from ycbvideo.errors import BadInputError
 from .session import NotReadyError, ToolSession
 
 MAX_BODY = 64 * 1024
+TOKEN_HEADER = "X-Ycbv-Token"
+TOKEN_PLACEHOLDER = b"__YCBV_TOKEN__"
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 R = TypeVar("R")
 
 
@@ -115,9 +131,42 @@ def _get_routes(s: ToolSession) -> dict[str, Callable[[dict[str, str]], tuple[st
     }
 
 
-def page_html() -> bytes:
-    """The page, shipped as package data (annotate/webtool/static/index.html)."""
-    return files("annotate.webtool").joinpath("static/index.html").read_bytes()
+def page_html(token: str) -> bytes:
+    """The page, shipped as package data (annotate/webtool/static/index.html), with the server's write
+    token in its ``<meta name="ycbv-token">``."""
+    page = files("annotate.webtool").joinpath("static/index.html").read_bytes()
+    return page.replace(TOKEN_PLACEHOLDER, token.encode("ascii"))
+
+
+def allowed_hosts(host: str, port: int) -> frozenset[str]:
+    """The Host header values a browser sends for this server: the loopback names (and ``host`` where it
+    is a specific address, not 0.0.0.0 / ::) with ``:port``; without it too where the port is 80."""
+    names = set(LOOPBACK_NAMES)
+    if host not in ("", "0.0.0.0", "::", "localhost", "127.0.0.1", "::1"):
+        names.add(f"[{host}]" if ":" in host else host)
+    values = {f"{n}:{port}" for n in names}
+    if port == 80:
+        values |= names
+    return frozenset(v.lower() for v in values)
+
+
+def check_request(headers: Any, method: str, hosts: frozenset[str], token: str) -> None:
+    """Refuse (HttpError 403) a request that a foreign web page could have made: a Host not in ``hosts``;
+    for a POST also a Content-Type other than application/json, a foreign Origin, or a missing or wrong
+    write token (header X-Ycbv-Token)."""
+    host = (headers.get("Host") or "").strip().lower()
+    if host not in hosts:
+        raise HttpError(403, f"refused: Host {host or '(none)'!r} is not this server (use http://localhost:PORT/)")
+    if method != "POST":
+        return
+    ctype = (headers.get("Content-Type") or "").split(";", 1)[0].strip().lower()
+    if ctype != "application/json":
+        raise HttpError(403, f"refused: POST bodies must be Content-Type application/json, got {ctype or '(none)'!r}")
+    origin = headers.get("Origin")
+    if origin is not None and urlsplit(origin.strip()).netloc.lower() not in hosts:
+        raise HttpError(403, f"refused: Origin {origin!r} is not this server")
+    if not hmac.compare_digest((headers.get(TOKEN_HEADER) or "").encode(), token.encode()):
+        raise HttpError(403, f"refused: missing or wrong {TOKEN_HEADER} header (the token the page was served with)")
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -133,6 +182,8 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("X-Frame-Options", "DENY")  # no framing by another site's page (clickjacking)
         self.end_headers()
         self.wfile.write(body)
 
@@ -163,8 +214,9 @@ class _Handler(BaseHTTPRequestHandler):
     def _get(self) -> tuple[int, str, bytes]:
         url = urlsplit(self.path)
         tool = self.server.tool
+        check_request(self.headers, "GET", tool.allowed_hosts, tool.token)
         if url.path in ("/", "/index.html"):
-            return 200, "text/html; charset=utf-8", page_html()
+            return 200, "text/html; charset=utf-8", page_html(tool.token)
         if url.path in tool.post_routes:
             raise HttpError(405, f"{url.path} takes POST")
         route = tool.get_routes.get(url.path)
@@ -178,6 +230,7 @@ class _Handler(BaseHTTPRequestHandler):
         raw = self._read_body()  # first, so that an error answer leaves no unread bytes on the connection
         url = urlsplit(self.path)
         tool = self.server.tool
+        check_request(self.headers, "POST", tool.allowed_hosts, tool.token)
         route = tool.post_routes.get(url.path)
         if route is None:
             if url.path in tool.get_routes or url.path == "/":
@@ -222,8 +275,13 @@ class ToolServer:
         open_session: builds the ToolSession (and its Renderer); it is called in the rendering thread,
             which then runs every session call.
         host, port: where to listen (port 0: a free port). Keep host 127.0.0.1 and reach a remote
-            machine through an SSH tunnel.
+            machine through an SSH tunnel (with the same port number on both ends: the Host header
+            must name this port).
         verbose: log every request on stderr.
+
+    Attributes:
+        token: the random write token every POST must send as header X-Ycbv-Token (the page has it).
+        allowed_hosts: the Host header values accepted (see ``allowed_hosts``).
     """
 
     def __init__(self, open_session: Callable[[], ToolSession], host: str = "127.0.0.1", port: int = 8765,
@@ -243,6 +301,8 @@ class ToolServer:
             self._close_session()
             raise BadInputError(f"{host}:{port}", f"cannot listen there ({e.strerror or e})") from None
         self.httpd.tool = self
+        self.token = secrets.token_urlsafe(24)
+        self.allowed_hosts = allowed_hosts(host, self.port)
         self._thread: threading.Thread | None = None
 
     @property
@@ -293,8 +353,9 @@ class ToolServer:
         self.close()
 
 
-def tunnel_hint(port: int, host: str = "127.0.0.1") -> str:
-    """What to tell a person who runs the tool on a remote headless machine."""
+def tunnel_hint(port: int, host: str = "127.0.0.1", token: str | None = None) -> str:
+    """What to tell a person who runs the tool on a remote headless machine (and, given the server's
+    token, how a script authenticates its POSTs)."""
     import getpass
     import socket
 
@@ -303,5 +364,7 @@ def tunnel_hint(port: int, host: str = "127.0.0.1") -> str:
     if host in ("127.0.0.1", "localhost", "::1"):
         lines.append(f"from your own computer, tunnel to this machine first: ssh -L {port}:localhost:{port} "
                      f"{getpass.getuser()}@{socket.gethostname()}   then open http://localhost:{port}/")
+    if token is not None:
+        lines.append(f"scripts: POST with the headers 'Content-Type: application/json' and '{TOKEN_HEADER}: {token}'")
     return "\n".join(lines)
 

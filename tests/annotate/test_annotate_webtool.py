@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import http.client
 import io
 import json
 import shutil
@@ -54,9 +55,11 @@ def server(tv, tmp_path):
 
 
 def call(srv, path: str, body: dict | None = None, raw: bytes | None = None) -> tuple[int, object]:
-    """(status, decoded JSON or PNG bytes) of a GET (body None) or POST."""
+    """(status, decoded JSON or PNG bytes) of a GET (body None) or POST, as the page sends them: JSON
+    with the server's token."""
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    req = urllib.request.Request(srv.url + path.lstrip("/"), data=data, headers={"Content-Type": "application/json"})
+    req = urllib.request.Request(srv.url + path.lstrip("/"), data=data,
+                                 headers={"Content-Type": "application/json", "X-Ycbv-Token": srv.token})
     try:
         with urllib.request.urlopen(req, timeout=60) as r:
             payload, ctype, status = r.read(), r.headers["Content-Type"], r.status
@@ -316,6 +319,73 @@ def test_bad_requests_get_clear_errors(server):
     assert ok(server, "/api/state")["version"] == 0  # none of them changed anything
 
 
+def raw_request(srv, method: str, path: str, headers: dict[str, str], body: bytes = b"") -> tuple[int, bytes]:
+    """(status, body) of one request with exactly these headers (Host included), over a fresh connection."""
+    conn = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=60)
+    try:
+        conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+        for k, v in {**headers, "Content-Length": str(len(body))}.items():
+            conn.putheader(k, v)
+        conn.endheaders(body)
+        r = conn.getresponse()
+        return r.status, r.read()
+    finally:
+        conn.close()
+
+
+def test_cross_site_requests_are_refused(server, tv, tmp_path):
+    """What a foreign web page can send to localhost: a text/plain POST (a 'simple' request, no CORS
+    preflight), and any request after DNS rebinding (a foreign name, so a foreign Host header). Both are
+    refused with 403 and change nothing; so are a POST without the token or with a wrong one, and a
+    foreign Origin. The page the tool serves carries the token, and requests like the page's pass."""
+    host = f"localhost:{server.port}"
+    good = {"Host": host, "Content-Type": "application/json", "X-Ycbv-Token": server.token}
+    place = json.dumps({"object": BOX, "u": 100.0, "v": 100.0}).encode()
+    refused = [
+        # a cross-site form / fetch: text/plain, no token (and with it: the type alone is enough to refuse)
+        ("POST", "/api/place", {"Host": host, "Content-Type": "text/plain;charset=UTF-8"}, "Content-Type"),
+        ("POST", "/api/place", {**good, "Content-Type": "text/plain"}, "Content-Type"),
+        ("POST", "/api/place", {**good, "Content-Type": "application/x-www-form-urlencoded"}, "Content-Type"),
+        ("POST", "/api/place", {k: v for k, v in good.items() if k != "Content-Type"}, "Content-Type"),
+        # DNS rebinding: evil.example resolved to 127.0.0.1; the page (and its token) is not given out either
+        ("POST", "/api/place", {**good, "Host": f"evil.example:{server.port}"}, "Host"),
+        ("GET", "/", {"Host": f"evil.example:{server.port}"}, "Host"),
+        ("GET", "/api/state", {"Host": f"evil.example:{server.port}"}, "Host"),
+        ("GET", "/", {"Host": "localhost"}, "Host"),  # the port is part of it
+        ("GET", "/", {}, "Host"),
+        # a JSON POST without the page's token, or with another
+        ("POST", "/api/place", {k: v for k, v in good.items() if k != "X-Ycbv-Token"}, "X-Ycbv-Token"),
+        ("POST", "/api/place", {**good, "X-Ycbv-Token": server.token[:-1] + "x"}, "X-Ycbv-Token"),
+        ("POST", "/api/place", {**good, "Origin": "http://evil.example"}, "Origin"),
+    ]
+    for method, path, headers, words in refused:
+        status, out = raw_request(server, method, path, headers, place if method == "POST" else b"")
+        assert status == 403 and words in json.loads(out)["error"], (method, headers, status, out)
+        assert server.token.encode() not in out
+    # the save route too: nothing written
+    status, _ = raw_request(server, "POST", "/api/save", {"Host": host, "Content-Type": "text/plain"}, b"{}")
+    assert status == 403 and not (tmp_path / "init.json").exists()
+    assert ok(server, "/api/state")["version"] == 0  # none of them changed anything
+    # the page carries the token; requests like the page's are served under every loopback name
+    status, page = raw_request(server, "GET", "/", {"Host": host})
+    assert status == 200 and f'<meta name="ycbv-token" content="{server.token}">'.encode() in page
+    assert len(server.token) >= 32 and b"__YCBV_TOKEN__" not in page
+    for name in ("localhost", "127.0.0.1", "[::1]", "LOCALHOST"):
+        status, out = raw_request(server, "POST", "/api/place", {**good, "Host": f"{name}:{server.port}",
+                                                                  "Origin": f"http://{name}:{server.port}"}, place)
+        assert status == 200, out
+    status, out = raw_request(server, "POST", "/api/place", {**good, "Content-Type": "application/json; charset=utf-8"}, place)
+    assert status == 200 and json.loads(out)["state"]["version"] == 5
+
+
+def test_each_server_has_its_own_token(tv, tmp_path):
+    config = ToolConfig(view_size=VIEW_SIZE)
+    with open_pose_tool(tv.video, tv.models_dir, [BOX], init_path=tmp_path / "a.json", config=config, port=0) as a, \
+            open_pose_tool(tv.video, tv.models_dir, [BOX], init_path=tmp_path / "b.json", config=config, port=0) as b:
+        assert a.token != b.token
+        assert a.allowed_hosts == {f"localhost:{a.port}", f"127.0.0.1:{a.port}", f"[::1]:{a.port}"}
+
+
 def test_malformed_bodies(server, tv):
     assert call(server, "/api/click", raw=b"{not json") [0] == 400
     assert "JSON object" in call(server, "/api/click", raw=b"[1, 2]")[1]["error"]
@@ -371,6 +441,13 @@ def test_cli_serves_until_interrupted(tv, tmp_path):
             assert f"ssh -L {port}:localhost:{port} " in second
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=60) as r:
                 assert [o["name"] for o in json.loads(r.read())["objects"]] == [BOX]
+            # the printed token lets a script POST
+            third = proc.stdout.readline()
+            token = third.rsplit("X-Ycbv-Token: ", 1)[1].strip(" '\n")
+            req = urllib.request.Request(f"http://127.0.0.1:{port}/api/clear", data=json.dumps({"object": BOX}).encode(),
+                                         headers={"Content-Type": "application/json", "X-Ycbv-Token": token})
+            with urllib.request.urlopen(req, timeout=60) as r:
+                assert r.status == 200
             proc.send_signal(signal.SIGINT)
             out, err = proc.communicate(timeout=60)
         finally:
