@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .classes import class_id, class_name
+from .classes import default_objects
+from .errors import BadInputError
+from .objects import MAX_OBJECT_ID, ObjectSet
 from .geometry import project, transform_points
 
 
@@ -20,30 +22,62 @@ class ObjectAnnotation:
     """One object instance in a frame.
 
     Attributes:
-        name: class name (one of ycbvideo.classes.CLASS_NAMES).
+        name: object name (one of the frame's object set; ``models/<name>/`` holds its model).
         T_cam_from_obj: 4x4 float64 pose, metres.
-        box: (x1, y1, x2, y2) tight box of the visible object in pixels, or None.
+        box: (x1, y1, x2, y2) box of the object in pixels (the projected model, occlusion ignored, as
+            the dataset's box.txt), or None.
         center: (u, v) projection of the object origin in pixels, or None.
+        class_id: 1-based id of the object in its object set (meta ``cls_indexes``, label value);
+            0 at construction means "look the name up in the YCB-Video set" (UnknownObjectError
+            for any other name: pass the id for objects of other sets).
     """
 
     name: str
     T_cam_from_obj: np.ndarray
     box: tuple[float, float, float, float] | None = None
     center: tuple[float, float] | None = None
+    class_id: int = 0
 
     def __post_init__(self) -> None:
-        class_id(self.name)
+        if not self.class_id:
+            self.class_id = default_objects().id_of(self.name)
+        elif not 1 <= int(self.class_id) <= MAX_OBJECT_ID:
+            raise BadInputError(f"object {self.name}", f"class id {self.class_id} not in 1..{MAX_OBJECT_ID}")
+        self.class_id = int(self.class_id)
         self.T_cam_from_obj = np.asarray(self.T_cam_from_obj, dtype=np.float64)
 
-    @property
-    def class_id(self) -> int:
-        """1-based class id."""
-        return class_id(self.name)
-
     @classmethod
-    def from_class_id(cls, cls_id: int, T_cam_from_obj: np.ndarray, **kw) -> "ObjectAnnotation":
-        """Construct from a 1-based class id."""
-        return cls(class_name(cls_id), T_cam_from_obj, **kw)
+    def from_class_id(cls, cls_id: int, T_cam_from_obj: np.ndarray, objects: ObjectSet | None = None,
+                      **kw) -> "ObjectAnnotation":
+        """Construct from a 1-based id of ``objects`` (default: the YCB-Video set)."""
+        objects = objects or default_objects()
+        return cls(objects.name_of(int(cls_id)), T_cam_from_obj, class_id=int(cls_id), **kw)
+
+
+def instance_numbers(objects: list[ObjectAnnotation]) -> list[int]:
+    """0-based number of each object among the earlier objects of its class, in list (meta) order:
+    the second instance of a class is 1. Instances are told apart by this and their pose."""
+    seen: dict[int, int] = {}
+    out = []
+    for o in objects:
+        out.append(seen.get(o.class_id, 0))
+        seen[o.class_id] = out[-1] + 1
+    return out
+
+
+def instance_key(name: str, instance: int) -> str:
+    """``"my_cup"`` for instance 0, ``"my_cup#1"`` for the second: how init.json and reports name instances."""
+    return name if instance == 0 else f"{name}#{instance}"
+
+
+def parse_instance_key(key: str) -> tuple[str, int]:
+    """``"my_cup#1"`` -> ("my_cup", 1); ``"my_cup"`` -> ("my_cup", 0); BadInputError for a bad number."""
+    name, sep, num = key.partition("#")
+    if not sep:
+        return key, 0
+    if not num.isdigit():
+        raise BadInputError(key, "an instance is written <name>#<number>, number >= 0")
+    return name, int(num)
 
 
 @dataclass
@@ -63,6 +97,8 @@ class Frame:
             (data_syn RGBA colour); None otherwise.
         factor_depth: depth PNG value per metre (YCB-Video: 10000).
         key: dataset key, e.g. ``"0000/000001"`` or ``"data_syn/000000"``; "" if unknown.
+        instance_label: H x W uint8, 0 background, i + 1 where the i-th object is seen nearest
+            (``-instance.png``); or None.
     """
 
     rgb: np.ndarray
@@ -75,6 +111,7 @@ class Frame:
     background_mask: np.ndarray | None = None
     factor_depth: float = 10000.0
     key: str = ""
+    instance_label: np.ndarray | None = None
 
     @property
     def height(self) -> int:

@@ -13,8 +13,9 @@ from typing import TYPE_CHECKING, Iterable, Iterator
 
 import numpy as np
 
-from .classes import CLASS_NAMES, SymmetryConvention, class_id, is_symmetric
+from .classes import SymmetryConvention, default_objects
 from .errors import BadInputError, MissingFileError
+from .objects import ObjectInfo, ObjectSet, load_models_folder_set
 
 if TYPE_CHECKING:  # trimesh is imported lazily
     import trimesh
@@ -22,6 +23,17 @@ if TYPE_CHECKING:  # trimesh is imported lazily
 POINTS_FILE = "points.xyz"
 MESH_FILE = "textured.obj"
 TEXTURE_FILE = "texture_map.png"
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
+
+
+def find_mesh_file(folder: Path) -> Path:
+    """The mesh of a model folder: ``textured.obj`` (YCB-Video), else ``textured.*`` / ``mesh.*`` of another
+    format (ycbv models import keeps vertex-coloured PLY as ``textured.ply``), else ``textured.obj``."""
+    for stem in ("textured", "mesh"):
+        for suffix in MESH_SUFFIXES:
+            if (folder / f"{stem}{suffix}").is_file():
+                return folder / f"{stem}{suffix}"
+    return folder / MESH_FILE
 
 
 def read_points_xyz(path: str | Path) -> np.ndarray:
@@ -67,32 +79,36 @@ def load_mesh(path: str | Path, translation: np.ndarray | None = None) -> "trime
 
 @dataclass
 class ObjectModel:
-    """One object class's model.
+    """One object's model.
 
     Attributes:
-        name: class name, e.g. ``"025_mug"``.
+        name: object name, e.g. ``"025_mug"``.
         folder: ``models/<name>``; holds points.xyz and textured.obj.
         mesh_translation: optional shift (m) applied to the mesh on load, for meshes whose frame is
             offset from the YCB-Video model frame (the original YCB scans).
         mesh_path: the mesh file; defaults to ``folder/textured.obj``.
+        info: the object's record in its object set (id, symmetry); default: its YCB-Video record
+            (UnknownObjectError for a name outside the YCB-Video set when no record is given).
     """
 
     name: str
     folder: Path
     mesh_translation: np.ndarray | None = None
     mesh_path: Path | None = None
+    info: ObjectInfo | None = None
     _points: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.folder = Path(self.folder)
-        class_id(self.name)  # raises UnknownObjectError for an unknown name
+        if self.info is None:
+            self.info = default_objects().info(self.name)  # UnknownObjectError for an unknown name
         if self.mesh_path is None:
-            self.mesh_path = self.folder / MESH_FILE
+            self.mesh_path = find_mesh_file(self.folder)
 
     @property
     def class_id(self) -> int:
-        """1-based YCB-Video class id."""
-        return class_id(self.name)
+        """1-based id in the object set."""
+        return self.info.id  # type: ignore[union-attr]
 
     @property
     def points(self) -> np.ndarray:
@@ -120,9 +136,12 @@ class ObjectModel:
         """Largest distance between two model points, metres."""
         return points_diameter(self.points)
 
-    def is_symmetric(self, convention: SymmetryConvention = "ycbv") -> bool:
-        """Whether ADD-S is used for this class under ``convention`` ("ycbv" or "bop")."""
-        return is_symmetric(self.name, convention)
+    def is_symmetric(self, convention: SymmetryConvention | None = None) -> bool:
+        """Whether ADD-S is used for this object: its set's flag, or for a YCB-Video class the published
+        ``convention`` ("ycbv" or "bop") where one is given."""
+        if convention is not None and self.name in default_objects():
+            return default_objects(convention).is_symmetric(self.name)
+        return bool(self.info.symmetric)  # type: ignore[union-attr]
 
 
 def points_diameter(points: np.ndarray) -> float:
@@ -142,14 +161,17 @@ def points_diameter(points: np.ndarray) -> float:
 
 
 class ModelSet:
-    """The object models of a ``models/`` folder, by class name.
+    """The object models of a ``models/`` folder, by object name, with the object set they belong to.
 
-    ``ModelSet.load(root)`` finds every class folder present; ``names`` restricts (and requires) some.
+    ``ModelSet.load(root)`` finds every object of the folder's set (see ycbvideo.objects); ``names``
+    restricts (and requires) some.
     """
 
-    def __init__(self, models: Iterable[ObjectModel], root: Path | None = None) -> None:
+    def __init__(self, models: Iterable[ObjectModel], root: Path | None = None, objects: ObjectSet | None = None) -> None:
         self._models = {m.name: m for m in models}
         self.root = root
+        self.objects = objects if objects is not None else ObjectSet([m.info for m in self._models.values()],  # type: ignore[misc]
+                                                                     str(root or "models"))
 
     @classmethod
     def load(
@@ -158,8 +180,10 @@ class ModelSet:
         names: Iterable[str] | None = None,
         mesh_translations: dict[str, np.ndarray] | None = None,
         mesh_root: str | Path | None = None,
+        objects: ObjectSet | None = None,
     ) -> "ModelSet":
-        """Models under ``root`` (a ``models/`` folder).
+        """Models under ``root`` (a ``models/`` folder), of the object set ``objects`` (default: the set
+        the folder defines: objects.json, models_info.json, or its class folders).
 
         ``mesh_root`` takes the meshes from ``mesh_root/<name>/textured.obj`` instead (e.g. the original
         YCB scans), each shifted by ``mesh_translations[name]`` (m) into the model frame where given.
@@ -171,38 +195,38 @@ class ModelSet:
         if not root.is_dir():
             raise MissingFileError(root, "models folder does not exist")
         mesh_translations = mesh_translations or {}
+        objects = objects if objects is not None else load_models_folder_set(root)
         if names is None:
-            wanted = [n for n in CLASS_NAMES if (root / n).is_dir()]
+            wanted = [n for n in objects.names if (root / n).is_dir()]
             if not wanted:
-                raise BadInputError(root, "no YCB-Video class folders (e.g. 002_master_chef_can/) in it")
+                raise BadInputError(root, f"no model folders of its {len(objects)} objects (e.g. {objects.names[0]}/) in it")
         else:
             wanted = list(names)
             for n in wanted:
-                class_id(n)
+                objects.info(n)  # UnknownObjectError naming the set
                 if not (root / n).is_dir():
                     raise MissingFileError(root / n, "model folder does not exist")
         models = []
         for n in wanted:
             folder = root / n
-            if not (folder / POINTS_FILE).is_file() and not (folder / MESH_FILE).is_file():
-                raise MissingFileError(folder / POINTS_FILE, f"model folder has neither {POINTS_FILE} nor {MESH_FILE}")
-            mesh_path = Path(mesh_root) / n / MESH_FILE if mesh_root is not None else None
-            models.append(ObjectModel(n, folder, mesh_translation=mesh_translations.get(n), mesh_path=mesh_path))
-        return cls(models, root)
+            if not (folder / POINTS_FILE).is_file() and not find_mesh_file(folder).is_file():
+                raise MissingFileError(folder / POINTS_FILE, f"model folder has neither {POINTS_FILE} nor a mesh ({MESH_FILE})")
+            mesh_path = find_mesh_file(Path(mesh_root) / n) if mesh_root is not None else None
+            models.append(ObjectModel(n, folder, mesh_translation=mesh_translations.get(n), mesh_path=mesh_path,
+                                      info=objects.info(n)))
+        return cls(models, root, objects)
 
     def __getitem__(self, name: str) -> ObjectModel:
         if name not in self._models:
-            class_id(name)  # unknown name -> UnknownObjectError
+            self.objects.info(name)  # unknown name -> UnknownObjectError
             raise MissingFileError(
                 (self.root / name) if self.root else name, "no model for this class in the model set"
             )
         return self._models[name]
 
     def by_id(self, cls_id: int) -> ObjectModel:
-        """Model of a 1-based class id."""
-        from .classes import class_name
-
-        return self[class_name(cls_id)]
+        """Model of a 1-based class id of the set."""
+        return self[self.objects.name_of(cls_id)]
 
     def __contains__(self, name: object) -> bool:
         return name in self._models
@@ -215,5 +239,5 @@ class ModelSet:
 
     @property
     def names(self) -> list[str]:
-        """Class names in class-id order."""
-        return sorted(self._models, key=class_id)
+        """Object names in id order."""
+        return sorted(self._models, key=lambda n: self._models[n].class_id)

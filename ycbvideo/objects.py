@@ -291,7 +291,8 @@ class ObjectSet:
             raise UnknownObjectError(repr(key), f"not an object name or id ({self._describe()})") from None
         if k in self._by_id and k == key:
             return self._by_id[k]
-        raise UnknownObjectError(f"object id {key}", f"not an id of the set (ids {self.ids[0]}..{self.max_id}; {self._describe()})")
+        span = f"not in {self.ids[0]}..{self.max_id}" if len(self) == self.max_id - self.ids[0] + 1 else "not an id of the set"
+        raise UnknownObjectError(f"object id {key}", f"{span} ({self._describe()})")
 
     def id_of(self, name: str) -> int:
         """1-based id of ``name``."""
@@ -479,8 +480,8 @@ def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> Objec
 
     ``objects.json`` where present; else ``models_info.json`` (BOP, with the names of ``objects.json``
     absent: sub-folders are matched by obj_id order only where their count agrees); else the class folders
-    themselves: the 21 YCB-Video names give the YCB-Video set (ids as classes.txt, convention
-    ``symmetric``), any other folders ids 1..N in sorted name order.
+    themselves: folders named only with YCB-Video classes give the 21-class YCB-Video set (ids as
+    classes.txt, convention ``symmetric``), any other folders ids 1..N in sorted name order.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -503,9 +504,8 @@ def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> Objec
             return ObjectSet.from_names(bop_files, source=str(folder))
         raise BadInputError(folder, f"no object models in it (no {OBJECTS_FILE}, {MODELS_INFO_FILE}, or <name>/ folders "
                                     "with points.xyz or a mesh)")
-    ycbv = [n for n in YCBV_NAMES if n in names]
-    if ycbv and set(names) <= set(YCBV_NAMES):
-        return ObjectSet.ycbv(symmetric).subset(ycbv) if len(ycbv) < len(YCBV_NAMES) else ObjectSet.ycbv(symmetric)
+    if set(names) <= set(YCBV_NAMES):  # some of the YCB-Video classes: the whole set, ids as classes.txt
+        return ObjectSet.ycbv(symmetric)
     return ObjectSet.from_names(names, source=str(folder))
 
 

@@ -4,7 +4,10 @@ A frame is a group of files sharing a prefix, e.g. ``data/0000/000001``:
 
 - ``-color.png``: 8-bit RGB (data_syn: RGBA, alpha 0 marks the background);
 - ``-depth.png``: 16-bit, metres x ``factor_depth`` (10000, i.e. 0.1 mm);
-- ``-label.png``: 8-bit class id per pixel (0 background, 1..21 classes.txt order);
+- ``-label.png``: 8-bit class id per pixel (0 background, ids of the object set: 1..21 in classes.txt
+  order for YCB-Video);
+- ``-instance.png`` (ycbv's addition, where a frame has it): 8-bit, 0 background, i + 1 for the i-th
+  object of the meta, so that two instances of one class are told apart;
 - ``-box.txt``: ``name x1 y1 x2 y2`` per object;
 - ``-meta.mat``: ``poses`` 3x4xN object-to-camera (3x4 when N = 1), ``cls_indexes`` (real videos N x 1
   uint8; data_syn 1 x N float32), ``center`` N x 2, ``factor_depth``, ``intrinsic_matrix`` 3x3,
@@ -23,11 +26,13 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_path, write_text_atomic
-from .classes import NUM_CLASSES, class_id, class_name
-from .errors import BadInputError, MissingFileError
+from .classes import default_objects
+from .errors import BadInputError, MissingFileError, UnknownObjectError
 from .frame import Frame, ObjectAnnotation, projected_centers
+from .objects import MAX_OBJECT_ID, ObjectSet
 
 SUFFIXES = ("color.png", "depth.png", "label.png", "box.txt", "meta.mat")
+INSTANCE_SUFFIX = "instance.png"
 DEFAULT_FACTOR_DEPTH = 10000.0
 
 
@@ -88,16 +93,35 @@ def read_depth(path: str | Path, factor_depth: float = DEFAULT_FACTOR_DEPTH) -> 
     return (img.astype(np.float64) / factor_depth).astype(np.float32)
 
 
-def read_label(path: str | Path) -> np.ndarray:
-    """Read a label PNG: H x W uint8 class ids in 0..21."""
+def read_label(path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
+    """Read a label PNG: H x W uint8 class ids, 0 or ids of ``objects`` (default: YCB-Video, 0..21)."""
     path = Path(path)
     img = _read_png(path)
     if img.ndim != 2 or img.dtype != np.uint8:
         raise BadInputError(path, f"label must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
-    top = int(img.max(initial=0))
-    if top > NUM_CLASSES:
-        raise BadInputError(path, f"label contains class id {top}, above {NUM_CLASSES}")
+    _check_ids_in_set(img, objects or default_objects(), str(path))
     return img
+
+
+def read_instance_label(path: str | Path, n_objects: int) -> np.ndarray:
+    """Read an ``-instance.png``: H x W uint8, 0 background, i + 1 for the meta's i-th object."""
+    path = Path(path)
+    img = _read_png(path)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise BadInputError(path, f"instance mask must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    if int(img.max(initial=0)) > n_objects:
+        raise BadInputError(path, f"instance index {int(img.max())} but the meta has {n_objects} objects")
+    return img
+
+
+def _check_ids_in_set(label: np.ndarray, objects: ObjectSet, where: str) -> None:
+    """BadInputError naming ``where`` when ``label`` holds a value that is neither 0 nor an id of ``objects``."""
+    present = np.flatnonzero(np.bincount(np.asarray(label, dtype=np.int64).reshape(-1).clip(-1, 256) + 1, minlength=1))[1:] - 1 \
+        if label.size else np.zeros(0, int)
+    bad = [int(v) for v in present if v != 0 and v not in objects]
+    if (label.size and label.min() < 0) or bad:
+        raise BadInputError(where, f"label holds class id {bad[0] if bad else int(label.min())}, which is not "
+                                   f"0 or an id of the object set ({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
 
 
 def _write_png(path: Path, img: np.ndarray) -> None:
@@ -141,25 +165,28 @@ def write_depth(path: str | Path, depth_m: np.ndarray, factor_depth: float = DEF
     _write_png(Path(path), depth_to_png_values(depth_m, factor_depth, f"{path} (depth)"))
 
 
-def write_label(path: str | Path, label: np.ndarray) -> None:
-    """Write an H x W label image (class ids 0..21) as an 8-bit PNG."""
-    _write_png(Path(path), _check_label(label, path).astype(np.uint8))
+def write_label(path: str | Path, label: np.ndarray, objects: ObjectSet | None = None) -> None:
+    """Write an H x W label image (0 or class ids of ``objects``, default YCB-Video) as an 8-bit PNG."""
+    _write_png(Path(path), _check_label(label, path, objects).astype(np.uint8))
 
 
-def _check_label(label: np.ndarray, path: str | Path) -> np.ndarray:
+def _check_label(label: np.ndarray, path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
     label = np.asarray(label)
     if label.ndim != 2:
         raise BadInputError(f"{path} (label)", f"expected H x W, got shape {label.shape}")
-    if label.size and (label.min() < 0 or label.max() > NUM_CLASSES):
-        raise BadInputError(f"{path} (label)", f"class ids must be in 0..{NUM_CLASSES}, got {label.min()}..{label.max()}")
+    if label.size and (label.min() < 0 or label.max() > MAX_OBJECT_ID):
+        raise BadInputError(f"{path} (label)", f"class ids must be in 0..{MAX_OBJECT_ID}, got {label.min()}..{label.max()}")
+    if objects is not None:
+        _check_ids_in_set(label, objects, f"{path} (label)")
     return label
 
 
 # ----------------------------------------------------------------------------- box.txt
 
 
-def read_boxes(path: str | Path) -> list[tuple[str, tuple[float, float, float, float]]]:
-    """Read ``-box.txt``: [(class name, (x1, y1, x2, y2))] in file order."""
+def read_boxes(path: str | Path, objects: ObjectSet | None = None) -> list[tuple[str, tuple[float, float, float, float]]]:
+    """Read ``-box.txt``: [(class name, (x1, y1, x2, y2))] in file order; names must be in ``objects``
+    (default: YCB-Video). A name appears once per instance."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(path)
@@ -174,7 +201,7 @@ def read_boxes(path: str | Path) -> list[tuple[str, tuple[float, float, float, f
             box = tuple(float(x) for x in parts[1:])
         except ValueError:
             raise BadInputError(f"{path}:{lineno}", f"box coordinates are not numbers: {line!r}") from None
-        class_id(parts[0])
+        (objects or default_objects()).info(parts[0])
         out.append((parts[0], box))  # type: ignore[arg-type]
     return out
 
@@ -188,13 +215,14 @@ def write_boxes(path: str | Path, objects: list[ObjectAnnotation]) -> None:
 # ----------------------------------------------------------------------------- meta.mat
 
 
-def read_meta(path: str | Path, vertmap: bool = True) -> dict[str, Any]:
+def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None = None) -> dict[str, Any]:
     """Read ``-meta.mat`` into normalised fields.
 
     Returns a dict with ``poses`` (N x 4 x 4 float64, T_cam_from_obj), ``cls_indexes`` (N,) int64,
     ``center`` (N x 2 float64 or None), ``factor_depth`` float, ``intrinsic_matrix`` 3x3 float64,
     ``rotation_translation_matrix`` (4x4 T_cam_from_world or None), ``vertmap`` (H x W x 3 float32 or
-    None; skipped when ``vertmap`` is False, which reads faster).
+    None; skipped when ``vertmap`` is False, which reads faster). Class ids must be ids of ``objects``
+    (default: the YCB-Video set); an id outside it is an UnknownObjectError naming the file.
     """
     import scipy.io
 
@@ -213,9 +241,11 @@ def read_meta(path: str | Path, vertmap: bool = True) -> dict[str, Any]:
     if cls.size and (not np.all(np.isfinite(cls)) or not np.all(cls == np.round(cls))):
         raise BadInputError(f"{path}: cls_indexes", "class indexes must be integers")
     cls = cls.astype(np.int64)
+    objects = objects or default_objects()
     for c in cls:
-        if not 1 <= c <= NUM_CLASSES:
-            raise BadInputError(f"{path}: cls_indexes", f"class id {c} not in 1..{NUM_CLASSES}")
+        if int(c) not in objects:
+            raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
+                                                            f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
     n = cls.size
     poses = np.asarray(m["poses"], dtype=np.float64)
     if poses.ndim == 2:
@@ -344,31 +374,39 @@ def write_meta(path: str | Path, frame: Frame) -> None:
 # ----------------------------------------------------------------------------- frames
 
 
-def read_frame(prefix: str | Path, vertmap: bool = True, key: str = "") -> Frame:
-    """Read the frame at ``prefix`` (e.g. ``root/data/0000/000001``).
+def read_frame(prefix: str | Path, vertmap: bool = True, key: str = "", objects: ObjectSet | None = None) -> Frame:
+    """Read the frame at ``prefix`` (e.g. ``root/data/0000/000001``), its ids those of ``objects``
+    (default: the YCB-Video set).
 
-    Colour and meta are required; depth, label and box.txt are read where present. Boxes come from
-    box.txt (matched by class name) where it exists.
+    Colour and meta are required; depth, label, instance mask and box.txt are read where present. Boxes
+    come from box.txt where it exists, matched by class name (the k-th line of a name to its k-th instance).
     """
     prefix = Path(prefix)
-    meta = read_meta(frame_file(prefix, "meta.mat"), vertmap=vertmap)
+    objects = objects or default_objects()
+    meta = read_meta(frame_file(prefix, "meta.mat"), vertmap=vertmap, objects=objects)
     rgb, bg = read_color(frame_file(prefix, "color.png"))
     depth_path, label_path, box_path = (frame_file(prefix, s) for s in ("depth.png", "label.png", "box.txt"))
     depth = read_depth(depth_path, meta["factor_depth"]) if depth_path.is_file() else None
-    label = read_label(label_path) if label_path.is_file() else None
-    for name, img in (("depth", depth), ("label", label), ("vertmap", meta["vertmap"])):
+    label = read_label(label_path, objects) if label_path.is_file() else None
+    instance_path = frame_file(prefix, INSTANCE_SUFFIX)
+    instance = read_instance_label(instance_path, len(meta["cls_indexes"])) if instance_path.is_file() else None
+    for name, img in (("depth", depth), ("label", label), ("instance", instance), ("vertmap", meta["vertmap"])):
         if img is not None and img.shape[:2] != rgb.shape[:2]:
             raise BadInputError(frame_file(prefix, "meta.mat" if name == "vertmap" else f"{name}.png"),
                                 f"{name} is {img.shape[1]}x{img.shape[0]} but colour is {rgb.shape[1]}x{rgb.shape[0]}")
-    boxes = dict(read_boxes(box_path)) if box_path.is_file() else {}
-    objects = []
+    boxes: dict[str, list] = {}
+    for name, box in (read_boxes(box_path, objects) if box_path.is_file() else []):
+        boxes.setdefault(name, []).append(box)
+    annotations = []
     for i, cid in enumerate(meta["cls_indexes"]):
-        name = class_name(int(cid))
+        name = objects.name_of(int(cid))
         center = None if meta["center"] is None else (float(meta["center"][i, 0]), float(meta["center"][i, 1]))
-        objects.append(ObjectAnnotation(name, meta["poses"][i], box=boxes.get(name), center=center))
-    return Frame(rgb=rgb, depth=depth, label=label, K=meta["intrinsic_matrix"], objects=objects,
+        queue = boxes.get(name, [])
+        annotations.append(ObjectAnnotation(name, meta["poses"][i], box=queue.pop(0) if queue else None, center=center,
+                                            class_id=int(cid)))
+    return Frame(rgb=rgb, depth=depth, label=label, K=meta["intrinsic_matrix"], objects=annotations,
                  T_cam_from_world=meta["rotation_translation_matrix"], vertmap=meta["vertmap"],
-                 background_mask=bg, factor_depth=meta["factor_depth"], key=key)
+                 background_mask=bg, factor_depth=meta["factor_depth"], key=key, instance_label=instance)
 
 
 def write_frame(prefix: str | Path, frame: Frame) -> None:
@@ -384,11 +422,15 @@ def write_frame(prefix: str | Path, frame: Frame) -> None:
         frame.depth, frame.factor_depth, f"{frame_file(prefix, 'depth.png')} (depth)")
     if frame.label is not None:
         _check_label(frame.label, frame_file(prefix, "label.png"))
+    if frame.instance_label is not None and int(np.max(frame.instance_label, initial=0)) > len(frame.objects):
+        raise BadInputError(frame_file(prefix, INSTANCE_SUFFIX), f"instance index above the {len(frame.objects)} objects")
     prefix.parent.mkdir(parents=True, exist_ok=True)
     write_color(frame_file(prefix, "color.png"), frame.rgb, frame.background_mask)
     if depth_png is not None:
         _write_png(frame_file(prefix, "depth.png"), depth_png)
     if frame.label is not None:
         write_label(frame_file(prefix, "label.png"), frame.label)
+    if frame.instance_label is not None:
+        _write_png(frame_file(prefix, INSTANCE_SUFFIX), np.asarray(frame.instance_label, dtype=np.uint8))
     write_boxes(frame_file(prefix, "box.txt"), frame.objects)
     write_meta(frame_file(prefix, "meta.mat"), frame)
