@@ -12,6 +12,7 @@ from pathlib import Path
 from .errors import BadInputError, MissingFileError
 from .frame import Frame
 from .image_sets import parse_key, read_frame_list
+from .objects import ObjectSet, load_root_set
 from .ycbv_format import read_frame, read_meta
 
 SYN_PREFIX = "data_syn/"
@@ -30,8 +31,9 @@ class DatasetIndex:
         root: folder holding ``data/`` and/or ``data_syn/`` (and usually image_sets/, models/).
     """
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, symmetric: str = "ycbv") -> None:
         self.root = Path(root)
+        self.symmetric = symmetric
         if not self.root.is_dir():
             raise MissingFileError(self.root, "dataset root does not exist")
         if not (self.root / "data").is_dir() and not (self.root / "data_syn").is_dir():
@@ -77,13 +79,19 @@ class DatasetIndex:
         video, frame = parse_key(key)
         return self.root / "data" / f"{video:04d}" / f"{frame:06d}"
 
+    @cached_property
+    def objects(self) -> ObjectSet:
+        """The root's object set: image_sets/classes.txt with models/ (see ycbvideo.objects.load_root_set)."""
+        return load_root_set(self.root, self.symmetric)
+
     def read(self, key: str, vertmap: bool = True) -> Frame:
-        """The frame ``key`` (see ycbv_format.read_frame)."""
-        return read_frame(self.prefix(key), vertmap=vertmap, key=key)
+        """The frame ``key`` (see ycbv_format.read_frame), ids those of :attr:`objects`."""
+        return read_frame(self.prefix(key), vertmap=vertmap, key=key, objects=self.objects)
 
     def read_meta(self, key: str, vertmap: bool = False) -> dict:
         """Only the meta.mat fields of ``key`` (fast: no images, no vertmap by default)."""
-        return read_meta(self.prefix(key).with_name(f"{self.prefix(key).name}{_META_SUFFIX}"), vertmap=vertmap)
+        return read_meta(self.prefix(key).with_name(f"{self.prefix(key).name}{_META_SUFFIX}"), vertmap=vertmap,
+                         objects=self.objects)
 
     def image_set(self, name: str) -> list[str]:
         """Keys listed in ``image_sets/<name>.txt`` (e.g. "train", "val", "keyframe")."""

@@ -404,6 +404,7 @@ def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
         "frames": len(keys),
         "models": models,
         "image_sets": image_sets,
+        "objects": index.objects.to_json(),
         "shards": [{"file": name, "keys": part} for name, part in zip(names, plan)],
     }
     write_text_atomic(out / INDEX_NAME, json.dumps(data))

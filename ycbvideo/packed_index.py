@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .classes import class_name
+from .objects import ObjectSet, load_models_folder_set, load_root_set
 from .dataset_index import SYN_PREFIX
 from .errors import BadInputError, MissingFileError
 from .frame import Frame, ObjectAnnotation
@@ -106,6 +106,7 @@ class PackedIndex:
                 self._where[key] = (s, r)
         self._image_sets: dict[str, list[str]] = data["image_sets"]
         self._models = data.get("models")
+        self._objects_json = data.get("objects")
         self._open: OrderedDict[int, _OpenShard] = OrderedDict()
         self._pid = os.getpid()
 
@@ -169,6 +170,13 @@ class PackedIndex:
             return self.root / "models"
         return Path(self._models)
 
+    @cached_property
+    def objects(self) -> ObjectSet:
+        """The object set the pack recorded (packs older than that: the source root's rules on models/)."""
+        if self._objects_json is not None:
+            return ObjectSet.from_json(self._objects_json, f"{self.root / INDEX_NAME}: objects")
+        return load_root_set(self.root) if not self.models_dir.is_dir() else load_models_folder_set(self.models_dir)
+
     # --------------------------------------------------------------- reading
 
     def _shard(self, key: str) -> tuple[_OpenShard, int]:
@@ -228,7 +236,7 @@ class PackedIndex:
         for i, cid in enumerate(meta["cls_indexes"]):
             box = None if np.isnan(boxes[i]).any() else tuple(float(x) for x in boxes[i])
             center = None if meta["center"] is None else (float(meta["center"][i, 0]), float(meta["center"][i, 1]))
-            objects.append(ObjectAnnotation(class_name(int(cid)), meta["poses"][i], box=box, center=center))
+            objects.append(ObjectAnnotation.from_class_id(int(cid), meta["poses"][i], self.objects, box=box, center=center))
         depth = depth_metres(self._image(shard, key, r, "depth"), meta["factor_depth"]) if t["has_depth"][r] else None
         label = self._image(shard, key, r, "label") if t["has_label"][r] else None
         background = self._image(shard, key, r, "background") != 0 if t["has_background"][r] else None
