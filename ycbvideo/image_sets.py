@@ -10,8 +10,9 @@ import re
 from pathlib import Path
 
 from .atomic import write_text_atomic
-from .classes import CLASS_NAMES
+from .classes import default_objects
 from .errors import BadInputError, MissingFileError
+from .objects import ObjectSet, read_classes_txt
 
 KEY_PATTERN = re.compile(r"^(\d{4})/(\d{6})$")
 SYN_KEY_PATTERN = re.compile(r"^data_syn/(\d{6})$")
@@ -58,16 +59,16 @@ def write_frame_list(path: str | Path, keys: list[str]) -> None:
 
 
 def read_classes(path: str | Path) -> list[str]:
-    """Read classes.txt; it must list the 21 YCB-Video classes in their order."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
-    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
-    if tuple(names) != CLASS_NAMES:
-        raise BadInputError(path, f"expected the {len(CLASS_NAMES)} YCB-Video classes in order, got {len(names)} names")
-    return names
+    """Read classes.txt: the object names, one per line (ids are line numbers from 1)."""
+    return read_classes_txt(path)
 
 
-def write_classes(path: str | Path) -> None:
-    """Write classes.txt with the 21 classes in order."""
-    write_text_atomic(path, "".join(f"{n}\n" for n in CLASS_NAMES))
+def write_classes(path: str | Path, objects: ObjectSet | None = None) -> None:
+    """Write classes.txt for ``objects`` (default: the 21 YCB-Video classes), one name per line.
+
+    classes.txt numbers objects by line, so ``objects`` must have ids 1..N; BadInputError otherwise.
+    """
+    objects = objects or default_objects()
+    if objects.ids != list(range(1, len(objects) + 1)):
+        raise BadInputError(path, f"classes.txt numbers objects by line: ids must be 1..{len(objects)}, got {objects.ids}")
+    write_text_atomic(path, "".join(f"{n}\n" for n in objects.names))

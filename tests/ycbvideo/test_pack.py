@@ -20,7 +20,7 @@ from ycbvideo.datasets import open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.image_sets import write_frame_list
+from ycbvideo.image_sets import write_classes, write_frame_list
 from ycbvideo.pack import PackConfig, pack_dataset, shard_name
 from ycbvideo.packed_index import PackedIndex
 from ycbvideo.ycbv_format import write_frame
@@ -111,7 +111,7 @@ def small_root(tmp_path) -> Path:
         write_frame(root / f.key, f)
     write_frame_list(root / "image_sets" / "train.txt", ["0000/000001", "0003/000002", "0010/000007"])
     write_frame_list(root / "image_sets" / "keyframe.txt", ["0000/000003", "0042/000001"])
-    (root / "image_sets" / "classes.txt").write_text("ignored\n")
+    write_classes(root / "image_sets" / "classes.txt")  # the object set, not a frame list
     (root / "models" / "025_mug").mkdir(parents=True)
     (root / "models" / "025_mug" / "points.xyz").write_text("0 0 0\n")
     return root
