@@ -11,7 +11,7 @@ import sys
 import click
 
 from ycbvideo import __version__
-from ycbvideo.errors import YcbvError
+from ycbvideo.errors import ResourceError, YcbvError
 
 # (module under cli/, attribute): each attribute is a click command or group.
 COMMANDS: tuple[tuple[str, str], ...] = (
@@ -57,6 +57,14 @@ def main(argv: list[str] | None = None) -> None:
     except YcbvError as e:
         click.echo(f"ycbv: error: {e}", err=True)
         sys.exit(e.exit_code)
+    except ModuleNotFoundError as e:  # an optional dependency of a core-only install: say which extra
+        from cli.extras import extra_hint
+
+        hint = extra_hint(e)
+        if hint is None:
+            raise
+        click.echo(f"ycbv: error: {hint}", err=True)
+        sys.exit(ResourceError.exit_code)
     except KeyboardInterrupt:
         click.echo("ycbv: interrupted", err=True)
         sys.exit(130)

@@ -31,6 +31,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     .venv/bin/python -m pip install -q --upgrade pip
     # torch first, pinned: the local CPU wheel; a bare range would pull a multi-GB CUDA build.
     .venv/bin/python -m pip install -q torch==2.13.0
-    .venv/bin/python -m pip install -q -e ".[test,ray]"
+    # full: every command's dependencies; a user of the format, metrics and BOP alone needs only `pip install .`
+    .venv/bin/python -m pip install -q -e ".[full,test,ray]"
+    .venv/bin/python -m pip check
     echo "$want" > "$stamp"
 fi

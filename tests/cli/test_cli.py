@@ -69,3 +69,21 @@ def test_bop_export_import_cli(sample_root, tmp_path):
     res = run_ycbv("bop", "import", str(tmp_path / "bop" / "test"), str(tmp_path / "back"))
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "back" / "data" / "0000" / "000001-meta.mat").is_file()
+
+
+def test_a_missing_optional_dependency_names_its_extra(tmp_path):
+    """On a core-only install (here: torch blocked), a command that needs them says which
+    extra to install, in one line with exit 5, instead of a traceback; other missing modules still raise."""
+    def run_without(module: str, *args: str) -> subprocess.CompletedProcess:
+        code = f"import sys; sys.modules[{module!r}] = None; from cli.main import main; main(sys.argv[1:])"
+        return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+
+    res = run_without("torch", "train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "run"))
+    assert res.returncode == 5, res.stderr
+    assert res.stderr.strip().splitlines() == [
+        "ycbv: error: torch is not installed (this command needs it): pip install 'ycbv[full]' (or the extra posecnn)"]
+    from cli.extras import extra_hint
+
+    assert extra_hint(ModuleNotFoundError("x", name="open3d")).endswith("(or the extra annotate, synth or posecnn)")
+    assert extra_hint(ModuleNotFoundError("No module named 'yaml'", name="yaml")) is None
+    assert "ycbv[full]' (or the extra render)" in extra_hint(ModuleNotFoundError("x", name="OpenGL.EGL"))
