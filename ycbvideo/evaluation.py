@@ -21,12 +21,13 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .atomic import atomic_path, write_text_atomic
-from .classes import SymmetryConvention, SYMMETRIC_CLASSES, class_name
-from .dataset_index import DatasetIndex
+from .classes import SymmetryConvention, default_objects
+from .datasets import FrameIndex, open_dataset
 from .errors import BadInputError
 from .matching import matched_poses
 from .metrics import ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ClassScores, InstanceErrors, instance_errors, score_table
 from .models import ModelSet
+from .objects import ObjectSet, check_convention
 from .predictions import PredictedObject, read_predictions
 
 
@@ -35,10 +36,12 @@ class EvalConfig:
     """What ``ycbv eval`` evaluates and how.
 
     Attributes:
-        dataset: YCB-Video root holding data/, models/ and image_sets/.
+        dataset: YCB-Video style root holding data/, models/ and image_sets/ (or its ``ycbv pack`` shards);
+            its object set (image_sets/classes.txt with models/) names the objects and their symmetries.
         predictions: predictions file (.jsonl, .csv, BOP .csv) or toolbox/DenseFusion result folder.
         keyframes: frame list to evaluate on; None: ``dataset/image_sets/keyframe.txt``.
-        symmetric: symmetry convention for ADD(-S): "ycbv" (PoseCNN/DenseFusion) or "bop".
+        symmetric: symmetry convention for ADD(-S) of the YCB-Video classes: "ycbv" (PoseCNN/DenseFusion)
+            or "bop"; objects of other sets use their own symmetries (models_info.json / objects.json).
         out: report folder; None: no files written.
         max_distance: AUC upper threshold, metres (the toolbox: 0.1).
         threshold: accuracy threshold, metres (DenseFusion's ADD-S < 2 cm: 0.02).
@@ -57,8 +60,7 @@ class EvalConfig:
     poses_field: str = "poses"
 
     def __post_init__(self) -> None:
-        if self.symmetric not in SYMMETRIC_CLASSES:
-            raise BadInputError("symmetric", f"must be one of {sorted(SYMMETRIC_CLASSES)}, got {self.symmetric!r}")
+        check_convention(self.symmetric)
         if not 0 < self.threshold <= self.max_distance:
             raise BadInputError("threshold", f"need 0 < threshold <= max_distance, got {self.threshold}, {self.max_distance}")
 
@@ -91,7 +93,7 @@ class EvalResult:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def load_ground_truth(index: DatasetIndex, keys: Sequence[str]) -> GroundTruth:
+def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
     """Read poses and class ids of ``keys`` from their meta.mat files only (no images, no vertmap)."""
     k_out, i_out, c_out, p_out = [], [], [], []
     for key in keys:
@@ -107,11 +109,13 @@ def load_ground_truth(index: DatasetIndex, keys: Sequence[str]) -> GroundTruth:
                        np.concatenate(p_out))
 
 
-def load_model_points(models_dir: str | Path, class_ids: Sequence[int]) -> dict[int, np.ndarray]:
-    """class id -> M x 3 model points (``models/<name>/points.xyz``) for each distinct id."""
+def load_model_points(models_dir: str | Path, class_ids: Sequence[int], objects: ObjectSet | None = None) -> dict[int, np.ndarray]:
+    """class id -> M x 3 model points (``models/<name>/points.xyz``) for each distinct id of ``objects``
+    (default: the YCB-Video set)."""
+    objects = objects or default_objects()
     ids = sorted({int(c) for c in class_ids})
-    models = ModelSet.load(models_dir, names=[class_name(c) for c in ids]) if ids else None
-    return {c: models[class_name(c)].points for c in ids} if models else {}
+    models = ModelSet.load(models_dir, names=[objects.name_of(c) for c in ids], objects=objects) if ids else None
+    return {c: models[objects.name_of(c)].points for c in ids} if models else {}
 
 
 def estimated_poses(gt: GroundTruth, predictions: Mapping[str, Sequence[PredictedObject]]) -> np.ndarray:
@@ -129,22 +133,25 @@ def evaluate(
     gt: GroundTruth,
     predictions: Mapping[str, Sequence[PredictedObject]],
     model_points: Mapping[int, np.ndarray],
-    convention: SymmetryConvention = "ycbv",
+    convention: SymmetryConvention | ObjectSet = "ycbv",
     max_distance: float = AUC_MAX_DISTANCE,
     threshold: float = ACCURACY_THRESHOLD,
 ) -> tuple[InstanceErrors, list[ClassScores]]:
-    """Match, measure every instance, and score per class and pooled."""
-    errors = instance_errors(gt.class_ids, estimated_poses(gt, predictions), gt.poses, model_points, convention)
-    return errors, score_table(errors, max_distance, threshold)
+    """Match, measure every instance, and score per class and pooled. ``convention``: the object set
+    (names, ADD-S flags, diameters), or the YCB-Video set's symmetry convention."""
+    objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
+    errors = instance_errors(gt.class_ids, estimated_poses(gt, predictions), gt.poses, model_points, objects)
+    return errors, score_table(errors, max_distance, threshold, objects)
 
 
 # ----------------------------------------------------------------------------- report files
 
-TABLE_COLUMNS = ("object", "ADD", "ADD-S", "ADD(-S)", "ADD-S<2cm", "ADD(-S)<2cm", "instances", "misses")
+TABLE_COLUMNS = ("object", "ADD", "ADD-S", "ADD(-S)", "ADD-S<2cm", "ADD(-S)<2cm", "ADD(-S)<0.1d", "instances", "misses")
 
 
 def _row_values(r: ClassScores) -> list:
-    return [r.name, r.auc_add, r.auc_adds, r.auc_add_or_adds, r.adds_under, r.add_or_adds_under, r.instances, r.misses]
+    return [r.name, r.auc_add, r.auc_adds, r.auc_add_or_adds, r.adds_under, r.add_or_adds_under,
+            r.add_or_adds_under_diameter, r.instances, r.misses]
 
 
 def table_csv(rows: Sequence[ClassScores]) -> str:
@@ -157,37 +164,43 @@ def table_csv(rows: Sequence[ClassScores]) -> str:
     return buf.getvalue()
 
 
-def table_markdown(rows: Sequence[ClassScores], convention: SymmetryConvention = "ycbv", threshold: float = 0.02) -> str:
-    """The table as Markdown (percent, 1 decimal as PoseCNN's Table 1); symmetric classes marked with *."""
+def table_markdown(rows: Sequence[ClassScores], convention: SymmetryConvention | ObjectSet = "ycbv", threshold: float = 0.02) -> str:
+    """The table as Markdown (percent, 1 decimal as PoseCNN's Table 1); symmetric objects (of the object
+    set, or of the YCB-Video convention) marked with *."""
+    objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
+    label = f"{convention} convention" if isinstance(convention, str) else "the object set's symmetries"
     cm = f"{threshold * 100:g}cm"
     head = [c.replace("2cm", cm) for c in TABLE_COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for r in rows:
         vals = _row_values(r)
-        name = f"{r.name} *" if r.name in SYMMETRIC_CLASSES[convention] else r.name
+        name = f"{r.name} *" if r.name in objects and objects.is_symmetric(r.name) else r.name
         cells = [name] + [f"{v:.1f}" if isinstance(v, float) else str(v) for v in vals[1:]]
         if r.name == "ALL":
             cells = [f"**{c}**" for c in cells]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"AUC of the accuracy-threshold curve up to the maximum threshold, percent; * symmetric "
-                 f"({convention} convention): ADD(-S) uses ADD-S for them.")
+                 f"({label}): ADD(-S) uses ADD-S for them. ADD(-S)<0.1d: percent of instances with ADD(-S) "
+                 "below 10% of the object's diameter (the LINEMOD / LM-O figure).")
     return "\n".join(lines) + "\n"
 
 
-def errors_csv(gt: GroundTruth, errors: InstanceErrors) -> str:
-    """Every instance's errors (metres, degrees; inf for a miss)."""
+def errors_csv(gt: GroundTruth, errors: InstanceErrors, objects: ObjectSet | None = None) -> str:
+    """Every instance's errors (metres, degrees; inf for a miss), objects named by ``objects``."""
+    objects = objects or default_objects()
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["key", "object_index", "class", "add_m", "adds_m", "add_or_adds_m", "rotation_deg", "translation_m"])
     for i in range(len(errors)):
-        w.writerow([gt.keys[i], int(gt.object_index[i]), class_name(int(errors.class_ids[i])),
+        w.writerow([gt.keys[i], int(gt.object_index[i]), objects.name_of(int(errors.class_ids[i])),
                     *(f"{float(a[i]):.6g}" for a in (errors.add, errors.adds, errors.add_or_adds,
                                                      errors.rotation_deg, errors.translation_m))])
     return buf.getvalue()
 
 
-def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = AUC_MAX_DISTANCE) -> Path:
+def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = AUC_MAX_DISTANCE,
+                objects: ObjectSet | None = None) -> Path:
     """Accuracy-threshold curves (ADD, ADD-S, ADD(-S)): one thin line per class, ALL in black; PNG."""
     import matplotlib
 
@@ -196,6 +209,7 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
 
     from .metrics import auc
 
+    objects = objects or default_objects()
     t = np.linspace(0.0, max_distance, 201)
     fig, axes = plt.subplots(1, 3, figsize=(18, 6), sharey=True)
     classes = np.unique(errors.class_ids)
@@ -204,7 +218,7 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
         for j, c in enumerate(classes):
             d = d_all[errors.class_ids == c]
             ax.plot(t, (d[None, :] <= t[:, None]).mean(axis=1), lw=1, color=cmap(j),
-                    label=f"{class_name(int(c))} ({auc(d, max_distance):.1f})")
+                    label=f"{objects.name_of(int(c))} ({auc(d, max_distance):.1f})")
         if d_all.size:
             ax.plot(t, (d_all[None, :] <= t[:, None]).mean(axis=1), lw=3, color="black",
                     label=f"ALL ({auc(d_all, max_distance):.1f})")
@@ -233,17 +247,20 @@ def versions() -> dict[str, str]:
             "scipy": scipy.__version__, "platform": platform.platform()}
 
 
-def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:
-    """Write table.csv, table.md, errors.csv, curves.png and eval_config.json into ``out``."""
+def write_report(out: str | Path, result: EvalResult, config: EvalConfig, objects: ObjectSet | None = None) -> dict[str, Path]:
+    """Write table.csv, table.md, errors.csv, curves.png and eval_config.json (with the object set) into ``out``."""
+    objects = objects or default_objects(config.symmetric)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    marks: SymmetryConvention | ObjectSet = config.symmetric if objects.is_ycbv else objects
     files = {
         "table_csv": write_text_atomic(out / "table.csv", table_csv(result.table)),
-        "table_md": write_text_atomic(out / "table.md", table_markdown(result.table, config.symmetric, config.threshold)),
-        "errors_csv": write_text_atomic(out / "errors.csv", errors_csv(result.ground_truth, result.errors)),
-        "curves_png": plot_curves(out / "curves.png", result.errors, config.max_distance),
+        "table_md": write_text_atomic(out / "table.md", table_markdown(result.table, marks, config.threshold)),
+        "errors_csv": write_text_atomic(out / "errors.csv", errors_csv(result.ground_truth, result.errors, objects)),
+        "curves_png": plot_curves(out / "curves.png", result.errors, config.max_distance, objects),
     }
-    meta = {"config": asdict(config), "counts": result.counts, "versions": versions(),
+    meta = {"config": asdict(config), "objects": objects.to_json(), "object_set_digest": objects.digest(),
+            "counts": result.counts, "versions": versions(),
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "files": {k: p.name for k, p in files.items()}}
     files["config_json"] = write_text_atomic(out / "eval_config.json", json.dumps(meta, indent=1) + "\n")
@@ -265,11 +282,16 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
     (with the resolved config) where ``config.out`` is set."""
     from .image_sets import read_frame_list
 
-    index = DatasetIndex(config.dataset)
+    index = open_dataset(config.dataset)
+    objects = _dataset_objects(index, config.symmetric)
+    default_list = config.keyframes is None
     config = resolve_config(config)
-    keys = read_frame_list(config.keyframes)  # type: ignore[arg-type]
+    if default_list and not Path(config.keyframes).is_file() and "keyframe" in index.image_sets:
+        keys = index.image_set("keyframe")  # a pack keeps its frame lists inside
+    else:
+        keys = read_frame_list(config.keyframes)  # type: ignore[arg-type]
     preds = read_predictions(config.predictions, keys=keys, rois_folder=config.rois_folder,
-                             poses_field=config.poses_field)
+                             poses_field=config.poses_field, objects=objects)
     in_list = set(keys)
     used = [k for k in preds if k in in_list]
     if preds and not used:
@@ -277,12 +299,20 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
         raise BadInputError(config.predictions, f"none of its {len(preds)} frames (e.g. {example!r}) is in the "
                                                 f"keyframe list (e.g. {keys[0]!r})" if keys else "the keyframe list is empty")
     gt = load_ground_truth(index, keys)
-    points = load_model_points(index.models_dir, gt.class_ids)
-    errors, table = evaluate(gt, preds, points, config.symmetric, config.max_distance, config.threshold)
+    points = load_model_points(index.models_dir, gt.class_ids, objects)
+    errors, table = evaluate(gt, preds, points, objects, config.max_distance, config.threshold)
     counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(~np.isfinite(errors.translation_m))),
               "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
               "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list))}
     result = EvalResult(gt, errors, table, counts)
     if config.out is not None:
-        result.files = write_report(config.out, result, config)
+        result.files = write_report(config.out, result, config, objects)
     return result
+
+
+def _dataset_objects(index: FrameIndex, symmetric: SymmetryConvention) -> ObjectSet:
+    """The dataset's object set with the YCB-Video ADD-S flags of ``symmetric`` where it is that set."""
+    objects = index.objects
+    if objects.is_ycbv:
+        return default_objects(symmetric)
+    return objects

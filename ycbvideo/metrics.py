@@ -26,14 +26,17 @@ from typing import Mapping
 
 import numpy as np
 
-from .classes import SymmetryConvention, class_name, is_symmetric
+from .classes import SymmetryConvention, default_objects
 from .errors import BadInputError
+from .objects import ObjectSet
 from .validate import check_array
 
 #: The YCB-Video toolbox's maximum threshold (m) for the AUC.
 AUC_MAX_DISTANCE = 0.1
 #: DenseFusion's fixed threshold (m) for "ADD-S < 2 cm".
 ACCURACY_THRESHOLD = 0.02
+#: LINEMOD / LM-O: a pose is correct when its ADD(-S) is below this share of the object's diameter.
+DIAMETER_SHARE = 0.1
 # Points transformed per chunk: bounds the temporary arrays to a few tens of MB.
 _CHUNK_POINTS = 1_000_000
 
@@ -218,10 +221,11 @@ class InstanceErrors:
         class_ids: (n,) int 1-based class ids.
         add: (n,) ADD, metres.
         adds: (n,) ADD-S, metres.
-        add_or_adds: (n,) ADD-S for the symmetric classes of ``convention``, ADD otherwise, metres.
+        add_or_adds: (n,) ADD-S for the symmetric objects of the set, ADD otherwise, metres.
         rotation_deg: (n,) rotation errors, degrees.
         translation_m: (n,) translation errors, metres.
-        convention: the symmetry convention used for ``add_or_adds``.
+        convention: which symmetries chose ``add_or_adds`` (the convention, or the object set's source).
+        diameter: (n,) the instance's object diameter, metres (LINEMOD's 10 % criterion); NaN where unknown.
     """
 
     class_ids: np.ndarray
@@ -230,7 +234,8 @@ class InstanceErrors:
     add_or_adds: np.ndarray
     rotation_deg: np.ndarray
     translation_m: np.ndarray
-    convention: SymmetryConvention = "ycbv"
+    convention: str = "ycbv"
+    diameter: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.class_ids.size)
@@ -240,6 +245,7 @@ class InstanceErrors:
         return InstanceErrors(
             self.class_ids[mask], self.add[mask], self.adds[mask], self.add_or_adds[mask],
             self.rotation_deg[mask], self.translation_m[mask], self.convention,
+            None if self.diameter is None else self.diameter[mask],
         )
 
 
@@ -248,7 +254,7 @@ def instance_errors(
     T_est: np.ndarray,
     T_gt: np.ndarray,
     model_points: Mapping[int, np.ndarray],
-    convention: SymmetryConvention = "ycbv",
+    convention: SymmetryConvention | ObjectSet = "ycbv",
     workers: int = -1,
 ) -> InstanceErrors:
     """Every metric for n instances, grouped by class (one KD-tree per class).
@@ -258,27 +264,38 @@ def instance_errors(
         T_est: n x 4 x 4 estimated poses; NaN-filled for a missed instance.
         T_gt: n x 4 x 4 ground-truth poses.
         model_points: class id -> M x 3 model points (metres), for every class in ``class_ids``.
-        convention: symmetry convention ("ycbv" or "bop") for ADD(-S).
+        convention: the object set whose ADD-S flags and diameters apply, or for the YCB-Video set its
+            symmetry convention ("ycbv" or "bop"). Diameters missing from the set are those of the points.
     """
+    objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
+    label = convention if isinstance(convention, str) else (objects.source or "object set")
     cls = check_array("class_ids", np.asarray(class_ids, dtype=np.int64).reshape(-1), shape=(None,))
     if cls.size == 0:
         empty = np.zeros(0)
-        return InstanceErrors(cls, empty, empty, empty, empty, empty, convention)
+        return InstanceErrors(cls, empty, empty, empty, empty, empty, label, empty)
     est, gt = _pose_pair(T_est, T_gt)
     if est.shape[0] != cls.size:
         raise BadInputError("class_ids", f"{cls.size} ids but {est.shape[0]} poses")
     add = np.full(cls.size, np.inf)
     adds = np.full(cls.size, np.inf)
     chosen = np.full(cls.size, np.inf)
+    diameter = np.full(cls.size, np.nan)
     for c in np.unique(cls):
+        info = objects.info(int(c))  # UnknownObjectError for an id outside the set
         if int(c) not in model_points:
-            raise BadInputError("model_points", f"no model points for class {int(c)} ({class_name(int(c))})")
+            raise BadInputError("model_points", f"no model points for class {int(c)} ({info.name})")
         idx = np.flatnonzero(cls == c)
         pts = model_points[int(c)]
         add[idx], adds[idx] = add_and_adds(est[idx], gt[idx], pts, workers=workers)
-        chosen[idx] = adds[idx] if is_symmetric(class_name(int(c)), convention) else add[idx]
+        chosen[idx] = adds[idx] if info.symmetric else add[idx]
+        if info.diameter is not None:
+            diameter[idx] = info.diameter
+        else:
+            from .models import points_diameter
+
+            diameter[idx] = points_diameter(np.asarray(pts, dtype=np.float64))
     return InstanceErrors(
-        cls, add, adds, chosen, rotation_error_deg(est, gt), translation_error(est, gt), convention
+        cls, add, adds, chosen, rotation_error_deg(est, gt), translation_error(est, gt), label, diameter
     )
 
 
@@ -293,6 +310,8 @@ class ClassScores:
         auc_add, auc_adds, auc_add_or_adds: AUC (0..max_distance) of ADD, ADD-S, ADD(-S).
         adds_under: percentage with ADD-S below the accuracy threshold (2 cm).
         add_or_adds_under: percentage with ADD(-S) below the accuracy threshold.
+        add_or_adds_under_diameter: percentage with ADD(-S) below 10 % of the object's diameter (the
+            LINEMOD / LM-O figure; misses count as failures); NaN where the diameters are unknown.
     """
 
     name: str
@@ -303,6 +322,7 @@ class ClassScores:
     auc_add_or_adds: float
     adds_under: float
     add_or_adds_under: float
+    add_or_adds_under_diameter: float = float("nan")
 
 
 def class_scores(
@@ -321,17 +341,29 @@ def class_scores(
         auc_add_or_adds=auc(errors.add_or_adds, max_distance),
         adds_under=accuracy_under(errors.adds, threshold),
         add_or_adds_under=accuracy_under(errors.add_or_adds, threshold),
+        add_or_adds_under_diameter=under_diameter_share(errors),
     )
+
+
+def under_diameter_share(errors: InstanceErrors, share: float = DIAMETER_SHARE) -> float:
+    """Percentage of the instances whose ADD(-S) is below ``share`` x their object's diameter (LINEMOD's
+    criterion, Hinterstoisser et al. 2012; 0.1 as LM-O results report it); NaN where diameters are unknown."""
+    if len(errors) == 0 or errors.diameter is None or np.isnan(errors.diameter).any():
+        return float("nan")
+    return float(np.mean(errors.add_or_adds < share * errors.diameter) * 100.0)
 
 
 def score_table(
     errors: InstanceErrors,
     max_distance: float = AUC_MAX_DISTANCE,
     threshold: float = ACCURACY_THRESHOLD,
+    objects: ObjectSet | None = None,
 ) -> list[ClassScores]:
-    """Per-class rows in class-id order (classes present in ``errors`` only), then ``"ALL"`` pooled."""
+    """Per-class rows in class-id order (classes present in ``errors`` only, named by ``objects``, default
+    the YCB-Video set), then ``"ALL"`` pooled."""
+    objects = objects or default_objects()
     rows = [
-        class_scores(errors.select(errors.class_ids == c), class_name(int(c)), max_distance, threshold)
+        class_scores(errors.select(errors.class_ids == c), objects.name_of(int(c)), max_distance, threshold)
         for c in np.unique(errors.class_ids)
     ]
     rows.append(class_scores(errors, "ALL", max_distance, threshold))

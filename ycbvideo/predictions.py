@@ -44,7 +44,8 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .atomic import write_text_atomic
-from .classes import class_id, class_name
+from .classes import default_objects
+from .objects import ObjectSet
 from .errors import BadInputError, MissingFileError, UnknownObjectError
 from .geometry import make_pose, matrix_to_quat, quat_to_matrix
 
@@ -58,20 +59,22 @@ class PredictedObject:
     """One predicted object.
 
     Attributes:
-        class_id: 1-based YCB-Video class id.
+        class_id: 1-based id in the object set.
         score: detection confidence (higher is better).
         T_cam_from_obj: 4x4 float64 pose, metres.
         box: (x1, y1, x2, y2) in pixels, or None.
+        object_name: the object's name; None: the YCB-Video class of ``class_id``.
     """
 
     class_id: int
     score: float
     T_cam_from_obj: np.ndarray
     box: tuple[float, float, float, float] | None = None
+    object_name: str | None = None
 
     @property
     def name(self) -> str:
-        return class_name(self.class_id)
+        return self.object_name if self.object_name is not None else default_objects().name_of(self.class_id)
 
     def pose7(self) -> np.ndarray:
         """(7,) ``qw qx qy qz tx ty tz`` (w >= 0)."""
@@ -84,15 +87,17 @@ Predictions = dict[str, list[PredictedObject]]
 # ----------------------------------------------------------------------------- parsing helpers
 
 
-def _parse_class(value: Any, where: str) -> int:
-    """A class given as a name, a 1-based id, or an id as text -> 1-based id."""
+def _parse_class(value: Any, where: str, objects: ObjectSet | None = None) -> int:
+    """A class given as a name, a 1-based id, or an id as text -> 1-based id of ``objects`` (default:
+    the YCB-Video set); UnknownObjectError naming ``where`` for anything outside the set."""
+    objects = objects or default_objects()
     try:
         if isinstance(value, str) and not value.strip().isdigit():
-            return class_id(value.strip())
+            return objects.id_of(value.strip())
         if isinstance(value, float) and value != int(value):
             raise UnknownObjectError(where, f"class id {value} is not an integer")
         cid = int(value)
-        class_name(cid)
+        objects.info(cid)
         return cid
     except UnknownObjectError as e:
         raise UnknownObjectError(where, e.problem) from None
@@ -120,12 +125,13 @@ def pose_from_pose7(pose7: Sequence[Any], where: str) -> np.ndarray:
     return make_pose(quat_to_matrix(p[:4]), p[4:])
 
 
-def _make_object(cls: Any, score: Any, pose7: Sequence[Any], box: Sequence[Any] | None, where: str) -> PredictedObject:
-    cid = _parse_class(cls, where)
+def _make_object(cls: Any, score: Any, pose7: Sequence[Any], box: Sequence[Any] | None, where: str,
+                 objects: ObjectSet | None = None) -> PredictedObject:
+    cid = _parse_class(cls, where, objects)
     s = _floats([1.0 if score is None else score], 1, where, "score")[0]
     T = pose_from_pose7(pose7, where)
     b = None if box is None else tuple(float(v) for v in _floats(box, 4, where, "box (x1 y1 x2 y2)"))
-    return PredictedObject(cid, float(s), T, b)  # type: ignore[arg-type]
+    return PredictedObject(cid, float(s), T, b, None if objects is None else objects.name_of(cid))  # type: ignore[arg-type]
 
 
 def _check_key(key: Any, where: str) -> str:
@@ -164,7 +170,7 @@ def write_jsonl(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]
     return write_text_atomic(path, "".join(lines))
 
 
-def read_jsonl(path: str | Path) -> Predictions:
+def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read JSON-lines predictions; errors name the file and line."""
     path = _existing(path)
     preds: Predictions = {}
@@ -190,7 +196,7 @@ def read_jsonl(path: str | Path) -> Predictions:
                 raise BadInputError(w, "each object needs 'class' and 'pose' (and optionally 'score', 'box')")
             if not isinstance(o["pose"], list):
                 raise BadInputError(w, "'pose' must be a list [qw, qx, qy, qz, tx, ty, tz]")
-            objs.append(_make_object(o["class"], o.get("score"), o["pose"], o.get("box"), w))
+            objs.append(_make_object(o["class"], o.get("score"), o["pose"], o.get("box"), w, objects))
         preds[key] = objs
     return preds
 
@@ -214,7 +220,7 @@ def write_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]) 
     return write_text_atomic(path, buf.getvalue())
 
 
-def read_csv(path: str | Path) -> Predictions:
+def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read CSV predictions (header ``key,class,score,qw,...,tz[,x1,y1,x2,y2]``); errors name file and line."""
     path = _existing(path)
     rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8"))))
@@ -235,7 +241,7 @@ def read_csv(path: str | Path) -> Predictions:
         if any(box_cells) and not all(box_cells):
             raise BadInputError(where, "box columns x1,y1,x2,y2 must be all filled or all empty")
         box = box_cells if all(box_cells) and box_cells else None
-        preds.setdefault(key, []).append(_make_object(row[1], row[2].strip() or None, row[3:10], box, where))
+        preds.setdefault(key, []).append(_make_object(row[1], row[2].strip() or None, row[3:10], box, where, objects))
     return preds
 
 
@@ -257,7 +263,7 @@ def write_bop_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject
     return write_text_atomic(path, "".join(lines))
 
 
-def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3) -> Predictions:
+def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSet | None = None) -> Predictions:
     """Read a BOP results CSV (header optional); t is converted from mm to m.
 
     ``R`` must be a rotation within ``rotation_tol`` (max |R R^T - I|); it is then orthonormalised.
@@ -275,7 +281,7 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3) -> Predictions:
             scene, im = int(cells[0]), int(cells[1])
         except ValueError:
             raise BadInputError(where, f"scene_id and im_id must be integers, got {cells[0]!r}, {cells[1]!r}") from None
-        cid = _parse_class(cells[2], where)
+        cid = _parse_class(cells[2], where, objects)
         score = _floats([cells[3]], 1, where, "score")[0]
         R = _floats(cells[4].split(), 9, where, "R (9 values, row-major)").reshape(3, 3)
         t_mm = _floats(cells[5].split(), 3, where, "t (3 values, mm)")
@@ -283,7 +289,8 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3) -> Predictions:
             raise BadInputError(where, "R is not a rotation matrix")
         U, _, Vt = np.linalg.svd(R)
         T = make_pose(U @ Vt, t_mm / 1000.0)
-        preds.setdefault(f"{scene:04d}/{im:06d}", []).append(PredictedObject(cid, float(score), T))
+        preds.setdefault(f"{scene:04d}/{im:06d}", []).append(
+            PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid)))
     return preds
 
 
@@ -390,9 +397,10 @@ def _existing(path: str | Path) -> Path:
 
 
 def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_folder: str | Path | None = None,
-                     poses_field: str = "poses") -> Predictions:
+                     poses_field: str = "poses", objects: ObjectSet | None = None) -> Predictions:
     """Read predictions by type: a folder is toolbox/DenseFusion results (needs ``keys``), ``.jsonl``/``.json``
-    JSON lines, ``.csv`` our CSV or, when its first cell is ``scene_id``, a BOP results CSV."""
+    JSON lines, ``.csv`` our CSV or, when its first cell is ``scene_id``, a BOP results CSV (keyed by obj_id).
+    Classes are names or ids of ``objects`` (default: the YCB-Video set)."""
     path = Path(path)
     if path.is_dir():
         if keys is None:
@@ -401,11 +409,11 @@ def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_f
     path = _existing(path)
     suffix = path.suffix.lower()
     if suffix in (".jsonl", ".json"):
-        return read_jsonl(path)
+        return read_jsonl(path, objects)
     if suffix == ".csv":
         with path.open(encoding="utf-8") as f:
             first = f.readline()
-        return read_bop_csv(path) if first.split(",")[0].strip() == "scene_id" else read_csv(path)
+        return read_bop_csv(path, objects=objects) if first.split(",")[0].strip() == "scene_id" else read_csv(path, objects)
     raise BadInputError(path, "unknown predictions type: expected .jsonl, .csv (ours or BOP) or a folder of .mat files")
 
 
