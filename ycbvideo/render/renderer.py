@@ -8,16 +8,17 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Sequence
 
 import numpy as np
 
-from ..classes import class_id, class_name
+from ..classes import default_objects
+from ..objects import ObjectSet
 from ..errors import BadInputError, ResourceError
 from ..geometry import is_rotation
 from ..validate import check_array
 from .gl_camera import opengl_camera
-from .lights import Light, default_lights
+from .lights import Light, PhongLights, default_lights
 from .maps import decode_instances, instance_colors, label_from_instances, masks_from_instances, vertmap_from_depth
 
 if TYPE_CHECKING:
@@ -27,6 +28,9 @@ if TYPE_CHECKING:
 
 DEFAULT_ZNEAR = 0.1
 DEFAULT_ZFAR = 10.0
+
+Shading = Literal["pbr", "phong"]
+SHADINGS: tuple[str, ...] = ("pbr", "phong")
 
 
 @dataclass
@@ -71,8 +75,8 @@ class RenderResult:
         return np.divide(vis, full, out=np.zeros_like(vis), where=full > 0)
 
 
-def _as_meshes(models: "ModelSet | Mapping[str, trimesh.Trimesh]") -> dict[str, "trimesh.Trimesh"]:
-    """name -> trimesh of a ModelSet (meshes loaded now) or of a mapping; names must be known classes."""
+def _as_meshes(models: "ModelSet | Mapping[str, trimesh.Trimesh]", objects: ObjectSet) -> dict[str, "trimesh.Trimesh"]:
+    """name -> trimesh of a ModelSet (meshes loaded now) or of a mapping; names must be objects of ``objects``."""
     if isinstance(models, Mapping):
         items = list(models.items())
     else:
@@ -81,11 +85,16 @@ def _as_meshes(models: "ModelSet | Mapping[str, trimesh.Trimesh]") -> dict[str, 
         raise BadInputError("models", "no object models to render")
     out = {}
     for name, mesh in items:
-        class_id(name)  # UnknownObjectError for a name that is not a YCB-Video class
+        objects.info(name)  # UnknownObjectError for a name that is not in the object set
         if not hasattr(mesh, "vertices") or not hasattr(mesh, "faces") or len(mesh.faces) == 0:
             raise BadInputError(f"models[{name!r}]", "not a triangle mesh with faces")
         out[name] = mesh
     return out
+
+
+def _check_shading(shading: str) -> None:
+    if shading not in SHADINGS:
+        raise BadInputError("shading", f"expected one of {', '.join(SHADINGS)}, got {shading!r}")
 
 
 def _is_gl_error(e: BaseException) -> bool:
@@ -117,9 +126,18 @@ class Renderer:
     only moves nodes. The OpenGL platform is chosen on first construction (EGL, else OSMesa; a
     user-set ``PYOPENGL_PLATFORM`` is respected), see ``gl_platform.ensure_gl_platform``.
 
-    Geometric outputs (depth, label, masks, vertex map) come from one flat, non-multisampled pass that
-    samples every pixel at its centre (full masks add one such pass per object); colour is a separate
-    shaded, anti-aliased pass, run only when asked for.
+    Two pipelines, chosen per render by ``shading``:
+
+    - "pbr" (two passes, pyrender): geometric outputs (depth, label, masks, vertex map) from one flat,
+      non-multisampled pass that samples every pixel at its centre; colour from a separate physically
+      based, 4x multisampled pass, run only when asked for.
+    - "phong" (one pass, ``_gl_onepass``): colour (Blinn-Phong with the textures), instance ids, depth and
+      the vertex map from one draw into four render targets, every pixel sampled once at its centre, read
+      back once. The geometric outputs agree with "pbr"'s (same pixel-centre sampling; depth and vertex
+      map are interpolated exactly instead of read from the 24-bit depth buffer). Colour is not
+      antialiased unless ``antialias`` > 1 (supersampling; the geometric outputs keep the centre sample).
+
+    In both, full masks add one geometric pass per object.
 
     Processes: a process that has created an EGL (or OSMesa) context must not fork workers: a forked
     child inherits a context it cannot use and hangs. Create renderers inside the workers, and start the
@@ -139,6 +157,8 @@ class Renderer:
             meshes, which then show holes). Off by default.
         scenery: optional meshes that are not object classes (support planes, distractors), by a key that
             is not a class name; ``render(..., scenery=[(key, T_cam_from_mesh)])`` places them.
+        shading: the default pipeline of ``render`` ("pbr" or "phong"); its copy of the models is uploaded
+            now, the other pipeline's on its first use.
     """
 
     def __init__(
@@ -150,12 +170,16 @@ class Renderer:
         height: int = 480,
         cull_back_faces: bool = False,
         scenery: "Mapping[str, trimesh.Trimesh] | None" = None,
+        shading: Shading = "pbr",
     ) -> None:
         from .gl_platform import PLATFORM_ENV, ensure_gl_platform
 
+        _check_shading(shading)
         if not 0.0 < znear < zfar:
             raise BadInputError("znear/zfar", f"need 0 < znear < zfar, got znear={znear}, zfar={zfar}")
-        meshes = _as_meshes(models)
+        #: the object set whose ids the labels hold: the ModelSet's, or YCB-Video for a mapping of meshes
+        self.objects: ObjectSet = getattr(models, "objects", None) or default_objects()
+        meshes = _as_meshes(models, self.objects)
         scenery = dict(scenery or {})
         for key, mesh in scenery.items():
             if key in meshes or not hasattr(mesh, "faces") or len(mesh.faces) == 0:
@@ -164,18 +188,26 @@ class Renderer:
         try:
             from ._gl_scene import GLScene
 
-            self._gl: Any = GLScene({**meshes, **scenery}, int(width), int(height), cull_back_faces)
+            gl_scene = GLScene({**meshes, **scenery}, int(width), int(height), cull_back_faces)
         except Exception as e:  # pyrender/PyOpenGL raise many types when a context cannot be made
             raise ResourceError(
                 f"cannot create an offscreen OpenGL context with {PLATFORM_ENV}={platform} "
                 f"({type(e).__name__}: {e}); try {PLATFORM_ENV}=osmesa or egl, and close other renderers "
                 "of this process first"
             ) from e
+        try:
+            with _gl_errors_as_resource_errors():
+                gl_scene.upload("onepass" if shading == "phong" else "pyrender")
+        except BaseException:
+            gl_scene.delete()
+            raise
+        self._gl: Any = gl_scene
         self.platform = platform
         self.znear = float(znear)
         self.zfar = float(zfar)
         self.names: tuple[str, ...] = tuple(meshes)
         self.scenery_keys: tuple[str, ...] = tuple(scenery)
+        self.shading: Shading = shading
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -216,6 +248,10 @@ class Renderer:
         znear: float | None = None,
         zfar: float | None = None,
         scenery: Iterable[tuple[str, np.ndarray]] = (),
+        shading: Shading | None = None,
+        specular: float = 0.0,
+        shininess: float = 32.0,
+        antialias: int = 1,
     ) -> RenderResult:
         """Render objects seen by an OpenCV camera.
 
@@ -230,6 +266,12 @@ class Renderer:
             background: RGB in [0, 1] behind the objects in ``color``.
             znear, zfar: clipping distances (m) for this render; the renderer's defaults where None.
             scenery: (key, T_cam_from_mesh) pairs of scenery meshes given at construction.
+            shading: "pbr" (two passes) or "phong" (one pass), see the class docstring; the renderer's
+                ``shading`` where None.
+            specular, shininess: "phong" only: Blinn-Phong specular strength (0 = matte) and exponent.
+            antialias: "phong" only: colour supersampled antialias x antialias times per pixel (an odd
+                number; 1 = off). The geometric outputs are the centre samples, i.e. exactly those of
+                antialias = 1: labels are never blended.
         Returns:
             RenderResult.
         Raises:
@@ -238,9 +280,15 @@ class Renderer:
         """
         if self._gl is None:
             raise BadInputError("Renderer", "render() after close()")
+        shading = self.shading if shading is None else shading
+        _check_shading(shading)
         geometry = depth or label or visible_masks or full_masks or vertmap
         if not (geometry or color):
             raise BadInputError("Renderer.render", "no output asked for (depth, label, masks, vertmap or color)")
+        if int(antialias) != antialias or antialias < 1 or antialias % 2 == 0:
+            raise BadInputError("antialias", f"must be an odd number >= 1, got {antialias}")
+        if antialias > 1 and shading != "phong":
+            raise BadInputError("antialias", 'supersampling is for shading="phong" ("pbr" colour is multisampled already)')
         znear = self.znear if znear is None else float(znear)
         zfar = self.zfar if zfar is None else float(zfar)
         P, T_cv_from_gl = opengl_camera(K, width, height, znear, zfar)
@@ -249,25 +297,26 @@ class Renderer:
         placed = self._resolve_objects(objects)
         extra = self._resolve_scenery(scenery)
         poses = np.stack([T for _, T in placed]) if placed else np.zeros((0, 4, 4))
-        result = RenderResult(class_ids=np.array([class_id(n) for n, _ in placed], dtype=np.int64))
+        result = RenderResult(class_ids=np.array([self.objects.id_of(n) for n, _ in placed], dtype=np.int64))
+        phong_lights = None
+        if shading == "phong" and color:
+            phong_lights = PhongLights.from_lights(default_lights() if lights is None else tuple(lights), specular, shininess)
 
         with _gl_errors_as_resource_errors():
+            if shading == "phong":
+                self._render_phong(result, K, width, height, znear, zfar, placed, extra, poses, antialias,
+                                   depth=depth, label=label, visible_masks=visible_masks, full_masks=full_masks,
+                                   vertmap=vertmap, color=color, lights=phong_lights, background=background)
+                return result
             self._gl.set_camera(P, T_cv_from_gl, znear, zfar, width, height)
             all_nodes = self._gl.place(placed + extra)
             nodes = all_nodes[: len(placed)]
             if geometry:
                 codes = instance_colors(len(all_nodes))
                 rgb, z = self._gl.render_geometry({node: codes[i] for i, node in enumerate(all_nodes)})
-                inst = decode_instances(rgb)
-                result.scenery_mask = inst > len(placed)
-                inst[result.scenery_mask] = 0
-                result.instance = inst
+                inst = self._set_instance(result, decode_instances(rgb), len(placed), label, visible_masks)
                 if depth:
                     result.depth = z
-                if label:
-                    result.label = label_from_instances(inst, result.class_ids)
-                if visible_masks:
-                    result.visible_masks = masks_from_instances(inst, len(nodes))
                 if vertmap:
                     result.vertmap = vertmap_from_depth(z, inst, K, poses)
                 if full_masks:
@@ -279,6 +328,61 @@ class Renderer:
             if color:
                 result.color = self._gl.render_color(default_lights() if lights is None else tuple(lights), background)
         return result
+
+    @staticmethod
+    def _set_instance(result: RenderResult, inst: np.ndarray, n_objects: int, label: bool, visible_masks: bool) -> np.ndarray:
+        """Store the instance image (scenery ids > n_objects become 0 and ``scenery_mask``), the label and
+        the visible masks derived from it; returns the instance image."""
+        result.scenery_mask = inst > n_objects
+        inst[result.scenery_mask] = 0
+        result.instance = inst
+        if label:
+            result.label = label_from_instances(inst, result.class_ids)
+        if visible_masks:
+            result.visible_masks = masks_from_instances(inst, n_objects)
+        return inst
+
+    def _render_phong(self, result: RenderResult, K: np.ndarray, width: int, height: int, znear: float, zfar: float,
+                      placed: list, extra: list, poses: np.ndarray, antialias: int, *, depth: bool, label: bool,
+                      visible_masks: bool, full_masks: bool, vertmap: bool, color: bool,
+                      lights: PhongLights | None, background: tuple[float, float, float]) -> None:
+        """The one-pass pipeline: every output but the full masks from one draw (see ``_gl_onepass``)."""
+        s = int(antialias)
+        # s x s samples per pixel: sample (i, j) of pixel (u, v) is pixel (s u + i, s v + j) of a camera with
+        # s times the focal lengths and principal point s c + (s - 1) / 2, so sample (s // 2, s // 2) is
+        # the pixel centre itself.
+        Ks = K.copy()
+        Ks[:2, :] *= s
+        Ks[:2, 2] += (s - 1) / 2.0
+        P, T_cv_from_gl = opengl_camera(Ks, s * width, s * height, znear, zfar)
+        clip_from_cam = P @ T_cv_from_gl  # T_cv_from_gl is its own inverse
+        draws = [(name, T, i + 1) for i, (name, T) in enumerate(placed + extra)]
+        out = self._gl.render_onepass(clip_from_cam, draws, s * width, s * height, color=color,
+                                      depth=depth, vertmap=vertmap, lights=lights, background=background)
+        c = s // 2
+
+        def centre(img: np.ndarray) -> np.ndarray:
+            return img if s == 1 else np.ascontiguousarray(img[c::s, c::s])
+
+        inst = self._set_instance(result, centre(out.instance), len(placed), label, visible_masks)
+        if depth:
+            result.depth = centre(out.depth)
+        if vertmap:
+            vm = centre(out.vertmap)
+            vm[inst == 0] = 0.0  # scenery counts as background
+            result.vertmap = vm
+        if color:
+            rgb = out.color
+            if s > 1:
+                rgb = rgb.reshape(height, s, width, s, 3).mean(axis=(1, 3), dtype=np.float32)
+                rgb = (rgb + 0.5).astype(np.uint8)
+            result.color = rgb
+        if full_masks:
+            P1, T1 = opengl_camera(K, width, height, znear, zfar)
+            result.full_masks = np.zeros((len(placed), height, width), dtype=bool)
+            for i, (name, T) in enumerate(placed):
+                alone = self._gl.render_onepass(P1 @ T1, [(name, T, 1)], width, height, color=False, depth=False, vertmap=False)
+                result.full_masks[i] = alone.instance > 0
 
     def _resolve_scenery(self, scenery: Iterable[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndarray]]:
         """[(scenery key, 4x4 float64 T_cam_from_mesh)], validated."""
@@ -301,8 +405,8 @@ class Renderer:
                     cls, T = item
                 except (TypeError, ValueError):
                     raise BadInputError(where, "expected a (class, T_cam_from_obj) pair") from None
-            name = class_name(cls) if isinstance(cls, (int, np.integer)) else str(cls)
-            class_id(name)
+            name = self.objects.name_of(cls) if isinstance(cls, (int, np.integer)) else str(cls)
+            self.objects.info(name)
             if name not in self.names:
                 raise BadInputError(where, f"class {name} has no model in this renderer (models: {', '.join(self.names)})")
             T = check_array(f"{where} T_cam_from_obj", T, (4, 4), "fiu", finite=True).astype(np.float64)
