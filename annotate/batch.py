@@ -99,12 +99,12 @@ def summary_table(rows: list[dict]) -> tuple[str, str]:
 def annotate_videos(jobs: list[VideoJob], out: str | Path, workers: int = 2, ray_address: str | None = None,
                     progress: bool = True) -> list[dict]:
     """Run every job (each resumable on its own), write summary.csv/.md into ``out``; returns the rows."""
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     if workers < 1:
         raise BadInputError("--workers", f"must be at least 1, got {workers}")
     rows: list[dict] = []
-    bar = tqdm(total=len(jobs), desc="videos", unit="video", disable=not progress)
+    bar = progress_bar(total=len(jobs), desc="videos", unit="video", disable=not progress)
     if ray_address is not None:
         from ycbvideo.ray_session import ray_session
 

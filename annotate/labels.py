@@ -45,7 +45,7 @@ def write_annotated_video(
     progress: bool = True,
 ) -> int:
     """Write every frame's colour, depth, label, box.txt and meta.mat into ``out_dir``; returns frames written."""
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     from ycbvideo.render import Renderer
 
@@ -56,7 +56,7 @@ def write_annotated_video(
         return 0
     names = list(T_world_from_obj)
     with Renderer({n: models[n].mesh for n in names}, width=video.camera.width, height=video.camera.height) as r:
-        for i, f in tqdm(todo, desc="labels", unit="frame", disable=not progress):
+        for i, f in progress_bar(todo, desc="labels", unit="frame", disable=not progress):
             ann = frame_annotation(r, video, models, T_world_from_obj, np.asarray(T_cam_from_world[i]), vertmap)
             src, dst = video.prefix(f), out_dir / f
             for s in ("color.png", "depth.png"):

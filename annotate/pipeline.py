@@ -164,13 +164,13 @@ def _read_fits(folder: Path, frame_ids: tuple[str, ...]) -> list[dict]:
 def _track_frames(cfg, video, scene, folder: Path, start_pose, progress: bool, desc: str) -> list[dict]:
     """Track every frame into ``folder`` (one JSON each); ``start_pose(i, previous_poses)`` gives the
     starting camera pose of frame i. Resumes after the last frame written."""
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     done = _read_fits(folder, video.frame_ids)
     poses = [np.array(d["T_world_from_cam"]) for d in done]
     cam = video.camera
     rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
-    for i in tqdm(range(len(done), len(video.frame_ids)), desc=desc, unit="frame", disable=not progress,
+    for i in progress_bar(range(len(done), len(video.frame_ids)), desc=desc, unit="frame", disable=not progress,
                   initial=len(done), total=len(video.frame_ids)):
         f = video.frame_ids[i]
         fit = track_frame(sampled_points(video.depth(f), rays, sl), scene, start_pose(i, poses), cfg.tracking)

@@ -12,6 +12,7 @@ import click
 
 from ycbvideo import __version__
 from ycbvideo.errors import ResourceError, YcbvError
+from ycbvideo.progress import configure_logging
 
 # (module under cli/, attribute): each attribute is a click command or group.
 COMMANDS: tuple[tuple[str, str], ...] = (
@@ -46,6 +47,7 @@ def _register() -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI; a YcbvError prints one line ``ycbv: error: ...`` and exits with its code."""
     _register()
+    configure_logging()  # warnings: one line each on stderr, Python warnings of the libraries too
     try:
         ycbv.main(args=argv, prog_name="ycbv", standalone_mode=False)
     except click.exceptions.Abort:

@@ -5,7 +5,7 @@ import click
 
 @click.group("models")
 def models() -> None:
-    """Object models: make the procedural proxies (the embedded default)."""
+    """Object models: import your own meshes, or make the procedural proxies (the embedded default)."""
 
 
 @models.command("make-proxies")
@@ -17,3 +17,22 @@ def make_proxies_cmd(out: str, names: tuple[str, ...]) -> None:
 
     made = make_proxies(out, names=list(names) or None)
     click.echo(f"wrote {len(made)} proxy models to {out}")
+
+
+@models.command("import")
+@click.argument("meshes", type=click.Path(path_type=str))
+@click.argument("out", type=click.Path(path_type=str))
+@click.option("--units", type=click.Choice(["mm", "m"]), default=None,
+              help="The meshes' length unit. Default: decided per mesh from its size (said so), ambiguous sizes refused.")
+@click.option("--points", "n_points", type=click.IntRange(min=1), default=2620, show_default=True,
+              help="Surface points sampled (fixed seed) into each points.xyz, for ADD/ADD-S.")
+@click.option("--detect-symmetry", is_flag=True, help="Propose discrete/continuous symmetries into objects.json and models_info.json.")
+@click.option("--no-preview", is_flag=True, help="Skip the preview.png renders.")
+def import_cmd(meshes: str, out: str, units: str | None, n_points: int, detect_symmetry: bool, no_preview: bool) -> None:
+    """Turn a folder of meshes (OBJ, PLY, GLB/GLTF, STL; one file or sub-folder per object) into a models folder
+    OUT: <name>/textured.obj (or .ply with vertex colours), points.xyz, preview.png; objects.json; models_info.json."""
+    from ycbvideo.model_import import ImportConfig, import_models
+
+    cfg = ImportConfig(meshes, out, units=units, n_points=n_points, detect_symmetry=detect_symmetry, preview=not no_preview)  # type: ignore[arg-type]
+    imported = import_models(cfg, log=click.echo)
+    click.echo(f"wrote {len(imported)} models to {out} (ids 1..{len(imported)} in name order: objects.json)")

@@ -156,9 +156,9 @@ def predict_dataset(model: PoseCNN, index: DatasetIndex, keys: list[str], config
     preds: Predictions = {}
     steps = range(0, len(keys), max(cfg.batch_size, 1))
     if progress:
-        from tqdm import tqdm
+        from ycbvideo.progress import progress_bar
 
-        steps = tqdm(steps, unit="batch")
+        steps = progress_bar(steps, unit="batch")
     for s in steps:
         batch = keys[s: s + cfg.batch_size]
         frames = [index.read(k, vertmap=False) for k in batch]

@@ -577,9 +577,9 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
     t0 = time.perf_counter()
     bar = None
     if progress and ddp.main:
-        from tqdm import tqdm
+        from ycbvideo.progress import progress_bar
 
-        bar = tqdm(total=end - start, initial=0, unit="step")
+        bar = progress_bar(total=end - start, initial=0, unit="step")
     for batch in loader:
         rng = np.random.default_rng([cfg.seed, step, 17])
         dev = device

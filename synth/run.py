@@ -207,13 +207,13 @@ def _describe(e: Exception) -> tuple[str, str]:
 
 
 def _run_ray(cfg: SynthConfig, todo: list[int], models_dir: Path, address: str, progress: bool) -> list[int]:
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     from .ray_backend import ray_map_frames
 
     made: list[int] = []
     cache = str(cache_dir(cfg.out))
-    with tqdm(total=len(todo), desc="synth (ray)", unit="frame", disable=not progress) as bar:
+    with progress_bar(total=len(todo), desc="synth (ray)", unit="frame", disable=not progress) as bar:
         def done(index: int) -> None:
             made.append(index)
             bar.update(1)
@@ -230,7 +230,7 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
     ``ray_address``: run the frames as Ray actors instead of local processes ("local" starts a local
     Ray instance); the output folder must then be on a file system every node sees.
     """
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     if cfg.n < 1:
         raise BadInputError("--n", f"must be at least 1, got {cfg.n}")
@@ -262,7 +262,7 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
     for p in procs:
         p.start()
     made: list[int] = []
-    bar = tqdm(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05)
+    bar = progress_bar(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05)
     try:
         while len(made) < len(todo):
             try:

@@ -132,7 +132,7 @@ def _scene_for_video(sr: SceneRenderer, cfg: VideoConfig, rng: np.random.Generat
 
 def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: bool = True) -> Path:
     """Render the video (resumably) and its ground truth; returns the video folder."""
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     from ycbvideo.ycbv_format import frame_file, write_frame
 
@@ -155,7 +155,7 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
         write_text_atomic(vdir / "objects.txt", "".join(f"{n}\n" for n, _ in world_objects))
         write_provenance(out / f"synth_video_{cfg.video_id:04d}.json", cfg, objects=[n for n, _ in world_objects])
         K = cfg.camera.K
-        for i in tqdm(range(cfg.frames), desc=f"synth-video {cfg.video_id:04d}", unit="frame", disable=not progress):
+        for i in progress_bar(range(cfg.frames), desc=f"synth-video {cfg.video_id:04d}", unit="frame", disable=not progress):
             prefix = vdir / f"{i + 1:06d}"
             if frame_file(prefix, "meta.mat").is_file():
                 continue

@@ -148,7 +148,7 @@ def write_folder_overlays(
             classes the frames show are loaded.
         style: "silhouette" (blended) or "edges" (outlines).
         every: keep frames 0, every, 2 every, ... of the sorted list.
-        progress: show a progress bar (tqdm, on stderr).
+        progress: show a progress bar (on stderr; whole lines when it is not a terminal).
     Returns:
         The written PNG paths, in frame order.
     Raises:
@@ -156,7 +156,7 @@ def write_folder_overlays(
         model, UnknownObjectError for an unknown class.
     """
     from PIL import Image
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     from .atomic import write_atomic
     from .dataset_index import DatasetIndex
@@ -179,7 +179,7 @@ def write_folder_overlays(
     written = []
     # frames without objects need no renderer (and a renderer needs at least one model)
     with Renderer(ModelSet.load(models_dir, names=used)) if used else contextlib.nullcontext() as renderer:
-        for key in tqdm(keys, desc=f"render {folder.name}", unit="frame", disable=not progress):
+        for key in progress_bar(keys, desc=f"render {folder.name}", unit="frame", disable=not progress):
             frame = index.read(key, vertmap=False)
             image = frame_overlay(frame, renderer, style) if frame.objects else frame.rgb
             path = out / f"{index.prefix(key).name}-overlay.png"

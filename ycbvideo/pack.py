@@ -363,7 +363,7 @@ def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
     Resumable: shards that already match are kept; ``index.json`` is written last.
     Raises MissingFileError / BadInputError for a missing or malformed root, or a bad frame (naming its file).
     """
-    from tqdm import tqdm
+    from ycbvideo.progress import progress_bar
 
     from .provenance import to_jsonable, versions
 
@@ -384,7 +384,7 @@ def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
     if todo and (out / INDEX_NAME).exists():
         (out / INDEX_NAME).unlink()  # the pack is unfinished until the new index is written
     _remove_leftovers(out, set(names))
-    bar = tqdm(total=sum(len(plan[i]) for i in todo), unit="frame", desc="pack", disable=not progress)
+    bar = progress_bar(total=sum(len(plan[i]) for i in todo), unit="frame", desc="pack", disable=not progress)
     try:
         if config.workers == 1 or len(todo) < 2:
             for i in todo:
