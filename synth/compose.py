@@ -110,17 +110,22 @@ class SceneRenderer:
             depth = apply_depth_noise(depth, K, rng, self.cfg.depth_noise)
         annotations = []
         keep = np.zeros(len(objects) + 1, dtype=bool)
+        renumber = np.zeros(len(objects) + 1, dtype=np.uint8)  # rendered instance -> index in the meta, 1-based
+        visible = np.bincount(res.instance.reshape(-1), minlength=len(objects) + 1)
         for i, (name, T) in enumerate(objects):
-            visible = int((res.instance == i + 1).sum())
-            if visible >= self.cfg.min_visible_pixels:
+            if visible[i + 1] >= self.cfg.min_visible_pixels:
                 keep[i + 1] = True
-                annotations.append(ObjectAnnotation(name, T, box=projected_box(K, T, self.models[name].points)))
-        label = np.where(keep[np.clip(res.instance, 0, len(objects))] & (res.label > 0), res.label, 0).astype(np.uint8)
+                annotations.append(ObjectAnnotation(name, T, box=projected_box(K, T, self.models[name].points),
+                                                    class_id=self.models.objects.id_of(name)))
+                renumber[i + 1] = len(annotations)
+        instance = np.clip(res.instance, 0, len(objects))
+        label = np.where(keep[instance] & (res.label > 0), res.label, 0).astype(np.uint8)
         vertmap = None
         if res.vertmap is not None:
             vertmap = np.where((label > 0)[..., None], res.vertmap, 0).astype(np.float32)
+        instance_label = renumber[instance] if len(set(n for n, _ in objects)) < len(objects) else None
         return Frame(rgb=rgb.astype(np.uint8), depth=depth, label=label, K=K, objects=annotations,
-                     T_cam_from_world=T_cw, vertmap=vertmap, background_mask=label == 0)
+                     T_cam_from_world=T_cw, vertmap=vertmap, background_mask=label == 0, instance_label=instance_label)
 
     def make_frame(self, seed: int) -> Frame:
         """The frame of ``seed``: its scene, then its rendering (the render draws from the same seed's stream)."""

@@ -21,8 +21,8 @@ from queue import Empty
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, ResourceError, YcbvError
-from ycbvideo.image_sets import write_classes
 from ycbvideo.models import ModelSet
+from ycbvideo.dataset_root import attach_object_set
 from ycbvideo.provenance import to_jsonable, write_provenance
 
 from .compose import FrameConfig, SceneRenderer, frame_seed, warm_caches
@@ -136,9 +136,10 @@ def prepare_output(cfg: SynthConfig) -> Path:
             make_proxies(models_dir)
     else:
         models_dir = Path(cfg.models)
-        ModelSet.load(models_dir)  # clear error for a missing or unreadable models folder now
-    write_classes(out / "image_sets" / "classes.txt")
-    write_provenance(prov, cfg, seed=cfg.seed, seed_rule="frame_seed(seed, index) = SeedSequence([seed, index]).generate_state(1)[0]")
+    objects = ModelSet.load(models_dir).objects  # clear error for a missing or unreadable models folder now
+    attach_object_set(out, models_dir, objects)  # classes.txt and models/ of the set; refuses another set's root
+    write_provenance(prov, cfg, seed=cfg.seed, seed_rule="frame_seed(seed, index) = SeedSequence([seed, index]).generate_state(1)[0]",
+                     object_set=objects.to_json())
     return models_dir
 
 

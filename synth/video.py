@@ -21,7 +21,7 @@ import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.cameras import YCBV_CAMERA_UW, Camera
-from ycbvideo.classes import class_id
+from ycbvideo.dataset_root import attach_object_set
 from ycbvideo.errors import BadInputError
 from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
 from ycbvideo.geometry import inverse
@@ -40,7 +40,7 @@ class VideoConfig:
 
     Attributes:
         frames: number of frames (numbered from 1).
-        objects: class names in the scene; empty draws 4-6 at random.
+        objects: object names in the scene (a name given twice places two instances); empty draws 4-6 at random.
         video_id: the NNNN of data/NNNN.
         camera: intrinsics and image size.
         fps: frame rate (the jitter's frequencies are in Hz).
@@ -114,7 +114,7 @@ def _scene_for_video(sr: SceneRenderer, cfg: VideoConfig, rng: np.random.Generat
     """A clutter scene of exactly cfg.objects (or 4-6 random classes)."""
     names = list(cfg.objects)
     for n in names:
-        class_id(n)
+        sr.models.objects.info(n)  # UnknownObjectError naming the set
         if n not in sr.shapes:
             raise BadInputError(f"--objects {n}", "no model for this class in the models folder")
     n_objects = len(names) if names else None
@@ -153,7 +153,10 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
         _write_truth(out, cfg, path, world_objects)
         write_text_atomic(vdir / "camera.json", __import__("json").dumps(cfg.camera.to_json(), indent=1))
         write_text_atomic(vdir / "objects.txt", "".join(f"{n}\n" for n, _ in world_objects))
-        write_provenance(out / f"synth_video_{cfg.video_id:04d}.json", cfg, objects=[n for n, _ in world_objects])
+        write_provenance(out / f"synth_video_{cfg.video_id:04d}.json", cfg, objects=[n for n, _ in world_objects],
+                         object_set=models.objects.to_json())
+        if models.root is not None:
+            attach_object_set(out, models.root, models.objects)
         K = cfg.camera.K
         for i in progress_bar(range(cfg.frames), desc=f"synth-video {cfg.video_id:04d}", unit="frame", disable=not progress):
             prefix = vdir / f"{i + 1:06d}"
@@ -178,9 +181,11 @@ def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarr
     res = sr.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True, label=True,
                              vertmap=True, color=True, lights=scene.lights)
     depth = res.depth if cfg.depth_noise is None else apply_depth_noise(res.depth, K, rng, cfg.depth_noise)
-    annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points)) for n, T in objects]
+    annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points), class_id=sr.models.objects.id_of(n))
+                   for n, T in objects]
     return Frame(rgb=res.color, depth=depth, label=res.label, K=K, objects=annotations,
-                 T_cam_from_world=scene.T_cam_from_world, vertmap=res.vertmap)
+                 T_cam_from_world=scene.T_cam_from_world, vertmap=res.vertmap,
+                 instance_label=res.instance.astype(np.uint8))
 
 
 def _write_truth(out: Path, cfg: VideoConfig, path: np.ndarray, world_objects) -> None:

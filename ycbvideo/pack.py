@@ -44,9 +44,7 @@ without ``index.json`` is an unfinished pack. One packer per OUT at a time.
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -54,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from .dataset_root import place_models
 from .atomic import atomic_path, write_text_atomic
 from .dataset_index import DatasetIndex
 from .errors import BadInputError
@@ -286,35 +285,6 @@ def _image_sets(root: Path) -> dict[str, list[str]]:
     return {p.stem: read_frame_list(p) for p in sorted(folder.glob("*.txt")) if p.stem != "classes"}
 
 
-def _place_models(source: Path, out: Path, mode: str) -> str | None:
-    """Link or copy ``source`` to ``out/models`` (or do nothing for "record"); returns what the index records:
-    "models" (relative to OUT), the absolute source path, or None where the source has no models/."""
-    if not source.is_dir():
-        return None
-    if mode == "record":
-        return str(source.resolve())
-    target = out / "models"
-    if mode == "link":
-        if target.is_symlink() and Path(os.readlink(target)) == source.resolve():
-            return "models"
-        if target.exists() and not target.is_symlink():
-            raise BadInputError(target, "exists and is not a link; remove it or pack with models='copy'")
-        tmp = out / ".models.tmp-link"
-        if tmp.is_symlink() or tmp.exists():
-            tmp.unlink()
-        tmp.symlink_to(source.resolve(), target_is_directory=True)
-        os.replace(tmp, target)
-        return "models"
-    if target.is_symlink():
-        target.unlink()
-    if not target.is_dir():
-        tmp = out / ".models.tmp-copy"
-        shutil.rmtree(tmp, ignore_errors=True)
-        shutil.copytree(source, tmp)
-        os.replace(tmp, target)
-    return "models"
-
-
 def _remove_leftovers(out: Path, planned: set[str]) -> None:
     """Delete temporary shard files of killed runs, and shards the plan no longer has."""
     for p in out.iterdir():
@@ -393,7 +363,7 @@ def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
             _write_shards_in_parallel(config.workers, [(out / names[i], index, plan[i], settings) for i in todo], bar)
     finally:
         bar.close()
-    models = _place_models(index.models_dir, out, config.models)
+    models = place_models(index.models_dir, out, config.models)
     data = {
         "format": PACK_FORMAT,
         "version": PACK_VERSION,
