@@ -56,6 +56,12 @@ def renderer(request):
     r.close()
 
 
+@pytest.fixture(params=["pbr", "phong"])
+def shading(request) -> str:
+    """Both pipelines: the two-pass pyrender one and the one-pass one must meet the same conventions."""
+    return request.param
+
+
 def pose(t, rotvec=(0.0, 0.0, 0.0)) -> np.ndarray:
     return make_pose(axis_angle_to_matrix(np.asarray(rotvec, dtype=float)), np.asarray(t, dtype=float))
 
@@ -125,26 +131,26 @@ def test_projection_rejects_bad_cameras():
 
 
 @pytest.mark.parametrize("z, znear", [(0.35, None), (1.0, None), (2.7, None), (0.06, 0.02)])
-def test_plane_depth_reads_its_distance(renderer, z, znear):
+def test_plane_depth_reads_its_distance(renderer, shading, z, znear):
     # the slab's front face at distance z, filling the view (default znear 0.1 m, or closer)
     T = pose([0, 0, z + PLANE_THICKNESS / 2])
-    res = renderer.render(K_SMALL, W, H, [(PLANE, T)], depth=True, label=True, znear=znear)
+    res = renderer.render(K_SMALL, W, H, [(PLANE, T)], depth=True, label=True, znear=znear, shading=shading)
     assert res.depth.dtype == np.float32 and res.depth.shape == (H, W)
     assert np.all(res.label == class_id(PLANE))
     assert np.abs(res.depth - z).max() < 1e-5
 
 
-def test_depth_is_zero_where_empty_and_clipped_beyond_zfar(renderer):
+def test_depth_is_zero_where_empty_and_clipped_beyond_zfar(renderer, shading):
     T = pose([0, 0, 0.8])
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True)
+    res = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True, shading=shading)
     assert res.depth[0, 0] == 0 and res.depth[H // 2, W // 2] == pytest.approx(0.8 - BOX_SIZE[2] / 2, abs=1e-5)
-    far = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True, zfar=0.7)
+    far = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True, zfar=0.7, shading=shading)
     assert not far.depth.any()
 
 
-def test_box_silhouette_matches_pinhole_extent(renderer):
+def test_box_silhouette_matches_pinhole_extent(renderer, shading):
     z = 0.6
-    res = renderer.render(K_SMALL, W, H, [(BOX, pose([0, 0, z]))], label=True, depth=True)
+    res = renderer.render(K_SMALL, W, H, [(BOX, pose([0, 0, z]))], label=True, depth=True, shading=shading)
     (u0, u1), (v0, v1) = box_rect_prediction(K_SMALL, BOX_SIZE, z)
     cols = np.nonzero(res.label.any(axis=0))[0]
     rows = np.nonzero(res.label.any(axis=1))[0]
@@ -153,12 +159,12 @@ def test_box_silhouette_matches_pinhole_extent(renderer):
     np.testing.assert_array_equal(res.label > 0, rect_mask((u0, u1), (v0, v1)))
 
 
-def test_rotated_box_silhouette_is_the_projected_hull_at_pixel_centres(renderer):
+def test_rotated_box_silhouette_is_the_projected_hull_at_pixel_centres(renderer, shading):
     from matplotlib.path import Path as MplPath
     from scipy.spatial import ConvexHull
 
     T = pose([0.02, -0.015, 0.4], rotvec=(0.5, -0.7, 0.3))
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], visible_masks=True)
+    res = renderer.render(K_SMALL, W, H, [(BOX, T)], visible_masks=True, shading=shading)
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * BOX_SIZE / 2
     uv = project(K_SMALL, corners @ T[:3, :3].T + T[:3, 3])
     polygon = uv[ConvexHull(uv).vertices]
@@ -172,9 +178,9 @@ def test_rotated_box_silhouette_is_the_projected_hull_at_pixel_centres(renderer)
     assert not np.any((mask != inside) & ~near_edge)
 
 
-def test_vertmap_points_lie_on_the_model_surface_in_its_frame(renderer):
+def test_vertmap_points_lie_on_the_model_surface_in_its_frame(renderer, shading):
     T = pose([-0.01, 0.01, 0.45], rotvec=(0.4, 0.9, -0.2))
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], vertmap=True, depth=True)
+    res = renderer.render(K_SMALL, W, H, [(BOX, T)], vertmap=True, depth=True, shading=shading)
     on = res.instance > 0
     assert on.sum() > 300 and res.vertmap.dtype == np.float32
     assert not res.vertmap[~on].any()
@@ -197,9 +203,9 @@ def two_box_scene():
     return near, far
 
 
-def test_label_occlusion_and_visible_vs_full_masks(renderer):
+def test_label_occlusion_and_visible_vs_full_masks(renderer, shading):
     near, far = two_box_scene()
-    res = renderer.render(K_SMALL, W, H, [far, near], label=True, visible_masks=True, full_masks=True, depth=True)
+    res = renderer.render(K_SMALL, W, H, [far, near], label=True, visible_masks=True, full_masks=True, depth=True, shading=shading)
     near_rect = rect_mask(*box_rect_prediction(K_SMALL, BOX_SIZE, 0.5))
     far_rect = rect_mask(*box_rect_prediction(K_SMALL, BOX2_SIZE, 0.8))
     assert far_rect.sum() > near_rect.sum() > 100 and np.all(far_rect[near_rect])  # the far box is partly hidden
@@ -215,14 +221,14 @@ def test_label_occlusion_and_visible_vs_full_masks(renderer):
     assert np.allclose(res.depth[near_rect], 0.5 - BOX_SIZE[2] / 2, atol=1e-5)
     assert np.allclose(res.depth[far_rect & ~near_rect], 0.8 - BOX2_SIZE[2] / 2, atol=1e-5)
     # the caller's order changes the instance numbering, not the picture
-    swapped = renderer.render(K_SMALL, W, H, [near, far], label=True)
+    swapped = renderer.render(K_SMALL, W, H, [near, far], label=True, shading=shading)
     np.testing.assert_array_equal(swapped.label, res.label)
 
 
-def test_two_instances_of_one_class(renderer):
+def test_two_instances_of_one_class(renderer, shading):
     a = (BOX, pose([-0.07, 0.0, 0.6]))
     b = (BOX, pose([0.07, 0.0, 0.6]))
-    res = renderer.render(K_SMALL, W, H, [a, b], label=True, visible_masks=True)
+    res = renderer.render(K_SMALL, W, H, [a, b], label=True, visible_masks=True, shading=shading)
     m0, m1 = res.visible_masks
     assert m0.sum() > 100 and m1.sum() > 100 and not (m0 & m1).any()
     assert np.nonzero(m0.any(axis=0))[0].max() < np.nonzero(m1.any(axis=0))[0].min()  # a left of b
@@ -250,8 +256,8 @@ def test_reused_across_frames_without_reupload(renderer):
     assert {name: [p._vaid for p in mesh.primitives] for name, mesh in renderer._gl._meshes.items()} == buffers
 
 
-def test_empty_scene(renderer):
-    res = renderer.render(K_SMALL, W, H, [], depth=True, label=True, vertmap=True, visible_masks=True)
+def test_empty_scene(renderer, shading):
+    res = renderer.render(K_SMALL, W, H, [], depth=True, label=True, vertmap=True, visible_masks=True, shading=shading)
     assert not res.depth.any() and not res.label.any() and not res.vertmap.any()
     assert res.visible_masks.shape == (0, H, W)
 
@@ -259,19 +265,19 @@ def test_empty_scene(renderer):
 # ----------------------------------------------------------------------------- colour
 
 
-def test_color_follows_the_lights_and_background(renderer):
+def test_color_follows_the_lights_and_background(renderer, shading):
     T = pose([0, 0, 0.6])
     from scipy.ndimage import binary_erosion
 
     interior = binary_erosion(rect_mask(*box_rect_prediction(K_SMALL, BOX_SIZE, 0.6)))  # off the blended edge
-    dark = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[], background=(0.0, 0.0, 1.0))
+    dark = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[], background=(0.0, 0.0, 1.0), shading=shading)
     assert dark.color.shape == (H, W, 3) and dark.color.dtype == np.uint8
     assert not dark.color[interior].any()
     np.testing.assert_array_equal(dark.color[0, 0], [0, 0, 255])
-    lit = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 3.0)])
-    brighter = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 6.0)])
-    red = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("ambient", 0.5, color=(1, 0, 0))])
-    default = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True)
+    lit = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 3.0)], shading=shading)
+    brighter = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 6.0)], shading=shading)
+    red = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("ambient", 0.5, color=(1, 0, 0))], shading=shading)
+    default = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, shading=shading)
     assert lit.color[interior].min() > 40 and not lit.color[0, 0].any()
     assert brighter.color[interior].mean() > lit.color[interior].mean() + 20
     assert red.color[interior][:, 0].min() > 40 and not red.color[interior][:, 1:].any()
@@ -318,11 +324,11 @@ def test_models_are_checked():
 # ----------------------------------------------------------------------------- the real frame
 
 
-def test_real_frame_label_and_vertmap_match_the_dataset(renderer, real_frame_prefix):
+def test_real_frame_label_and_vertmap_match_the_dataset(renderer, shading, real_frame_prefix):
     from ycbvideo.ycbv_format import read_frame
 
     frame = read_frame(real_frame_prefix)
-    res = renderer.render(frame.K, frame.width, frame.height, frame.objects, label=True, vertmap=True)
+    res = renderer.render(frame.K, frame.width, frame.height, frame.objects, label=True, vertmap=True, shading=shading)
     assert len(frame.objects) == 3
     for obj in frame.objects:
         ours, theirs = res.label == obj.class_id, frame.label == obj.class_id
@@ -372,8 +378,10 @@ _CHILD_RENDER = textwrap.dedent(
     with Renderer({{"003_cracker_box": trimesh.creation.box({size})}}) as r:
         T = make_pose(np.eye(3), np.array([0.01, 0.0, 0.6]))
         res = r.render(K, {W}, {H}, [("003_cracker_box", T)], label=True, depth=True)
+        phong = r.render(K, {W}, {H}, [("003_cracker_box", T)], depth=True, color=True, shading="phong")
         print(r.platform)
         np.save(sys.argv[1], res.depth)
+        np.save(sys.argv[1] + ".phong.npy", phong.depth)
     """
 )
 
@@ -392,6 +400,9 @@ def test_osmesa_fallback_renders_like_egl(renderer, tmp_path):
     theirs = np.load(tmp_path / "d.npy")
     np.testing.assert_array_equal(theirs > 0, ours > 0)
     assert np.abs(theirs - ours).max() < 1e-5
+    one_pass = np.load(tmp_path / "d.npy.phong.npy")  # the one-pass pipeline works on OSMesa's 3.3 core too
+    np.testing.assert_array_equal(one_pass > 0, ours > 0)
+    assert np.abs(one_pass - ours).max() < 1e-5
 
 
 def test_automatic_choice_without_platform_set_and_clear_error_after_opengl_import(tmp_path):

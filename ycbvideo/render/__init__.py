@@ -7,7 +7,7 @@ OpenGL are imported only when the first Renderer is created (after the platform 
 from .gl_camera import opengl_camera
 from .gl_platform import choose_gl_platform, ensure_gl_platform, probe_gl_platform
 from .lights import Light, default_lights
-from .renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, Renderer, RenderResult
+from .renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, SHADINGS, Renderer, RenderResult, Shading
 
 __all__ = [
     "DEFAULT_ZFAR",
@@ -15,6 +15,8 @@ __all__ = [
     "Light",
     "RenderResult",
     "Renderer",
+    "SHADINGS",
+    "Shading",
     "choose_gl_platform",
     "default_lights",
     "ensure_gl_platform",

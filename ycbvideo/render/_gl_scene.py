@@ -7,6 +7,10 @@ How models stay uploaded: pyrender frees a mesh's GPU buffers as soon as no node
 it. So every model keeps one anchor node in the scene for the renderer's lifetime; a model absent from a
 frame is hidden (``mesh.is_visible = False``), and nodes for further instances of a class are added and
 removed as frames need them (nodes cost nothing on the GPU).
+
+The same context serves the one-pass pipeline (``_gl_onepass.OnePass``, shading "phong"): it keeps its own
+vertex arrays and textures of the same pyrender meshes. Each pipeline uploads its copy of the models on
+first use (``upload``), so a renderer that only shades one way holds one copy.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 import pyrender
 
-from .lights import Light, ambient_rgb, light_pose
+from ._gl_onepass import OnePass, OnePassOutput
+from .lights import Light, PhongLights, ambient_rgb, light_pose
 
 if TYPE_CHECKING:
     import trimesh
@@ -78,8 +83,26 @@ class GLScene:
             self._in_scene[name] = 1
             mesh.is_visible = False
         self._light_nodes: list[pyrender.Node] = []
-        # Upload every mesh and texture now: pyrender uploads what the scene holds on its first render.
-        self._offscreen.render(self._scene, self._geometry_flags, {})
+        self._cull_back_faces = cull_back_faces
+        self._onepass = OnePass(self._meshes)
+
+    def upload(self, pipeline: str) -> None:
+        """Upload every mesh and texture now for ``pipeline`` ("pyrender" or "onepass"); otherwise each
+        pipeline uploads on its first render."""
+        if pipeline == "pyrender":  # pyrender uploads what the scene holds on its first render
+            self._offscreen.render(self._scene, self._geometry_flags, {})
+        else:
+            self._offscreen._platform.make_current()
+            self._onepass.upload()
+
+    def render_onepass(self, clip_from_cam: np.ndarray, draws: Sequence[tuple[str, np.ndarray, int]], width: int,
+                       height: int, *, color: bool, depth: bool, vertmap: bool, lights: PhongLights | None = None,
+                       background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OnePassOutput:
+        """Every asked-for output of ``draws`` ((model name, T_cam_from_obj, instance id)) from one draw; see
+        ``OnePass.render``."""
+        self._offscreen._platform.make_current()
+        return self._onepass.render(clip_from_cam, draws, width, height, color=color, depth=depth, vertmap=vertmap,
+                                    lights=lights, background=background, cull_back_faces=self._cull_back_faces)
 
     def set_camera(self, P: np.ndarray, T_world_from_gl: np.ndarray, znear: float, zfar: float, width: int, height: int) -> None:
         """Projection, camera pose, clipping planes and viewport of the next renders."""
@@ -145,5 +168,7 @@ class GLScene:
     def delete(self) -> None:
         """Free the OpenGL context and everything uploaded to it."""
         if self._offscreen is not None:
+            self._offscreen._platform.make_current()
+            self._onepass.delete()  # while its context lives
             self._offscreen.delete()
             self._offscreen = None

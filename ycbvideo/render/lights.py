@@ -78,3 +78,62 @@ def ambient_rgb(lights: Sequence[Light]) -> np.ndarray:
         if light.kind == "ambient":
             out += np.asarray(light.color, dtype=np.float64) * light.intensity
     return out
+
+
+MAX_LIGHTS = 8  # directional plus point lights of one phong render (ambient lights are summed apart)
+
+
+@dataclass(frozen=True)
+class PhongLights:
+    """Lights of a ``shading="phong"`` render as the one-pass shader takes them (camera frame, OpenCV axes).
+
+    The shader is compiled per (number of directional lights, number of point lights, specular or not),
+    so its light loops are unrolled.
+
+    Attributes:
+        dir_towards: (D, 3) float32 unit vectors towards each directional light (minus its ``direction``).
+        dir_radiance: (D, 3) float32 colour x intensity.
+        point_position: (Q, 3) float32 point-light positions (m).
+        point_radiance: (Q, 3) float32 colour x intensity (falls off with 1 / distance^2).
+        ambient: (3,) float32 sum of the ambient lights' colour x intensity.
+        specular: Blinn-Phong specular strength (0: matte).
+        shininess: Blinn-Phong exponent.
+    """
+
+    dir_towards: np.ndarray
+    dir_radiance: np.ndarray
+    point_position: np.ndarray
+    point_radiance: np.ndarray
+    ambient: np.ndarray
+    specular: float = 0.0
+    shininess: float = 32.0
+
+    @property
+    def program_key(self) -> tuple[int, int, bool]:
+        """(D, Q, specular > 0): what the shader is compiled for."""
+        return len(self.dir_towards), len(self.point_position), self.specular > 0
+
+    @classmethod
+    def from_lights(cls, lights: Sequence[Light], specular: float = 0.0, shininess: float = 32.0) -> "PhongLights":
+        """The shader's arrays of ``lights``.
+
+        Raises:
+            BadInputError for more than MAX_LIGHTS directional/point lights, or specular < 0 or shininess <= 0.
+        """
+        if not (np.isfinite(specular) and specular >= 0):
+            raise BadInputError("specular", f"must be a finite number >= 0, got {specular}")
+        if not (np.isfinite(shininess) and shininess > 0):
+            raise BadInputError("shininess", f"must be a finite number > 0, got {shininess}")
+        directional = [light for light in lights if light.kind == "directional"]
+        point = [light for light in lights if light.kind == "point"]
+        if len(directional) + len(point) > MAX_LIGHTS:
+            raise BadInputError("lights", f"at most {MAX_LIGHTS} directional or point lights, got {len(directional) + len(point)}")
+
+        def radiance(ls: list[Light]) -> np.ndarray:
+            return np.array([np.asarray(x.color, dtype=np.float64) * x.intensity for x in ls], np.float32).reshape(-1, 3)
+
+        towards = np.array([-np.asarray(x.direction, dtype=np.float64) / np.linalg.norm(x.direction) for x in directional],
+                           np.float32).reshape(-1, 3)
+        positions = np.array([x.position for x in point], np.float32).reshape(-1, 3)
+        return cls(towards, radiance(directional), positions, radiance(point), ambient_rgb(lights).astype(np.float32),
+                   float(specular), float(shininess))

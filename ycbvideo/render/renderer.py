@@ -42,7 +42,7 @@ class RenderResult:
     Attributes:
         class_ids: (N,) int64 1-based class id of each object.
         instance: H x W int32, i + 1 where object i is the nearest surface, 0 where empty (present
-            whenever any of depth, label, masks or vertmap was asked for).
+            whenever any of depth, label, masks or vertmap was asked for, and always with "phong").
         depth: H x W float32 metric depth (m) along the optical axis, 0 where empty.
         label: H x W uint8 class id of the nearest surface, 0 where empty.
         visible_masks: N x H x W bool, where each object is the nearest surface.

@@ -1,0 +1,457 @@
+"""The one-pass pipeline: colour, instance ids, depth and vertex map from one draw into four render targets.
+
+Imports PyOpenGL at import time: import this module only after ``gl_platform.ensure_gl_platform()`` has
+fixed the platform, and use it inside the OpenGL context of the Renderer's pyrender OffscreenRenderer
+(OpenGL 3.3 core or later; pyrender asks EGL for 4.1 core, OSMesa for 3.3 core).
+
+One framebuffer with four colour attachments, all written by one fragment shader run per pixel:
+
+====  ============  ==========================================================================
+0     RGBA8         shaded colour (Blinn-Phong, textures, ambient + lights), sRGB
+1     R32I          instance id (the id the caller gives each draw; 0 = nothing drawn)
+2     R32F          depth (m) along the OpenCV optical axis, 0 = nothing drawn
+3     RGBA32F       object-frame coordinates (m) of the surface (the vertex map), rgb
+====  ============  ==========================================================================
+
+Every pixel is sampled once, at its centre (no multisampling): the ids are exact codes, and depth and
+vertex map are the perspective-correct interpolation of the camera-frame and model-frame positions at the
+pixel centre, i.e. exact for the triangle seen there (float32). Outputs not asked for are not drawn
+(``glDrawBuffers`` leaves them out) nor read back; without colour, a program without lighting runs.
+
+Rows: the projection is flipped vertically (``ROWS_TOP_FIRST``), so that ``glReadPixels`` returns image
+row 0 (the top, v = 0) first and no copy is needed to flip the images; the flip reverses the winding of
+every triangle on screen, hence ``glFrontFace(GL_CW)`` when back faces are culled.
+
+Shading (the look of ``shading="phong"``), in linear RGB, written as sRGB-like ``c^(1/2.2)``:
+``albedo * (ambient + sum_lights radiance * max(n.l, 0) / pi) + specular * (s + 8) / (8 pi) * (n.h)^s
+* radiance * max(n.l, 0)``, with albedo = material base colour x vertex colour x sRGB-decoded texture
+(pyrender's PBR shader uses the same units for light intensities, so the two looks are about as bright).
+Normals face the camera (two-sided lighting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import numpy as np
+from OpenGL import GL as gl
+
+from ..errors import ResourceError
+from .lights import PhongLights
+
+if TYPE_CHECKING:
+    import pyrender
+
+ROWS_TOP_FIRST = np.diag([1.0, -1.0, 1.0, 1.0])  # clip-space y flip: glReadPixels yields the top row first
+
+_VERTEX_SHADER = """
+#version 330 core
+layout(location = 0) in vec3 a_position;
+layout(location = 1) in vec3 a_normal;
+layout(location = 2) in vec2 a_uv;
+layout(location = 3) in vec4 a_color;
+uniform mat4 u_clip_from_obj;
+uniform mat4 u_cam_from_obj;
+out vec3 v_obj;
+out vec3 v_cam;
+out vec3 v_normal;
+out vec2 v_uv;
+out vec4 v_color;
+void main() {
+    v_obj = a_position;
+    v_cam = (u_cam_from_obj * vec4(a_position, 1.0)).xyz;
+    v_normal = mat3(u_cam_from_obj) * a_normal;
+    v_uv = a_uv;
+    v_color = a_color;
+    gl_Position = u_clip_from_obj * vec4(a_position, 1.0);
+}
+"""
+
+_FRAGMENT_SHADER = """
+#version 330 core
+in vec3 v_obj;
+in vec3 v_cam;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec4 v_color;
+uniform int u_instance;
+layout(location = 0) out vec4 o_color;
+layout(location = 1) out int o_instance;
+layout(location = 2) out float o_depth;
+layout(location = 3) out vec4 o_vertmap;
+#ifdef SHADED
+uniform vec4 u_base_color;
+uniform sampler2D u_texture;  // sRGB: sampled as linear RGB
+uniform vec3 u_ambient;
+#if N_DIRECTIONAL > 0
+uniform vec3 u_dir_towards[N_DIRECTIONAL];  // unit vectors towards the lights
+uniform vec3 u_dir_radiance[N_DIRECTIONAL];
+#endif
+#if N_POINT > 0
+uniform vec3 u_point_position[N_POINT];
+uniform vec3 u_point_radiance[N_POINT];
+#endif
+#ifdef SPECULAR
+uniform float u_specular_norm;  // specular strength x (s + 8) / (8 pi)
+uniform float u_shininess;
+#endif
+const float INV_PI = 0.3183098861837907;
+
+vec3 shade(vec3 n, vec3 v, vec3 l, vec3 radiance, vec3 albedo) {
+    float nl = max(dot(n, l), 0.0);
+    vec3 c = albedo * INV_PI;
+#ifdef SPECULAR
+    c += vec3(u_specular_norm * pow(max(dot(n, normalize(l + v)), 0.0), u_shininess));
+#endif
+    return radiance * (nl * c);
+}
+#endif
+
+void main() {
+    o_instance = u_instance;
+    o_depth = v_cam.z;
+    o_vertmap = vec4(v_obj, 1.0);
+#ifdef SHADED
+    vec3 albedo = u_base_color.rgb * v_color.rgb * texture(u_texture, v_uv).rgb;
+    vec3 v = normalize(-v_cam);
+    vec3 n = normalize(v_normal);
+    n = dot(n, v) < 0.0 ? -n : n;
+    vec3 c = albedo * u_ambient;
+#if N_DIRECTIONAL > 0
+    for (int i = 0; i < N_DIRECTIONAL; ++i) c += shade(n, v, u_dir_towards[i], u_dir_radiance[i], albedo);
+#endif
+#if N_POINT > 0
+    for (int i = 0; i < N_POINT; ++i) {
+        vec3 d = u_point_position[i] - v_cam;
+        float inv_d2 = 1.0 / max(dot(d, d), 1e-8);
+        c += shade(n, v, d * sqrt(inv_d2), u_point_radiance[i] * inv_d2, albedo);
+    }
+#endif
+    o_color = vec4(clamp(c, 0.0, 1.0), 1.0);  // linear; the sRGB target encodes it
+#else
+    o_color = vec4(0.0);
+#endif
+}
+"""
+
+
+@dataclass
+class OnePassOutput:
+    """What one draw produced (H x W images, top row first); None where not asked for.
+
+    Attributes:
+        instance: int32 id given to the draw seen at each pixel, 0 where nothing.
+        color: H x W x 3 uint8 shaded colour (the background colour where nothing).
+        depth: float32 metres along the optical axis, 0 where nothing.
+        vertmap: H x W x 3 float32 object-frame coordinates (m), 0 where nothing.
+    """
+
+    instance: np.ndarray
+    color: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    vertmap: np.ndarray | None = None
+
+
+@dataclass
+class _GpuPrimitive:
+    vao: int
+    buffers: tuple[int, ...]
+    count: int  # indices (or vertices where not indexed)
+    indexed: bool
+    texture: int  # 0: the white texture
+    base_color: np.ndarray  # (4,) float32
+
+
+def _compile(kind: int, source: str) -> int:
+    shader = gl.glCreateShader(kind)
+    gl.glShaderSource(shader, source)
+    gl.glCompileShader(shader)
+    if not gl.glGetShaderiv(shader, gl.GL_COMPILE_STATUS):
+        log = gl.glGetShaderInfoLog(shader)
+        raise ResourceError(f"the one-pass renderer's shader does not compile here: {log!r}")
+    return shader
+
+
+def _program(defines: str) -> int:
+    vs = _compile(gl.GL_VERTEX_SHADER, _VERTEX_SHADER)
+    fs = _compile(gl.GL_FRAGMENT_SHADER, _FRAGMENT_SHADER.replace("#version 330 core", "#version 330 core\n" + defines, 1))
+    prog = gl.glCreateProgram()
+    gl.glAttachShader(prog, vs)
+    gl.glAttachShader(prog, fs)
+    gl.glLinkProgram(prog)
+    gl.glDeleteShader(vs)
+    gl.glDeleteShader(fs)
+    if not gl.glGetProgramiv(prog, gl.GL_LINK_STATUS):
+        raise ResourceError(f"the one-pass renderer's program does not link here: {gl.glGetProgramInfoLog(prog)!r}")
+    return prog
+
+
+def _texture(image: np.ndarray, wrap_s: int, wrap_t: int) -> int:
+    """A mipmapped RGBA8 texture of an H x W x C uint8 image (row 0 = the top, as pyrender's sources)."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    if img.ndim == 2:
+        img = img[..., None]
+    gray = img.shape[2] < 3  # L or LA
+    rgb = np.repeat(img[..., :1], 3, axis=2) if gray else img[..., :3]
+    alpha = img[..., -1:] if img.shape[2] in (2, 4) else np.full(img.shape[:2] + (1,), 255, np.uint8)
+    img = np.concatenate([rgb, alpha], axis=2)
+    data = np.ascontiguousarray(img[::-1])  # OpenGL's texture row 0 is t = 0, the bottom of the image
+    tex = gl.glGenTextures(1)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, tex)
+    gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
+    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_SRGB8_ALPHA8, data.shape[1], data.shape[0], 0, gl.GL_RGBA,
+                    gl.GL_UNSIGNED_BYTE, data)
+    gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_S, wrap_s)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_T, wrap_t)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+    return tex
+
+
+def _upload_primitive(prim: "pyrender.Primitive") -> _GpuPrimitive:
+    """Vertex array of one pyrender primitive (triangles): positions, normals, uvs, colours, indices, texture."""
+    if prim.mode != gl.GL_TRIANGLES:
+        raise ResourceError(f"the one-pass renderer draws triangles only (primitive mode {prim.mode})")
+    pos = np.asarray(prim.positions, dtype=np.float32)
+    n = len(pos)
+    normals = np.zeros((n, 3), np.float32) if prim.normals is None else np.asarray(prim.normals, np.float32)
+    uv = np.zeros((n, 2), np.float32) if prim.texcoord_0 is None else np.asarray(prim.texcoord_0, np.float32)[:, :2]
+    if prim.color_0 is None:
+        colors = np.ones((n, 4), np.float32)
+    else:
+        c = np.asarray(prim.color_0)
+        c = c.astype(np.float32) / 255.0 if c.dtype == np.uint8 else c.astype(np.float32)
+        colors = np.concatenate([c, np.ones((n, 1), np.float32)], axis=1) if c.shape[1] == 3 else c[:, :4]
+    interleaved = np.ascontiguousarray(np.concatenate([pos, normals, uv, colors], axis=1), dtype=np.float32)
+    vao = gl.glGenVertexArrays(1)
+    gl.glBindVertexArray(vao)
+    vbo = gl.glGenBuffers(1)
+    gl.glBindBuffer(gl.GL_ARRAY_BUFFER, vbo)
+    gl.glBufferData(gl.GL_ARRAY_BUFFER, interleaved.nbytes, interleaved, gl.GL_STATIC_DRAW)
+    stride = interleaved.shape[1] * 4
+    offset = 0
+    for loc, width in enumerate((3, 3, 2, 4)):
+        gl.glEnableVertexAttribArray(loc)
+        gl.glVertexAttribPointer(loc, width, gl.GL_FLOAT, gl.GL_FALSE, stride, gl.ctypes.c_void_p(offset))
+        offset += width * 4
+    buffers = [vbo]
+    indexed = prim.indices is not None
+    count = n
+    if indexed:
+        idx = np.ascontiguousarray(np.asarray(prim.indices).reshape(-1), dtype=np.uint32)
+        ebo = gl.glGenBuffers(1)
+        gl.glBindBuffer(gl.GL_ELEMENT_ARRAY_BUFFER, ebo)
+        gl.glBufferData(gl.GL_ELEMENT_ARRAY_BUFFER, idx.nbytes, idx, gl.GL_STATIC_DRAW)
+        buffers.append(ebo)
+        count = idx.size
+    gl.glBindVertexArray(0)
+    material = prim.material
+    factor = None if material is None else getattr(material, "baseColorFactor", None)
+    base = np.ones(4, np.float32) if factor is None else np.asarray(factor, np.float32).reshape(4)
+    texture = 0
+    source = getattr(material, "baseColorTexture", None)
+    if source is not None:
+        sampler = source.sampler
+        texture = _texture(source.source, sampler.wrapS, sampler.wrapT)
+    return _GpuPrimitive(vao, tuple(buffers), count, indexed, texture, base)
+
+
+class _Targets:
+    """The framebuffer of one image size: four colour attachments and a depth buffer."""
+
+    FORMATS = ((gl.GL_SRGB8_ALPHA8,), (gl.GL_R32I,), (gl.GL_R32F,), (gl.GL_RGBA32F,))
+
+    def __init__(self, width: int, height: int) -> None:
+        self.size = (width, height)
+        self.fbo = gl.glGenFramebuffers(1)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, self.fbo)
+        self.renderbuffers = list(gl.glGenRenderbuffers(5))
+        for i, (fmt,) in enumerate(self.FORMATS):
+            gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, self.renderbuffers[i])
+            gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, fmt, width, height)
+            gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0 + i, gl.GL_RENDERBUFFER,
+                                         self.renderbuffers[i])
+        gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, self.renderbuffers[4])
+        gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, gl.GL_DEPTH_COMPONENT24, width, height)
+        gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_DEPTH_ATTACHMENT, gl.GL_RENDERBUFFER, self.renderbuffers[4])
+        gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, 0)
+        status = gl.glCheckFramebufferStatus(gl.GL_FRAMEBUFFER)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        if status != gl.GL_FRAMEBUFFER_COMPLETE:
+            self.delete()
+            raise ResourceError(f"this OpenGL cannot render into four targets (framebuffer status {status:#x})")
+
+    def delete(self) -> None:
+        gl.glDeleteFramebuffers(1, [self.fbo])
+        gl.glDeleteRenderbuffers(len(self.renderbuffers), self.renderbuffers)
+
+
+class OnePass:
+    """The one-pass drawer of a set of models (name -> pyrender Mesh), uploaded on first use.
+
+    Needs the OpenGL context it draws in to be current (the Renderer's OffscreenRenderer makes it so).
+    """
+
+    def __init__(self, meshes: Mapping[str, "pyrender.Mesh"]) -> None:
+        self._meshes = dict(meshes)
+        self._uploaded: dict[str, list[_GpuPrimitive]] | None = None
+        self._programs: dict[tuple[int, int, bool] | None, tuple[int, dict[str, int]]] = {}
+        self._white = 0
+        self._targets: _Targets | None = None
+
+    def upload(self) -> None:
+        """Upload every mesh and texture (once)."""
+        if self._uploaded is not None:
+            return
+        self._white = _texture(np.full((1, 1, 4), 255, np.uint8), gl.GL_REPEAT, gl.GL_REPEAT)
+        self._uploaded = {name: [_upload_primitive(p) for p in mesh.primitives] for name, mesh in self._meshes.items()}
+        self._program_for(None)
+
+    def _program_for(self, lights: PhongLights | None) -> tuple[int, dict[str, int]]:
+        """The program (and its uniform locations) of ``lights``' key, or the unshaded one for None;
+        compiled on first use."""
+        key = None if lights is None else lights.program_key
+        if key not in self._programs:
+            names = ["u_clip_from_obj", "u_cam_from_obj", "u_instance"]
+            defines = ""
+            if key is not None:
+                n_dir, n_point, specular = key
+                defines = f"#define SHADED\n#define N_DIRECTIONAL {n_dir}\n#define N_POINT {n_point}\n"
+                defines += "#define SPECULAR\n" if specular else ""
+                names += ["u_base_color", "u_texture", "u_ambient", "u_dir_towards", "u_dir_radiance",
+                          "u_point_position", "u_point_radiance", "u_specular_norm", "u_shininess"]
+            prog = _program(defines)
+            self._programs[key] = (prog, {k: gl.glGetUniformLocation(prog, k) for k in names})
+        return self._programs[key]
+
+    def _targets_for(self, width: int, height: int) -> _Targets:
+        if self._targets is None or self._targets.size != (width, height):
+            if self._targets is not None:
+                self._targets.delete()
+            self._targets = _Targets(width, height)
+        return self._targets
+
+    def render(
+        self,
+        clip_from_cam: np.ndarray,
+        draws: Sequence[tuple[str, np.ndarray, int]],
+        width: int,
+        height: int,
+        *,
+        color: bool,
+        depth: bool,
+        vertmap: bool,
+        lights: PhongLights | None = None,
+        background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        cull_back_faces: bool = False,
+    ) -> OnePassOutput:
+        """Draw ``draws`` ((model name, 4x4 T_cam_from_obj in the OpenCV camera frame, instance id > 0)), in
+        their order, and read back the asked-for images (the instance image always).
+
+        ``clip_from_cam``: 4x4 OpenGL projection of OpenCV camera-frame points (``P @ T_gl_from_cv``);
+        the vertical flip of ``ROWS_TOP_FIRST`` is applied here. ``lights``: for ``color``.
+        """
+        self.upload()
+        assert self._uploaded is not None
+        t = self._targets_for(width, height)
+        if color:
+            lights = lights if lights is not None else PhongLights.from_lights(())
+        prog, loc = self._program_for(lights if color else None)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, t.fbo)
+        gl.glViewport(0, 0, width, height)
+        wanted = (color, True, depth, vertmap)
+        gl.glDrawBuffers(4, [gl.GL_COLOR_ATTACHMENT0 + i if w else gl.GL_NONE for i, w in enumerate(wanted)])
+        gl.glDisable(gl.GL_BLEND)
+        gl.glDisable(gl.GL_SCISSOR_TEST)
+        gl.glEnable(gl.GL_DEPTH_TEST)
+        gl.glDepthFunc(gl.GL_LESS)
+        gl.glDepthMask(gl.GL_TRUE)
+        gl.glColorMask(gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE)
+        if color:
+            gl.glClearBufferfv(gl.GL_COLOR, 0, np.array([*background, 1.0], np.float32))
+        gl.glClearBufferiv(gl.GL_COLOR, 1, np.zeros(4, np.int32))
+        if depth:
+            gl.glClearBufferfv(gl.GL_COLOR, 2, np.zeros(4, np.float32))
+        if vertmap:
+            gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
+        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.ones(1, np.float32))
+        if cull_back_faces:
+            gl.glEnable(gl.GL_CULL_FACE)
+            gl.glCullFace(gl.GL_BACK)
+            gl.glFrontFace(gl.GL_CW)  # the row flip mirrors the screen
+        else:
+            gl.glDisable(gl.GL_CULL_FACE)
+        gl.glUseProgram(prog)
+        gl.glEnable(gl.GL_FRAMEBUFFER_SRGB)
+        if color:
+            assert lights is not None
+            gl.glUniform1i(loc["u_texture"], 0)
+            gl.glUniform3fv(loc["u_ambient"], 1, lights.ambient)
+            for name, values in (("u_dir_towards", lights.dir_towards), ("u_dir_radiance", lights.dir_radiance),
+                                 ("u_point_position", lights.point_position), ("u_point_radiance", lights.point_radiance)):
+                if len(values):
+                    gl.glUniform3fv(loc[name], len(values), np.ascontiguousarray(values, np.float32))
+            if lights.specular > 0:
+                gl.glUniform1f(loc["u_specular_norm"], lights.specular * (lights.shininess + 8.0) / (8.0 * np.pi))
+                gl.glUniform1f(loc["u_shininess"], lights.shininess)
+            gl.glActiveTexture(gl.GL_TEXTURE0)
+        clip_from_cam = ROWS_TOP_FIRST @ np.asarray(clip_from_cam, dtype=np.float64)
+        for name, T_cam_from_obj, instance in draws:
+            T = np.asarray(T_cam_from_obj, dtype=np.float64)
+            # column-major upload: pass the transposes of the row-major matrices
+            gl.glUniformMatrix4fv(loc["u_clip_from_obj"], 1, gl.GL_FALSE, np.ascontiguousarray((clip_from_cam @ T).T, np.float32))
+            gl.glUniformMatrix4fv(loc["u_cam_from_obj"], 1, gl.GL_FALSE, np.ascontiguousarray(T.T, np.float32))
+            gl.glUniform1i(loc["u_instance"], int(instance))
+            for prim in self._uploaded[name]:
+                if color:
+                    gl.glUniform4fv(loc["u_base_color"], 1, prim.base_color)
+                    gl.glBindTexture(gl.GL_TEXTURE_2D, prim.texture or self._white)
+                gl.glBindVertexArray(prim.vao)
+                if prim.indexed:
+                    gl.glDrawElements(gl.GL_TRIANGLES, prim.count, gl.GL_UNSIGNED_INT, None)
+                else:
+                    gl.glDrawArrays(gl.GL_TRIANGLES, 0, prim.count)
+        gl.glBindVertexArray(0)
+        gl.glUseProgram(0)
+        gl.glDisable(gl.GL_FRAMEBUFFER_SRGB)
+        gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+        gl.glFrontFace(gl.GL_CCW)
+        out = OnePassOutput(instance=self._read(1, gl.GL_RED_INTEGER, gl.GL_INT, np.int32, 1, height, width))
+        if color:
+            out.color = self._read(0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, np.uint8, 3, height, width)
+        if depth:
+            out.depth = self._read(2, gl.GL_RED, gl.GL_FLOAT, np.float32, 1, height, width)
+        if vertmap:
+            out.vertmap = self._read(3, gl.GL_RGB, gl.GL_FLOAT, np.float32, 3, height, width)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        return out
+
+    @staticmethod
+    def _read(attachment: int, fmt: int, kind: int, dtype: type, channels: int, height: int, width: int) -> np.ndarray:
+        out = np.empty((height, width, channels) if channels > 1 else (height, width), dtype=dtype)
+        gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0 + attachment)
+        gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
+        gl.glReadPixels(0, 0, width, height, fmt, kind, out)
+        return out
+
+    def delete(self) -> None:
+        """Free what was uploaded (the context must still be current)."""
+        if self._targets is not None:
+            self._targets.delete()
+            self._targets = None
+        for prims in (self._uploaded or {}).values():
+            for p in prims:
+                gl.glDeleteVertexArrays(1, [p.vao])
+                gl.glDeleteBuffers(len(p.buffers), list(p.buffers))
+                if p.texture:
+                    gl.glDeleteTextures([p.texture])
+        if self._white:
+            gl.glDeleteTextures([self._white])
+        for prog, _ in self._programs.values():
+            gl.glDeleteProgram(prog)
+        self._uploaded, self._programs, self._white = None, {}, 0
