@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .errors import BadInputError
 from .validate import check_array
 
 # ----------------------------------------------------------------------------- poses
@@ -84,19 +85,34 @@ def _from_scipy(q_xyzw: np.ndarray) -> np.ndarray:
     return np.asarray(q_xyzw)[..., [3, 0, 1, 2]]
 
 
-def quat_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3x3, or ...x3x3) of unit quaternion(s) (w, x, y, z); normalises first."""
-    q = check_array("quaternion (w, x, y, z)", q_wxyz, None, "fiu", finite=True)
-    if q.shape[-1] != 4:
-        raise ValueError(f"quaternion (w, x, y, z) must have 4 components, got shape {q.shape}")
+def quat_to_matrix(q_wxyz: np.ndarray, where: str = "quaternion (w, x, y, z)") -> np.ndarray:
+    """Rotation matrix (3x3, or ...x3x3) of unit quaternion(s) (w, x, y, z); normalises first.
+
+    Raises:
+        BadInputError naming ``where`` (the field the quaternion came from): not numbers, not finite,
+        not 4 components, or of zero length.
+    """
+    q = check_array(where, q_wxyz, None, "fiu", finite=True)
+    if q.ndim == 0 or q.shape[-1] != 4:
+        raise BadInputError(where, f"a quaternion (w, x, y, z) has 4 components, got shape {q.shape or 'scalar'}")
+    if np.any(np.linalg.norm(q.astype(np.float64), axis=-1) < 1e-12):
+        raise BadInputError(where, "zero quaternion: no rotation")
     return Rotation.from_quat(_to_scipy(q.astype(np.float64))).as_matrix()
 
 
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion(s) (w, x, y, z) of rotation matrix (3x3 or ...x3x3), with w >= 0."""
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape[-2:] != (3, 3):
-        raise ValueError(f"rotation matrix must be ...x3x3, got shape {R.shape}")
+def matrix_to_quat(R: np.ndarray, where: str = "rotation matrix") -> np.ndarray:
+    """Unit quaternion(s) (w, x, y, z) of rotation matrix (3x3 or ...x3x3), with w >= 0.
+
+    Raises:
+        BadInputError naming ``where``: not numbers, not finite, not ...x3x3, or not a rotation (a
+        determinant <= 0: a reflection or a degenerate matrix, which has no quaternion).
+    """
+    R = check_array(where, R, None, "fiu", finite=True).astype(np.float64)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise BadInputError(where, f"a rotation matrix is 3x3 (or ...x3x3), got shape {R.shape or 'scalar'}")
+    det = np.linalg.det(R)
+    if np.any(det <= 0):
+        raise BadInputError(where, f"not a rotation: determinant {float(np.min(det)):.3g} (a reflection or degenerate)")
     q = _from_scipy(Rotation.from_matrix(R).as_quat())
     return canonical_quat(q)
 

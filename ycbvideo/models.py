@@ -118,7 +118,9 @@ class ObjectModel:
             if path.is_file():
                 self._points = read_points_xyz(path)
             else:
-                self._points = np.asarray(self.mesh.sample(2620, return_index=False), dtype=np.float64)
+                import trimesh  # a fixed seed: ADD / ADD-S of a model without points.xyz stay the same between runs
+
+                self._points = np.asarray(trimesh.sample.sample_surface(self.mesh, 2620, seed=0)[0], dtype=np.float64)
         return self._points
 
     @cached_property

@@ -32,6 +32,30 @@ def test_quaternion_round_trip_modulo_sign():
         assert g.quat_angle_between(q, -q) == pytest.approx(0.0, abs=1e-7)
 
 
+def test_bad_quaternions_and_matrices_are_bad_input_naming_the_field():
+    from ycbvideo.errors import BadInputError
+
+    cases = [
+        (lambda: g.quat_to_matrix([0.0, 0.0, 0.0, 0.0], "obj 3.quaternion_wxyz"), "obj 3.quaternion_wxyz: zero quaternion"),
+        (lambda: g.quat_to_matrix([[1.0, 0.0, 0.0, 0.0], [0.0] * 4]), "quaternion (w, x, y, z): zero quaternion"),
+        (lambda: g.quat_to_matrix([1.0, 0.0, 0.0], "q"), "q: a quaternion (w, x, y, z) has 4 components, got shape (3,)"),
+        (lambda: g.quat_to_matrix(1.0, "q"), "q: a quaternion (w, x, y, z) has 4 components, got shape scalar"),
+        (lambda: g.quat_to_matrix([1.0, np.nan, 0.0, 0.0], "q"), "q: contains NaN"),
+        (lambda: g.quat_to_matrix(["a", "b", "c", "d"], "q"), "q: unexpected dtype"),
+        (lambda: g.matrix_to_quat(np.eye(4), "poses[0]"), "poses[0]: a rotation matrix is 3x3 (or ...x3x3), got shape (4, 4)"),
+        (lambda: g.matrix_to_quat(np.diag([1.0, 1.0, -1.0]), "poses[1]"), "poses[1]: not a rotation: determinant -1"),
+        (lambda: g.matrix_to_quat(np.zeros((2, 3, 3))), "rotation matrix: not a rotation: determinant 0"),
+        (lambda: g.matrix_to_quat(np.full((3, 3), np.inf), "R"), "R: contains NaN or infinite"),
+    ]
+    for call, message in cases:
+        with pytest.raises(BadInputError) as e:
+            call()
+        assert str(e.value).startswith(message), (message, str(e.value))
+    # a slightly non-orthonormal rotation (rounded file values) is still accepted, vectorised too
+    R = np.round(g.quat_to_matrix([0.9, 0.1, -0.3, 0.2]), 4)
+    assert g.quats_equal(g.matrix_to_quat(np.stack([R, R]))[1], g.matrix_to_quat(g.quat_to_matrix([0.9, 0.1, -0.3, 0.2])), atol=1e-3)
+
+
 def test_canonical_quat_vectorised_and_sign():
     q = np.array([[-0.5, 0.5, 0.5, 0.5], [0.0, -1.0, 0.0, 0.0], [0.5, -0.5, 0.5, -0.5]])
     c = g.canonical_quat(q)

@@ -125,3 +125,19 @@ def test_errors_survive_pickling():
         back = pickle.loads(pickle.dumps(err))
         assert type(back) is type(err) and str(back) == str(err) and back.where == err.where
         assert back.exit_code == err.exit_code
+
+
+def test_points_of_a_model_without_points_xyz_are_the_same_every_run(tmp_path):
+    """The fallback samples the mesh with a fixed seed: two loads (as two runs of eval) give the same
+    2,620 points, all on the surface of the mesh."""
+    import trimesh
+
+    folder = tmp_path / "models" / "003_cracker_box"
+    folder.mkdir(parents=True)
+    trimesh.creation.box(extents=(0.16, 0.21, 0.07)).export(folder / "textured.obj")
+    runs = [ModelSet.load(tmp_path / "models")["003_cracker_box"].points for _ in range(2)]
+    assert runs[0].shape == (2620, 3)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    half = np.array([0.08, 0.105, 0.035])
+    on_a_face = np.isclose(np.abs(runs[0]), half, atol=1e-9).any(axis=1) & np.all(np.abs(runs[0]) <= half + 1e-9, axis=1)
+    assert on_a_face.all()
