@@ -464,7 +464,7 @@ def write_models_info(path: str | Path, objects: ObjectSet) -> None:
     write_text_atomic(path, json.dumps({str(o.id): models_info_entry(o) for o in objects}, indent=1) + "\n")
 
 
-def _model_folder_names(folder: Path) -> list[str]:
+def model_folder_names(folder: Path) -> list[str]:
     """Sub-folders of a models folder that hold a model (points.xyz or a mesh file), sorted."""
     exts = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
     out = []
@@ -489,7 +489,7 @@ def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> Objec
     if (folder / OBJECTS_FILE).is_file():
         objects = ObjectSet.from_json(_read_json(folder / OBJECTS_FILE), str(folder / OBJECTS_FILE))
         return _with_ycbv_convention(objects, symmetric)
-    names = _model_folder_names(folder)
+    names = model_folder_names(folder)
     if (folder / MODELS_INFO_FILE).is_file():
         info = read_models_info(folder / MODELS_INFO_FILE)
         bop_names = {o.id: o.name for o in info}

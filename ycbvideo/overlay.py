@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from .classes import NUM_CLASSES, class_name
-from .errors import BadInputError
+from .classes import NUM_CLASSES, default_objects
+from .objects import MAX_OBJECT_ID, ObjectSet
+from .errors import BadInputError, UnknownObjectError
 from .validate import check_array
 
 if TYPE_CHECKING:
@@ -39,13 +40,18 @@ def _make_palette(n: int) -> tuple[tuple[int, int, int], ...]:
 
 
 PALETTE: tuple[tuple[int, int, int], ...] = _make_palette(NUM_CLASSES)
-"""The fixed colour of each class: ``PALETTE[class_id - 1]`` (RGB, 0-255)."""
+"""The fixed colour of ids 1..21 (the YCB-Video classes): ``PALETTE[class_id - 1]`` (RGB, 0-255)."""
 
 
 def class_color(cls_id: int) -> tuple[int, int, int]:
-    """RGB colour (0-255) of a 1-based class id."""
-    class_name(cls_id)  # UnknownObjectError outside 1..21
-    return PALETTE[int(cls_id) - 1]
+    """RGB colour (0-255) of a 1-based class id (1..255): the palette for 1..21, golden-ratio hues above."""
+    cid = int(cls_id)
+    if not 1 <= cid <= MAX_OBJECT_ID:
+        raise UnknownObjectError(f"class id {cls_id}", f"not in 1..{MAX_OBJECT_ID}")
+    if cid <= len(PALETTE):
+        return PALETTE[cid - 1]
+    r, g, b = colorsys.hsv_to_rgb((cid * 0.618033988749895) % 1.0, 0.9 if cid % 2 else 0.6, 1.0)
+    return round(r * 255), round(g * 255), round(b * 255)
 
 
 def _check_masks(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -76,9 +82,10 @@ def overlay_edges(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray, thi
     return out
 
 
-def draw_class_names(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray) -> np.ndarray:
-    """``rgb`` with each class name written (in its colour, outlined in black) just above the top-left
-    corner of its mask; objects with empty masks get no name."""
+def draw_class_names(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray, objects: ObjectSet | None = None) -> np.ndarray:
+    """``rgb`` with each object's name (of ``objects``, default YCB-Video) written in its colour, outlined in
+    black, just above the top-left corner of its mask; objects with empty masks get no name."""
+    objects = objects or default_objects()
     import cv2
 
     rgb, masks, class_ids = _check_masks(rgb, masks, class_ids)
@@ -88,7 +95,7 @@ def draw_class_names(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray) 
         v, u = np.nonzero(mask)
         if v.size == 0:
             continue
-        text = class_name(cid)
+        text = objects.name_of(int(cid))
         (tw, th), _ = cv2.getTextSize(text, font, scale, 1)
         x = int(np.clip(u.min(), 0, max(out.shape[1] - tw, 0)))
         y = int(np.clip(v.min() - 4, th + 1, out.shape[0] - 2))
@@ -98,22 +105,23 @@ def draw_class_names(rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray) 
 
 
 def annotation_overlay(
-    rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray, style: OverlayStyle = "silhouette", names: bool = True
+    rgb: np.ndarray, masks: np.ndarray, class_ids: np.ndarray, style: OverlayStyle = "silhouette", names: bool = True,
+    objects: ObjectSet | None = None,
 ) -> np.ndarray:
-    """Silhouettes or edges of ``masks`` over ``rgb``, optionally with the class names."""
+    """Silhouettes or edges of ``masks`` over ``rgb``, optionally with the names (of ``objects``)."""
     if style == "silhouette":
         out = overlay_silhouettes(rgb, masks, class_ids)
     elif style == "edges":
         out = overlay_edges(rgb, masks, class_ids)
     else:
         raise BadInputError("style", f"expected one of {', '.join(STYLES)}, got {style!r}")
-    return draw_class_names(out, masks, class_ids) if names else out
+    return draw_class_names(out, masks, class_ids, objects) if names else out
 
 
 def frame_overlay(frame: "Frame", renderer: "Renderer", style: OverlayStyle = "silhouette", names: bool = True) -> np.ndarray:
     """The frame's objects rendered at their annotated poses (visible masks) drawn over its RGB image."""
     res = renderer.render(frame.K, frame.width, frame.height, frame.objects, visible_masks=True)
-    return annotation_overlay(frame.rgb, res.visible_masks, res.class_ids, style, names)
+    return annotation_overlay(frame.rgb, res.visible_masks, res.class_ids, style, names, renderer.objects)
 
 
 def _folder_keys(folder: Path) -> tuple[Path, list[str]]:
@@ -175,10 +183,11 @@ def write_folder_overlays(
     index = DatasetIndex(root)
     out = Path(out) if out is not None else Path("overlays") / folder.name
     models_dir = Path(models) if models is not None else index.models_dir
-    used = sorted({class_name(int(c)) for k in keys for c in index.read_meta(k)["cls_indexes"]})
+    objects = index.objects
+    used = sorted({objects.name_of(int(c)) for k in keys for c in index.read_meta(k)["cls_indexes"]})
     written = []
     # frames without objects need no renderer (and a renderer needs at least one model)
-    with Renderer(ModelSet.load(models_dir, names=used)) if used else contextlib.nullcontext() as renderer:
+    with Renderer(ModelSet.load(models_dir, names=used, objects=objects)) if used else contextlib.nullcontext() as renderer:
         for key in progress_bar(keys, desc=f"render {folder.name}", unit="frame", disable=not progress):
             frame = index.read(key, vertmap=False)
             image = frame_overlay(frame, renderer, style) if frame.objects else frame.rgb
