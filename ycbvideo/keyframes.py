@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import atomic_path, write_text_atomic
-from .classes import class_name
+from .objects import MODELS_INFO_FILE, OBJECTS_FILE
 from .dataset_index import DatasetIndex
 from .errors import BadInputError, MissingFileError
 from .geometry import rotation_angle
@@ -229,12 +229,18 @@ def export_keyframes(
         n_copied += copy_frame(index.prefix(key), out / "data" / key)
         classes.update(int(c) for c in index.read_meta(key)["cls_indexes"])
     write_frame_list(out / "image_sets" / "keyframe.txt", keys)
-    write_classes(out / "image_sets" / "classes.txt")
+    objects = index.objects
+    if objects.ids == list(range(1, len(objects) + 1)):
+        write_classes(out / "image_sets" / "classes.txt", objects)
     if copy_models and index.models_dir.is_dir():
         for c in sorted(classes):
-            src = index.models_dir / class_name(c)
+            src = index.models_dir / objects.name_of(c)
             if src.is_dir():
-                shutil.copytree(src, out / "models" / class_name(c), dirs_exist_ok=True)
+                shutil.copytree(src, out / "models" / objects.name_of(c), dirs_exist_ok=True)
+        for name in (OBJECTS_FILE, MODELS_INFO_FILE):  # the set's own records travel with its models
+            if (index.models_dir / name).is_file():
+                (out / "models").mkdir(parents=True, exist_ok=True)
+                shutil.copy2(index.models_dir / name, out / "models" / name)
     bop_dir = None
     if bop:
         from .bop import export_bop
