@@ -65,6 +65,7 @@ class BopExportResult:
     n_instances: int
     frame: str = "ycbv"
     targets: int = 0
+    hull_masks: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -197,8 +198,11 @@ def export_bop(
         frame: model frame of poses and models: "ycbv" (the model files') or "bop" (re-centred).
         delta: visibility tolerance (m), BOP's 15 mm by default.
         targets: write ``out/test_targets_bop19.json``; default for splits named ``test*``.
+    Masks and gt info are rendered from each model's mesh; a model with only points.xyz is rendered as
+    the convex hull of its points (logged, and listed in ``hull_masks`` and ycbv_bop.json).
+
     Raises:
-        BadInputError when an annotated object has no mesh (masks and visib_fract need one).
+        BadInputError when an annotated object has no model.
     """
     from .render import Renderer
 
@@ -220,8 +224,9 @@ def export_bop(
     all_gt: dict[int, dict] = {}
     all_info: dict[int, dict] = {}
     n_inst, first = 0, None
-    vertices = {m.name: np.asarray(_mesh_of(m).vertices) for m in models}
-    with Renderer(models) as renderer:
+    render_models, hulls = _render_models(models)
+    vertices = {m.name: np.asarray(m.mesh.vertices) for m in render_models}
+    with Renderer(render_models) as renderer:
         for scene, scene_keys in sorted(by_scene.items()):
             sdir = split_dir / f"{scene:06d}"
             cams, gts, infos = {}, {}, {}
@@ -230,8 +235,8 @@ def export_bop(
                 first = first or fr
                 for o in fr.objects:
                     if o.name not in vertices:
-                        raise BadInputError(f"{index.prefix(k)}-meta.mat", f"{o.name} has no mesh in {models.root}: "
-                                                                             "BOP masks and visib_fract need one")
+                        raise BadInputError(f"{index.prefix(k)}-meta.mat", f"{o.name} has no model in {models.root}: "
+                                                                             "BOP masks and visib_fract are rendered from it")
                 prefix = index.prefix(k)
                 _copy_rgb(Path(f"{prefix}-color.png"), sdir / "rgb" / f"{im_id:06d}.png", fr)
                 if fr.depth is not None:
@@ -265,18 +270,34 @@ def export_bop(
         "frame_offsets_mm": {str(i): [float(v) * MM for v in c] for i, c in offsets.items()},
         "split": {"images": len(keys), "instances": n_inst, "scenes": sorted(by_scene)},
         "objects": "models/objects.json",
+        "masks_from_points_hull": hulls,
         "about": "model_frame 'ycbv': poses and models in the model files' frame (YCB-Video points.xyz); 'bop': "
                  "re-centred on each model's bounding box (p_bop = p_ycbv - offset), as BOP's YCB-V",
     })
-    return BopExportResult(split_dir, len(keys), n_inst, frame, n_targets)
+    return BopExportResult(split_dir, len(keys), n_inst, frame, n_targets, hulls)
 
 
-def _mesh_of(model):
-    """The model's mesh (BadInputError naming the model when it has none: masks need a mesh)."""
-    if model.mesh_path is None or not Path(model.mesh_path).is_file():
-        raise BadInputError(model.folder, "no mesh (textured.obj or textured.ply): BOP masks and visib_fract "
-                                          "are rendered from the meshes")
-    return model.mesh
+def _render_models(models: ModelSet) -> tuple[ModelSet, list[str]]:
+    """The models to render masks from: each model's mesh, or for a model with only points.xyz the
+    convex hull of its points (logged, and listed in the second value: such masks cover concavities)."""
+    import logging
+
+    import trimesh
+
+    from .models import ObjectModel
+
+    out, hulls = [], []
+    for m in models:
+        if m.mesh_path is not None and Path(m.mesh_path).is_file():
+            out.append(m)
+            continue
+        copy = ObjectModel(m.name, m.folder, mesh_path=m.mesh_path, info=m.info)
+        copy.__dict__["mesh"] = trimesh.convex.convex_hull(m.points)  # fills the cached_property
+        out.append(copy)
+        hulls.append(m.name)
+    if hulls:
+        logging.getLogger(__name__).warning("BOP masks of %s from the convex hull of points.xyz (no mesh)", ", ".join(hulls))
+    return ModelSet(out, models.root, models.objects), hulls
 
 
 # ----------------------------------------------------------------------------- import

@@ -27,8 +27,11 @@ Published formats read here:
   so the classes come from that folder (``rois_folder``). A row whose quaternion is all zero (DenseFusion
   writes zeros for a lost detection) is no prediction.
 - BOP results CSV: ``scene_id,im_id,obj_id,score,R,t,time`` with R nine values row-major and t in
-  millimetres, space-separated; the key is ``%04d/%06d`` of (scene_id, im_id), obj_id the class id.
-  The poses are taken to be in the YCB-Video model frame of ``models/<name>/points.xyz``.
+  millimetres, space-separated; the key is ``%04d/%06d`` of (scene_id, im_id), obj_id the id in the
+  object set. The model frame is a choice (``frame``): "ycbv" (default) takes the poses to be in the
+  frame of ``models/<name>/points.xyz``; "bop" takes them in BOP's frame, each model re-centred on its
+  bounding box (BOP's YCB-V: every ycbv-test results file), and converts them with the per-object
+  bounding-box centres (ycbvideo.bop_models).
 """
 
 from __future__ import annotations
@@ -248,28 +251,63 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
 # ----------------------------------------------------------------------------- BOP results CSV
 
 
-def write_bop_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]], time_s: float = -1.0) -> Path:
-    """Write predictions as a BOP results CSV (t in mm); keys must be ``NNNN/FFFFFF``."""
+def _bop_offsets(frame: str, objects: ObjectSet | None, offsets: Mapping[int, np.ndarray] | None,
+                 ids: Iterable[int], where: str) -> Mapping[int, np.ndarray] | None:
+    """id -> bounding-box centre (m) for a "bop"-frame file (``offsets``, else ``objects``' geometry);
+    None for "ycbv"."""
+    from .bop_models import bbox_centres, check_frame, offsets_for
+
+    if check_frame(frame, "frame") == "ycbv":
+        return None
+    if offsets is None:
+        if objects is None:
+            raise BadInputError(where, "a BOP-frame results file needs the object set with its models' bounding boxes")
+        offsets = bbox_centres(objects)
+    offsets_for(ids, offsets, objects, where)
+    return offsets
+
+
+def write_bop_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]], time_s: float = -1.0,
+                  frame: str = "ycbv", objects: ObjectSet | None = None,
+                  offsets: Mapping[int, np.ndarray] | None = None) -> Path:
+    """Write predictions as a BOP results CSV (t in mm); keys must be ``NNNN/FFFFFF``.
+
+    ``frame="bop"`` writes the poses in BOP's model frame (each model re-centred on its bounding box;
+    ``offsets`` id -> centre in metres, default from ``objects``' geometry), as BOP's YCB-V expects.
+    """
+    from .bop_models import pose_to_bop
     from .image_sets import parse_key
 
     _check_predictions(preds, str(path))
+    centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for v in preds.values() for o in v}), str(path))
     lines = [",".join(BOP_COLUMNS) + "\n"]
     for key, objs in preds.items():
         scene, im = parse_key(key, f"{path}: key")
         for o in objs:
-            R = " ".join(_num(v) for v in o.T_cam_from_obj[:3, :3].reshape(-1))
-            t = " ".join(_num(v * 1000.0) for v in o.T_cam_from_obj[:3, 3])
+            T = o.T_cam_from_obj if centres is None else pose_to_bop(o.T_cam_from_obj, centres[o.class_id])
+            R = " ".join(_num(v) for v in T[:3, :3].reshape(-1))
+            t = " ".join(_num(v * 1000.0) for v in T[:3, 3])
             lines.append(f"{scene},{im},{o.class_id},{_num(o.score)},{R},{t},{_num(time_s)}\n")
     return write_text_atomic(path, "".join(lines))
 
 
-def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSet | None = None) -> Predictions:
+def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSet | None = None,
+                 frame: str = "ycbv", offsets: Mapping[int, np.ndarray] | None = None) -> Predictions:
     """Read a BOP results CSV (header optional); t is converted from mm to m.
 
     ``R`` must be a rotation within ``rotation_tol`` (max |R R^T - I|); it is then orthonormalised.
+
+    Args:
+        objects: the set whose ids the ``obj_id`` column holds (default: the YCB-Video classes).
+        frame: the file's model frame: "ycbv" (the model files' frame, kept) or "bop" (each model
+            re-centred on its bounding box, as BOP's YCB-V), converted to the model files' frame with
+            ``offsets`` (id -> bounding-box centre, m), by default the centres of ``objects``' geometry
+            (``ObjectInfo.bbox_min`` / ``extents``, e.g. from ``ycbvideo.bop_models.model_set_geometry``).
     """
+    from .bop_models import pose_from_bop
+
     path = _existing(path)
-    preds: Predictions = {}
+    rows: list[tuple[str, PredictedObject]] = []
     for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
         cells = [c.strip() for c in line.split(",")]
         if not line.strip() or (lineno == 1 and cells[0] == "scene_id"):
@@ -289,8 +327,15 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSe
             raise BadInputError(where, "R is not a rotation matrix")
         U, _, Vt = np.linalg.svd(R)
         T = make_pose(U @ Vt, t_mm / 1000.0)
-        preds.setdefault(f"{scene:04d}/{im:06d}", []).append(
-            PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid)))
+        rows.append((f"{scene:04d}/{im:06d}",
+                     PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid))))
+    centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for _, o in rows}), str(path))
+    preds: Predictions = {}
+    for key, o in rows:
+        if centres is not None:
+            o = PredictedObject(o.class_id, o.score, pose_from_bop(o.T_cam_from_obj, centres[o.class_id]), o.box,
+                                o.object_name)
+        preds.setdefault(key, []).append(o)
     return preds
 
 
@@ -397,10 +442,11 @@ def _existing(path: str | Path) -> Path:
 
 
 def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_folder: str | Path | None = None,
-                     poses_field: str = "poses", objects: ObjectSet | None = None) -> Predictions:
+                     poses_field: str = "poses", objects: ObjectSet | None = None, bop_frame: str = "ycbv") -> Predictions:
     """Read predictions by type: a folder is toolbox/DenseFusion results (needs ``keys``), ``.jsonl``/``.json``
-    JSON lines, ``.csv`` our CSV or, when its first cell is ``scene_id``, a BOP results CSV (keyed by obj_id).
-    Classes are names or ids of ``objects`` (default: the YCB-Video set)."""
+    JSON lines, ``.csv`` our CSV or, when its first cell is ``scene_id``, a BOP results CSV (keyed by obj_id,
+    in the model frame ``bop_frame``: see read_bop_csv). Classes are names or ids of ``objects`` (default:
+    the YCB-Video set)."""
     path = Path(path)
     if path.is_dir():
         if keys is None:
@@ -413,7 +459,9 @@ def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_f
     if suffix == ".csv":
         with path.open(encoding="utf-8") as f:
             first = f.readline()
-        return read_bop_csv(path, objects=objects) if first.split(",")[0].strip() == "scene_id" else read_csv(path, objects)
+        if first.split(",")[0].strip() == "scene_id":
+            return read_bop_csv(path, objects=objects, frame=bop_frame)
+        return read_csv(path, objects)
     raise BadInputError(path, "unknown predictions type: expected .jsonl, .csv (ours or BOP) or a folder of .mat files")
 
 

@@ -162,7 +162,18 @@ def test_real_frame_models_camera_targets(sample_export, real_models):
     targets = json.loads((out / "test_targets_bop19.json").read_text())
     assert [(t["scene_id"], t["im_id"], t["obj_id"], t["inst_count"]) for t in targets] == [(0, 1, 8, 1), (0, 1, 14, 1), (0, 1, 21, 1)]
     meta = json.loads((out / "ycbv_bop.json").read_text())
-    assert meta["model_frame"] == "ycbv" and meta["units"] == "mm"
+    assert meta["model_frame"] == "ycbv" and meta["units"] == "mm" and meta["masks_from_points_hull"] == []
+
+
+def test_points_only_models_render_their_hull_and_say_so(sample_root, tmp_path):
+    res = export_bop(sample_root, tmp_path / "bop")  # the sample's models/ hold points.xyz only
+    assert res.hull_masks == ["009_gelatin_box", "025_mug", "061_foam_brick"]
+    assert json.loads((tmp_path / "bop" / "ycbv_bop.json").read_text())["masks_from_points_hull"] == res.hull_masks
+    info = load_bop_json(tmp_path / "bop" / "test" / "000000" / "scene_gt_info.json")[1]
+    label = cv2.imread(str(sample_root / "data" / "0000" / "000001-label.png"), cv2.IMREAD_UNCHANGED)
+    box = cv2.imread(str(tmp_path / "bop" / "test" / "000000" / "mask_visib" / "000001_000000.png"), cv2.IMREAD_UNCHANGED)
+    assert iou(box > 0, label == 8) > 0.95  # a box is its own hull
+    assert info[1]["px_count_all"] > (label == 14).sum()  # the mug's hull closes its handle
 
 
 def test_real_frame_round_trip(sample_export, sample_root, tmp_path):
@@ -182,9 +193,9 @@ def test_real_frame_round_trip(sample_export, sample_root, tmp_path):
     assert json.loads((tmp_path / "back" / "bop_import.json").read_text())["model_frame"] == "ycbv"
 
 
-def test_bop_export_of_data_syn_needs_meshes(sample_root, real_models, tmp_path):
+def test_bop_export_of_data_syn_needs_models(sample_root, real_models, tmp_path):
     assert bop_scene_image("data_syn/001234") == (1, 234) and bop_scene_image("0048/000007") == (48, 7)
-    with pytest.raises(BadInputError, match="has no mesh"):  # 6 objects, the sample has meshes of 3
+    with pytest.raises(BadInputError, match="has no model"):  # 6 objects, the sample has models of 3
         export_bop(sample_root, tmp_path / "bop", keys=["data_syn/000000"], split="train_synt", models=real_models)
     with pytest.raises(BadInputError, match="data_syn/7"):
         export_bop(sample_root, tmp_path / "bop2", keys=["data_syn/7"], models=real_models)
