@@ -290,6 +290,10 @@ def _mat_without(path: Path, skip: set[str]) -> "io.BytesIO":
     scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
     meta.mat; here only the first bytes of each compressed element are inflated, to read its name.
     Files that are not plain MAT v5 element streams are passed through unchanged.
+    ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/test_ycbv_format.py
+    checks it on the dataset's files) but still inflates the first block of the vertmap to skip it:
+    read_meta(vertmap=False) took 8.98 ms that way against 0.67 ms with this filter (real 0000/000001
+    meta.mat, scipy 1.17.1, the shared 2-core machine), i.e. 26 s against 2 s for an eval of 2,949 keyframes.
     """
     import io
     import struct

@@ -246,3 +246,22 @@ def test_meta_without_vertmap_reads_the_same_fields(real_frame_prefix, tmp_path,
     for k in ("poses", "cls_indexes", "center", "intrinsic_matrix", "rotation_translation_matrix"):
         np.testing.assert_array_equal(fast[k], slow[k], err_msg=k)
     assert fast["factor_depth"] == slow["factor_depth"] == 10000
+
+
+@pytest.mark.parametrize("rel", ["data/0000/000001-meta.mat", "data_syn/000000-meta.mat"])
+def test_skipping_the_vertmap_gives_what_scipy_gives_for_the_other_names(sample_root, rel):
+    """_mat_without (the vertmap's element dropped unread) against scipy's own selective reader,
+    loadmat(variable_names=...), on the dataset's real files: the same variables, values and dtypes.
+    (scipy's reader is not used: it inflates the first block of the compressed vertmap to skip it,
+    0.67 against 8.98 ms per read_meta here, 2 against 26 s for the 2,949 keyframes of an eval.)"""
+    from ycbvideo.ycbv_format import _mat_without
+
+    path = sample_root / rel
+    names = [n for n, _, _ in scipy.io.whosmat(path) if n != "vertmap"]
+    assert "vertmap" in [n for n, _, _ in scipy.io.whosmat(path)] and "poses" in names
+    ours = {k: v for k, v in scipy.io.loadmat(_mat_without(path, {"vertmap"})).items() if not k.startswith("__")}
+    theirs = {k: v for k, v in scipy.io.loadmat(path, variable_names=names).items() if not k.startswith("__")}
+    assert sorted(ours) == sorted(theirs) == sorted(names)
+    for k in names:
+        assert ours[k].dtype == theirs[k].dtype and ours[k].shape == theirs[k].shape, k
+        np.testing.assert_array_equal(ours[k], theirs[k], err_msg=k)
