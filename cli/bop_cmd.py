@@ -34,7 +34,7 @@ def export_cmd(root: str, out: str, split: str, keys_file: str | None, models_di
     res = export_bop(root, out, keys=keys, split=split, models=models, export_models=not no_models, frame=frame,
                      delta=delta_mm / 1000.0)
     click.echo(f"wrote {res.n_images} images, {res.n_instances} object instances to {res.split_dir} "
-               f"({res.frame} model frame; {res.targets} test targets)")
+               f"(model frame: {res.frame}; {res.targets} test targets)")
     if res.hull_masks:
         click.echo(f"masks of {', '.join(res.hull_masks)} from the convex hull of points.xyz (no mesh)")
 
@@ -57,4 +57,4 @@ def import_cmd(split_dir: str, out: str, models_dir: str | None, objects_path: s
     res = import_bop(split_dir, out, models_dir=models_dir, objects=objects, ycbv_models=ycbv_models)
     gt_only = f", {res.gt_only} of them ground truth only" if res.gt_only else ""
     click.echo(f"wrote {len(res.keys)} frames to {out}/data{gt_only}; {len(res.objects)} objects, "
-               f"{len(res.models)} models; poses in the {res.frame} model frame")
+               f"{len(res.models)} models; model frame of the poses: {res.frame}")
