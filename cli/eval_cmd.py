@@ -9,7 +9,8 @@ import click
 @click.option("--predictions", "predictions", required=True, type=click.Path(path_type=str),
               help="Predictions: .jsonl or .csv (ycbv format), BOP results .csv, or a folder of toolbox/DenseFusion .mat files.")
 @click.option("--keyframes", type=click.Path(path_type=str),
-              help="Frame list to evaluate on (NNNN/FFFFFF lines); default DATASET/image_sets/keyframe.txt.")
+              help="Frame list to evaluate on (NNNN/FFFFFF lines, or DenseFusion's data/NNNN/FFFFFF); "
+                   "default DATASET/image_sets/keyframe.txt.")
 @click.option("--symmetric", type=click.Choice(["ycbv", "bop"]), default="ycbv", show_default=True,
               help="Which classes ADD(-S) treats as symmetric.")
 @click.option("--out", type=click.Path(path_type=str), help="Report folder (table.csv, table.md, errors.csv, curves.png, eval_config.json).")

@@ -1,7 +1,11 @@
 """``image_sets/``: classes.txt, and frame lists such as train.txt, val.txt, keyframe.txt.
 
 Frame lists hold one key per line: ``NNNN/FFFFFF`` (video / frame, real frames numbered from 1), or
-``data_syn/FFFFFF`` for a synthetic frame (ycbv's own lists of held-out synthetic frames).
+``data_syn/FFFFFF`` for a synthetic frame (ycbv's own lists of held-out synthetic frames). Lists as
+DenseFusion, PVN3D and FFB6D keep them (``dataset_config/train_data_list.txt``, ``test_data_list.txt``:
+paths under the dataset root, ``data/0048/000001`` and ``data_syn/000000``) are read too: a
+``data/NNNN/FFFFFF`` line is the key ``NNNN/FFFFFF``. ``write_frame_list(..., style="densefusion")``
+writes that form.
 """
 
 from __future__ import annotations
@@ -16,22 +20,39 @@ from .objects import ObjectSet, read_classes_txt
 
 KEY_PATTERN = re.compile(r"^(\d{4})/(\d{6})$")
 SYN_KEY_PATTERN = re.compile(r"^data_syn/(\d{6})$")
+DATA_PREFIX = "data/"  # DenseFusion / PVN3D / FFB6D lists: paths under the root, data/NNNN/FFFFFF
+LIST_STYLES = ("ycbv", "densefusion")
 
 
 def parse_key(key: str, where: str = "key") -> tuple[int, int]:
-    """``"0048/000001"`` -> (48, 1); raises BadInputError for another form."""
-    m = KEY_PATTERN.match(key.strip())
+    """``"0048/000001"`` (or DenseFusion's ``"data/0048/000001"``) -> (48, 1); BadInputError otherwise."""
+    k = key.strip()
+    m = KEY_PATTERN.match(k[len(DATA_PREFIX):] if k.startswith(DATA_PREFIX) else k)
     if not m:
-        raise BadInputError(where, f"expected a key 'NNNN/FFFFFF', got {key!r}")
+        raise BadInputError(where, f"expected a key 'NNNN/FFFFFF' (or 'data/NNNN/FFFFFF'), got {key!r}")
     return int(m.group(1)), int(m.group(2))
 
 
 def check_list_key(key: str, where: str = "key") -> str:
-    """``key`` stripped, where it is a real-video or a data_syn key; BadInputError otherwise."""
+    """The key of a frame-list line in ycbv's form: ``NNNN/FFFFFF`` (also from DenseFusion's
+    ``data/NNNN/FFFFFF``) or ``data_syn/FFFFFF``; BadInputError for anything else."""
     k = key.strip()
-    if not (KEY_PATTERN.match(k) or SYN_KEY_PATTERN.match(k)):
-        raise BadInputError(where, f"expected a key 'NNNN/FFFFFF' or 'data_syn/FFFFFF', got {key!r}")
-    return k
+    real = k[len(DATA_PREFIX):] if k.startswith(DATA_PREFIX) else k
+    if KEY_PATTERN.match(real):
+        return real
+    if SYN_KEY_PATTERN.match(k):
+        return k
+    raise BadInputError(where, f"expected a key 'NNNN/FFFFFF', 'data/NNNN/FFFFFF' or 'data_syn/FFFFFF', got {key!r}")
+
+
+def list_line(key: str, style: str = "ycbv") -> str:
+    """A key as a frame-list line: ycbv's ``NNNN/FFFFFF``, or ``data/NNNN/FFFFFF`` for ``style``
+    "densefusion" (the path under the root that DenseFusion, PVN3D and FFB6D lists hold);
+    ``data_syn/FFFFFF`` is the same in both."""
+    if style not in LIST_STYLES:
+        raise BadInputError("frame list style", f"expected one of {', '.join(LIST_STYLES)}, got {style!r}")
+    k = check_list_key(key)
+    return DATA_PREFIX + k if style == "densefusion" and KEY_PATTERN.match(k) else k
 
 
 def make_key(video: int, frame: int) -> str:
@@ -40,7 +61,8 @@ def make_key(video: int, frame: int) -> str:
 
 
 def read_frame_list(path: str | Path) -> list[str]:
-    """Read a frame list (train.txt, keyframe.txt, ...): keys in file order; blank lines ignored."""
+    """Read a frame list (train.txt, keyframe.txt, DenseFusion's test_data_list.txt, ...): keys in ycbv's form
+    (``NNNN/FFFFFF``, ``data_syn/FFFFFF``) in file order; blank lines ignored."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(path)
@@ -51,11 +73,12 @@ def read_frame_list(path: str | Path) -> list[str]:
     return keys
 
 
-def write_frame_list(path: str | Path, keys: list[str]) -> None:
-    """Write keys one per line (atomically)."""
+def write_frame_list(path: str | Path, keys: list[str], style: str = "ycbv") -> None:
+    """Write keys one per line (atomically), in ``style`` "ycbv" (``NNNN/FFFFFF``) or "densefusion"
+    (``data/NNNN/FFFFFF``; see ``list_line``)."""
     for k in keys:
         check_list_key(k, str(path))
-    write_text_atomic(path, "".join(f"{k}\n" for k in keys))
+    write_text_atomic(path, "".join(f"{list_line(k, style)}\n" for k in keys))
 
 
 def read_classes(path: str | Path) -> list[str]:

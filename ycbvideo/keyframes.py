@@ -12,7 +12,11 @@ Three ways to choose (each within one video, frames in order):
 The export is a YCB-Video root: ``data/NNNN/FFFFFF-*`` copied (the meta last, so a frame whose meta
 exists is complete, and a rerun skips it), ``image_sets/keyframe.txt`` (the list used),
 ``image_sets/classes.txt``, the models of the classes present, ``export_keyframes.json`` (how the list was
-chosen, and versions); optionally a BOP test split with ``test_targets_bop19.json``.
+chosen, and versions); optionally a BOP test split with ``test_targets_bop19.json``, and optionally
+DenseFusion-style lists of the source root (``densefusion_lists``): ``test_data_list.txt`` (the keyframes)
+and ``train_data_list.txt`` (every frame of the videos without a keyframe, then the data_syn frames), as
+``data/NNNN/FFFFFF`` / ``data_syn/FFFFFF`` paths under the source root, with ``classes.txt``, the
+folder DenseFusion, PVN3D and FFB6D call ``dataset_config/``.
 """
 
 from __future__ import annotations
@@ -166,6 +170,8 @@ class KeyframeExport:
     n_objects: int
     n_copied: int
     bop_dir: Path | None = None
+    densefusion_dir: Path | None = None
+    n_train: int = 0  # frames in the DenseFusion train list (where written)
 
 
 def _copy_atomic(src: Path, dst: Path) -> None:
@@ -198,12 +204,37 @@ def bop_test_targets(index: DatasetIndex, keys: Sequence[str]) -> list[dict]:
     return out
 
 
+def densefusion_split(index: DatasetIndex, keyframes: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(train keys, test keys) of a root for DenseFusion-style lists: test = ``keyframes``; train = every
+    frame of the real videos that hold no keyframe (so no training frame is a neighbour of a test frame,
+    as in YCB-Video's split: test keyframes from 0048-0059, training on the other videos), then every
+    data_syn frame."""
+    test_videos = {parse_key(k)[0] for k in keyframes if not k.startswith("data_syn/")}
+    train = [k for v in index.videos if int(v) not in test_videos for k in index.frames(v)]
+    return train + index.syn_frames(), list(keyframes)
+
+
+def write_densefusion_lists(index: DatasetIndex, keyframes: Sequence[str], folder: str | Path) -> int:
+    """Write ``folder/train_data_list.txt``, ``test_data_list.txt`` (see ``densefusion_split``; lines
+    ``data/NNNN/FFFFFF`` / ``data_syn/FFFFFF``, paths under ``index.root``) and ``classes.txt`` (where the
+    set's ids are 1..N); returns the number of training frames."""
+    folder = Path(folder)
+    train, test = densefusion_split(index, keyframes)
+    write_frame_list(folder / "train_data_list.txt", train, style="densefusion")
+    write_frame_list(folder / "test_data_list.txt", test, style="densefusion")
+    objects = index.objects
+    if objects.ids == list(range(1, len(objects) + 1)):
+        write_classes(folder / "classes.txt", objects)
+    return len(train)
+
+
 def export_keyframes(
     root: str | Path,
     out: str | Path,
     selection: KeyframeSelection,
     bop: bool = False,
     copy_models: bool = True,
+    densefusion_lists: str | Path | None = None,
 ) -> KeyframeExport:
     """Choose keyframes from ``root`` and export them (and their ground truth) to ``out``.
 
@@ -214,6 +245,8 @@ def export_keyframes(
         bop: also write a BOP test split to ``out/bop`` (ycbvideo.bop.export_bop) with
             ``test_targets_bop19.json``.
         copy_models: copy ``models/<name>/`` of the classes present.
+        densefusion_lists: also write DenseFusion's train/test lists of ``root`` to this folder
+            (``write_densefusion_lists``; e.g. ``root/dataset_config``).
     """
     from . import __version__
 
@@ -248,8 +281,13 @@ def export_keyframes(
         bop_dir = out / "bop"
         export_bop(root, bop_dir, keys=keys, split="test")
         write_text_atomic(bop_dir / "test_targets_bop19.json", json.dumps(bop_test_targets(index, keys), indent=1))
+    df_dir, n_train = None, 0
+    if densefusion_lists is not None:
+        df_dir = Path(densefusion_lists)
+        n_train = write_densefusion_lists(index, keys, df_dir)
     record = {"source": str(index.root.resolve()), "selection": asdict(selection), "method": selection.method,
-              "frames": len(keys), "objects": sum(classes.values()), "bop": bop, "ycbv": __version__,
+              "frames": len(keys), "objects": sum(classes.values()), "bop": bop,
+              "densefusion_lists": None if df_dir is None else str(df_dir.resolve()), "ycbv": __version__,
               "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     write_text_atomic(out / "export_keyframes.json", json.dumps(record, indent=1) + "\n")
-    return KeyframeExport(out, keys, sum(classes.values()), n_copied, bop_dir)
+    return KeyframeExport(out, keys, sum(classes.values()), n_copied, bop_dir, df_dir, n_train)

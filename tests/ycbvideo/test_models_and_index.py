@@ -105,6 +105,30 @@ def test_frame_lists(tmp_path):
         read_frame_list(tmp_path / "bad.txt")
 
 
+def test_densefusion_frame_lists(tmp_path):
+    """DenseFusion / PVN3D / FFB6D lists (dataset_config/test_data_list.txt): data/NNNN/FFFFFF and
+    data_syn/FFFFFF lines read as ycbv keys, and are written back in either form."""
+    from ycbvideo.image_sets import list_line
+
+    (tmp_path / "test_data_list.txt").write_text("data/0048/000001\ndata/0059/001860\r\n\ndata_syn/000000\n0050/000002\n")
+    keys = read_frame_list(tmp_path / "test_data_list.txt")
+    assert keys == ["0048/000001", "0059/001860", "data_syn/000000", "0050/000002"]
+    assert parse_key("data/0059/001860") == (59, 1860) and parse_key(" 0059/001860 ") == (59, 1860)
+    write_frame_list(tmp_path / "df.txt", keys, style="densefusion")
+    assert (tmp_path / "df.txt").read_text() == "data/0048/000001\ndata/0059/001860\ndata_syn/000000\ndata/0050/000002\n"
+    write_frame_list(tmp_path / "ours.txt", read_frame_list(tmp_path / "df.txt"))
+    assert (tmp_path / "ours.txt").read_text() == "0048/000001\n0059/001860\ndata_syn/000000\n0050/000002\n"
+    assert list_line("data/0048/000001") == "0048/000001" and list_line("data_syn/000003", "densefusion") == "data_syn/000003"
+    for bad in ("data/48/1", "data_syn/0048/000001", "data/data/0048/000001", "rgb/0048/000001", "data/0048/000001-color.png"):
+        (tmp_path / "bad.txt").write_text(f"data/0048/000001\n{bad}\n")
+        with pytest.raises(BadInputError, match="bad.txt:2: expected a key 'NNNN/FFFFFF', 'data/NNNN/FFFFFF' or 'data_syn/FFFFFF'"):
+            read_frame_list(tmp_path / "bad.txt")
+    with pytest.raises(BadInputError, match="expected a key 'NNNN/FFFFFF' \\(or 'data/NNNN/FFFFFF'\\)"):
+        parse_key("data_syn/000000")
+    with pytest.raises(BadInputError, match="style"):
+        write_frame_list(tmp_path / "x.txt", keys, style="pvn3d")
+
+
 def test_import_ycbvideo_is_light():
     code = (
         "import sys, ycbvideo, ycbvideo.models, ycbvideo.ycbv_format, ycbvideo.dataset_index, ycbvideo.bop, "
