@@ -14,6 +14,11 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 @click.option("--only", type=int, help="Regenerate exactly this frame index (overwriting it).")
 @click.option("--mode", type=click.Choice(["clutter", "flying"]), default="clutter", show_default=True,
               help="clutter: objects resting on a table, touching; flying: PoseCNN's random poses in front of the camera.")
+@click.option("--shading", type=click.Choice(["phong", "pbr"]), default="phong", show_default=True,
+              help="phong: every output of a frame from one render pass (Blinn-Phong, random specular); "
+                   "pbr: pyrender's physically based multisampled colour plus a second pass (slower).")
+@click.option("--antialias", type=int, default=1, show_default=True,
+              help="phong: supersample the colour NxN per pixel (odd N; labels, depth, vertex map unblended).")
 @click.option("--noise/--no-noise", default=False, show_default=True, help="Structured-light depth noise.")
 @click.option("--vertmap", is_flag=True, help="Write the vertex map into meta.mat (about 0.9 MB a frame).")
 @click.option("--backgrounds", type=click.Path(path_type=str), help="A folder of images for the backgrounds; default procedural.")
@@ -22,7 +27,8 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
               help="Also write the set as a BOP split BOP_OUT/train_synt (scenes of 1,000 images) with BOP_OUT/models.")
 @click.option("--ray", "ray_address", help="Run on a Ray cluster at this address ('local' starts one here); OUT must be shared.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth(n, out, models, workers, seed, only, mode, noise, vertmap, backgrounds, camera, bop_out, ray_address, quiet) -> None:
+def synth(n, out, models, workers, seed, only, mode, shading, antialias, noise, vertmap, backgrounds, camera, bop_out,
+          ray_address, quiet) -> None:
     """Render N random cluttered scenes of the object models as YCB-Video data_syn frames (resumable)."""
     from synth.compose import FrameConfig
     from synth.noise import DepthNoise
@@ -30,7 +36,8 @@ def synth(n, out, models, workers, seed, only, mode, noise, vertmap, backgrounds
     from synth.scene import SceneConfig
 
     frame = FrameConfig(camera=load_camera(camera) if camera else YCBV_CAMERA_UW, scene=SceneConfig(mode=mode),
-                        depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds)
+                        depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds,
+                        shading=shading, antialias=antialias)
     cfg = SynthConfig(n=n, out=out, frame=frame, models=models, seed=seed, workers=workers)
     made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address)
     click.echo(f"made {len(made)} frames; {out}/data_syn holds the set of {n}")

@@ -15,6 +15,7 @@ import numpy as np
 from ycbvideo.cameras import Camera
 from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
 from ycbvideo.models import ModelSet
+from ycbvideo.render.renderer import Shading
 
 from .collision import CollisionShape
 from .noise import DepthNoise, apply_depth_noise
@@ -36,6 +37,14 @@ class FrameConfig:
         backgrounds: a folder of the user's images for the background, or None (procedural).
         min_visible_pixels: objects with fewer visible pixels are left out of the annotation.
         library_seed: seed of the distractor and table libraries.
+        shading: "phong": every output of a frame from one render pass (Blinn-Phong colour; see
+            ycbvideo.render); "pbr": pyrender's physically based, multisampled colour and a second pass
+            for the rest (the look of earlier versions, several times slower on a CPU).
+        specular: "phong": each frame's specular strength is drawn uniformly from this (min, max); (0, 0)
+            is matte.
+        shininess: "phong": each frame's Blinn-Phong exponent, drawn log-uniformly from this (min, max).
+        antialias: "phong": colour supersampled antialias x antialias per pixel (odd; 1 = off, the
+            default); labels, depth and vertex map are never blended.
     """
 
     camera: Camera
@@ -45,6 +54,23 @@ class FrameConfig:
     backgrounds: str | None = None
     min_visible_pixels: int = 50
     library_seed: int = 0
+    shading: Shading = "phong"
+    specular: tuple[float, float] = (0.0, 0.2)
+    shininess: tuple[float, float] = (8.0, 64.0)
+    antialias: int = 1
+
+    def __post_init__(self) -> None:
+        from ycbvideo.errors import BadInputError
+        from ycbvideo.render.renderer import SHADINGS
+
+        if self.shading not in SHADINGS:
+            raise BadInputError("shading", f"expected one of {', '.join(SHADINGS)}, got {self.shading!r}")
+        if not 0.0 <= self.specular[0] <= self.specular[1]:
+            raise BadInputError("specular", f"need 0 <= min <= max, got {self.specular}")
+        if not 0.0 < self.shininess[0] <= self.shininess[1]:
+            raise BadInputError("shininess", f"need 0 < min <= max, got {self.shininess}")
+        if self.antialias < 1 or self.antialias % 2 == 0 or (self.antialias > 1 and self.shading != "phong"):
+            raise BadInputError("antialias", f"an odd number >= 1, and 1 with pbr shading; got {self.antialias}")
 
 
 def collision_shapes(models: ModelSet, cfg: FrameConfig, cache_dir: str | None = None,
@@ -81,7 +107,7 @@ class SceneRenderer:
         self.scenery_keys = [f"distractor_{i:02d}" for i in range(len(dis))] + [f"table_{i:02d}" for i in range(len(tables))]
         self.n_tables = len(tables)
         self.backgrounds = list_backgrounds(cfg.backgrounds) if cfg.backgrounds else None
-        self.renderer = Renderer(models, scenery=dict(zip(self.scenery_keys, [*dis, *tables])),
+        self.renderer = Renderer(models, scenery=dict(zip(self.scenery_keys, [*dis, *tables])), shading=cfg.shading,
                                  width=cfg.camera.width, height=cfg.camera.height, znear=ZNEAR, zfar=ZFAR)
 
     def close(self) -> None:
@@ -101,7 +127,7 @@ class SceneRenderer:
         if scene.support:
             scenery.append((f"table_{int(rng.integers(self.n_tables)):02d}", T_cw))
         res = self.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True, label=True,
-                                   vertmap=self.cfg.vertmap, color=True, lights=scene.lights)
+                                   vertmap=self.cfg.vertmap, color=True, lights=scene.lights, **self.shading_of(scene))
         bg = background_image(rng, cam.width, cam.height, self.backgrounds)
         empty = res.instance == 0
         rgb = np.where(empty[..., None], bg, res.color)
@@ -124,8 +150,19 @@ class SceneRenderer:
         if res.vertmap is not None:
             vertmap = np.where((label > 0)[..., None], res.vertmap, 0).astype(np.float32)
         instance_label = renumber[instance] if len(set(n for n, _ in objects)) < len(objects) else None
-        return Frame(rgb=rgb.astype(np.uint8), depth=depth, label=label, K=K, objects=annotations,
+        return Frame(rgb=rgb.astype(np.uint8, copy=False), depth=depth, label=label, K=K, objects=annotations,
                      T_cam_from_world=T_cw, vertmap=vertmap, background_mask=label == 0, instance_label=instance_label)
+
+    def shading_of(self, scene: Scene) -> dict:
+        """The shading options of a scene's render: for "phong", its specular strength and shininess, drawn
+        from their own stream of the scene's seed (so they change neither the scene nor its background)."""
+        cfg = self.cfg
+        if cfg.shading != "phong":
+            return {"shading": cfg.shading}
+        rng = np.random.default_rng([scene.seed, 2])
+        specular = float(rng.uniform(*cfg.specular))
+        shininess = float(np.exp(rng.uniform(np.log(cfg.shininess[0]), np.log(cfg.shininess[1]))))
+        return {"shading": "phong", "specular": specular, "shininess": shininess, "antialias": cfg.antialias}
 
     def make_frame(self, seed: int) -> Frame:
         """The frame of ``seed``: its scene, then its rendering (the render draws from the same seed's stream)."""

@@ -17,7 +17,6 @@ import multiprocessing as mp
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from queue import Empty
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, ResourceError, YcbvError
@@ -166,45 +165,79 @@ def write_one(cfg: SynthConfig, index: int, frame) -> int:
     return index
 
 
-def _worker(models_dir: str, cfg: SynthConfig, tasks, results) -> None:
-    """Worker process: one renderer, frames from ``tasks`` until a None arrives."""
-    try:
-        renderer = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
-    except Exception as e:  # report instead of dying silently
-        results.put(("error", -1, _describe(e)))
-        return
-    from concurrent.futures import ThreadPoolExecutor
+# Per-process state of a pool worker, set by _init_worker in each spawned worker process (never in the
+# main process): {"cfg": SynthConfig, "renderer": SceneRenderer} or {"cfg": ..., "error": the exception}.
+_WORKER: dict = {}
 
-    # frame i is written (PNG and MAT encoders release the GIL) while frame i + 1 is drawn and rendered
-    writer = ThreadPoolExecutor(max_workers=1)
-    pending = None
-    index = -1  # the frame in hand when an error happens
+
+def _init_worker(models_dir: str, cfg: SynthConfig) -> None:
+    """Pool initializer: open this worker's renderer once. A failure is kept and raised by the worker's
+    first frame, so that it reaches the caller as itself (an initializer's exception only breaks the pool)."""
+    _WORKER["cfg"] = cfg
     try:
-        while (next_index := tasks.get()) is not None:
-            index = next_index
-            frame = renderer.make_frame(frame_seed(cfg.seed, index))
-            if pending is not None:
-                index = pending[0]
-                results.put(("done", pending[1].result(), None))
-                index = next_index
-            pending = (index, writer.submit(write_one, cfg, index, frame))
-        if pending is not None:
-            index = pending[0]
-            results.put(("done", pending[1].result(), None))
+        _WORKER["renderer"] = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
     except Exception as e:
-        results.put(("error", index, _describe(e)))
-    finally:
-        writer.shutdown(wait=True)
-        renderer.close()
+        _WORKER["error"] = e
 
 
-def _describe(e: Exception) -> tuple[str, str]:
-    """(kind, message) of a worker's exception: kind "resource" for ResourceError, else "input"/"bug"."""
-    if isinstance(e, ResourceError):
-        return "resource", str(e)
+def _make_in_worker(index: int) -> int:
+    """Pool task: make and write frame ``index`` with this worker's renderer; returns ``index``."""
+    if "error" in _WORKER:
+        raise _WORKER["error"]
+    make_one(_WORKER["renderer"], _WORKER["cfg"], index)
+    return index
+
+
+def _in_frame(e: BaseException, out: str, index: int) -> BaseException:
+    """A worker's error, of the same class (so the same exit code), its message naming the output and the
+    frame; errors that are not ycbv's (bugs) are returned as they are, with their remote traceback."""
+    where = f"{out} (frame {index})"
+    if isinstance(e, BadInputError):
+        err = type(e).__new__(type(e))
+        BadInputError.__init__(err, e.where, f"{e.problem} [{where}]")
+        return err
     if isinstance(e, YcbvError):
-        return "input", str(e)
-    return "bug", f"{type(e).__name__}: {e}"
+        return type(e)(f"{where}: {e}")
+    return e
+
+
+def _run_pool(cfg: SynthConfig, todo: list[int], models_dir: Path, progress: bool) -> list[int]:
+    """Make frames ``todo`` in ``cfg.workers`` spawned processes, each with one renderer (opened by the
+    pool's initializer); at most two frames per worker are queued at a time. The first failure stops the
+    run and is raised here as its own class; a worker that dies (killed, out of memory) is a ResourceError."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    from ycbvideo.progress import progress_bar
+
+    n_workers = min(cfg.workers, len(todo))
+    queue = list(reversed(todo))
+    made: list[int] = []
+    ctx = mp.get_context("spawn")  # never fork a process that may hold an EGL context
+    with progress_bar(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05) as bar, \
+            ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker, initargs=(str(models_dir), cfg)) as pool:
+        in_flight = {}
+        try:
+            while queue or in_flight:
+                while queue and len(in_flight) < 2 * n_workers:
+                    index = queue.pop()
+                    in_flight[pool.submit(_make_in_worker, index)] = index
+                finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    index = in_flight.pop(f)
+                    try:
+                        made.append(f.result())
+                    except BrokenProcessPool:
+                        raise ResourceError(
+                            f"{cfg.out}: a synth worker died while making frame {index} (killed, or out of memory); "
+                            "rerun the same command to make the missing frames") from None
+                    except Exception as e:
+                        raise _in_frame(e, cfg.out, index) from None
+                    bar.update(1)
+        finally:
+            for f in in_flight:
+                f.cancel()
+    return made
 
 
 def _run_ray(cfg: SynthConfig, todo: list[int], models_dir: Path, address: str, progress: bool) -> list[int]:
@@ -252,39 +285,4 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
     warm_caches(ModelSet.load(models_dir), cfg.frame, str(cache_dir(cfg.out)))
     if ray_address is not None:
         return _run_ray(cfg, todo, models_dir, ray_address, progress)
-    ctx = mp.get_context("spawn")  # never fork a process that may hold an EGL context
-    tasks, results = ctx.Queue(), ctx.Queue()
-    n_workers = min(cfg.workers, len(todo))
-    for i in todo:
-        tasks.put(i)
-    for _ in range(n_workers):
-        tasks.put(None)
-    procs = [ctx.Process(target=_worker, args=(str(models_dir), cfg, tasks, results), daemon=True) for _ in range(n_workers)]
-    for p in procs:
-        p.start()
-    made: list[int] = []
-    bar = progress_bar(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05)
-    try:
-        while len(made) < len(todo):
-            try:
-                kind, index, msg = results.get(timeout=5.0)
-            except Empty:
-                if not any(p.is_alive() for p in procs):
-                    raise ResourceError(f"{cfg.out}: synth workers died (exit codes {[p.exitcode for p in procs]})") from None
-                continue
-            if kind == "error":
-                where = f"frame {index}" if index >= 0 else "worker start"
-                err_kind, text = msg
-                if err_kind == "input":
-                    raise BadInputError(f"{cfg.out} ({where})", text)
-                raise ResourceError(f"{cfg.out}: {where}: {text}")
-            made.append(index)
-            bar.update(1)
-    finally:
-        bar.close()
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-        for p in procs:
-            p.join(timeout=10)
-    return made
+    return _run_pool(cfg, todo, models_dir, progress)

@@ -44,7 +44,8 @@ def test_frames_read_back_and_agree_with_a_re_render(synth_set, primitive_models
     slab = __import__("synth.scenery", fromlist=["table_library"]).table_library(0, count=1)[0]
     from synth.compose import ZFAR, ZNEAR
 
-    with Renderer(models, scenery={"table": slab}, width=160, height=120, znear=ZNEAR, zfar=ZFAR) as r:
+    with Renderer(models, scenery={"table": slab}, width=160, height=120, znear=ZNEAR, zfar=ZFAR,
+                  shading=synth_set.frame.shading) as r:
         for key in keys:
             f = index.read(key)
             assert 1 <= len(f.objects) <= 8  # 5-8 in the scene; those out of view are left out
