@@ -1,12 +1,17 @@
 """A torch Dataset mapping YCB-Video frames (ycbvideo records) to PoseCNN training targets.
 
-Item ``i`` reads ``keys[i]`` through ``ycbvideo.dataset_index.DatasetIndex.read``, resizes it to the
+Item ``i`` reads ``keys[i]`` through the index's ``read`` (``ycbvideo.datasets.open_dataset``: a YCB-Video
+root or a packed dataset), resizes it to the
 network's input size (half-pixel convention: K is scaled with it), and builds the targets
 (``posecnn.targets``). With ``augment``, colours are jittered and the background of synthetic frames
 (their RGBA alpha) is replaced by a random smooth colour field; the random numbers of item ``i`` come
 from ``numpy.random.default_rng([seed, epoch, i])``, so an item is the same whenever it is read.
 
 ``mixed_keys`` draws an epoch's keys from real and synthetic frames at a synthetic ratio.
+
+Class ids are those of the dataset's object set (1-based, gaps allowed); the network has n = max id + 1
+class outputs. Several instances of one class are kept apart by the frame's instance mask
+(``-instance.png``) where it has one, else by ``targets.instance_map``.
 
 A sample (dict; M = ``max_objects``, m = ``model_points``, n classes, H x W the network input):
     image (3, H, W) float32 ImageNet-normalised RGB; label (H, W) int64; center_target, center_weight
@@ -25,7 +30,7 @@ import cv2
 import numpy as np
 import torch
 
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.datasets import FrameIndex
 from ycbvideo.errors import BadInputError
 from ycbvideo.frame import Frame
 from ycbvideo.geometry import matrix_to_quat, project
@@ -115,11 +120,26 @@ def network_image(rgb: np.ndarray, network: NetworkConfig) -> torch.Tensor:
     return normalize_image(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
 
 
+def frame_instances(frame: Frame, poses: np.ndarray) -> np.ndarray:
+    """(H, W) int64 index of the object (meta order) each pixel shows, -1 for none: from the frame's
+    instance mask where it has one (pixels whose instance's class disagrees with the label are -1),
+    else split from the class label (``targets.instance_map``)."""
+    class_ids = frame.class_ids
+    if frame.instance_label is None or not len(class_ids):
+        return instance_map(frame.label, class_ids, poses, frame.K, frame.vertmap)
+    inst = frame.instance_label.astype(np.int64) - 1
+    if inst.shape != frame.label.shape or int(inst.max(initial=-1)) >= len(class_ids):
+        raise BadInputError(frame.key or "frame", f"instance mask {inst.shape} with index up to {int(inst.max()) + 1} "
+                                                  f"does not fit the label {frame.label.shape} and {len(class_ids)} objects")
+    ok = (inst >= 0) & (class_ids[np.maximum(inst, 0)] == frame.label)
+    return np.where(ok, inst, -1)
+
+
 class PoseCNNDataset(torch.utils.data.Dataset):
     """Training/evaluation samples of PoseCNN from frames of a YCB-Video root.
 
     Args:
-        index: the dataset root's DatasetIndex.
+        index: the dataset's index (``open_dataset``: DatasetIndex or PackedIndex).
         keys: the frames, item i = keys[i] (e.g. from ``mixed_keys``, or an image set).
         models: object models (their ``points``); objects of classes without a model get
             ``has_model`` False and zero points.
@@ -128,7 +148,7 @@ class PoseCNNDataset(torch.utils.data.Dataset):
         seed, epoch: of the augmentation random numbers (``set_epoch`` changes the epoch).
     """
 
-    def __init__(self, index: DatasetIndex, keys: list[str], models: ModelSet | None, network: NetworkConfig,
+    def __init__(self, index: FrameIndex, keys: list[str], models: ModelSet | None, network: NetworkConfig,
                  config: DataConfig | None = None, seed: int = 0, epoch: int = 0) -> None:
         self.index = index
         self.keys = list(keys)
@@ -173,7 +193,7 @@ class PoseCNNDataset(torch.utils.data.Dataset):
         H, W = net.input_height, net.input_width
         class_ids = frame.class_ids
         poses = np.stack([o.T_cam_from_obj for o in frame.objects]) if N else np.zeros((0, 4, 4))
-        inst_full = instance_map(frame.label, class_ids, poses, frame.K, frame.vertmap)
+        inst_full = frame_instances(frame, poses)
         inst = resize_nearest(inst_full, H, W)
         K = resize_intrinsics(frame.K, W / frame.width, H / frame.height)
         label = np.where(inst >= 0, class_ids[np.maximum(inst, 0)] if N else 0, 0)

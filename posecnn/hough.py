@@ -2,8 +2,10 @@
 
 For each class, the pixels labelled with it vote along their predicted rays (unit direction towards the
 object centre) into an accumulator over candidate centres (cells of ``cell`` pixels). Centres are the
-accumulator's maxima after non-maximum suppression, kept where their score passes a threshold, so a class
-that appears several times gives several centres. A pixel is an inlier of a centre when its direction
+accumulator's maxima after non-maximum suppression, kept where their support passes three thresholds (the
+peak's votes, the number of inlier pixels, and the share of inliers among the class's pixels around
+them: rays that agree), taken one at a time so that each instance's own rays are spent, so a class that appears several times gives several centres and
+pixels whose directions point anywhere give none. A pixel is an inlier of a centre when its direction
 points at it within ``inlier_cos``; a pixel pointing at two centres belongs to the nearer. Each centre is
 then refined to sub-pixel precision as the least-squares intersection of its inliers' rays (an addition
 to the paper, which stops at the accumulator's resolution). Tz is the mean predicted depth of the inliers,
@@ -34,8 +36,12 @@ class HoughConfig:
         inlier_cos: cosine between a pixel's direction and the direction to a centre above which the
             pixel is an inlier of that centre (0.99 ~ 8.1 degrees).
         min_vote_fraction: a centre's accumulator score must reach this fraction of its class's voting
-            pixels.
+            pixels, and the votes ``min_inliers`` pixels would cast (at the voting rate).
         min_inliers: a centre needs at least this many inlier pixels.
+        min_agreement: and around its inliers (median over them, ``agreement_window`` pixels square) at
+            least this share of the unclaimed pixels of the class must be inliers too: an object's rays
+            agree, those of pixels pointing anywhere do not (~2.5 % of them at inlier_cos 0.99).
+        agreement_window: side of that neighbourhood, pixels (odd).
         min_pixels: classes with fewer labelled pixels are skipped.
         nms_radius: non-maximum suppression window half-size, in cells.
         min_separation: centres closer than this (pixels) after refinement are one instance.
@@ -48,8 +54,10 @@ class HoughConfig:
     cell: int = 4
     max_voting_pixels: int = 1024
     inlier_cos: float = 0.99
-    min_vote_fraction: float = 0.1
+    min_vote_fraction: float = 0.02
     min_inliers: int = 20
+    min_agreement: float = 0.3
+    agreement_window: int = 5
     min_pixels: int = 20
     nms_radius: int = 2
     min_separation: float = 6.0
@@ -63,6 +71,10 @@ class HoughConfig:
             raise BadInputError("hough config", "cell, max_voting_pixels, max_instances must be >= 1, nms_radius >= 0")
         if not -1.0 < self.inlier_cos < 1.0:
             raise BadInputError("hough config inlier_cos", f"must be in (-1, 1), got {self.inlier_cos}")
+        if not 0.0 <= self.min_agreement <= 1.0:
+            raise BadInputError("hough config min_agreement", f"must be in [0, 1], got {self.min_agreement}")
+        if self.agreement_window < 1 or self.agreement_window % 2 == 0:
+            raise BadInputError("hough config agreement_window", f"must be an odd number >= 1, got {self.agreement_window}")
         if self.margin < 0 or self.refine_iterations < 0:
             raise BadInputError("hough config", "margin and refine_iterations must be >= 0")
 
@@ -190,36 +202,118 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, pixels: torch.
     return torch.where(good[:, None], torch.stack([u, v], dim=1), centers)
 
 
+def _local_share(inlier: torch.Tensor, pixels: torch.Tensor, window: int) -> torch.Tensor:
+    """(N,) for each pixel, the share of the pixels in its ``window`` x ``window`` neighbourhood that are
+    inliers: near 1 inside an object whose rays agree, near the chance rate among pixels pointing
+    anywhere. Computed on the pixels' bounding box only.
+
+    Args:
+        inlier: (N,) bool; pixels: (N, 2) integer-valued (u, v), N >= 1.
+    """
+    r = window // 2
+    u, v = pixels[:, 0].long(), pixels[:, 1].long()
+    u, v = u - u.min(), v - v.min()
+    # integral images of the pixels and the inliers, with r + 1 zero rows/columns before and r after
+    grids = torch.zeros(2, int(v.max()) + 2 * r + 2, int(u.max()) + 2 * r + 2, device=pixels.device)
+    grids[0, v + r + 1, u + r + 1] = 1.0
+    grids[1, v[inlier] + r + 1, u[inlier] + r + 1] = 1.0
+    S = grids.cumsum(1).cumsum(2)
+    lo_v, lo_u, hi_v, hi_u = v, u, v + 2 * r + 1, u + 2 * r + 1
+    box = S[:, hi_v, hi_u] - S[:, lo_v, hi_u] - S[:, hi_v, lo_u] + S[:, lo_v, lo_u]  # (2, N) window sums
+    return box[1] / box[0].clamp_min(1e-9)
+
+
+def _agreement(inlier: torch.Tensor, pixels: torch.Tensor, window: int) -> float:
+    """Median of ``_local_share`` over the inliers (0 without inliers): high for an object, not lowered
+    by a few stray inliers far from it."""
+    if not bool(inlier.any()):
+        return 0.0
+    return float(_local_share(inlier, pixels, window)[inlier].median())
+
+
+def _drop_strays(owner: torch.Tensor, pixels: torch.Tensor, k: int, cfg: HoughConfig) -> torch.Tensor:
+    """``owner`` with the inliers whose neighbourhood disagrees (``_local_share`` < ``min_agreement``:
+    pixels elsewhere whose rays happen to cross the centre) set to -1."""
+    out = owner.clone()
+    for j in range(k):
+        mine = owner == j
+        if bool(mine.any()):
+            stray = mine & (_local_share(mine, pixels, cfg.agreement_window) < cfg.min_agreement)
+            out[stray] = -1
+    return out
+
+
+def _cell_centre(cell: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:
+    """(2,) pixel (u, v) at the centre of accumulator cell (i, j)."""
+    return (cell.flip(0).to(dtype) + 0.5) * cfg.cell - 0.5 - cfg.margin
+
+
 def _class_instances(pixels: torch.Tensor, directions: torch.Tensor, height: int, width: int,
                      cfg: HoughConfig) -> tuple[torch.Tensor, ...] | None:
-    """Centres (K, 2), owner (N,), votes (K,) of one class's pixels, or None where none is found."""
+    """Centres (K, 2), owner (N,), votes (K,) of one class's pixels, or None where none is found.
+
+    Instances are taken one at a time, best first: the accumulator's highest peak is refined with the
+    pixels not yet claimed; it is an instance where it has ``min_inliers`` inliers, its inliers' neighbours
+    agree with it (``_agreement`` >= ``min_agreement``), and it lies ``min_separation`` from the
+    instances before it. An instance's inliers are claimed and their votes taken out of the
+    accumulator (so its own rays make no second peak); a rejected peak's window is cleared. Then every
+    pixel goes to the nearest instance it points at, less the strays whose neighbours disagree
+    (``_drop_strays``), and the centres are refined together (more rounds where there are several:
+    rays of two instances in line with each other go to the first found until the second is placed).
+    """
     n = pixels.shape[0]
     voters = torch.linspace(0, n - 1, min(n, cfg.max_voting_pixels), device=pixels.device).round().long()
-    acc = vote_accumulator(pixels[voters], directions[voters], height, width, cfg.cell, cfg.margin,
-                           cfg.max_ray_length)
-    cells, votes = _peaks(acc, cfg.nms_radius, cfg.min_vote_fraction * voters.numel(), cfg.max_instances)
-    if votes.numel() == 0:
+    is_voter = torch.zeros(n, dtype=torch.bool, device=pixels.device)
+    is_voter[voters] = True
+
+    def votes_of(sel: torch.Tensor) -> torch.Tensor:
+        return vote_accumulator(pixels[sel], directions[sel], height, width, cfg.cell, cfg.margin, cfg.max_ray_length)
+
+    acc = votes_of(voters)
+    # a peak is worth a look where its votes could come from min_inliers pixels (at the voting rate)
+    min_score = max(cfg.min_vote_fraction * voters.numel(), cfg.min_inliers * voters.numel() / n)
+    free = torch.ones(n, dtype=torch.bool, device=pixels.device)
+    centers: list[torch.Tensor] = []
+    votes: list[torch.Tensor] = []
+    r = cfg.nms_radius
+    for _ in range(3 * cfg.max_instances):  # accepted plus rejected peaks
+        if len(centers) == cfg.max_instances:
+            break
+        cells, score = _peaks(acc, r, min_score, 1)
+        if score.numel() == 0:
+            break
+        idx = torch.nonzero(free)[:, 0]
+        c = _cell_centre(cells[0], cfg, pixels.dtype)[None]
+        owner = _assign(c, pixels[idx], directions[idx], cfg.inlier_cos)
+        for _ in range(cfg.refine_iterations):
+            c = _ray_intersection(c, owner, pixels[idx], directions[idx])
+            owner = _assign(c, pixels[idx], directions[idx], cfg.inlier_cos)
+        far = all(float((c[0] - o).norm()) >= cfg.min_separation for o in centers)
+        good = (far and int((owner >= 0).sum()) >= cfg.min_inliers
+                and _agreement(owner >= 0, pixels[idx], cfg.agreement_window) >= cfg.min_agreement)
+        if not good:
+            i, j = cells[0].tolist()
+            acc[max(i - r, 0): i + r + 1, max(j - r, 0): j + r + 1] = 0
+            continue
+        mine = idx[owner >= 0]
+        centers.append(c[0])
+        votes.append(score[0])
+        free[mine] = False
+        left = torch.nonzero(free & is_voter)[:, 0]
+        if left.numel() < min_score:  # too few rays left for another peak
+            break
+        claimed = mine[is_voter[mine]]  # take the claimed votes out, or count the rest anew: the cheaper
+        acc = (acc - votes_of(claimed)).clamp_min(0) if claimed.numel() < left.numel() else votes_of(left)
+    if not centers:
         return None
-    centers = (cells.flip(1).to(pixels.dtype) + 0.5) * cfg.cell - 0.5 - cfg.margin  # (u, v)
-    owner = _assign(centers, pixels, directions, cfg.inlier_cos)
-    for _ in range(cfg.refine_iterations):
-        centers = _ray_intersection(centers, owner, pixels, directions)
-        owner = _assign(centers, pixels, directions, cfg.inlier_cos)
-    # one instance per cluster of centres; the best-voted survives; then enough inliers
-    keep = torch.ones(centers.shape[0], dtype=torch.bool, device=pixels.device)
-    sep = (centers[:, None] - centers[None]).norm(dim=2) < cfg.min_separation
-    for k in range(1, centers.shape[0]):  # K <= max_instances: a loop over candidates, not pixels
-        keep[k] = not bool((sep[k, :k] & keep[:k]).any())
-    counts = torch.bincount(owner[owner >= 0], minlength=centers.shape[0])
-    keep &= counts >= cfg.min_inliers
-    if not bool(keep.any()):
-        return None
-    centers, votes = centers[keep], votes[keep]
-    owner = _assign(centers, pixels, directions, cfg.inlier_cos)
-    if cfg.refine_iterations:
-        centers = _ray_intersection(centers, owner, pixels, directions)
-        owner = _assign(centers, pixels, directions, cfg.inlier_cos)
-    return centers, owner, votes
+    centers_t, votes_t = torch.stack(centers), torch.stack(votes)
+    k = centers_t.shape[0]
+    owner = _drop_strays(_assign(centers_t, pixels, directions, cfg.inlier_cos), pixels, k, cfg)
+    # jointly: a centre found first may hold rays of one found later (aligned instances), so iterate
+    for _ in range(min(cfg.refine_iterations, 1) if k == 1 else 2 * cfg.refine_iterations):
+        centers_t = _ray_intersection(centers_t, owner, pixels, directions)
+        owner = _drop_strays(_assign(centers_t, pixels, directions, cfg.inlier_cos), pixels, k, cfg)
+    return centers_t, owner, votes_t
 
 
 def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np.ndarray,
@@ -287,13 +381,41 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
-                       config: HoughConfig | None = None) -> HoughDetections:
+                       config: HoughConfig | None = None, classes: list[int] | None = None) -> HoughDetections:
     """``hough_voting`` for (B, H, W) labels, (B, 3n, H, W) centre maps and (B, 3, 3) or one 3x3 K;
-    detections of all images concatenated, ``batch_index`` naming the image."""
+    detections of all images concatenated, ``batch_index`` naming the image; ``classes`` as there."""
     Ks = torch.as_tensor(np.asarray(Ks) if not torch.is_tensor(Ks) else Ks)
     parts = []
     for b in range(labels.shape[0]):
-        det = hough_voting(labels[b], centers[b], Ks if Ks.ndim == 2 else Ks[b], config)
+        det = hough_voting(labels[b], centers[b], Ks if Ks.ndim == 2 else Ks[b], config, classes)
         det.batch_index = torch.full_like(det.batch_index, b)
         parts.append(det)
     return HoughDetections.cat(parts, centers.device)
+
+
+def instance_masks(label: torch.Tensor, center: torch.Tensor, det: HoughDetections, min_cos: float = 0.9) -> torch.Tensor:
+    """(H, W) int64: which of the detections ``det`` (of this image) each pixel belongs to, -1 for none.
+
+    A pixel of class c belongs to the nearest detection of class c its predicted direction points at
+    within ``min_cos`` (looser than Hough voting's inlier test, so that the mask covers the object and
+    not only its best rays); two instances of one class get disjoint masks. Used to crop each
+    instance's depth for ICP.
+
+    Args:
+        label: (H, W) class ids; center: (3n, H, W) (nx, ny, Tz) per class; det: detections with
+            ``class_ids`` (R,) and ``centers`` (R, 2) at this resolution.
+    """
+    out = torch.full(label.shape, -1, dtype=torch.long, device=label.device)
+    with torch.no_grad():
+        for c in torch.unique(det.class_ids).tolist():
+            which = torch.nonzero(det.class_ids == c)[:, 0]
+            v, u = torch.nonzero(label == c, as_tuple=True)
+            if v.numel() == 0 or 3 * c + 1 >= center.shape[0]:
+                continue
+            dirs = center[3 * c: 3 * c + 2, v, u].T.float()
+            dirs = dirs / dirs.norm(dim=1, keepdim=True).clamp_min(1e-6)
+            pixels = torch.stack([u, v], dim=1).float()
+            owner = _assign(det.centers[which].float(), pixels, dirs, min_cos)
+            ok = owner >= 0
+            out[v[ok], u[ok]] = which[owner[ok]]
+    return out

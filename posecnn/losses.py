@@ -5,7 +5,7 @@
   object masks only (the targets' weights say where).
 - Rotation: PoseLoss ``PLoss = 1/(2m) sum_x |R(q~) x - R(q) x|^2`` and ShapeMatch-Loss
   ``SLoss = 1/(2m) sum_x1 min_x2 |R(q~) x1 - R(q) x2|^2`` on m model points (metres); each RoI takes
-  SLoss where its class is symmetric under the chosen convention (``ycbvideo.classes.is_symmetric``),
+  SLoss where its class is an ADD-S object of the dataset's object set (``ObjectSet.symmetric_mask``),
   PLoss otherwise.
 
 Quaternions are (w, x, y, z); they are normalised before use.
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from ycbvideo.classes import NUM_CLASSES, SymmetryConvention, class_name, is_symmetric
 from ycbvideo.errors import BadInputError
+from ycbvideo.objects import ObjectSet, SymmetryConvention
 
 
 def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -84,11 +84,17 @@ def shape_match_loss(q_pred: torch.Tensor, q_true: torch.Tensor, points: torch.T
     return 0.5 * sq.clamp_min(0.0).min(dim=2).values.mean(dim=1)
 
 
-def symmetric_classes(convention: SymmetryConvention = "ycbv", num_classes: int = NUM_CLASSES + 1) -> torch.Tensor:
-    """(num_classes,) bool: index c is True where class c (1-based, 0 = background) is symmetric."""
-    flags = [False] + [is_symmetric(class_name(c), convention) for c in range(1, min(num_classes, NUM_CLASSES + 1))]
-    flags += [False] * (num_classes - len(flags))
-    return torch.tensor(flags, dtype=torch.bool)
+def symmetric_classes(objects: ObjectSet, num_classes: int | None = None) -> torch.Tensor:
+    """(num_classes,) bool: index c is True where id c is an ADD-S object of ``objects`` (0, the
+    background, and ids the set does not use are False). ``num_classes`` defaults to the set's
+    (max id + 1); a larger one pads with False, a smaller one is an error."""
+    mask = objects.symmetric_mask()
+    n = mask.size if num_classes is None else int(num_classes)
+    if n < mask.size:
+        raise BadInputError("num_classes", f"{n} outputs cannot hold the object set's ids up to {objects.max_id}")
+    out = torch.zeros(n, dtype=torch.bool)
+    out[: mask.size] = torch.from_numpy(mask)
+    return out
 
 
 def rotation_loss(q_pred: torch.Tensor, q_true: torch.Tensor, points: torch.Tensor, symmetric: torch.Tensor) -> torch.Tensor:
@@ -112,7 +118,9 @@ class LossConfig:
     Attributes:
         semantic_weight, center_weight, rotation_weight: factors of the three terms in the total.
         smooth_l1_beta: smooth L1 transition of the centre loss.
-        symmetry: convention choosing SLoss ("ycbv": PoseCNN's five symmetric objects; or "bop").
+        symmetry: for a dataset of the YCB-Video set, which published convention marks its ADD-S objects
+            ("ycbv": PoseCNN's five; "bop": BOP's eight); other sets carry their own flags. The objects
+            that get SLoss are those the set marks (``symmetric_classes``).
         balance_classes: weight the cross-entropy so that each class present in the batch counts the
             same (``balanced_class_weights``; not in the paper: it speeds up learning the objects against
             a background that covers most pixels).
@@ -128,7 +136,7 @@ class LossConfig:
 
 def posecnn_losses(outputs: dict[str, torch.Tensor], targets: dict[str, torch.Tensor],
                    roi_class_ids: torch.Tensor, roi_quaternions: torch.Tensor, roi_points: torch.Tensor,
-                   config: LossConfig | None = None) -> dict[str, torch.Tensor]:
+                   config: LossConfig | None = None, symmetric: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """The loss terms and their weighted total.
 
     Args:
@@ -136,12 +144,18 @@ def posecnn_losses(outputs: dict[str, torch.Tensor], targets: dict[str, torch.Te
         targets: ``label`` (B, H, W), ``center_target`` and ``center_weight`` (B, 3n, H, W).
         roi_class_ids: (R,) class of each RoI; roi_quaternions: (R, 4) true quaternions;
         roi_points: (R, m, 3) model points of each RoI's object.
+        symmetric: (n,) bool per class id, True where the class takes SLoss (``symmetric_classes`` of
+            the dataset's object set); None: no class does (PLoss for every RoI).
     Returns:
         {"semantic", "center", "rotation", "total"} scalars.
     """
     cfg = config or LossConfig()
     n = outputs["semantic"].shape[1]
-    sym = symmetric_classes(cfg.symmetry, n).to(roi_class_ids.device)[roi_class_ids.long()]
+    if symmetric is None:
+        symmetric = torch.zeros(n, dtype=torch.bool)
+    if symmetric.shape != (n,):
+        raise BadInputError("symmetric", f"expected ({n},) flags, one per class output, got {tuple(symmetric.shape)}")
+    sym = symmetric.to(roi_class_ids.device)[roi_class_ids.long()]
     out = {
         "semantic": semantic_loss(outputs["semantic"], targets["label"],
                                   balanced_class_weights(targets["label"], n) if cfg.balance_classes else None),

@@ -25,7 +25,6 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ycbvideo.classes import NUM_CLASSES
 from ycbvideo.errors import BadInputError, MissingFileError
 
 from .roi_align import roi_align
@@ -45,7 +44,9 @@ class NetworkConfig:
     """Sizes of a PoseCNN network.
 
     Attributes:
-        num_classes: n, the number of semantic classes including the background (YCB-Video: 22).
+        num_classes: n, the number of semantic outputs: the object set's largest id + 1 (class 0 is the
+            background; ids a set leaves unused keep their unused outputs). Training sets it from the
+            dataset's set (``ObjectSet.num_classes``); the default, 22, is the YCB-Video set's.
         input_width, input_height: the image size the network is trained and run at (pixels).
         width_multiplier: scale of VGG16's channel widths (1.0 = the paper; 0.25 for a CPU).
         semantic_channels: embedding width of the semantic branch (paper: 64).
@@ -58,7 +59,7 @@ class NetworkConfig:
             instead of the paper's full channel-mixing deconvolutions; 1/channels of their cost.
     """
 
-    num_classes: int = NUM_CLASSES + 1
+    num_classes: int = 22
     input_width: int = 640
     input_height: int = 480
     width_multiplier: float = 1.0

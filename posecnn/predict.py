@@ -1,10 +1,15 @@
 """PoseCNN inference: frames -> predicted poses in ycbvideo.predictions' format, optionally ICP-refined.
 
-Per image: the semantic scores' argmax gives the labels, Hough voting (posecnn.hough) gives each instance's
-centre, Tz, translation and box, the rotation branch gives its quaternion on that box, and the pose is
-``T_cam_from_obj = [R(q) | T]``. The network runs at its input size; boxes are mapped back to the frame's
-pixels (half-pixel convention). With ``refine="icp"`` each pose is refined with the frame's depth inside
-the predicted label of its class (within its box, grown by ``icp_box_margin``).
+Per image: the semantic scores' argmax over the background and the object set's classes gives the labels,
+Hough voting (posecnn.hough) gives every instance it finds (several per class where the votes support
+them) with its centre, Tz, translation and box, the rotation branch gives its quaternion on that box, and
+the pose is ``T_cam_from_obj = [R(q) | T]``. The network runs at its input size; boxes are mapped back to
+the frame's pixels (half-pixel convention). With ``refine="icp"`` each instance is refined on its own with
+the frame's depth inside its instance mask (``hough.instance_masks``: the pixels of its class whose rays
+point at it), within its box grown by ``icp_box_margin``.
+
+Object sets: a checkpoint records the set it was trained on (``posecnn.objectsets``); predictions carry
+that set's ids and names, and ``run_predict`` refuses a dataset whose set differs.
 """
 
 from __future__ import annotations
@@ -16,17 +21,19 @@ from typing import Literal
 import numpy as np
 import torch
 
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.datasets import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.frame import Frame
 from ycbvideo.geometry import make_pose, quat_to_matrix
 from ycbvideo.models import ModelSet
+from ycbvideo.objects import ObjectSet
 from ycbvideo.predictions import PredictedObject, Predictions, write_predictions
 
 from .dataset import network_image
-from .hough import HoughConfig, HoughDetections, hough_voting_batch
+from .hough import HoughConfig, HoughDetections, hough_voting_batch, instance_masks
 from .icp import ICPConfig, MeshRaycaster, refine_pose
 from .network import NetworkConfig, PoseCNN
+from .objectsets import checkpoint_objects, require_same
 from .targets import resize_intrinsics, resize_nearest
 
 
@@ -38,7 +45,9 @@ class PredictConfig:
         hough: Hough voting thresholds.
         refine: "none", or "icp" (needs depth and object meshes).
         icp: ICP settings.
-        icp_box_margin: pixels added around a detection's box to crop its label for ICP.
+        icp_box_margin: pixels added around a detection's box to crop its instance mask for ICP.
+        icp_mask_cos: a pixel of the class belongs to an instance's ICP mask where its predicted ray
+            points at the instance's centre within this cosine (0.9 ~ 26 degrees).
         batch_size: frames per forward pass.
     """
 
@@ -46,6 +55,7 @@ class PredictConfig:
     refine: Literal["none", "icp"] = "none"
     icp: ICPConfig = field(default_factory=ICPConfig)
     icp_box_margin: int = 8
+    icp_mask_cos: float = 0.9
     batch_size: int = 4
 
 
@@ -55,25 +65,58 @@ class NetworkPrediction:
 
     Attributes:
         labels: (B, H, W) int64 argmax labels; detections: HoughDetections; quaternions: (R, 4).
+        instances: (B, H, W) int64 instance masks, or None where not asked for: at each pixel, the
+            number (0, 1, ...) of the detection of that image it belongs to, in ``poses_of`` order; -1 none.
     """
 
     labels: torch.Tensor
     detections: HoughDetections
     quaternions: torch.Tensor
+    instances: torch.Tensor | None = None
+
+
+def allowed_labels(semantic: torch.Tensor, classes: list[int] | None) -> torch.Tensor:
+    """(B, H, W) argmax of (B, n, H, W) class scores over the background and ``classes`` only (all n
+    where None): outputs of ids the object set does not use never win."""
+    if classes is None:
+        return semantic.argmax(dim=1)
+    allowed = torch.zeros(semantic.shape[1], dtype=torch.bool, device=semantic.device)
+    ids = torch.as_tensor([int(c) for c in classes], dtype=torch.long, device=semantic.device)
+    if ids.numel() and (int(ids.min()) < 1 or int(ids.max()) >= semantic.shape[1]):
+        raise BadInputError("classes", f"ids {classes} do not fit a network of {semantic.shape[1]} class outputs")
+    allowed[0] = True
+    allowed[ids] = True
+    return semantic.masked_fill(~allowed[None, :, None, None], float("-inf")).argmax(dim=1)
 
 
 @torch.no_grad()
-def run_network(model: PoseCNN, images: torch.Tensor, Ks: torch.Tensor, hough: HoughConfig | None = None) -> NetworkPrediction:
+def run_network(model: PoseCNN, images: torch.Tensor, Ks: torch.Tensor, hough: HoughConfig | None = None,
+                classes: list[int] | None = None, masks_cos: float | None = None) -> NetworkPrediction:
     """Labels, Hough detections and quaternions of (B, 3, H, W) normalised images with (B, 3, 3) K at
-    the network resolution. The model is used as given (call ``model.eval()`` first)."""
+    the network resolution. The model is used as given (call ``model.eval()`` first).
+
+    Args:
+        classes: the object set's ids: labels are chosen among them and the background, and only they
+            are voted for; None: every class output.
+        masks_cos: where given, also each detection's instance mask (``hough.instance_masks`` at this
+            cosine) in ``instances``.
+    """
     semantic, center, f8, f16 = model.dense(images)
-    labels = semantic.argmax(dim=1)
-    det = hough_voting_batch(labels, center, Ks, hough)
+    labels = allowed_labels(semantic, classes)
+    det = hough_voting_batch(labels, center, Ks, hough, classes)
     if len(det):
         quats = model.rotation(f8, f16, det.batch_index, det.boxes, det.class_ids)
     else:
         quats = images.new_zeros((0, 4))
-    return NetworkPrediction(labels, det, quats)
+    instances = None
+    if masks_cos is not None:
+        instances = torch.full_like(labels, -1)
+        for b in range(labels.shape[0]):
+            sel = torch.nonzero(det.batch_index == b)[:, 0]
+            if sel.numel():
+                part = HoughDetections(*(getattr(det, f)[sel] for f in HoughDetections.__dataclass_fields__))
+                instances[b] = instance_masks(labels[b], center[b], part, masks_cos)
+    return NetworkPrediction(labels, det, quats, instances)
 
 
 def _box_to_frame(box: np.ndarray, sx: float, sy: float) -> tuple[float, float, float, float]:
@@ -82,46 +125,59 @@ def _box_to_frame(box: np.ndarray, sx: float, sy: float) -> tuple[float, float, 
     return ((x1 + 0.5) / sx - 0.5, (y1 + 0.5) / sy - 0.5, (x2 + 0.5) / sx - 0.5, (y2 + 0.5) / sy - 0.5)
 
 
-def poses_of(pred: NetworkPrediction, b: int, sx: float, sy: float) -> list[PredictedObject]:
-    """The predicted objects of image ``b`` (boxes in frame pixels, scale (sx, sy) = network / frame).
-    Score: the number of inlier pixels of the detection."""
+def poses_of(pred: NetworkPrediction, b: int, sx: float, sy: float,
+             objects: ObjectSet | None = None) -> list[PredictedObject]:
+    """The predicted objects of image ``b``, one per detection (boxes in frame pixels, scale (sx, sy) =
+    network / frame), named by ``objects`` (default: the YCB-Video set). Score: the number of inlier
+    pixels of the detection."""
     det = pred.detections
     sel = torch.nonzero(det.batch_index == b)[:, 0].tolist()
     out = []
     for k in sel:
         R = quat_to_matrix(pred.quaternions[k].double().cpu().numpy())
         T = make_pose(R, det.translations[k].double().cpu().numpy())
-        out.append(PredictedObject(int(det.class_ids[k]), float(det.inliers[k]), T,
-                                   _box_to_frame(det.boxes[k].cpu().numpy(), sx, sy)))
+        cid = int(det.class_ids[k])
+        out.append(PredictedObject(cid, float(det.inliers[k]), T, _box_to_frame(det.boxes[k].cpu().numpy(), sx, sy),
+                                   object_name=None if objects is None else objects.name_of(cid)))
     return out
 
 
-def refine_objects(objects: list[PredictedObject], frame: Frame, label_net: np.ndarray,
-                   raycasters: dict[str, MeshRaycaster], config: PredictConfig) -> list[PredictedObject]:
-    """ICP-refine each object with the frame's depth inside its class's predicted label (upsampled to the
-    frame) and its box; objects without a mesh or frames without depth are left as they are."""
+def refine_objects(objects: list[PredictedObject], frame: Frame, instances_net: np.ndarray,
+                   raycasters: dict[int, MeshRaycaster], config: PredictConfig) -> list[PredictedObject]:
+    """ICP-refine each object on its own with the frame's depth inside its instance mask (upsampled to the
+    frame) and its box grown by ``icp_box_margin``; objects without a mesh or frames without depth are
+    left as they are.
+
+    Args:
+        objects: the image's predicted objects, in ``poses_of`` order; instances_net: (h, w) int64 at the
+            network resolution, object i's pixels = i (``NetworkPrediction.instances``); raycasters:
+            class id -> mesh.
+    """
     if frame.depth is None:
         return objects
-    label = resize_nearest(label_net, frame.height, frame.width)
+    inst = resize_nearest(instances_net, frame.height, frame.width)
     out = []
     for i, o in enumerate(objects):
-        rc = raycasters.get(o.name)
+        rc = raycasters.get(o.class_id)
         if rc is None:
             out.append(o)
             continue
         m = config.icp_box_margin
         x1, y1, x2, y2 = o.box
-        box = np.zeros_like(label, dtype=bool)
+        box = np.zeros_like(inst, dtype=bool)
         box[max(int(y1) - m, 0): int(y2) + m + 1, max(int(x1) - m, 0): int(x2) + m + 1] = True
-        res = refine_pose(frame.depth, (label == o.class_id) & box, frame.K, rc, o.T_cam_from_obj, config.icp,
+        res = refine_pose(frame.depth, (inst == i) & box, frame.K, rc, o.T_cam_from_obj, config.icp,
                           rng=np.random.default_rng(i))
-        out.append(PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box))
+        out.append(PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box, o.object_name))
     return out
 
 
 def predict_frames(model: PoseCNN, frames: list[Frame], config: PredictConfig | None = None,
-                   raycasters: dict[str, MeshRaycaster] | None = None) -> list[list[PredictedObject]]:
-    """Predicted objects of each frame (one forward pass for all ``frames``)."""
+                   raycasters: dict[int, MeshRaycaster] | None = None,
+                   objects: ObjectSet | None = None) -> list[list[PredictedObject]]:
+    """Predicted objects of each frame (one forward pass for all ``frames``): every instance Hough voting
+    finds, of the classes of ``objects`` (the checkpoint's set; None: every class output, YCB-Video
+    names), ICP-refined one by one where the config says so (``raycasters``: class id -> mesh)."""
     cfg = config or PredictConfig()
     net: NetworkConfig = model.config
     device = next(model.parameters()).device
@@ -131,27 +187,32 @@ def predict_frames(model: PoseCNN, frames: list[Frame], config: PredictConfig | 
         images.append(network_image(f.rgb, net))
         Ks.append(torch.from_numpy(resize_intrinsics(f.K, sx, sy)).float())
         scales.append((sx, sy))
-    pred = run_network(model, torch.stack(images).to(device), torch.stack(Ks).to(device), cfg.hough)
+    icp = cfg.refine == "icp"
+    pred = run_network(model, torch.stack(images).to(device), torch.stack(Ks).to(device), cfg.hough,
+                       None if objects is None else objects.ids, cfg.icp_mask_cos if icp else None)
     out = []
     for b, f in enumerate(frames):
-        objs = poses_of(pred, b, *scales[b])
-        if cfg.refine == "icp":
-            objs = refine_objects(objs, f, pred.labels[b].cpu().numpy(), raycasters or {}, cfg)
+        objs = poses_of(pred, b, *scales[b], objects=objects)
+        if icp:
+            objs = refine_objects(objs, f, pred.instances[b].cpu().numpy(), raycasters or {}, cfg)
         out.append(objs)
     return out
 
 
-def predict_dataset(model: PoseCNN, index: DatasetIndex, keys: list[str], config: PredictConfig | None = None,
-                    models: ModelSet | None = None, progress: bool = False) -> Predictions:
-    """Predictions for the frames ``keys`` of ``index`` (ICP meshes from ``models`` where refining)."""
+def predict_dataset(model: PoseCNN, index: FrameIndex, keys: list[str], config: PredictConfig | None = None,
+                    models: ModelSet | None = None, progress: bool = False,
+                    objects: ObjectSet | None = None) -> Predictions:
+    """Predictions for the frames ``keys`` of ``index`` (ICP meshes from ``models`` where refining),
+    of the classes of ``objects`` (the checkpoint's set; None: ``index``'s)."""
     cfg = config or PredictConfig()
     if cfg.refine not in ("none", "icp"):
         raise BadInputError("refine", f"must be 'none' or 'icp', got {cfg.refine!r}")
-    raycasters: dict[str, MeshRaycaster] = {}
+    objects = objects if objects is not None else index.objects
+    raycasters: dict[int, MeshRaycaster] = {}
     if cfg.refine == "icp":
         if models is None:
             raise BadInputError("refine icp", "needs the object models (meshes)")
-        raycasters = {m.name: MeshRaycaster.from_trimesh(m.mesh) for m in models}
+        raycasters = {objects.id_of(m.name): MeshRaycaster.from_trimesh(m.mesh) for m in models if m.name in objects}
     model.eval()
     preds: Predictions = {}
     steps = range(0, len(keys), max(cfg.batch_size, 1))
@@ -162,13 +223,14 @@ def predict_dataset(model: PoseCNN, index: DatasetIndex, keys: list[str], config
     for s in steps:
         batch = keys[s: s + cfg.batch_size]
         frames = [index.read(k, vertmap=False) for k in batch]
-        for k, objs in zip(batch, predict_frames(model, frames, cfg, raycasters)):
+        for k, objs in zip(batch, predict_frames(model, frames, cfg, raycasters, objects)):
             preds[k] = objs
     return preds
 
 
-def load_model(checkpoint: str | Path, device: str | torch.device = "cpu") -> PoseCNN:
-    """The network of a training checkpoint (its own configuration, its weights), in eval mode."""
+def load_checkpoint(checkpoint: str | Path, device: str | torch.device = "cpu") -> tuple[PoseCNN, ObjectSet]:
+    """The network of a training checkpoint (its own configuration, its weights), in eval mode, and the
+    object set it was trained on (a checkpoint without one: the YCB-Video set, with a log line)."""
     path = Path(checkpoint)
     if not path.is_file():
         raise MissingFileError(path, "checkpoint does not exist")
@@ -177,24 +239,39 @@ def load_model(checkpoint: str | Path, device: str | torch.device = "cpu") -> Po
         net = NetworkConfig.from_dict(state["network"])
         model = PoseCNN(net).to(device)
         model.load_state_dict(state["model"])
-    except (KeyError, RuntimeError, TypeError, EOFError, ValueError) as e:
+    except (KeyError, RuntimeError, TypeError, EOFError, ValueError, AttributeError) as e:
         raise BadInputError(path, f"not a PoseCNN checkpoint ({type(e).__name__}: {e})") from None
-    return model.eval()
+    objects = checkpoint_objects(state, str(path))
+    if objects.num_classes > net.num_classes:
+        raise BadInputError(path, f"its object set has ids up to {objects.max_id} but the network only "
+                                  f"{net.num_classes} class outputs")
+    return model.eval(), objects
+
+
+def load_model(checkpoint: str | Path, device: str | torch.device = "cpu") -> PoseCNN:
+    """The network of a training checkpoint, in eval mode (``load_checkpoint`` without the set)."""
+    return load_checkpoint(checkpoint, device)[0]
 
 
 def run_predict(checkpoint: str | Path, dataset: str | Path, out: str | Path, keys: list[str] | None = None,
                 image_set: str | None = None, config: PredictConfig | None = None, device: str = "cpu",
                 progress: bool = False) -> Path:
-    """Predict the frames of ``dataset`` (``keys``, or an image set, or every frame) and write the
-    predictions file ``out`` (.jsonl or .csv). Returns its path."""
+    """Predict the frames of ``dataset`` (a YCB-Video root or a pack; ``keys``, or an image set, or every
+    frame) and write the predictions file ``out`` (.jsonl or .csv). Returns its path.
+
+    Raises BadInputError naming the checkpoint and the dataset where their object sets differ.
+    """
     cfg = config or PredictConfig()
-    index = DatasetIndex(dataset)
+    if not Path(dataset).exists():
+        raise MissingFileError(dataset, "dataset root does not exist")
+    index = open_dataset(dataset)
+    model, objects = load_checkpoint(checkpoint, device)
+    require_same(objects, str(checkpoint), index.objects, str(dataset))
     if keys is None:
         keys = index.image_set(image_set) if image_set else index.keys()
     if not keys:
         raise BadInputError(str(dataset), "no frames to predict")
-    model = load_model(checkpoint, device)
-    models = ModelSet.load(index.models_dir) if cfg.refine == "icp" else None
-    preds = predict_dataset(model, index, keys, cfg, models, progress)
+    models = ModelSet.load(index.models_dir, objects=index.objects) if cfg.refine == "icp" else None
+    preds = predict_dataset(model, index, keys, cfg, models, progress, objects)
     return write_predictions(out, preds)
 

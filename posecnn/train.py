@@ -20,7 +20,12 @@ slice's classes). Rank 0 alone writes the logs, the checkpoints (the unwrapped m
 checkpoint loads in either kind of run; every rank's random state is saved, for an exact resume with the
 same world size) and runs the validations, while the others wait.
 
-Run folder (``out``): ``config.json`` (resolved config, network, seed, split sizes, versions),
+Object set: the network's outputs (segmentation classes, 3 centre channels and 4 quaternion outputs per
+class) are sized by the dataset's object set (``open_dataset(data).objects``; ids may leave gaps, n =
+max id + 1), the RoIs of its ADD-S objects take ShapeMatch-Loss, and the set is stored in config.json
+and every checkpoint; a resumed run refuses a dataset whose set numbers its objects differently.
+
+Run folder (``out``): ``config.json`` (resolved config, network, object set, seed, split sizes, versions),
 ``losses.jsonl`` (one line per step), ``val.jsonl`` (one line per validation, step 0 = untrained),
 ``checkpoints/step_NNNNNNN.pt`` every ``checkpoint_every`` steps and ``checkpoints/latest.pt``.
 Rotation training uses the ground-truth visible boxes of the objects (jittered); Hough voting has no
@@ -43,16 +48,18 @@ import torch.distributed as dist
 
 from ycbvideo import __version__ as ycbv_version
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.datasets import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.matching import matched_poses
 from ycbvideo.metrics import auc, instance_errors
 from ycbvideo.models import ModelSet
+from ycbvideo.objects import ObjectSet
 
 from .dataset import DataConfig, PoseCNNDataset, mixed_keys
 from .hough import HoughConfig
-from .losses import LossConfig, posecnn_losses
+from .losses import LossConfig, posecnn_losses, symmetric_classes
 from .network import NetworkConfig, PoseCNN, load_vgg16_weights
+from .objectsets import checkpoint_fields, checkpoint_objects, data_objects, require_same
 from .predict import poses_of, run_network
 
 CHECKPOINT_FORMAT = 1
@@ -63,10 +70,12 @@ class TrainConfig:
     """Everything a training run depends on (saved in config.json and in every checkpoint).
 
     Attributes:
-        data: YCB-Video root (data/ and/or data_syn/, models/).
+        data: YCB-Video root (data/ and/or data_syn/, models/) or a packed dataset (``ycbv pack``).
         out: run folder.
-        network: "cpu" or "paper" (NetworkConfig.named), changed by ``network_overrides``.
-        network_overrides: NetworkConfig fields to change, e.g. {"input_width": 160}.
+        network: "cpu" or "paper" (NetworkConfig.named), changed by ``network_overrides``; its
+            ``num_classes`` comes from the dataset's object set.
+        network_overrides: NetworkConfig fields to change, e.g. {"input_width": 160} (a
+            ``num_classes`` here must equal the set's).
         steps: total optimisation steps.
         batch_size: images per step.
         lr: base learning rate; momentum, weight_decay: SGD's.
@@ -120,8 +129,16 @@ class TrainConfig:
             raise BadInputError("train config", f"need lr > 0 and momentum in [0, 1), got {self.lr}, {self.momentum}")
         NetworkConfig.named(self.network, **self.network_overrides)
 
-    def network_config(self) -> NetworkConfig:
-        return NetworkConfig.named(self.network, **self.network_overrides)
+    def network_config(self, objects: ObjectSet | None = None) -> NetworkConfig:
+        """The network's configuration; with ``objects``, its ``num_classes`` that set's (max id + 1)."""
+        if objects is None:
+            return NetworkConfig.named(self.network, **self.network_overrides)
+        given = self.network_overrides.get("num_classes")
+        if given is not None and given != objects.num_classes:
+            raise BadInputError("train config network_overrides.num_classes",
+                                f"{given}, but the dataset's object set needs {objects.num_classes} (largest id "
+                                f"{objects.max_id} + the background); leave it out")
+        return NetworkConfig.named(self.network, **{**self.network_overrides, "num_classes": objects.num_classes})
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -177,7 +194,7 @@ class Split:
     val: list[str]
 
 
-def split_keys(index: DatasetIndex, val_frames: int) -> Split:
+def split_keys(index: FrameIndex, val_frames: int) -> Split:
     """Real training frames: image_sets/train.txt where it exists, else every real frame; validation:
     the first ``val_frames`` of image_sets/val.txt where it exists, else the last ``val_frames``
     synthetic frames (or real ones where there are none), held out of training."""
@@ -198,12 +215,12 @@ def split_keys(index: DatasetIndex, val_frames: int) -> Split:
 class SampleStream(torch.utils.data.Dataset):
     """Sample j of the run's stream (see the module docstring): item j mod L of epoch j div L."""
 
-    def __init__(self, index: DatasetIndex, split: Split, models: ModelSet, cfg: TrainConfig) -> None:
+    def __init__(self, index: FrameIndex, split: Split, models: ModelSet, cfg: TrainConfig, net: NetworkConfig) -> None:
         self.length = len(split.train_real) + len(split.train_syn)
         if self.length == 0:
             raise BadInputError(cfg.data, "no training frames")
         self.split, self.cfg = split, cfg
-        self.frames = PoseCNNDataset(index, [], models, cfg.network_config(), cfg.data_config, cfg.seed)
+        self.frames = PoseCNNDataset(index, [], models, net, cfg.data_config, cfg.seed)
         self._epoch_keys: dict[int, list[str]] = {}
 
     def __len__(self) -> int:
@@ -251,12 +268,15 @@ def segmentation_iou(pred: np.ndarray, gt: np.ndarray, num_classes: int) -> floa
 
 
 @torch.no_grad()
-def validate(model: PoseCNN, index: DatasetIndex, keys: list[str], models: ModelSet, cfg: TrainConfig) -> dict:
+def validate(model: PoseCNN, index: FrameIndex, keys: list[str], models: ModelSet, cfg: TrainConfig,
+             objects: ObjectSet | None = None) -> dict:
     """Segmentation IoU, ADD-S AUC and ADD(-S) AUC (percent, max 0.1 m) of ``model`` on ``keys``.
 
-    Objects whose class has no model are left out of the pose metrics.
+    ``objects``: the dataset's object set (default: ``index``'s): which classes Hough voting looks
+    for and which take ADD-S. Objects whose class has no model are left out of the pose metrics.
     """
-    net = cfg.network_config()
+    objects = objects if objects is not None else data_objects(index, cfg.loss.symmetry)
+    net = model.config
     ds = PoseCNNDataset(index, keys, models, net, DataConfig(**{**asdict(cfg.data_config), "augment": False}))
     was_training = model.training
     model.eval()
@@ -266,7 +286,7 @@ def validate(model: PoseCNN, index: DatasetIndex, keys: list[str], models: Model
         samples = [ds[i] for i in range(s, min(s + cfg.batch_size, len(keys)))]
         images = torch.stack([x["image"] for x in samples]).to(device)
         Ks = torch.stack([x["K"] for x in samples]).to(device)
-        out = run_network(model, images, Ks, cfg.hough)
+        out = run_network(model, images, Ks, cfg.hough, objects.ids)
         for b, x in enumerate(samples):
             preds.append(out.labels[b].cpu().numpy())
             gts.append(x["label"].numpy())
@@ -276,14 +296,14 @@ def validate(model: PoseCNN, index: DatasetIndex, keys: list[str], models: Model
             T_gt = x["poses"][:n].double().numpy()[keep]
             cls_all.append(cls)
             T_gt_all.append(T_gt)
-            T_est_all.append(matched_poses(cls, T_gt, poses_of(out, b, 1.0, 1.0)))
+            T_est_all.append(matched_poses(cls, T_gt, poses_of(out, b, 1.0, 1.0, objects)))
     model.train(was_training)
     cls = np.concatenate(cls_all) if cls_all else np.zeros(0, np.int64)
     result = {"frames": len(keys), "seg_iou": segmentation_iou(np.stack(preds), np.stack(gts), net.num_classes),
               "instances": int(cls.size)}
     if cls.size:
         points = {int(c): models.by_id(int(c)).points for c in np.unique(cls)}
-        err = instance_errors(cls, np.concatenate(T_est_all), np.concatenate(T_gt_all), points, cfg.loss.symmetry)
+        err = instance_errors(cls, np.concatenate(T_est_all), np.concatenate(T_gt_all), points, objects)
         result.update(adds_auc=auc(err.adds), add_or_adds_auc=auc(err.add_or_adds),
                       detected=int(np.isfinite(err.adds).sum()))
     return result
@@ -416,11 +436,13 @@ def lr_factor(step: int, cfg: TrainConfig) -> float:
 
 
 def save_checkpoint(path: Path, model: PoseCNN, opt: torch.optim.Optimizer, sched, step: int, cfg: TrainConfig,
-                    rng_ranks: list[dict] | None = None) -> None:
-    """Write the full training state (atomically); ``model`` unwrapped (no DistributedDataParallel), and
-    ``rng_ranks`` every rank's random state in a run of several processes."""
+                    rng_ranks: list[dict] | None = None, objects: ObjectSet | None = None) -> None:
+    """Write the full training state (atomically); ``model`` unwrapped (no DistributedDataParallel),
+    ``rng_ranks`` every rank's random state in a run of several processes, ``objects`` the object set the
+    network's outputs are indexed by (``objectsets.checkpoint_fields``)."""
     state = {
         "format": CHECKPOINT_FORMAT, "step": step, "config": cfg.to_dict(), "network": model.config.to_dict(),
+        **(checkpoint_fields(objects) if objects is not None else {}),
         "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
         "torch_rng": torch.get_rng_state(), "versions": versions(),
     }
@@ -516,12 +538,18 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
         dist.barrier()  # every rank has looked at the run folder before rank 0 writes to it
 
     torch.manual_seed(cfg.seed)
-    index = DatasetIndex(cfg.data)
+    if not Path(cfg.data).exists():
+        raise MissingFileError(cfg.data, "dataset root does not exist")
+    index = open_dataset(cfg.data)
+    objects = data_objects(index, cfg.loss.symmetry)
+    if state is not None:
+        require_same(checkpoint_objects(state, str(path)), str(path), objects, cfg.data)
     if not index.models_dir.is_dir():
         raise MissingFileError(index.models_dir, "training needs the object models (models/<name>/points.xyz)")
-    models = ModelSet.load(index.models_dir)
+    models = ModelSet.load(index.models_dir, objects=objects)
     split = split_keys(index, cfg.val_frames)
-    net = cfg.network_config()
+    net = cfg.network_config(objects)
+    symmetric = symmetric_classes(objects, net.num_classes)
     model = PoseCNN(net)
     if cfg.vgg_weights and state is None:
         load_vgg16_weights(model, cfg.vgg_weights, fc=net.fc_width == 4096)
@@ -549,7 +577,8 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
             _truncate_log(loss_log, start)
             _truncate_log(val_log, start)
         write_text_atomic(out / "config.json", json.dumps({
-            "config": cfg.to_dict(), "network": net.to_dict(), "seed": cfg.seed, "versions": versions(),
+            "config": cfg.to_dict(), "network": net.to_dict(), "objects": objects.to_json(),
+            "objects_identity": objects.identity(), "seed": cfg.seed, "versions": versions(),
             "split": {"train_real": len(split.train_real), "train_syn": len(split.train_syn), "val": len(split.val)},
             "resumed_from_step": start, "world_size": ddp.world}, indent=2) + "\n")
 
@@ -559,12 +588,12 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
 
     def run_validation(step: int) -> None:
         if split.val and ddp.main:
-            _append(val_log, {"step": step, **validate(model, index, split.val, models, cfg)})
+            _append(val_log, {"step": step, **validate(model, index, split.val, models, cfg, objects)})
         barrier()
 
     if start == 0 and state is None:
         run_validation(0)  # the untrained model's scores
-    stream = SampleStream(index, split, models, cfg)
+    stream = SampleStream(index, split, models, cfg, net)
     end = cfg.steps if stop_after is None else min(cfg.steps, start + stop_after)
     share = cfg.batch_size // ddp.world  # this rank's slice of every step's batch
     lo, hi = ddp.rank * share, (ddp.rank + 1) * share
@@ -594,7 +623,7 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
             first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
         b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
         outputs = net_of_step(batch["image"].to(dev), b.to(dev), boxes.to(dev), cls.to(dev))
-        losses = posecnn_losses(outputs, targets, cls.to(dev), quats.to(dev), points.to(dev), cfg.loss)
+        losses = posecnn_losses(outputs, targets, cls.to(dev), quats.to(dev), points.to(dev), cfg.loss, symmetric)
         rois = len(cls)
         if ddp.active:
             losses = global_batch_losses(losses, counts, ddp.rank, cfg.loss)
@@ -623,8 +652,8 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
         if step % cfg.checkpoint_every == 0 or step == end:
             rng_ranks = _gather_rng(ddp)
             if ddp.main:
-                save_checkpoint(ckpt_dir / f"step_{step:07d}.pt", model, opt, sched, step, cfg, rng_ranks)
-                save_checkpoint(ckpt_dir / "latest.pt", model, opt, sched, step, cfg, rng_ranks)
+                save_checkpoint(ckpt_dir / f"step_{step:07d}.pt", model, opt, sched, step, cfg, rng_ranks, objects)
+                save_checkpoint(ckpt_dir / "latest.pt", model, opt, sched, step, cfg, rng_ranks, objects)
                 if cfg.keep_checkpoints > 0:
                     for old in sorted(ckpt_dir.glob("step_*.pt"))[: -cfg.keep_checkpoints]:
                         old.unlink()

@@ -195,3 +195,32 @@ def test_bad_frames(small_root):
     f.label = None
     with pytest.raises(BadInputError, match="no label"):
         PoseCNNDataset(index, [], None, CPU).sample(f)
+
+
+def test_samples_of_a_set_of_other_objects_keep_two_instances_apart(own_root):
+    """Frames of the six-object own set (ids with gaps; two "wedge" instances, id 5, and a "tube", id 3):
+    targets sized by the set (10 classes), each instance's pixels from the instance mask, their centre
+    rays pointing at their own centres, and Hough voting on the targets finds both wedges."""
+    from conftest import OWN_IDS
+
+    index = DatasetIndex(own_root)
+    objects = index.objects
+    assert objects.ids == [1, 2, 3, 5, 7, 9] and objects.num_classes == 10
+    net = NetworkConfig(num_classes=objects.num_classes, input_width=96, input_height=48)
+    ds = PoseCNNDataset(index, index.syn_frames(), ModelSet.load(index.models_dir, objects=objects), net, NO_AUG)
+    frame = index.read("data_syn/000000")
+    x = ds[0]
+    assert x["center_target"].shape == (30, 48, 96)
+    cls = x["class_ids"][: x["n_objects"]].tolist()
+    assert sorted(cls) == [OWN_IDS["tube"], OWN_IDS["wedge"], OWN_IDS["wedge"]]
+    assert set(np.unique(x["label"].numpy())) == {0, 3, 5}
+    assert x["has_model"][:3].all() and x["visible"][:3].all()
+    for k in range(3):  # each object's visible box is its own rectangle in the instance mask
+        v, u = np.nonzero(frame.instance_label == k + 1)
+        assert x["boxes"][k].tolist() == [u.min(), v.min(), u.max(), v.max()]
+    det = hough_voting(x["label"], x["center_target"], x["K"].numpy())
+    wedges = det.class_ids == OWN_IDS["wedge"]
+    assert int(wedges.sum()) == 2
+    true_t = np.stack([o.T_cam_from_obj[:3, 3] for o in frame.objects if o.name == "wedge"])
+    found = det.translations[wedges].numpy()
+    assert np.abs(np.sort(found[:, 0]) - np.sort(true_t[:, 0])).max() < 2e-3

@@ -153,3 +153,46 @@ def test_no_gradient_batch_and_bad_input():
     with pytest.raises(BadInputError, match="center"):
         hough_voting(label, center[:5], K)
     assert len(hough_voting(torch.zeros_like(label), center, K)) == 0
+
+
+def test_noise_makes_no_instance_and_two_of_one_class_make_two():
+    """Pixels of a class whose rays point anywhere (a mislabelled patch) give no detection, however many
+    they are; beside them, two separate instances of one class give two detections with their own
+    inliers, and each instance's mask (``instance_masks``) holds its own pixels only."""
+    rng = np.random.default_rng(3)
+    a, b = T_at(35.0, 40.0, 0.9), T_at(120.0, 45.0, 1.05)
+    objects = [(8, disc(35, 40, 14), a), (8, box(105, 30, 135, 60), b)]
+    label, center = ideal_maps(objects)
+    noise = box(20, 75, 140, 115)  # 4,961 pixels labelled 8 with random directions: ~2.5 % point at any one cell
+    lab = label.numpy().copy()
+    c = center.numpy().copy()
+    lab[noise] = 8
+    ang = rng.uniform(-np.pi, np.pi, int(noise.sum()))
+    c[24, noise], c[25, noise] = np.cos(ang), np.sin(ang)
+    c[26, noise] = rng.uniform(0.5, 1.5, int(noise.sum()))
+    det = hough_voting(torch.from_numpy(lab), torch.from_numpy(c), K)
+    check_found(det, [(8, a), (8, b)])
+    # every pixel of each is its inlier but the one on its centre (no direction there); no stray noise pixel
+    assert sorted(det.inliers.tolist()) == sorted([int(disc(35, 40, 14).sum()) - 1, int(box(105, 30, 135, 60).sum()) - 1])
+    # the noise alone: nothing (without the agreement test it would be several instances)
+    only = np.where(noise, 8, 0)
+    assert len(hough_voting(torch.from_numpy(only), torch.from_numpy(c), K)) == 0
+    loose = hough_voting(torch.from_numpy(only), torch.from_numpy(c), K, HoughConfig(min_agreement=0.0))
+    assert len(loose) >= 1
+    # per-instance masks: each detection's own pixels, the noise's stray pointers excepted
+    from posecnn.hough import instance_masks
+
+    masks = instance_masks(torch.from_numpy(lab), torch.from_numpy(c), det).numpy()
+    for k in range(len(det)):
+        own = disc(35, 40, 14) if float(det.centers[k, 0]) < 80 else box(105, 30, 135, 60)
+        assert (masks[own] == k).all()
+        assert ((masks == k) & ~own & ~noise).sum() == 0
+    assert set(np.unique(masks[lab == 0])) == {-1}
+
+
+def test_classes_restricts_the_classes_voted_for():
+    objects = [(2, disc(40, 60, 12), T_at(40.0, 60.0, 0.8)), (6, disc(110, 60, 12), T_at(110.0, 60.0, 0.9))]
+    label, center = ideal_maps(objects)
+    assert hough_voting(label, center, K, classes=[6]).class_ids.tolist() == [6]
+    both = hough_voting_batch(label[None], center[None], K, classes=[2, 6])
+    assert both.class_ids.tolist() == [2, 6]

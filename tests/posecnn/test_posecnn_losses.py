@@ -21,7 +21,9 @@ from posecnn.losses import (
     symmetric_classes,
 )
 from ycbvideo.classes import class_id
+from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix
+from ycbvideo.objects import ObjectInfo, ObjectSet
 
 Q_ID = torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
 
@@ -66,17 +68,33 @@ def test_shape_match_loss_symmetric_half_turn_and_hand_value():
     assert shape_match_loss(Q_ID, Q_ID, pts).item() < 1e-15
 
 
-def test_rotation_loss_chooses_by_symmetry_convention():
+def test_rotation_loss_chooses_by_the_object_sets_symmetry():
     mug, brick = class_id("025_mug"), class_id("061_foam_brick")
-    assert symmetric_classes("ycbv")[brick] and not symmetric_classes("ycbv")[mug]
-    assert symmetric_classes("bop")[mug] and not symmetric_classes()[0]
+    ycbv, bop = symmetric_classes(ObjectSet.ycbv("ycbv")), symmetric_classes(ObjectSet.ycbv("bop"))
+    assert ycbv.shape == (22,) and ycbv[brick] and not ycbv[mug] and int(ycbv.sum()) == 5
+    assert bop[mug] and not bop[0] and int(bop.sum()) == 8
     q = torch.cat([quat_about_z(math.pi)] * 2)
     pts = BOX.expand(2, -1, -1)
     plain = pose_loss(q[:1], Q_ID, BOX).item()
-    ycbv = symmetric_classes("ycbv")[torch.tensor([mug, brick])]
-    assert math.isclose(rotation_loss(q, Q_ID.expand(2, 4), pts, ycbv).item(), plain / 2, rel_tol=1e-9)
-    bop = symmetric_classes("bop")[torch.tensor([mug, brick])]
-    assert rotation_loss(q, Q_ID.expand(2, 4), pts, bop).item() < 1e-12
+    assert math.isclose(rotation_loss(q, Q_ID.expand(2, 4), pts, ycbv[torch.tensor([mug, brick])]).item(), plain / 2,
+                        rel_tol=1e-9)
+    assert rotation_loss(q, Q_ID.expand(2, 4), pts, bop[torch.tensor([mug, brick])]).item() < 1e-12
+    # a set of other objects, ids with a gap (1, 2, 5): the flags are the set's, padded to the outputs
+    own = ObjectSet([ObjectInfo(1, "plate", symmetric=True), ObjectInfo(2, "drill"), ObjectInfo(5, "can", symmetric=True)])
+    assert symmetric_classes(own).tolist() == [False, True, False, False, False, True]
+    assert symmetric_classes(own, 8).tolist() == [False, True, False, False, False, True, False, False]
+    with pytest.raises(BadInputError, match="ids up to 5"):
+        symmetric_classes(own, 4)
+    # through posecnn_losses: RoIs of class 5 take SLoss (0 for a half turn of the box), class 2 PLoss
+    out = {"semantic": torch.zeros(1, 6, 2, 2), "center": torch.zeros(1, 18, 2, 2), "quaternion": q}
+    tgt = {"label": torch.zeros(1, 2, 2, dtype=torch.long), "center_target": torch.zeros(1, 18, 2, 2),
+           "center_weight": torch.zeros(1, 18, 2, 2)}
+    both = posecnn_losses(out, tgt, torch.tensor([5, 2]), Q_ID.expand(2, 4), pts, symmetric=symmetric_classes(own))
+    assert math.isclose(both["rotation"].item(), plain / 2, rel_tol=1e-6)
+    none = posecnn_losses(out, tgt, torch.tensor([5, 2]), Q_ID.expand(2, 4), pts)
+    assert math.isclose(none["rotation"].item(), plain, rel_tol=1e-6)
+    with pytest.raises(BadInputError, match="one per class output"):
+        posecnn_losses(out, tgt, torch.tensor([5, 2]), Q_ID.expand(2, 4), pts, symmetric=ycbv)
 
 
 def test_gradients_flow_and_descent_reaches_the_true_rotation():

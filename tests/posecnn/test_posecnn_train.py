@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import TINY_NET
+
+from posecnn.dataset import DataConfig
 from posecnn.train import TrainConfig, load_train_config, lr_factor, segmentation_iou, split_keys, train
 from ycbvideo.dataset_index import DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError
@@ -79,3 +82,61 @@ def test_lr_schedule_and_config_files(tmp_path):
         load_train_config(path)
     with pytest.raises(BadInputError, match="unknown configuration"):
         TrainConfig(data="x", out="y", network="huge")
+
+
+def test_a_set_of_other_objects_sizes_the_network_and_is_recorded(own_root, tiny_root, tiny_config, tmp_path):
+    """Six objects that are not YCB-Video classes, ids 1, 2, 3, 5, 7, 9: 10 class outputs, 30 centre
+    channels, 40 quaternion outputs; the set in config.json and the checkpoint; a resume on a dataset of
+    another set is refused, naming both."""
+    from conftest import own_objects
+
+    from posecnn.objectsets import checkpoint_objects
+    from posecnn.predict import load_checkpoint
+
+    res = train(tiny_config(own_root, tmp_path / "own", steps=2, checkpoint_every=2, val_frames=2,
+                            data_config=DataConfig(model_points=32, max_objects=4)))
+    assert res.losses[-1]["rois"] > 0 and all(np.isfinite(r["total"]) for r in res.losses)
+    ckpt = tmp_path / "own" / "checkpoints" / "latest.pt"
+    state = torch.load(ckpt, weights_only=False)
+    assert state["network"]["num_classes"] == 10
+    model = state["model"]
+    assert model["semantic.score.weight"].shape[0] == 10 and model["center.score.weight"].shape[0] == 30
+    assert model["rotation.fc_quat.weight"].shape[0] == 40
+    own = own_objects()
+    assert state["objects_identity"] == own.identity() == [[1, "ring", True], [2, "plate_b", False], [3, "tube", True],
+                                                           [5, "wedge", False], [7, "peg", False], [9, "bolt", False]]
+    assert checkpoint_objects(state, "ckpt").identity() == own.identity()
+    assert state["objects_digest"] == own.digest()
+    saved = json.loads((tmp_path / "own" / "config.json").read_text())
+    assert saved["objects_identity"] == own.identity() and saved["network"]["num_classes"] == 10
+    net, objects = load_checkpoint(ckpt)
+    assert net.config.num_classes == 10 and objects.identity() == own.identity()
+    # validation ran on the own set's frames: two wedges and a tube in each
+    assert res.validations[-1]["instances"] == 2 * 3
+    # resume on a dataset of another set (the YCB-Video tiny root)
+    with pytest.raises(BadInputError) as e:
+        train(tiny_config(tiny_root, tmp_path / "own", steps=4), resume=True)
+    msg = str(e.value)
+    assert str(ckpt) in msg and str(tiny_root) in msg and "wedge" in msg and "005_tomato_soup_can" in msg
+    # a num_classes override that disagrees with the set
+    with pytest.raises(BadInputError, match="needs 10"):
+        train(tiny_config(own_root, tmp_path / "bad", network_overrides={**TINY_NET, "num_classes": 6}))
+
+
+def test_symmetric_objects_of_the_set_take_shape_match_loss(own_root, tiny_config, tmp_path, monkeypatch):
+    """The RoIs of the set's ADD-S objects (tube, id 3) get SLoss, the wedges (id 5) PLoss: the flags
+    come from the data's set, not from YCB-Video names (id 3 would be 004_sugar_box there, not symmetric)."""
+    import posecnn.train as train_mod
+
+    seen = []
+    real = train_mod.posecnn_losses
+
+    def spy(outputs, targets, cls, quats, points, cfg, symmetric=None):
+        seen.append((cls.tolist(), symmetric.clone()))
+        return real(outputs, targets, cls, quats, points, cfg, symmetric)
+
+    monkeypatch.setattr(train_mod, "posecnn_losses", spy)
+    train(tiny_config(own_root, tmp_path / "sym", steps=1, val_frames=0))
+    cls, symmetric = seen[0]
+    assert symmetric.tolist() == [False, True, False, True, False, False, False, False, False, False]
+    assert set(cls) == {3, 5} and cls.count(5) == 2 * cls.count(3)
