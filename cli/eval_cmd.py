@@ -17,17 +17,20 @@ import click
 @click.option("--rois", "rois_folder", type=click.Path(path_type=str),
               help="PoseCNN result folder whose rois give the classes of DenseFusion result files.")
 @click.option("--poses-field", default="poses", show_default=True, help="Poses field of toolbox .mat files (e.g. poses_icp).")
+@click.option("--bop-frame", type=click.Choice(["ycbv", "bop"]), default="ycbv", show_default=True,
+              help="Model frame of a BOP results CSV: ycbv (the models' own frame) or bop (BOP's YCB-V release, "
+                   "models re-centred on their bounding box).")
 def eval_cmd(dataset: str, predictions: str, keyframes: str | None, symmetric: str, out: str | None,
-             rois_folder: str | None, poses_field: str) -> None:
+             rois_folder: str | None, poses_field: str, bop_frame: str) -> None:
     """Evaluate PREDICTIONS against the ground truth of DATASET and print the per-class table."""
-    from ycbvideo.evaluation import EvalConfig, run_evaluation, table_markdown
+    from ycbvideo.evaluation import EvalConfig, run_evaluation
 
     config = EvalConfig(dataset=dataset, predictions=predictions, keyframes=keyframes, symmetric=symmetric,  # type: ignore[arg-type]
-                        out=out, rois_folder=rois_folder, poses_field=poses_field)
+                        out=out, rois_folder=rois_folder, poses_field=poses_field, bop_frame=bop_frame)
     result = run_evaluation(config)
     c = result.counts
     click.echo(f"{c['frames']} frames, {c['instances']} objects, {c['misses']} without a prediction "
                f"({c['predicted_frames_in_list']} of {c['predicted_frames']} predicted frames in the list)")
-    click.echo(table_markdown(result.table, config.symmetric, config.threshold), nl=False)
+    click.echo(result.table_markdown(config), nl=False)
     if result.files:
         click.echo(f"report written to {out}")

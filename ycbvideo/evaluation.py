@@ -47,6 +47,9 @@ class EvalConfig:
         threshold: accuracy threshold, metres (DenseFusion's ADD-S < 2 cm: 0.02).
         rois_folder: PoseCNN result folder giving the classes of DenseFusion result files.
         poses_field: which poses of a toolbox MAT file to evaluate ("poses", or PoseCNN's "poses_icp").
+        bop_frame: the model frame of a BOP results CSV: "ycbv" (the models' own frame, as ycbv writes) or
+            "bop" (BOP's YCB-V release: each model re-centred on its bounding box), converted with the
+            models' boxes.
     """
 
     dataset: str
@@ -58,9 +61,12 @@ class EvalConfig:
     threshold: float = ACCURACY_THRESHOLD
     rois_folder: str | None = None
     poses_field: str = "poses"
+    bop_frame: str = "ycbv"
 
     def __post_init__(self) -> None:
         check_convention(self.symmetric)
+        if self.bop_frame not in ("ycbv", "bop"):
+            raise BadInputError("bop_frame", f"must be ycbv or bop, got {self.bop_frame!r}")
         if not 0 < self.threshold <= self.max_distance:
             raise BadInputError("threshold", f"need 0 < threshold <= max_distance, got {self.threshold}, {self.max_distance}")
 
@@ -84,13 +90,19 @@ class GroundTruth:
 
 @dataclass
 class EvalResult:
-    """Errors per instance, the table rows, and what was written."""
+    """Errors per instance, the table rows, the object set they were scored with, and what was written."""
 
     ground_truth: GroundTruth
     errors: InstanceErrors
     table: list[ClassScores]
     counts: dict[str, int] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
+    objects: ObjectSet | None = None
+
+    def table_markdown(self, config: "EvalConfig") -> str:
+        """The table as Markdown, symmetric objects marked as the evaluation chose them."""
+        objects = self.objects or default_objects(config.symmetric)
+        return table_markdown(self.table, config.symmetric if objects.is_ycbv else objects, config.threshold)
 
 
 def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
@@ -247,15 +259,14 @@ def versions() -> dict[str, str]:
             "scipy": scipy.__version__, "platform": platform.platform()}
 
 
-def write_report(out: str | Path, result: EvalResult, config: EvalConfig, objects: ObjectSet | None = None) -> dict[str, Path]:
+def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:
     """Write table.csv, table.md, errors.csv, curves.png and eval_config.json (with the object set) into ``out``."""
-    objects = objects or default_objects(config.symmetric)
+    objects = result.objects or default_objects(config.symmetric)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    marks: SymmetryConvention | ObjectSet = config.symmetric if objects.is_ycbv else objects
     files = {
         "table_csv": write_text_atomic(out / "table.csv", table_csv(result.table)),
-        "table_md": write_text_atomic(out / "table.md", table_markdown(result.table, marks, config.threshold)),
+        "table_md": write_text_atomic(out / "table.md", result.table_markdown(config)),
         "errors_csv": write_text_atomic(out / "errors.csv", errors_csv(result.ground_truth, result.errors, objects)),
         "curves_png": plot_curves(out / "curves.png", result.errors, config.max_distance, objects),
     }
@@ -290,8 +301,12 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
         keys = index.image_set("keyframe")  # a pack keeps its frame lists inside
     else:
         keys = read_frame_list(config.keyframes)  # type: ignore[arg-type]
+    if config.bop_frame == "bop":  # BOP's re-centred frame: the conversion needs each model's box
+        from .bop_models import model_set_geometry
+
+        objects = objects.with_info({o.name: o for o in model_set_geometry(ModelSet.load(index.models_dir, objects=objects))})
     preds = read_predictions(config.predictions, keys=keys, rois_folder=config.rois_folder,
-                             poses_field=config.poses_field, objects=objects)
+                             poses_field=config.poses_field, objects=objects, bop_frame=config.bop_frame)
     in_list = set(keys)
     used = [k for k in preds if k in in_list]
     if preds and not used:
@@ -304,9 +319,9 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
     counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(~np.isfinite(errors.translation_m))),
               "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
               "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list))}
-    result = EvalResult(gt, errors, table, counts)
+    result = EvalResult(gt, errors, table, counts, objects=objects)
     if config.out is not None:
-        result.files = write_report(config.out, result, config, objects)
+        result.files = write_report(config.out, result, config)
     return result
 
 

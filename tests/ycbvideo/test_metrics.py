@@ -256,3 +256,29 @@ def test_bad_inputs_are_named():
         M.auc([0.1, np.nan])
     with pytest.raises(BadInputError, match="model_points"):
         M.instance_errors([3], np.eye(4)[None], np.eye(4)[None], {1: CUBE})
+
+
+def test_linemod_diameter_share_and_set_symmetries():
+    """ADD(-S) < 10% of the diameter per object and ALL, with the ADD-S flags of a non-YCB object set."""
+    from ycbvideo.metrics import instance_errors, score_table
+    from ycbvideo.objects import ObjectInfo, ObjectSet
+
+    ring = np.stack([np.cos(t := np.linspace(0, 2 * np.pi, 200, endpoint=False)), np.sin(t), np.zeros_like(t)], 1) * 0.05
+    objects = ObjectSet([ObjectInfo(3, "ring", symmetric=True, diameter=0.1), ObjectInfo(7, "stick")], "test")
+    stick = np.stack([np.linspace(-0.1, 0.1, 50), np.zeros(50), np.zeros(50)], 1)
+    gt = np.tile(np.eye(4), (4, 1, 1))
+    gt[:, 2, 3] = 0.8
+    est = gt.copy()
+    spin = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # a quarter turn: ADD-S 0 for the ring
+    est[0, :3, :3] = spin
+    est[1, :3, 3] += [0, 0, 0.012]  # 12 mm off its plane: ADD-S 12 mm > 10% of the ring's diameter
+    est[2, :3, 3] += [0.015, 0, 0]  # 15 mm < 20 mm = 10% of the stick's (from its points: 0.2 m)
+    est[3] = np.nan  # a miss
+    errors = instance_errors(np.array([3, 3, 7, 7]), est, gt, {3: ring, 7: stick}, objects)
+    np.testing.assert_allclose(errors.add_or_adds[:3], [errors.adds[0], errors.adds[1], errors.add[2]])
+    assert errors.adds[0] < 1e-3 < errors.add[0]
+    np.testing.assert_allclose(errors.diameter, [0.1, 0.1, 0.2, 0.2])
+    rows = {r.name: r for r in score_table(errors, objects=objects)}
+    assert rows["ring"].add_or_adds_under_diameter == pytest.approx(50.0)
+    assert rows["stick"].add_or_adds_under_diameter == pytest.approx(50.0)
+    assert rows["ALL"].add_or_adds_under_diameter == pytest.approx(50.0)
