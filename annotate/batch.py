@@ -75,13 +75,15 @@ def run_job(job: VideoJob) -> dict:
     except YcbvError as e:
         return {**row, "status": f"failed: {e}"}
     row.update(frames=len(res.T_world_from_cam), objects=len(res.names), mean_rms_mm=float(np.nanmean(res.rms) * 1000),
-               max_rms_mm=float(np.nanmax(res.rms) * 1000), poor_frames=len(res.poor_frames))
+               max_rms_mm=float(np.nanmax(res.rms) * 1000), poor_frames=len(res.poor_frames),
+               flagged=" ".join(res.flagged))
     if "global" in res.errors:
         row.update(mean_add_mm=res.errors["global"]["mean_add_mm"], p99_add_mm=res.errors["global"]["p99_add_mm"])
     return row
 
 
-COLUMNS = ("video", "status", "frames", "objects", "mean_rms_mm", "max_rms_mm", "poor_frames", "mean_add_mm", "p99_add_mm")
+COLUMNS = ("video", "status", "frames", "objects", "mean_rms_mm", "max_rms_mm", "poor_frames", "flagged", "mean_add_mm",
+           "p99_add_mm")
 
 
 def summary_table(rows: list[dict]) -> tuple[str, str]:

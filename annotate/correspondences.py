@@ -9,10 +9,13 @@ least-squares sense (Kabsch / Umeyama without scale), as LabelFusion does.
     {
       "format": "ycbv-init",           # required, this exact string
       "version": 1,                    # required
-      "frame": "000001",               # optional: which frame the poses are for (informational)
-      "objects": [                     # required: one entry per object instance, class names unique
+      "frame": "000001",               # optional: the frame the poses are for (default: the first);
+                                       # tracking runs forward and backward from it
+      "objects": [                     # required: one entry per object instance
         {
-          "name": "025_mug",           # a YCB-Video class name
+          "name": "025_mug",           # an object of the models folder's set (any names, not only YCB-Video)
+          "instance": 0,               # optional: 0, 1, ... tells several copies of one object apart
+                                       # ("name": "025_mug#1" says the same); (name, instance) unique
           # the pose T_cam_from_obj (model frame -> camera frame, metres), in ONE of two forms:
           "T_cam_from_obj": [[r00, r01, r02, tx], [r10, r11, r12, ty], [r20, r21, r22, tz], [0, 0, 0, 1]],
           # or
@@ -28,8 +31,9 @@ least-squares sense (Kabsch / Umeyama without scale), as LabelFusion does.
       ]
     }
 
-A 3x4 ``T_cam_from_obj`` (no last row) is accepted too. The writer writes the 4x4 form, and the
-correspondences where present.
+A 3x4 ``T_cam_from_obj`` (no last row) is accepted too. The writer writes the 4x4 form, the instance
+where it is not 0, and the correspondences where present. Objects are keyed by their instance key
+(:func:`ycbvideo.frame.instance_key`: "025_mug", "025_mug#1").
 """
 
 from __future__ import annotations
@@ -42,8 +46,8 @@ from typing import Any
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.classes import class_id
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import backproject, pose_from_quat_t, transform_points
 from ycbvideo.validate import check_array
 
@@ -158,11 +162,17 @@ class Correspondences:
 
 @dataclass
 class InitObject:
-    """One object of init.json: class name, pose (or None) and optional correspondences."""
+    """One object of init.json: model name, pose (or None), optional correspondences, instance number."""
 
     name: str
     T_cam_from_obj: np.ndarray | None = None
     correspondences: Correspondences | None = None
+    instance: int = 0
+
+    @property
+    def key(self) -> str:
+        """The instance key: "name" for instance 0, "name#k" for instance k."""
+        return instance_key(self.name, self.instance)
 
 
 @dataclass
@@ -174,20 +184,26 @@ class InitPoses:
 
     @property
     def names(self) -> list[str]:
+        """Model names, one per object (repeated for several instances)."""
         return [o.name for o in self.objects]
+
+    @property
+    def keys(self) -> list[str]:
+        """Instance keys, one per object, unique."""
+        return [o.key for o in self.objects]
 
 
 def resolve_poses(init: InitPoses, depth: np.ndarray | None = None, K: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """T_cam_from_obj (4x4) per class name: the given pose, else the rigid fit of the correspondences
+    """T_cam_from_obj (4x4) per instance key: the given pose, else the rigid fit of the correspondences
     (pixels are lifted to 3D with ``depth`` (H x W, m) and ``K``)."""
     out: dict[str, np.ndarray] = {}
     for i, o in enumerate(init.objects):
         if o.T_cam_from_obj is not None:
-            out[o.name] = np.array(o.T_cam_from_obj, dtype=np.float64)
+            out[o.key] = np.array(o.T_cam_from_obj, dtype=np.float64)
             continue
         c = o.correspondences
         try:
-            out[o.name] = pose_from_correspondences(c.model_points, c.camera_points(depth, K))[0]
+            out[o.key] = pose_from_correspondences(c.model_points, c.camera_points(depth, K))[0]
         except BadInputError as e:
             raise BadInputError(f"objects[{i}] ({o.name}): {e.where}", e.problem) from None
     return out
@@ -253,8 +269,25 @@ def _correspondences_from_json(where: str, d: Any) -> Correspondences:
     return Correspondences(model, frame_pixels=frame)
 
 
-def init_from_dict(data: Any, where: str = "init.json") -> InitPoses:
-    """Parse and validate the JSON structure of init.json (see module doc)."""
+def _instance_of(where: str, d: dict) -> tuple[str, int]:
+    """(model name, instance) of an init.json entry: "name" may carry "#k"; "instance" says the same."""
+    try:
+        name, inst = parse_instance_key(d["name"])
+    except BadInputError as e:
+        raise BadInputError(f"{where}.name", e.problem) from None
+    if "instance" in d:
+        k = d["instance"]
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise BadInputError(f"{where}.instance", f"must be an integer >= 0, got {k!r}")
+        if "#" in d["name"] and k != inst:
+            raise BadInputError(f"{where}.instance", f"{k} but the name {d['name']!r} says instance {inst}")
+        inst = k
+    return name, inst
+
+
+def init_from_dict(data: Any, where: str = "init.json", objects=None) -> InitPoses:
+    """Parse and validate the JSON structure of init.json (see module doc). With ``objects`` (an
+    ObjectSet: the models folder's) every name must be one of its objects (UnknownObjectError)."""
     if not isinstance(data, dict):
         raise BadInputError(where, "top level must be a JSON object")
     if data.get("format") != INIT_FORMAT:
@@ -269,19 +302,19 @@ def init_from_dict(data: Any, where: str = "init.json") -> InitPoses:
         w = f"{where}: objects[{i}]"
         if not isinstance(d, dict) or not isinstance(d.get("name"), str):
             raise BadInputError(w, "must be an object with a 'name' (class name)")
-        name = d["name"]
-        try:
-            class_id(name)
-        except UnknownObjectError:
-            raise UnknownObjectError(f"{w}.name", f"unknown class name {name!r}") from None
-        if name in (o.name for o in out):
-            raise BadInputError(f"{w}.name", f"{name} appears twice")
+        name, inst = _instance_of(w, d)
+        if objects is not None and name not in objects:
+            known = ", ".join(objects.names[:8]) + (", ..." if len(objects) > 8 else "")
+            raise UnknownObjectError(f"{w}.name", f"{name!r} is not an object of the models folder ({known})")
+        key = instance_key(name, inst)
+        if key in (o.key for o in out):
+            raise BadInputError(f"{w}.name", f"{key} appears twice (give each copy its own \"instance\": 0, 1, ...)")
         T = _pose_from_json(w, d)
         corr = _correspondences_from_json(f"{w}.correspondences", d["correspondences"]) if "correspondences" in d else None
         if T is None and corr is None:
-            raise BadInputError(w, f"{name} has neither a pose (T_cam_from_obj or quaternion_wxyz + translation_m) "
+            raise BadInputError(w, f"{key} has neither a pose (T_cam_from_obj or quaternion_wxyz + translation_m) "
                                    "nor correspondences")
-        out.append(InitObject(name, T, corr))
+        out.append(InitObject(name, T, corr, inst))
     frame = data.get("frame", "")
     if not isinstance(frame, str):
         raise BadInputError(f"{where}: frame", "must be a string")
@@ -293,6 +326,8 @@ def init_to_dict(init: InitPoses) -> dict:
     objs = []
     for o in init.objects:
         d: dict[str, Any] = {"name": o.name}
+        if o.instance:
+            d["instance"] = int(o.instance)
         if o.T_cam_from_obj is not None:
             d["T_cam_from_obj"] = np.asarray(o.T_cam_from_obj, dtype=np.float64).tolist()
         c = o.correspondences
@@ -311,8 +346,9 @@ def init_to_dict(init: InitPoses) -> dict:
     return out
 
 
-def read_init_json(path: str | Path) -> InitPoses:
-    """Read and validate init.json; errors name the file and the field."""
+def read_init_json(path: str | Path, objects=None) -> InitPoses:
+    """Read and validate init.json; errors name the file and the field. ``objects``: the ObjectSet the
+    names must belong to (None: not checked here)."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(path)
@@ -320,7 +356,7 @@ def read_init_json(path: str | Path) -> InitPoses:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BadInputError(path, f"not valid JSON ({e})") from None
-    return init_from_dict(data, str(path))
+    return init_from_dict(data, str(path), objects)
 
 
 def write_init_json(path: str | Path, init: InitPoses) -> Path:

@@ -1,68 +1,127 @@
-"""The last stage: the annotation of every frame, rendered from the final poses, in the YCB-Video layout.
+"""The last stage: the annotation of every frame, rendered from the final poses, in the YCB-Video layout,
+and each object's support in every frame.
 
-For frame f and object i: ``T_cam_from_obj = T_cam_from_world[f] @ T_world_from_obj[i]``; the label image
-and vertex map come from a render at those poses, ``center`` from the projected origins and the boxes
-from the projected model points (as the dataset's box.txt). Colour and depth are copied unchanged.
-Frames whose meta.mat exists are skipped (meta last: a frame with meta is complete).
+For frame f and object i: ``T_cam_from_obj = T_cam_from_world[f] @ T_world_from_obj[i]``; the label image,
+the instance image (``-instance.png``: i + 1 where object i is seen, so that two copies of one object stay
+apart) and vertex map come from a render at those poses, ``center`` from the projected origins and the
+boxes from the projected model points (as the dataset's box.txt). Class ids are the object set's. Colour
+and depth are copied unchanged. The same render gives the support of every object by the frame's depth
+(:mod:`annotate.support`), stored as ``support_dir/FFFFFF.json``. Frames whose meta.mat and support
+record exist are skipped (meta last: a frame with meta is complete).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.atomic import write_text_atomic
+from ycbvideo.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
 from ycbvideo.models import ModelSet
-from ycbvideo.ycbv_format import frame_file, write_boxes, write_label, write_meta
+from ycbvideo.objects import ObjectSet
+from ycbvideo.render.maps import label_from_instances
+from ycbvideo.ycbv_format import frame_file, write_boxes, write_instance_label, write_label, write_meta
 
+from .support import SupportConfig, frame_support
+from .tracking import plane_in_camera
 from .video import VideoInput
 
 
-def frame_annotation(
-    renderer, video: VideoInput, models: ModelSet, T_world_from_obj: Mapping[str, np.ndarray],
-    T_cam_from_world: np.ndarray, vertmap: bool = True,
-) -> Frame:
-    """The annotation (label, vertmap, objects, camera pose) of one frame; rgb/depth left empty."""
+def frame_annotation(result, video: VideoInput, models: ModelSet, objects: ObjectSet, keys: Sequence[str],
+                     T_cam_from_obj: Sequence[np.ndarray], T_cam_from_world: np.ndarray) -> Frame:
+    """The annotation (label, instance label, vertmap, objects, camera pose) of one frame from its render
+    ``result`` (instance image and, where asked, vertmap); rgb/depth left empty."""
     cam = video.camera
     K = cam.K
-    objects = [(n, T_cam_from_world @ T) for n, T in T_world_from_obj.items()]
-    res = renderer.render(K, cam.width, cam.height, objects, label=True, vertmap=vertmap)
-    ann = [ObjectAnnotation(n, T, box=projected_box(K, T, models[n].points)) for n, T in objects]
-    return Frame(rgb=np.zeros((cam.height, cam.width, 3), np.uint8), depth=None, label=res.label, K=K, objects=ann,
-                 T_cam_from_world=T_cam_from_world, vertmap=res.vertmap, factor_depth=video.factor_depth)
+    names = [parse_instance_key(k)[0] for k in keys]
+    ids = np.array([objects.id_of(n) for n in names], dtype=np.int64)
+    ann = [ObjectAnnotation(n, T, box=projected_box(K, T, models[n].points), class_id=int(c))
+           for n, T, c in zip(names, T_cam_from_obj, ids)]
+    label = label_from_instances(result.instance, ids).astype(np.uint8)
+    return Frame(rgb=np.zeros((cam.height, cam.width, 3), np.uint8), depth=None, label=label, K=K, objects=ann,
+                 T_cam_from_world=T_cam_from_world, vertmap=result.vertmap, factor_depth=video.factor_depth,
+                 instance_label=result.instance.astype(np.uint8))
 
 
 def write_annotated_video(
     video: VideoInput,
     out_dir: str | Path,
     models: ModelSet,
-    T_world_from_obj: Mapping[str, np.ndarray],
+    objects: ObjectSet,
+    keys: Sequence[str],
+    T_world_from_obj: np.ndarray,
     T_cam_from_world: Sequence[np.ndarray],
+    renderer,
+    support_dir: str | Path,
+    plane_world: np.ndarray | None,
+    support: SupportConfig = SupportConfig(),
     vertmap: bool = True,
     progress: bool = True,
-) -> int:
-    """Write every frame's colour, depth, label, box.txt and meta.mat into ``out_dir``; returns frames written."""
+) -> dict[str, list[dict]]:
+    """Write every frame's colour, depth, label, instance, box.txt and meta.mat into ``out_dir`` and its
+    support record into ``support_dir``; returns each object's per-frame support records (frame order).
+
+    Args:
+        keys: the objects' instance keys, in meta order; T_world_from_obj: (J, 4, 4) in that order.
+        T_cam_from_world: one 4x4 per frame.
+        renderer: a ycbvideo.render.Renderer holding the models' meshes.
+        plane_world: the support plane in the world frame (for the foreground cue), or None.
+    """
     from ycbvideo.progress import progress_bar
 
-    from ycbvideo.render import Renderer
-
-    out_dir = Path(out_dir)
+    out_dir, support_dir = Path(out_dir), Path(support_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    todo = [(i, f) for i, f in enumerate(video.frame_ids) if not frame_file(out_dir / f, "meta.mat").is_file()]
-    if not todo:
-        return 0
-    names = list(T_world_from_obj)
-    with Renderer({n: models[n].mesh for n in names}, width=video.camera.width, height=video.camera.height) as r:
-        for i, f in progress_bar(todo, desc="labels", unit="frame", disable=not progress):
-            ann = frame_annotation(r, video, models, T_world_from_obj, np.asarray(T_cam_from_world[i]), vertmap)
-            src, dst = video.prefix(f), out_dir / f
-            for s in ("color.png", "depth.png"):
-                if frame_file(src, s).resolve() != frame_file(dst, s).resolve():
-                    shutil.copyfile(frame_file(src, s), frame_file(dst, s))
-            write_label(frame_file(dst, "label.png"), ann.label)
-            write_boxes(frame_file(dst, "box.txt"), ann.objects)
-            write_meta(frame_file(dst, "meta.mat"), ann)
-    return len(todo)
+    support_dir.mkdir(parents=True, exist_ok=True)
+    names = [parse_instance_key(k)[0] for k in keys]
+    cam = video.camera
+    todo = [(i, f) for i, f in enumerate(video.frame_ids)
+            if not (frame_file(out_dir / f, "meta.mat").is_file() and (support_dir / f"{f}.json").is_file())]
+    for i, f in progress_bar(todo, desc="labels", unit="frame", disable=not progress):
+        T_cw = np.asarray(T_cam_from_world[i])
+        poses = [T_cw @ T for T in T_world_from_obj]
+        res = renderer.render(cam.K, cam.width, cam.height, list(zip(names, poses)), depth=True, full_masks=True,
+                              vertmap=vertmap)
+        depth = video.depth(f)
+        plane = None if plane_world is None else np.append(*plane_in_camera(plane_world, np.linalg.inv(T_cw)))
+        sup = frame_support(depth, cam.K, res.instance, res.depth, res.full_masks, plane, video.rgb(f), support)
+        ann = frame_annotation(res, video, models, objects, keys, poses, T_cw)
+        src, dst = video.prefix(f), out_dir / f
+        for s in ("color.png", "depth.png"):
+            if frame_file(src, s).resolve() != frame_file(dst, s).resolve():
+                shutil.copyfile(frame_file(src, s), frame_file(dst, s))
+        write_label(frame_file(dst, "label.png"), ann.label, objects)
+        write_instance_label(frame_file(dst, "instance.png"), ann.instance_label, len(keys))
+        write_boxes(frame_file(dst, "box.txt"), ann.objects)
+        write_text_atomic(support_dir / f"{f}.json", json.dumps({k: s.to_json() for k, s in zip(keys, sup)}))
+        write_meta(frame_file(dst, "meta.mat"), ann)
+    records = [json.loads((support_dir / f"{f}.json").read_text()) for f in video.frame_ids]
+    return {k: [r[k] for r in records] for k in keys}
+
+
+def write_root_files(video_dir: str | Path, objects: ObjectSet, models_dir: str | Path) -> Path | None:
+    """Where the annotated video lies in a YCB-Video root (``ROOT/data/NNNN``): write the object set
+    there so the loader and ``ycbv eval`` read the annotation with its own objects:
+    ``ROOT/image_sets/classes.txt`` (names in id order; where the ids are 1..N) and ``ROOT/models`` (a
+    link to the models folder, where ROOT has none), and ``ROOT/objects.json`` (the set). Returns ROOT,
+    or None where the video is not inside a ``data/`` folder."""
+    video_dir = Path(video_dir).resolve()
+    if video_dir.parent.name != "data":
+        return None
+    root = video_dir.parent.parent
+    (root / "image_sets").mkdir(parents=True, exist_ok=True)
+    if objects.ids == list(range(1, len(objects) + 1)):
+        write_text_atomic(root / "image_sets" / "classes.txt", "".join(f"{n}\n" for n in objects.names))
+    write_text_atomic(root / "objects.json", json.dumps(objects.to_json(), indent=1))
+    models = root / "models"
+    target = Path(models_dir).resolve()
+    if not models.exists() and not models.is_symlink() and target != models.resolve():
+        try:
+            os.symlink(target, models, target_is_directory=True)
+        except OSError:  # no symlinks here: say where the models are instead
+            write_text_atomic(root / "models_path.txt", f"{target}\n")
+    return root

@@ -2,41 +2,54 @@
 
 Stages, each with its own folder under ``OUT/stages/``:
 
-1. ``1_init``: the first frame's manual poses (init.json, correspondences fitted) -> ``init.json``;
-2. ``2_sdf``: the objects' signed distance grids (cached);
-3. ``3_refine``: SDF refinement of each pose in the first depth frame, and the support plane -> ``refine.json``;
-4. ``4_track``: the camera tracked through the depth video with the objects fixed -> one JSON per frame;
-5. ``5_global``: camera poses of the key frames and the objects' poses refined together -> ``global.npz``;
+1. ``1_init``: the init frame's manual poses (init.json, correspondences fitted) -> ``init.json``; the
+   init frame is init.json's ``frame`` (default: the first), and the depth units are checked against
+   the models there (:mod:`annotate.units`);
+2. ``2_sdf``: the objects' signed distance grids (cached, one per model: instances share it);
+3. ``3_refine``: SDF refinement of each pose in the init frame's depth, and the support plane ->
+   ``refine.json``; a refinement without support (too few inliers, a rendered silhouette that the depth
+   does not show, or a large jump without strong support: :mod:`annotate.support`) keeps the manual pose;
+4. ``4_track``: the camera tracked through the depth video with the objects fixed, forward from the
+   init frame to the last and backward from it to the first -> one JSON per frame;
+5. ``5_global``: camera poses of the key frames (every k-th, the last and the init frame) and the
+   objects' poses refined together -> ``global.npz``; a large move of an object that the key frames do
+   not strongly support is refused (``global.json``);
 6. ``6_final``: every frame's camera re-fitted to the refined objects, starting from the key frames ->
    one JSON per frame;
-7. the annotated video ``OUT/data/NNNN/`` (label, box, meta, colour, depth for every frame);
-8. ``OUT/report/``: per-frame residual and inlier plots, overlays, the frames with a poor fit, and, for a
-   simulated video with its ground truth, the ADD error after each stage.
+7. the annotated video ``OUT/data/NNNN/`` (label, instance, box, meta, colour, depth for every frame) and
+   each frame's support per object (``stages/7_support/FFFFFF.json``);
+8. ``OUT/report/``: per-frame residual and inlier plots, overlays, the frames with a poor fit, the support
+   of every object per stage, the flagged objects and, for a simulated video with its ground truth, the
+   errors after each stage.
 
-World frame: the first camera frame. A rerun skips finished stages and frames; a killed run loses at
-most the frame in flight.
+Objects are instances, keyed "name" / "name#k" (:func:`ycbvideo.frame.instance_key`), of the models
+folder's object set (any names; the YCB-Video classes are one set among others). World frame: the init
+frame's camera. A rerun skips finished stages and frames; a killed run loses at most the frame in flight.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.frame import parse_instance_key
 from ycbvideo.geometry import inverse
 from ycbvideo.models import ModelSet
+from ycbvideo.objects import ObjectSet, load_models_folder_set
 from ycbvideo.provenance import write_provenance
 from ycbvideo.sdf import model_sdf
 
-from .correspondences import InitPoses, read_init_json, resolve_poses, write_init_json
+from .correspondences import InitObject, InitPoses, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine
 from .plane import fit_support_plane
 from .refine import RefineConfig, frame_points, refine_frame
-from .tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_frame
+from .support import SupportConfig, model_jump, render_support
+from .tracking import SceneModel, TrackingConfig, pixel_rays, plane_in_camera, predict_pose, sampled_points, track_frame
 from .video import VideoInput, open_video
 
 
@@ -46,18 +59,21 @@ class AnnotateConfig:
 
     Attributes:
         video: folder of FFFFFF-color.png / -depth.png frames.
-        models: the object models folder.
+        models: the object models folder (its object set: objects.json, models_info.json or the folders).
         out: output root (stages/, data/NNNN/, report/).
-        init: init.json with the first frame's poses.
-        camera: camera file; default camera.json beside the frames or the first meta.mat.
+        init: init.json with the init frame's poses.
+        camera: camera file (any format ycbvideo.cameras.load_camera reads); default camera.json beside
+            the frames or the first meta.mat. Its factor_depth / depth_scale is honoured.
+        depth_scale: depth PNG units per metre, overriding every file (None: from the files).
         sdf_voxel: SDF grid spacing (m).
-        key_every: every k-th frame is a key frame of the global refinement (the last one too).
+        key_every: every k-th frame is a key frame of the global refinement (the last and the init frame too).
         poor_fit_rms: frames whose final RMS distance (m) exceeds this are named in the report.
         vertmap: write the vertex map into every meta.mat.
         truth: ground truth of a simulated video (synth-video's ground_truth/NNNN.npz) to score each
             stage against; None for a real recording.
         data_dir: where the annotated frames go; default ``out/data/<video id>``.
-        refine, tracking, global_refine: the stages' settings.
+        check_units: stop when the depth units disagree with the models (annotate.units).
+        refine, tracking, global_refine, support: the stages' settings.
     """
 
     video: str
@@ -65,20 +81,35 @@ class AnnotateConfig:
     out: str
     init: str
     camera: str | None = None
+    depth_scale: float | None = None
     sdf_voxel: float = 0.002
     key_every: int = 3
     poor_fit_rms: float = 0.004
     vertmap: bool = True
     truth: str | None = None
     data_dir: str | None = None
+    check_units: bool = True
     refine: RefineConfig = field(default_factory=RefineConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     global_refine: GlobalConfig = field(default_factory=GlobalConfig)
+    support: SupportConfig = field(default_factory=SupportConfig)
 
 
 @dataclass
 class AnnotateResult:
-    """What a run produced: the output video folder, final poses and the per-stage errors (with truth)."""
+    """What a run produced.
+
+    Attributes:
+        video_dir: the annotated frames.
+        names: the objects' instance keys ("name", "name#1"), in meta order.
+        T_world_from_obj: (J, 4, 4) final object poses (world: the init frame's camera).
+        T_world_from_cam: (F, 4, 4) final camera poses.
+        rms, inliers: (F,) final depth fit per frame.
+        errors: per stage errors against the truth ({} without one).
+        poor_frames: frame ids with a poor depth fit.
+        flagged: instance key -> reasons, for every object whose pose lacks support (empty: none).
+        init_frame: the init frame's id.
+    """
 
     video_dir: Path
     names: list[str]
@@ -88,6 +119,8 @@ class AnnotateResult:
     inliers: np.ndarray
     errors: dict[str, dict[str, float]]
     poor_frames: list[str]
+    flagged: dict[str, list[str]] = field(default_factory=dict)
+    init_frame: str = ""
 
 
 def stage_dir(cfg: AnnotateConfig, name: str) -> Path:
@@ -100,42 +133,95 @@ def _pose_json(T: np.ndarray) -> list[list[float]]:
     return np.asarray(T, dtype=np.float64).tolist()
 
 
+def model_name(key: str) -> str:
+    """The model name of an instance key ("my_cup#1" -> "my_cup")."""
+    return parse_instance_key(key)[0]
+
+
+def init_frame_index(video: VideoInput, init: InitPoses, where: str) -> int:
+    """Index of init.json's ``frame`` in the video (the first frame where it names none)."""
+    if not init.frame:
+        return 0
+    frame = init.frame.zfill(6) if init.frame.isdigit() else init.frame
+    if frame not in video.frame_ids:
+        raise BadInputError(f"{where}: frame", f"frame {init.frame!r} is not in the video {video.folder} "
+                                               f"(frames {video.frame_ids[0]}..{video.frame_ids[-1]})")
+    return video.frame_ids.index(frame)
+
+
 # ----------------------------------------------------------------------------- stages 1-3
 
 
-def stage_init(cfg: AnnotateConfig, video: VideoInput) -> dict[str, np.ndarray]:
-    """Resolved first-frame poses T_cam0_from_obj (correspondences fitted with the first depth)."""
+def stage_init(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> tuple[dict[str, np.ndarray], int]:
+    """(resolved init-frame poses T_cam_from_obj per instance key (correspondences fitted with that frame's
+    depth), the init frame's index)."""
     path = stage_dir(cfg, "1_init") / "init.json"
     if not path.is_file():
-        init = read_init_json(cfg.init)
-        poses = resolve_poses(init, video.depth(video.frame_ids[0]), video.camera.K)
-        from .correspondences import InitObject
-
-        write_init_json(path, InitPoses([InitObject(n, T) for n, T in poses.items()], video.frame_ids[0]))
-    return resolve_poses(read_init_json(path))
+        init = read_init_json(cfg.init, objects)
+        i0 = init_frame_index(video, init, cfg.init)
+        poses = resolve_poses(init, video.depth(video.frame_ids[i0]), video.camera.K)
+        objs = [InitObject(o.name, poses[o.key], instance=o.instance) for o in init.objects]
+        write_init_json(path, InitPoses(objs, video.frame_ids[i0]))
+    init = read_init_json(path, objects)
+    return resolve_poses(init), init_frame_index(video, init, str(path))
 
 
 def stage_sdf(cfg: AnnotateConfig, models: ModelSet, names: list[str]) -> dict:
-    """SDF grid per object (cached in stages/2_sdf)."""
+    """SDF grid per model name (cached in stages/2_sdf)."""
     cache = stage_dir(cfg, "2_sdf")
     return {n: model_sdf(models[n], cache, voxel_size=cfg.sdf_voxel) for n in names}
 
 
-def stage_refine(cfg: AnnotateConfig, video: VideoInput, grids: dict, init: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """(refined T_cam0_from_obj per object, support plane (n, d) in the first camera frame)."""
+def _accept(key: str, before: np.ndarray, after: np.ndarray, inliers: int | None, support,
+            models: ModelSet, sym: bool, cfg: SupportConfig) -> tuple[bool, str, float]:
+    """Whether a stage may move object ``key`` from ``before`` to ``after`` (same frame): (accepted, the
+    reason where refused, the jump (m))."""
+    m = models[model_name(key)]
+    jump = model_jump(after, before, m.points, sym)
+    if inliers is not None and inliers < cfg.min_inliers:
+        return False, f"{inliers} inlier points (< {cfg.min_inliers})", jump
+    if support.status == "unsupported":
+        return False, "; ".join(support.reasons), jump
+    if support.status in ("hidden", "out_of_view"):
+        return False, f"{support.status} in the frame: no depth to support a move", jump
+    if jump > cfg.max_jump * m.diameter and not support.strong(cfg):
+        return False, (f"a jump of {jump * 1000:.0f} mm (> {cfg.max_jump:g} x the {m.diameter * 1000:.0f} mm diameter) "
+                       "without strong support"), jump
+    return True, "", jump
+
+
+def stage_refine(cfg: AnnotateConfig, video: VideoInput, i0: int, grids: dict, init: dict[str, np.ndarray],
+                 models: ModelSet, symmetric: dict[str, bool], renderer) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+    """(T_cam0_from_obj per instance key: the refined pose where the depth supports it, else the manual
+    one; the support plane (n, d) in the init camera frame; the per-object records of refine.json)."""
     path = stage_dir(cfg, "3_refine") / "refine.json"
     if path.is_file():
         data = json.loads(path.read_text())
-        return {n: np.array(o["T_cam_from_obj"]) for n, o in data["objects"].items()}, np.array(data["plane"])
-    depth = video.depth(video.frame_ids[0])
-    pts = frame_points(depth, video.camera.K, cfg.refine.pixel_stride)
+        return ({k: np.array(o["T_cam_from_obj"]) for k, o in data["objects"].items()}, np.array(data["plane"]),
+                data["objects"])
+    f0 = video.frame_ids[i0]
+    depth = video.depth(f0)
+    cam = video.camera
+    pts = frame_points(depth, cam.K, cfg.refine.pixel_stride)
     plane, _ = fit_support_plane(pts, np.random.default_rng(0), cfg.refine.plane_threshold)
-    results = refine_frame(depth, video.camera.K, grids, init, cfg.refine, plane_cam=plane)
-    data = {"objects": {n: {"T_cam_from_obj": _pose_json(r.T_cam_from_obj), "inliers": int(r.inliers), "rms_m": float(r.rms)}
-                        for n, r in results.items()},
-            "plane": np.asarray(plane, dtype=np.float64).tolist()}
+    keys = list(init)
+    results = refine_frame(depth, cam.K, {k: grids[model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
+    rgb = video.rgb(f0)
+    before, _ = render_support(renderer, cam.K, cam.width, cam.height, [(model_name(k), init[k]) for k in keys],
+                               depth, plane, rgb, cfg.support)
+    after, _ = render_support(renderer, cam.K, cam.width, cam.height,
+                              [(model_name(k), results[k].T_cam_from_obj) for k in keys], depth, plane, rgb, cfg.support)
+    records, poses = {}, {}
+    for j, k in enumerate(keys):
+        r = results[k]
+        ok, reason, jump = _accept(k, init[k], r.T_cam_from_obj, r.inliers, after[j], models, symmetric[k], cfg.support)
+        poses[k] = r.T_cam_from_obj if ok else init[k]
+        records[k] = {"T_cam_from_obj": _pose_json(poses[k]), "T_refined": _pose_json(r.T_cam_from_obj),
+                      "accepted": ok, "reason": reason, "jump_mm": jump * 1000, "inliers": int(r.inliers),
+                      "rms_m": float(r.rms), "support": after[j].to_json(), "support_manual": before[j].to_json()}
+    data = {"frame": f0, "objects": records, "plane": np.asarray(plane, dtype=np.float64).tolist()}
     write_text_atomic(path, json.dumps(data, indent=1))
-    return {n: r.T_cam_from_obj for n, r in results.items()}, np.asarray(plane, dtype=np.float64)
+    return poses, np.asarray(plane, dtype=np.float64), records
 
 
 # ----------------------------------------------------------------------------- stages 4-6
@@ -144,127 +230,202 @@ def stage_refine(cfg: AnnotateConfig, video: VideoInput, grids: dict, init: dict
 def _fit_record(fit) -> dict:
     """A tracked frame as the JSON record stored per frame."""
     return {"T_world_from_cam": _pose_json(fit.T_world_from_cam), "inliers": int(fit.inliers),
-            "rms_m": float(fit.rms), "lost": bool(fit.lost)}
+            "rms_m": float(fit.rms), "lost": bool(fit.lost), "object_inliers": [int(n) for n in fit.object_inliers]}
 
 
-def _read_fits(folder: Path, frame_ids: tuple[str, ...]) -> list[dict]:
-    """The consecutive per-frame results already in ``folder`` (from the first frame on)."""
-    out = []
-    for f in frame_ids:
-        p = folder / f"{f}.json"
-        if not p.is_file():
-            break
-        try:
-            out.append(json.loads(p.read_text()))
-        except json.JSONDecodeError:
-            break  # not possible with atomic writes, but a damaged file is redone
-    return out
+def track_order(n_frames: int, i0: int) -> list[int]:
+    """The order frames are tracked in: the init frame, forward to the last, then backward to the first."""
+    return list(range(i0, n_frames)) + list(range(i0 - 1, -1, -1))
 
 
-def _track_frames(cfg, video, scene, folder: Path, start_pose, progress: bool, desc: str) -> list[dict]:
-    """Track every frame into ``folder`` (one JSON each); ``start_pose(i, previous_poses)`` gives the
-    starting camera pose of frame i. Resumes after the last frame written."""
+def _track_frames(cfg, video, scene, folder: Path, order: list[int], start_pose, progress: bool, desc: str) -> list[dict]:
+    """Track the frames in ``order`` into ``folder`` (one JSON each); ``start_pose(i, done)`` gives the
+    starting camera pose of frame i from the records done so far ({index: record}). Resumes after the
+    last frame written in that order. Returns the records in frame order."""
     from ycbvideo.progress import progress_bar
 
-    done = _read_fits(folder, video.frame_ids)
-    poses = [np.array(d["T_world_from_cam"]) for d in done]
+    done: dict[int, dict] = {}
+    for i in order:
+        p = folder / f"{video.frame_ids[i]}.json"
+        try:
+            done[i] = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            break  # missing (or damaged, not possible with atomic writes): redone from here
     cam = video.camera
     rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
-    for i in progress_bar(range(len(done), len(video.frame_ids)), desc=desc, unit="frame", disable=not progress,
-                  initial=len(done), total=len(video.frame_ids)):
+    for i in progress_bar(order[len(done):], desc=desc, unit="frame", disable=not progress, initial=len(done), total=len(order)):
         f = video.frame_ids[i]
-        fit = track_frame(sampled_points(video.depth(f), rays, sl), scene, start_pose(i, poses), cfg.tracking)
+        fit = track_frame(sampled_points(video.depth(f), rays, sl), scene, start_pose(i, done), cfg.tracking)
         record = _fit_record(fit)
         write_text_atomic(folder / f"{f}.json", json.dumps(record))
-        poses.append(fit.T_world_from_cam)
-        done.append(record)
-    return done
+        done[i] = record
+    return [done[i] for i in range(len(video.frame_ids))]
 
 
-def stage_track(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, progress: bool) -> list[dict]:
-    """Camera tracking with the objects fixed; the first frame is the world frame."""
-    return _track_frames(cfg, video, scene, stage_dir(cfg, "4_track"),
-                         lambda i, poses: np.eye(4) if i == 0 else predict_pose(poses, cfg.tracking.constant_velocity),
-                         progress, "track")
+def _predicted(i: int, i0: int, done: dict[int, dict], constant_velocity: bool) -> np.ndarray:
+    """Start of frame i: identity at the init frame, else extrapolated from its neighbours towards i0."""
+    if i == i0:
+        return np.eye(4)
+    step = 1 if i > i0 else -1
+    previous = [np.array(done[k]["T_world_from_cam"]) for k in (i - 2 * step, i - step) if k in done]
+    return predict_pose(previous, constant_velocity)
 
 
-def key_frames(n_frames: int, every: int) -> list[int]:
-    """Indices 0, k, 2k, ... and the last frame."""
-    keys = list(range(0, n_frames, max(every, 1)))
-    return keys if keys[-1] == n_frames - 1 else keys + [n_frames - 1]
+def stage_track(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, i0: int, progress: bool) -> list[dict]:
+    """Camera tracking with the objects fixed, forward and backward from the init frame (the world frame)."""
+    return _track_frames(cfg, video, scene, stage_dir(cfg, "4_track"), track_order(len(video.frame_ids), i0),
+                         lambda i, done: _predicted(i, i0, done, cfg.tracking.constant_velocity), progress, "track")
 
 
-def stage_global(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, tracked: list[dict]) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """(refined T_world_from_cam of the key frames (K x 4 x 4), refined T_world_from_obj (J x 4 x 4), key indices)."""
-    path = stage_dir(cfg, "5_global") / "global.npz"
-    keys = key_frames(len(video.frame_ids), cfg.key_every)
-    if path.is_file():
+def key_frames(n_frames: int, every: int, init_index: int = 0) -> list[int]:
+    """Indices 0, k, 2k, ..., the last frame and the init frame, sorted."""
+    keys = set(range(0, n_frames, max(every, 1))) | {n_frames - 1, init_index}
+    return sorted(keys)
+
+
+def stage_global(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, tracked: list[dict], i0: int,
+                 keys_obj: list[str], models: ModelSet, symmetric: dict[str, bool], renderer,
+                 ) -> tuple[np.ndarray, np.ndarray, list[int], dict]:
+    """(refined T_world_from_cam of the key frames (K x 4 x 4), T_world_from_obj (J x 4 x 4) where the key
+    frames support the move (else the refined init-frame pose), key indices, per-object records)."""
+    folder = stage_dir(cfg, "5_global")
+    path, rec_path = folder / "global.npz", folder / "global.json"
+    keys = key_frames(len(video.frame_ids), cfg.key_every, i0)
+    if path.is_file() and rec_path.is_file():
         with np.load(path) as z:
-            return z["T_world_from_cam"], z["T_world_from_obj"], [int(k) for k in z["keys"]]
+            return z["T_world_from_cam"], z["T_world_from_obj"], [int(k) for k in z["keys"]], json.loads(rec_path.read_text())
     cam = video.camera
     rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
     points = [sampled_points(video.depth(video.frame_ids[k]), rays, sl) for k in keys]
     init = np.stack([np.array(tracked[k]["T_world_from_cam"]) for k in keys])
-    res = global_refine(points, scene, init, cfg.global_refine)
+    res = global_refine(points, scene, init, replace(cfg.global_refine, fixed_frame=keys.index(i0)))
+    objs = np.array(res.T_world_from_obj)
+    records = _check_global_moves(cfg, video, scene, keys, res.T_world_from_cam, objs, keys_obj, models, symmetric, renderer)
+    for j, k in enumerate(keys_obj):
+        if not records[k]["accepted"]:
+            objs[j] = scene.T_world_from_obj[j]
     with atomic_path(path) as tmp:
-        np.savez(tmp, T_world_from_cam=res.T_world_from_cam, T_world_from_obj=res.T_world_from_obj, keys=np.array(keys),
+        np.savez(tmp, T_world_from_cam=res.T_world_from_cam, T_world_from_obj=objs, keys=np.array(keys),
                  rms=res.rms, inliers=res.inliers, cost=np.array(res.cost))
-    return res.T_world_from_cam, res.T_world_from_obj, keys
+    write_text_atomic(rec_path, json.dumps(records, indent=1))
+    return res.T_world_from_cam, objs, keys, records
+
+
+def _check_global_moves(cfg, video, scene: SceneModel, keys, cams, objs, keys_obj, models, symmetric, renderer) -> dict:
+    """Per object: its move from the init-frame pose, and whether the key frames support it. A move above
+    ``support.max_jump`` x the diameter is checked on up to ``support.jump_check_frames`` key frames
+    (the object at its old and new pose, the others at their new ones): accepted where it is strongly
+    supported in most frames where it is seen, and agrees with the depth no worse than the old pose."""
+    sc = cfg.support
+    cam = video.camera
+    out = {}
+    picks = np.unique(np.linspace(0, len(keys) - 1, min(sc.jump_check_frames, len(keys))).round().astype(int))
+    for j, k in enumerate(keys_obj):
+        m = models[model_name(k)]
+        jump = model_jump(objs[j], scene.T_world_from_obj[j], m.points, symmetric[k])
+        rec = {"jump_mm": jump * 1000, "accepted": True, "reason": "", "checked_frames": 0}
+        if jump > sc.max_jump * m.diameter:
+            new_strong, seen, new_agree, old_agree = 0, 0, [], []
+            for p in picks:
+                f = video.frame_ids[keys[p]]
+                T_cw = inverse(cams[p])
+                depth = video.depth(f)
+                plane = None if scene.plane_world is None else np.append(*plane_in_camera(scene.plane_world, cams[p]))
+                placed = [(model_name(kk), T_cw @ objs[i]) for i, kk in enumerate(keys_obj)]
+                new, _ = render_support(renderer, cam.K, cam.width, cam.height, placed, depth, plane, None, sc)
+                placed[j] = (model_name(k), T_cw @ scene.T_world_from_obj[j])
+                old, _ = render_support(renderer, cam.K, cam.width, cam.height, placed, depth, plane, None, sc)
+                if new[j].status in ("hidden", "out_of_view"):
+                    continue
+                seen += 1
+                new_strong += new[j].strong(sc)
+                new_agree.append(new[j].agree_fraction)
+                old_agree.append(old[j].agree_fraction if old[j].status not in ("hidden", "out_of_view") else 0.0)
+            rec["checked_frames"] = seen
+            if seen == 0 or new_strong * 2 <= seen or np.mean(new_agree) < np.mean(old_agree):
+                rec["accepted"] = False
+                rec["reason"] = (f"global refinement moved it {jump * 1000:.0f} mm (> {sc.max_jump:g} x the "
+                                 f"{m.diameter * 1000:.0f} mm diameter) with strong support in {new_strong} of {seen} "
+                                 "key frames checked: move refused")
+        out[k] = rec
+    return out
 
 
 def stage_final(cfg, video, scene_refined: SceneModel, tracked: list[dict], key_poses: np.ndarray, keys: list[int],
-                progress: bool) -> list[dict]:
+                i0: int, progress: bool) -> list[dict]:
     """Every frame's camera fitted to the refined objects, starting from its nearest key frame's refined
     pose carried over by the tracked relative motion (removing the drift global refinement found)."""
     tracked_T = [np.array(d["T_world_from_cam"]) for d in tracked]
     keys_arr = np.array(keys)
 
-    def start(i: int, poses) -> np.ndarray:
+    def start(i: int, done) -> np.ndarray:
         j = int(np.argmin(np.abs(keys_arr - i)))
         k = keys[j]
         return key_poses[j] @ inverse(tracked_T[k]) @ tracked_T[i]
 
-    return _track_frames(cfg, video, scene_refined, stage_dir(cfg, "6_final"), start, progress, "final")
+    return _track_frames(cfg, video, scene_refined, stage_dir(cfg, "6_final"), track_order(len(video.frame_ids), i0),
+                         start, progress, "final")
 
 
 # ----------------------------------------------------------------------------- the run
 
 
 def run_annotate(cfg: AnnotateConfig, progress: bool = True) -> AnnotateResult:
-    """Run (or resume) every stage; returns the final poses and, with ``cfg.truth``, the errors."""
-    from .labels import write_annotated_video
-    from .report import poor_fit_frames, write_report
-    from .truth import ground_truth_errors
+    """Run (or resume) every stage; returns the final poses, the flagged objects and, with ``cfg.truth``, the errors."""
+    from ycbvideo.render import Renderer
 
-    video = open_video(cfg.video, cfg.camera)
+    from .labels import write_annotated_video, write_root_files
+    from .report import flag_objects, poor_fit_frames, write_report
+    from .truth import ground_truth_errors
+    from .units import check_depth_units
+
+    video = open_video(cfg.video, cfg.camera, cfg.depth_scale)
     if not Path(cfg.init).is_file():
-        raise MissingFileError(cfg.init, "init.json with the first frame's poses does not exist")
+        raise MissingFileError(cfg.init, "init.json with the init frame's poses does not exist")
+    objects = load_models_folder_set(cfg.models)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    write_provenance(out / "annotate_config.json", cfg)
-    init = stage_init(cfg, video)
-    names = list(init)
+    init, i0 = stage_init(cfg, video, objects)
+    keys = list(init)
+    names = list(dict.fromkeys(model_name(k) for k in keys))
     models = ModelSet.load(cfg.models, names=names)
+    write_provenance(out / "annotate_config.json", cfg, objects=objects.to_json(), instances=keys,
+                     camera=video.camera.to_json(), factor_depth=video.factor_depth, factor_source=video.factor_source,
+                     init_frame=video.frame_ids[i0])
+    f0 = video.frame_ids[i0]
+    units = {}
+    if cfg.check_units:
+        units = check_depth_units(video.depth(f0), video.camera.K, init, {k: models[model_name(k)].points for k in keys},
+                                  video.factor_depth, video.factor_source, str(video.prefix(f0)) + "-depth.png")
+    symmetric = {k: models[model_name(k)].is_symmetric("bop") for k in keys}  # ADD(-S) and jumps: BOP's convention
     grids = stage_sdf(cfg, models, names)
-    refined, plane = stage_refine(cfg, video, grids, init)
-    scene = SceneModel([grids[n] for n in names], [refined[n] for n in names], plane)
-    tracked = stage_track(cfg, video, scene, progress)
-    key_poses, objs, keys = stage_global(cfg, video, scene, tracked)
-    scene_refined = SceneModel(scene.grids, list(objs), plane)
-    final = stage_final(cfg, video, scene_refined, tracked, key_poses, keys, progress)
-    T_wc = np.stack([np.array(d["T_world_from_cam"]) for d in final])
-    T_wo = {n: objs[i] for i, n in enumerate(names)}
-    video_dir = Path(cfg.data_dir) if cfg.data_dir else out / "data" / video.video_id
-    write_annotated_video(video, video_dir, models, T_wo, [inverse(T) for T in T_wc], cfg.vertmap, progress)
+    cam = video.camera
+    with Renderer(models, width=cam.width, height=cam.height) as renderer:
+        refined, plane, refine_records = stage_refine(cfg, video, i0, grids, init, models, symmetric, renderer)
+        scene = SceneModel([grids[model_name(k)] for k in keys], [refined[k] for k in keys], plane)
+        tracked = stage_track(cfg, video, scene, i0, progress)
+        key_poses, objs, key_idx, global_records = stage_global(cfg, video, scene, tracked, i0, keys, models, symmetric,
+                                                                renderer)
+        scene_refined = SceneModel(scene.grids, list(objs), plane)
+        final = stage_final(cfg, video, scene_refined, tracked, key_poses, key_idx, i0, progress)
+        T_wc = np.stack([np.array(d["T_world_from_cam"]) for d in final])
+        video_dir = Path(cfg.data_dir) if cfg.data_dir else out / "data" / video.video_id
+        support = write_annotated_video(video, video_dir, models, objects, keys, objs, [inverse(T) for T in T_wc],
+                                        renderer, stage_dir(cfg, "7_support"), plane, cfg.support, cfg.vertmap, progress)
+    write_root_files(video_dir, objects, cfg.models)
     stages = {
-        "init": (np.eye(4)[None], np.stack([init[n] for n in names])),
-        "refine": (np.eye(4)[None], np.stack([refined[n] for n in names])),
-        "tracking": (np.stack([np.array(d["T_world_from_cam"]) for d in tracked]), np.stack([refined[n] for n in names])),
-        "global": (T_wc, objs),
+        "init": (np.eye(4)[None], np.stack([init[k] for k in keys]), [i0]),
+        "refine": (np.eye(4)[None], np.stack([refined[k] for k in keys]), [i0]),
+        "tracking": (np.stack([np.array(d["T_world_from_cam"]) for d in tracked]), np.stack([refined[k] for k in keys]), None),
+        "global": (T_wc, objs, None),
     }
-    errors = ground_truth_errors(cfg.truth, names, models, stages) if cfg.truth else {}
+    errors = ground_truth_errors(cfg.truth, keys, models, stages, symmetric) if cfg.truth else {}
     rms = np.array([d["rms_m"] for d in final])
     inliers = np.array([d["inliers"] for d in final])
     poor = poor_fit_frames(rms, inliers, cfg.poor_fit_rms)
-    write_report(out / "report", video, video_dir, names, tracked, final, errors, poor)
-    return AnnotateResult(video_dir, names, objs, T_wc, rms, inliers, errors, [video.frame_ids[i] for i in poor])
+    flags = flag_objects(keys, video.frame_ids, refine_records, global_records, support, cfg.support)
+    write_report(out / "report", video, video_dir, keys, objects, tracked, final, errors, poor,
+                 {"init_frame": f0, "units": units, "refine": refine_records, "global": global_records,
+                  "support": support, "flags": flags})
+    return AnnotateResult(video_dir, keys, objs, T_wc, rms, inliers, errors, [video.frame_ids[i] for i in poor],
+                          {k: f["reasons"] for k, f in flags.items() if f["flagged"]}, f0)

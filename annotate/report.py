@@ -1,4 +1,5 @@
-"""Report helpers for the annotation stages: which frames fit poorly, and per-frame residual/inlier plots.
+"""Report helpers for the annotation stages: which frames fit poorly, which objects lack support (flags),
+per-frame residual/inlier plots, and report.json.
 
 Plots are drawn with matplotlib's Agg backend (no display needed) and written atomically as PNG.
 """
@@ -6,7 +7,7 @@ Plots are drawn with matplotlib's Agg backend (no display needed) and written at
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -71,29 +72,81 @@ def plot_fit_curves(
     return Path(path)
 
 
+def support_summary(records: Sequence[dict], frame_ids: Sequence[str], config) -> dict:
+    """One object's final-stage support over the video: frames per status, the unsupported frames, and
+    medians (over the frames where it is seen) of visible fraction, agreement, depth RMS (mm), IoU."""
+    status = [r["status"] for r in records]
+    seen = [r for r in records if r["status"] in ("supported", "unsupported")]
+
+    def med(key: str, scale: float = 1.0) -> float | None:
+        vals = [r[key] * scale for r in seen if r[key] is not None and np.isfinite(r[key])]
+        return float(np.median(vals)) if vals else None
+
+    unsupported = [f for f, st in zip(frame_ids, status) if st == "unsupported"]
+    return {"supported_frames": status.count("supported"), "unsupported_frames": unsupported,
+            "hidden_frames": status.count("hidden"), "out_of_view_frames": status.count("out_of_view"),
+            "unsupported_share": len(unsupported) / len(seen) if seen else None,
+            "median_visible_fraction": med("visible_fraction"), "median_agree_fraction": med("agree_fraction"),
+            "median_depth_rms_mm": med("depth_rms_m", 1000.0), "median_silhouette_iou": med("silhouette_iou"),
+            "median_edge_agreement": med("edge_agreement")}
+
+
+def flag_objects(keys: Sequence[str], frame_ids: Sequence[str], refine: Mapping[str, dict], global_moves: Mapping[str, dict],
+                 support: Mapping[str, Sequence[dict]], config) -> dict[str, dict]:
+    """Per object: ``flagged`` and the ``reasons``, with its final support summary. An object is flagged
+    when its refinement or its global move was refused (it kept an earlier pose), when it is unsupported
+    in more than ``config.max_unsupported_share`` of the frames where it is seen, or when no frame
+    supports it."""
+    out = {}
+    for k in keys:
+        reasons = []
+        r = refine.get(k, {})
+        if r and not r.get("accepted", True):
+            reasons.append(f"refinement refused ({r['reason']}): kept the manual pose")
+        g = global_moves.get(k, {})
+        if g and not g.get("accepted", True):
+            reasons.append(g["reason"])
+        summary = support_summary(support[k], frame_ids, config)
+        n_bad = len(summary["unsupported_frames"])
+        if summary["supported_frames"] == 0:
+            reasons.append("no frame's depth supports its pose" + (f" (unsupported in {n_bad})" if n_bad else
+                                                                   " (hidden or out of view in every frame)"))
+        elif summary["unsupported_share"] is not None and summary["unsupported_share"] > config.max_unsupported_share:
+            reasons.append(f"unsupported in {n_bad} of {n_bad + summary['supported_frames']} frames where it is seen")
+        out[k] = {"flagged": bool(reasons), "reasons": reasons, **summary}
+    return out
+
+
 def write_report(
-    out: str | Path, video, annotated_dir: Path, names: Sequence[str], tracked: Sequence[dict],
-    final: Sequence[dict], errors: Mapping[str, dict], poor: Sequence[int], n_overlays: int = 6,
+    out: str | Path, video, annotated_dir: Path, keys: Sequence[str], objects, tracked: Sequence[dict],
+    final: Sequence[dict], errors: Mapping[str, dict], poor: Sequence[int], stages: Mapping[str, Any],
+    n_overlays: int = 6,
 ) -> Path:
     """The run's report folder: ``fit.png`` (per-frame RMS and inliers of tracking and the final fit, poor
     frames marked), ``errors.png`` (per-frame ADD against the truth, where known), ``poor_frames.txt``,
-    ``overlays/FFFFFF.png`` (the annotation's outlines over ``n_overlays`` evenly spaced frames) and
-    ``report.json``.
+    ``unsupported_frames.txt`` (frame and object, one pair a line), ``overlays/FFFFFF.png`` (the
+    annotation's outlines over ``n_overlays`` evenly spaced frames) and ``report.json``: per object and
+    stage the support (refine: inliers, support at the refined and manual pose, jump, accepted; tracking:
+    claimed points per frame; global: the move and whether it was accepted; final: frames per support
+    status, the unsupported frames, medians of visible fraction, depth RMS and silhouette IoU), the
+    flagged objects and why.
 
     Args:
         video: the annotate.video.VideoInput; annotated_dir: the written YCB-Video frames.
-        tracked, final: per-frame fit records ({"rms_m", "inliers", "lost", ...}).
+        keys: instance keys in meta order; objects: the ObjectSet.
+        tracked, final: per-frame fit records ({"rms_m", "inliers", "lost", "object_inliers", ...}).
         errors: annotate.truth.ground_truth_errors output, or {}.
         poor: indices of the frames that fit poorly.
+        stages: {"init_frame", "units", "refine", "global", "support", "flags"} from the pipeline.
     """
     import json
 
     import cv2
 
     from ycbvideo.atomic import write_text_atomic
-    from ycbvideo.classes import class_id
+    from ycbvideo.frame import parse_instance_key
     from ycbvideo.overlay import annotation_overlay
-    from ycbvideo.ycbv_format import frame_file, read_label
+    from ycbvideo.ycbv_format import frame_file, read_instance_label
 
     out = Path(out)
     (out / "overlays").mkdir(parents=True, exist_ok=True)
@@ -103,26 +156,50 @@ def write_report(
     per_frame = {k: np.array(v["per_frame_mean_mm"]) for k, v in errors.items() if len(v["per_frame_mean_mm"]) > 1}
     if per_frame:
         _plot_errors(out / "errors.png", per_frame)
-    ids = np.array([class_id(n) for n in names])
+    ids = np.array([objects.id_of(parse_instance_key(k)[0]) for k in keys])
     picks = np.unique(np.linspace(0, len(video.frame_ids) - 1, min(n_overlays, len(video.frame_ids))).round().astype(int))
     for i in picks:
         f = video.frame_ids[i]
-        label = read_label(frame_file(annotated_dir / f, "label.png"))
-        img = annotation_overlay(video.rgb(f), label[None] == ids[:, None, None], ids, "edges")
+        inst = read_instance_label(frame_file(annotated_dir / f, "instance.png"), len(keys))
+        img = annotation_overlay(video.rgb(f), inst[None] == np.arange(1, len(keys) + 1)[:, None, None], ids, "edges")
         with atomic_path(out / "overlays" / f"{f}.png") as tmp:
             cv2.imwrite(str(tmp), img[:, :, ::-1])
     poor_ids = [video.frame_ids[i] for i in poor]
     write_text_atomic(out / "poor_frames.txt", "".join(f"{f}\n" for f in poor_ids))
+    flags = stages["flags"]
+    write_text_atomic(out / "unsupported_frames.txt",
+                      "".join(f"{f} {k}\n" for k in keys for f in flags[k]["unsupported_frames"]))
     rms_final = series["final"][0] * 1000
+    per_object = {}
+    for j, k in enumerate(keys):
+        n_track = np.array([d["object_inliers"][j] if len(d.get("object_inliers", [])) > j else 0 for d in tracked])
+        per_object[k] = {
+            "refine": stages["refine"].get(k), "global": stages["global"].get(k),
+            "tracking": {"median_inliers": float(np.median(n_track)), "min_inliers": int(n_track.min()),
+                         "frames_without_points": [video.frame_ids[i] for i in np.flatnonzero(n_track == 0)]},
+            "final": {m: v for m, v in flags[k].items() if m not in ("flagged", "reasons")},
+            "flagged": flags[k]["flagged"], "reasons": flags[k]["reasons"],
+        }
     summary = {
-        "frames": len(video.frame_ids), "objects": list(names),
+        "frames": len(video.frame_ids), "objects": list(keys), "init_frame": stages["init_frame"],
+        "object_set": objects.to_json(),
+        "camera": {**video.camera.to_json(), "factor_depth_used": video.factor_depth, "factor_source": video.factor_source},
+        "depth_units_check": stages["units"],
         "final_rms_mm": {"mean": float(np.nanmean(rms_final)), "max": float(np.nanmax(rms_final))},
         "poor_frames": poor_ids,
         "lost_frames_tracking": [video.frame_ids[i] for i, d in enumerate(tracked) if d["lost"]],
+        "per_object": per_object,
+        "flagged": [k for k in keys if flags[k]["flagged"]],
         "errors_vs_truth": {k: {m: v for m, v in s.items() if m != "per_frame_mean_mm"} for k, s in errors.items()},
     }
-    write_text_atomic(out / "report.json", json.dumps(summary, indent=1))
+    write_text_atomic(out / "report.json", json.dumps(summary, indent=1, default=_json_default))
     return out
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
 
 
 def _plot_errors(path: Path, per_frame: Mapping[str, np.ndarray]) -> None:

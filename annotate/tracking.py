@@ -90,13 +90,14 @@ class SceneModel:
 @dataclass
 class FrameFit:
     """One tracked frame: the camera pose, the number of claimed object points, their RMS distance
-    (m), the plane points used, and whether the frame was lost."""
+    (m), the plane points used, whether the frame was lost, and the points each object claimed."""
 
     T_world_from_cam: np.ndarray
     inliers: int
     rms: float
     plane_points: int = 0
     lost: bool = False
+    object_inliers: tuple[int, ...] = ()
 
 
 @dataclass
@@ -148,6 +149,7 @@ def track_frame(
         claimed, plane_pts = associate_frame(points_cam, scene, T, config.inlier_distance, config.min_facing, T_obj_from_world)
         n_obj = sum(len(c.index) for c in claimed)
         if n_obj < config.min_points:
+            fit.object_inliers = tuple(len(c.index) for c in claimed)
             return fit
         sets = [(j, points_cam[c.index]) for j, c in enumerate(claimed) if len(c.index)]
         if not use_plane:
@@ -179,7 +181,8 @@ def track_frame(
                 b += Jw.T @ r
             T = T @ increment_pose(solve_damped(H, b, config.damping))
         d = np.concatenate(residuals)  # at the pose before the last step: close to the final one
-        fit = FrameFit(nearest_rigid(T), n_obj, float(np.sqrt(np.mean(d ** 2))), len(plane_pts), False)
+        fit = FrameFit(nearest_rigid(T), n_obj, float(np.sqrt(np.mean(d ** 2))), len(plane_pts), False,
+                       tuple(len(c.index) for c in claimed))
         moved = inverse(T_round) @ T
         if np.linalg.norm(moved[:3, 3]) < config.settled and rotation_angle(moved[:3, :3]) * config.settled_radius < config.settled:
             break  # the association would not change: skip the next round

@@ -7,8 +7,11 @@ Three errors per pose, metres, over the model points x_i (points.xyz):
   closest point on the mesh, open3d). The toolbox's ADD-S takes the closest of the 2,620 model points
   instead, which has a sampling floor: a bowl turned about its axis by 10 degrees, a perfect pose for a
   symmetric object, scores 2.4 mm that way (a can 1.6-2.4 mm), and ~0 against the surface;
-- ADD(-S) ("addsym"): ADD-S for the classes symmetric in the BOP convention
-  (:func:`ycbvideo.classes.is_symmetric`), ADD for the others.
+- ADD(-S) ("addsym"): ADD-S for the symmetric objects (YCB-Video classes: the BOP convention; other
+  sets: their own flags, see :func:`annotate.pipeline.symmetric_flags`), ADD for the others.
+
+Several copies of one object are told apart by their instance keys: the truth's k-th object of a name
+(in its order) is "name#k" (:func:`ycbvideo.frame.instance_key`).
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ycbvideo.classes import is_symmetric
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import inverse
 from ycbvideo.models import ModelSet
 
@@ -64,19 +67,34 @@ def surface_distances(T_est: np.ndarray, T_gt: np.ndarray, points: np.ndarray, s
     return d.reshape(len(A), len(points)).mean(axis=1).astype(np.float64)
 
 
-def stage_errors(truth: dict, names: Sequence[str], models: ModelSet, T_world_from_cam: np.ndarray,
-                 T_world_from_obj: np.ndarray, scenes: Mapping[str, object]) -> tuple[np.ndarray, np.ndarray]:
+def truth_keys(names: Sequence[str]) -> list[str]:
+    """Instance keys of the truth's objects, in its order ("a", "b", "a" -> "a", "b", "a#1")."""
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        out.append(instance_key(n, seen.get(n, 0)))
+        seen[n] = seen.get(n, 0) + 1
+    return out
+
+
+def stage_errors(truth: dict, keys: Sequence[str], models: ModelSet, T_world_from_cam: np.ndarray,
+                 T_world_from_obj: np.ndarray, scenes: Mapping[str, object],
+                 frames: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(ADD, ADD-S), each (F, J) metres, of each frame's and object's T_cam_from_obj =
-    T_world_from_cam^-1 T_world_from_obj against the truth, for the first F frames (the annotation's
-    world frame need not be the truth's); ``scenes``: :func:`surface_scene` per name."""
+    T_world_from_cam^-1 T_world_from_obj against the truth, for the frames ``frames`` (default: the
+    first F) (the annotation's world frame need not be the truth's); ``keys``: instance keys;
+    ``scenes``: :func:`surface_scene` per model name."""
     F = len(T_world_from_cam)
-    T_cw_gt = truth["T_cam_from_world"][:F]
+    idx = list(range(F)) if frames is None else list(frames)
+    T_cw_gt = truth["T_cam_from_world"][idx]
     T_cw = inverse(np.asarray(T_world_from_cam))
-    add, adds = np.zeros((F, len(names))), np.zeros((F, len(names)))
-    for j, name in enumerate(names):
-        if name not in truth["names"]:
-            raise BadInputError(f"ground truth ({name})", "object not in the ground truth")
-        T_gt = T_cw_gt @ truth["T_world_from_obj"][truth["names"].index(name)]
+    gt_keys = truth_keys(truth["names"])
+    add, adds = np.zeros((F, len(keys))), np.zeros((F, len(keys)))
+    for j, key in enumerate(keys):
+        if key not in gt_keys:
+            raise BadInputError(f"ground truth ({key})", f"object not in the ground truth ({', '.join(gt_keys)})")
+        name = parse_instance_key(key)[0]
+        T_gt = T_cw_gt @ truth["T_world_from_obj"][gt_keys.index(key)]
         T_est = T_cw @ T_world_from_obj[j]
         add[:, j] = add_errors(T_est, T_gt, models[name].points)
         adds[:, j] = surface_distances(T_est, T_gt, models[name].points, scenes[name])
@@ -91,22 +109,27 @@ def summarize(err: np.ndarray, metric: str = "add") -> dict[str, float]:
             f"p99_{metric}_mm": float(np.percentile(a, 99)), f"max_{metric}_mm": float(a.max()), "poses": int(a.size)}
 
 
-def ground_truth_errors(truth_path: str | Path, names: Sequence[str], models: ModelSet,
-                        stages: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, dict]:
+def ground_truth_errors(truth_path: str | Path, keys: Sequence[str], models: ModelSet,
+                        stages: Mapping[str, tuple], symmetric: Mapping[str, bool] | None = None) -> dict[str, dict]:
     """Per stage: summarize() of ADD (``*_add_mm``), ADD-S (``*_adds_mm``) and ADD(-S) (``*_addsym_mm``,
     see the module doc), ``per_object`` {name: {"add_mm", "adds_mm" (means), "symmetric"}} and
     ``per_frame_mean_mm`` (F,), the mean ADD over the objects of each frame.
 
-    ``stages``: name -> (T_world_from_cam of its first F frames, T_world_from_obj (J x 4 x 4) in ``names`` order).
+    ``stages``: name -> (T_world_from_cam of F frames, T_world_from_obj (J x 4 x 4) in ``keys`` order[, the
+    F frame indices, default the first F]); ``symmetric``: per key, whether ADD(-S) takes ADD-S (default:
+    the models' own flags).
     """
     truth = read_truth(truth_path)
-    sym = np.array([is_symmetric(n, "bop") for n in names])
-    scenes = {n: surface_scene(models[n].mesh) for n in names}  # once, for every stage
+    names = [parse_instance_key(k)[0] for k in keys]
+    sym = np.array([symmetric[k] if symmetric is not None else models[n].is_symmetric() for k, n in zip(keys, names)])
+    scenes = {n: surface_scene(models[n].mesh) for n in dict.fromkeys(names)}  # once, for every stage
     out = {}
-    for stage, (T_wc, T_wo) in stages.items():
-        add, adds = stage_errors(truth, names, models, np.asarray(T_wc), np.asarray(T_wo), scenes)
+    for stage, spec in stages.items():
+        T_wc, T_wo, frames = (*spec, None)[:3]
+        add, adds = stage_errors(truth, keys, models, np.asarray(T_wc), np.asarray(T_wo), scenes, frames)
         out[stage] = {**summarize(add), **summarize(adds, "adds"), **summarize(np.where(sym, adds, add), "addsym"),
-                      "per_object": {n: {"add_mm": float(add[:, j].mean() * 1000), "adds_mm": float(adds[:, j].mean() * 1000),
-                                         "symmetric": bool(sym[j])} for j, n in enumerate(names)},
+                      "per_object": {k: {"add_mm": float(add[:, j].mean() * 1000), "adds_mm": float(adds[:, j].mean() * 1000),
+                                         "max_adds_mm": float(adds[:, j].max() * 1000), "symmetric": bool(sym[j])}
+                                     for j, k in enumerate(keys)},
                       "per_frame_mean_mm": (add.mean(axis=1) * 1000).tolist()}
     return out

@@ -1,13 +1,15 @@
 """The input of ``ycbv annotate``: a folder of RGB-D frames in YCB-Video naming.
 
 ``FFFFFF-color.png`` and ``FFFFFF-depth.png`` per frame (16-bit depth, metres x factor_depth). The
-intrinsics come from, in order: an explicit camera file, ``camera.json`` in the folder, the first frame's
-``-meta.mat``. The depth factor likewise: explicit, ``factor_depth`` in camera.json, the first meta, 10000.
+intrinsics come from, in order: an explicit camera file (any format :func:`ycbvideo.cameras.load_camera`
+reads), ``camera.json`` in the folder, the first frame's ``-meta.mat``. The depth factor (PNG units per
+metre) from, in order: the explicit factor (``--depth-scale``), the explicit camera file's
+``factor_depth`` / ``depth_scale``, ``camera.json`` in the folder, the first meta, 10000 (YCB-Video's
+0.1 mm); where it came from is kept (``factor_source``) for reports and unit errors.
 """
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +34,7 @@ class VideoInput:
         camera: colour intrinsics and image size.
         factor_depth: depth PNG value per metre.
         video_id: the folder's name where it is a 4-digit video id, else "0000".
+        factor_source: where factor_depth came from (e.g. "--depth-scale", "cam.json: factor_depth").
     """
 
     folder: Path
@@ -39,6 +42,7 @@ class VideoInput:
     camera: Camera
     factor_depth: float
     video_id: str
+    factor_source: str = "default"
 
     def prefix(self, frame_id: str) -> Path:
         return self.folder / frame_id
@@ -64,8 +68,28 @@ class VideoInput:
         return Frame(rgb=rgb, depth=depth, label=None, K=self.camera.K, factor_depth=self.factor_depth, key=frame_id)
 
 
+def parse_depth_scale(value: str | float) -> float:
+    """``--depth-scale``: depth PNG units per metre, as a number (10000, 1000) or a unit word: "0.1mm"
+    (10000), "mm" (1000), "cm" (100), "m" (1). BadInputError for anything else."""
+    words = {"0.1mm": 10000.0, "100um": 10000.0, "mm": 1000.0, "cm": 100.0, "m": 1.0}
+    text = str(value).strip().lower()
+    if text in words:
+        return words[text]
+    try:
+        f = float(text)
+    except ValueError:
+        raise BadInputError("--depth-scale", f"expected depth PNG units per metre (e.g. 10000, 1000) or mm/0.1mm/cm/m, "
+                                             f"got {value!r}") from None
+    if not np.isfinite(f) or f <= 0:
+        raise BadInputError("--depth-scale", f"must be positive, got {value!r}")
+    return f
+
+
 def open_video(folder: str | Path, camera: str | Path | None = None, factor_depth: float | None = None) -> VideoInput:
-    """Index a video folder; errors name the folder or the frame that is missing something."""
+    """Index a video folder; errors name the folder or the frame that is missing something.
+
+    ``factor_depth`` (depth PNG units per metre) overrides every file; ``camera`` is a camera file
+    whose own depth factor, where it states one, overrides the folder's camera.json and meta."""
     folder = Path(folder)
     if not folder.is_dir():
         raise MissingFileError(folder, "video folder does not exist")
@@ -78,17 +102,25 @@ def open_video(folder: str | Path, camera: str | Path | None = None, factor_dept
     first_meta = frame_file(folder / ids[0], "meta.mat")
     cam_json = folder / "camera.json"
     meta = read_meta(first_meta, vertmap=False) if first_meta.is_file() else None
+    folder_cam = load_camera(cam_json) if cam_json.is_file() else None
     if camera is not None:
         cam = load_camera(camera)
-    elif cam_json.is_file():
-        cam = load_camera(cam_json)
+    elif folder_cam is not None:
+        cam = folder_cam
     elif meta is not None:
         h, w = read_color(frame_file(folder / ids[0], "color.png"))[0].shape[:2]
         cam = Camera.from_K(meta["intrinsic_matrix"], w, h, "meta")
     else:
         raise BadInputError(folder, "no intrinsics: pass --camera FILE, or put camera.json or a -meta.mat beside the frames")
-    if factor_depth is None:
-        data = json.loads(cam_json.read_text()) if cam_json.is_file() else {}
-        factor_depth = float(data.get("factor_depth", meta["factor_depth"] if meta else DEFAULT_FACTOR_DEPTH))
+    candidates = [
+        (factor_depth, "--depth-scale"),
+        (cam.factor_depth if camera is not None else None, f"{camera}: factor_depth/depth_scale"),
+        (folder_cam.factor_depth if folder_cam is not None else None, f"{cam_json}: factor_depth/depth_scale"),
+        (float(meta["factor_depth"]) if meta is not None else None, f"{first_meta}: factor_depth"),
+        (DEFAULT_FACTOR_DEPTH, "the default (YCB-Video's 10000 units per metre, 0.1 mm)"),
+    ]
+    factor, source = next((f, s) for f, s in candidates if f is not None)
+    if not np.isfinite(factor) or factor <= 0:
+        raise BadInputError(source, f"depth factor must be positive, got {factor}")
     video_id = folder.name if folder.name.isdigit() and len(folder.name) == 4 else "0000"
-    return VideoInput(folder, tuple(ids), cam, float(factor_depth), video_id)
+    return VideoInput(folder, tuple(ids), cam, float(factor), video_id, source)

@@ -12,7 +12,12 @@ import click
 @click.option("--init", "init_path", type=click.Path(path_type=str),
               help="init.json with the first frame's poses (from `ycbv annotate-tool` or by hand).")
 @click.option("--out", type=click.Path(path_type=str), help="Output root; default VIDEO_annotated beside VIDEO.")
-@click.option("--camera", type=click.Path(path_type=str), help="Camera JSON; default VIDEO/camera.json or the first meta.mat.")
+@click.option("--camera", type=click.Path(path_type=str),
+              help="Camera file: ycbv/BOP camera.json, JSON with a 3x3 K, ROS camera_info YAML or OpenCV calibration "
+                   "(its factor_depth / depth_scale is used); default VIDEO/camera.json or the first meta.mat.")
+@click.option("--depth-scale", help="Depth PNG units per metre (10000: 0.1 mm as YCB-Video, 1000 or 'mm': millimetres), "
+                                    "overriding the camera files.")
+@click.option("--strict", is_flag=True, help="Exit with status 1 when any object is flagged (its pose lacks support).")
 @click.option("--truth", type=click.Path(path_type=str),
               help="Ground truth of a simulated video (with --videos: a folder of NNNN.npz): report the ADD error after each stage.")
 @click.option("--init-from-truth", is_flag=True, help="With --truth and no init.json: first-frame poses = truth perturbed (benchmarks).")
@@ -26,20 +31,24 @@ import click
 @click.option("--workers", type=int, default=2, show_default=True, help="With --videos: videos annotated in parallel.")
 @click.option("--ray", "ray_address", help="With --videos: run each video as a Ray task at this address ('local' starts one).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def annotate(video, models, init_path, out, camera, truth, init_from_truth, perturb_cm, perturb_deg, seed, key_every,
-             no_vertmap, videos, init_dir, workers, ray_address, quiet) -> None:
-    """Refine the first frame's poses on the depth, track the camera, refine globally, write every frame's annotation."""
+def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, init_from_truth, perturb_cm, perturb_deg,
+             seed, key_every, no_vertmap, videos, init_dir, workers, ray_address, quiet) -> None:
+    """Refine the init frame's poses on the depth, track the camera forward and backward, refine globally,
+    write every frame's annotation; objects whose poses the depth does not support are flagged."""
     import numpy as np
 
     from annotate.pipeline import AnnotateConfig, run_annotate
+    from annotate.video import parse_depth_scale
     from ycbvideo.errors import BadInputError
 
     out = out or str(Path(video).resolve().parent / f"{Path(video).name}_annotated")
     perturb = (perturb_cm / 100, np.deg2rad(perturb_deg), seed)
     template = AnnotateConfig(video=video, models=models, out=out, init=init_path or "", camera=camera, truth=truth,
-                              key_every=key_every, vertmap=not no_vertmap)
+                              key_every=key_every, vertmap=not no_vertmap,
+                              depth_scale=parse_depth_scale(depth_scale) if depth_scale else None)
     if videos:
-        _annotate_many(video, out, videos, template, init_dir, truth, init_from_truth, perturb, workers, ray_address, quiet)
+        _annotate_many(video, out, videos, template, init_dir, truth, init_from_truth, perturb, workers, ray_address, quiet,
+                       strict)
         return
     if init_path is None:
         if not (init_from_truth and truth):
@@ -48,7 +57,9 @@ def annotate(video, models, init_path, out, camera, truth, init_from_truth, pert
     from dataclasses import replace
 
     res = run_annotate(replace(template, init=init_path), progress=not quiet)
-    click.echo(f"annotated {len(res.T_world_from_cam)} frames of {len(res.names)} objects -> {res.video_dir}")
+    click.echo(f"annotated {len(res.T_world_from_cam)} frames of {len(res.names)} objects (init frame {res.init_frame}) "
+               f"-> {res.video_dir}")
+    _echo_support(Path(out) / "report" / "report.json")
     click.echo(f"final depth fit: mean RMS {np.nanmean(res.rms) * 1000:.2f} mm; poor frames: {len(res.poor_frames)}")
     for stage, e in res.errors.items():
         for label, m in (("ADD", "add"), ("ADD-S", "adds"), ("ADD(-S)", "addsym")):
@@ -57,6 +68,36 @@ def annotate(video, models, init_path, out, camera, truth, init_from_truth, pert
     if res.errors:
         click.echo("  ADD-S: distance to the model surface; ADD(-S): ADD-S for BOP's symmetric classes, ADD otherwise")
     click.echo(f"report: {Path(out) / 'report'}")
+    _final_line(res.flagged, strict)
+
+
+def _echo_support(report_json: Path) -> None:
+    """Per object: the support of its refinement and of the final poses (from report.json)."""
+    import json
+
+    data = json.loads(report_json.read_text())
+    click.echo("support per object (refine: inliers, accepted; final: frames supported/unsupported/hidden/out of view, "
+               "median visible fraction, depth RMS, silhouette IoU):")
+    for key, o in data["per_object"].items():
+        r, f = o["refine"], o["final"]
+
+        def num(v, fmt):
+            return "-" if v is None else format(v, fmt)
+
+        click.echo(f"  {key:<24} refine {r['inliers']:>5} pts {'ok' if r['accepted'] else 'REFUSED':<7} "
+                   f"final {f['supported_frames']}/{len(f['unsupported_frames'])}/{f['hidden_frames']}/{f['out_of_view_frames']} "
+                   f"vis {num(f['median_visible_fraction'], '.2f')} rms {num(f['median_depth_rms_mm'], '.1f')} mm "
+                   f"IoU {num(f['median_silhouette_iou'], '.2f')}{'  FLAGGED' if o['flagged'] else ''}")
+
+
+def _final_line(flagged: dict, strict: bool) -> None:
+    """The last line: every flagged object and why, or that none is; exit 1 with ``strict`` when any is."""
+    if not flagged:
+        click.echo("flagged objects: none (every pose is supported by the depth)")
+        return
+    click.echo("flagged objects: " + "; ".join(f"{k} ({', '.join(r)})" for k, r in flagged.items()))
+    if strict:
+        raise SystemExit(1)
 
 
 def _perturbed_init(path: Path, truth: str, perturb: tuple[float, float, int]) -> str:
@@ -67,7 +108,8 @@ def _perturbed_init(path: Path, truth: str, perturb: tuple[float, float, int]) -
     return str(path)
 
 
-def _annotate_many(root, out, videos, template, init_dir, truth, init_from_truth, perturb, workers, ray_address, quiet):
+def _annotate_many(root, out, videos, template, init_dir, truth, init_from_truth, perturb, workers, ray_address, quiet,
+                   strict=False):
     from dataclasses import replace
 
     from annotate.batch import annotate_videos, parse_videos, plan_jobs, summary_table
@@ -82,5 +124,7 @@ def _annotate_many(root, out, videos, template, init_dir, truth, init_from_truth
     click.echo(summary_table(rows)[1])
     failed = [r for r in rows if r["status"] != "ok"]
     click.echo(f"{len(rows) - len(failed)} of {len(rows)} videos annotated; summary in {Path(out) / 'summary.md'}")
+    flagged = {f"{r['video']}/{k}": ["see its report"] for r in rows for k in r.get("flagged", "").split() if k}
     if failed:
         raise SystemExit(2)
+    _final_line(flagged, strict)

@@ -6,9 +6,9 @@ import click
 @click.command("annotate-tool")
 @click.argument("video", type=click.Path(path_type=str))
 @click.option("--models", required=True, type=click.Path(path_type=str),
-              help="Models folder with <class>/textured.obj.")
-@click.option("--objects", default="", help="Comma-separated class names to annotate "
-              "[default: VIDEO/objects.txt; the objects of an existing --init are added].")
+              help="Models folder (any object set: objects.json, models_info.json or <name>/ folders with a mesh).")
+@click.option("--objects", default="", help="Comma-separated objects to annotate, name#k for the k-th further copy "
+              "of one object (e.g. my_cup,my_cup#1) [default: VIDEO/objects.txt; the objects of an existing --init are added].")
 @click.option("--init", "init_path", type=click.Path(path_type=str), default=None,
               help="init.json to start from (where it exists) and to save to [default: VIDEO/init.json].")
 @click.option("--frame", type=click.IntRange(min=0), default=1, show_default=True, help="Frame number to annotate.")
@@ -16,7 +16,8 @@ import click
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to listen on; keep the default and use an SSH tunnel on remote machines.")
 @click.option("--camera", type=click.Path(path_type=str), default=None,
-              help="Camera JSON [default: VIDEO/camera.json, else the frame's meta.mat].")
+              help="Camera file (JSON, BOP camera.json, ROS camera_info YAML, OpenCV calibration) "
+                   "[default: VIDEO/camera.json, else the frame's meta.mat].")
 @click.option("--factor-depth", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Depth PNG units per metre [default: the frame's meta.mat, else 10000].")
 @click.option("--sdf-cache", type=click.Path(path_type=str), default=None,

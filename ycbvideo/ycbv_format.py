@@ -170,6 +170,14 @@ def write_label(path: str | Path, label: np.ndarray, objects: ObjectSet | None =
     _write_png(Path(path), _check_label(label, path, objects).astype(np.uint8))
 
 
+def write_instance_label(path: str | Path, instance: np.ndarray, n_objects: int) -> None:
+    """Write an ``-instance.png``: H x W, 0 background, i + 1 for the meta's i-th object (of ``n_objects``)."""
+    inst = np.asarray(instance)
+    if inst.ndim != 2 or (inst.size and (inst.min() < 0 or inst.max() > min(n_objects, 255))):
+        raise BadInputError(path, f"instance mask must be H x W with values 0..{n_objects}, got shape {inst.shape}")
+    _write_png(Path(path), inst.astype(np.uint8))
+
+
 def _check_label(label: np.ndarray, path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
     label = np.asarray(label)
     if label.ndim != 2:

@@ -32,8 +32,9 @@ def open_pose_tool(
     Args:
         video: folder of ``FFFFFF-color.png`` / ``-depth.png`` frames (see first_frame.read_rgbd_frame).
         models_dir: a models folder (``<class>/textured.obj``).
-        objects: class names to annotate; default the folder's objects.txt. Objects of an existing
-            init.json are added.
+        objects: objects to annotate, as instance keys ("my_cup", "my_cup#1" for a second copy) of the
+            models folder's object set; default the folder's objects.txt. Objects of an existing init.json
+            are added.
         init_path: init.json to start from where it exists, and where Save writes it; default
             ``video/init.json``.
         config: session settings.
@@ -46,12 +47,16 @@ def open_pose_tool(
     video = Path(video)
     rgbd = read_rgbd_frame(video, frame, camera, factor_depth)
     init_path = Path(init_path) if init_path is not None else video / "init.json"
-    init = read_init_json(init_path) if init_path.is_file() else None
+    from ycbvideo.frame import parse_instance_key
+    from ycbvideo.objects import load_models_folder_set
+
+    object_set = load_models_folder_set(models_dir)
+    init = read_init_json(init_path, object_set) if init_path.is_file() else None
     names = list(objects) or read_object_list(video)
-    names = list(dict.fromkeys([*names, *(init.names if init else [])]))
+    names = list(dict.fromkeys([*names, *(init.keys if init else [])]))  # instance keys: "my_cup", "my_cup#1"
     if not names:
         raise BadInputError("--objects", f"no objects given, and neither {video / 'objects.txt'} nor {init_path} exists")
-    models = ModelSet.load(models_dir, names=names)
+    models = ModelSet.load(models_dir, names=list(dict.fromkeys(parse_instance_key(n)[0] for n in names)), objects=object_set)
     return ToolServer(lambda: ToolSession.open(rgbd, models, names, init_path, config, init), host, port, verbose)
 
 

@@ -26,8 +26,17 @@ def read_rgbd_frame(video: str | Path, frame: int = 1, camera: str | Path | None
 
 
 def read_object_list(video: str | Path) -> list[str]:
-    """The class names in the folder's ``objects.txt`` (one a line), or [] where there is none."""
+    """The objects in the folder's ``objects.txt`` (one model name a line; a name repeated for several
+    copies), as instance keys ("my_cup", "my_cup#1"), or [] where there is none."""
+    from ycbvideo.frame import instance_key
+
     path = Path(video) / "objects.txt"
     if not path.is_file():
         return []
-    return [line.strip() for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+    seen: dict[str, int] = {}
+    out = []
+    for name in (line.strip() for line in path.read_text(encoding="utf-8").splitlines()):
+        if name:
+            out.append(name if "#" in name else instance_key(name, seen.get(name, 0)))
+            seen[name] = seen.get(name, 0) + 1
+    return out

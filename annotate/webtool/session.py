@@ -27,7 +27,7 @@ from annotate.correspondences import (
     write_init_json,
 )
 from annotate.refine import RefineConfig, refine_frame
-from ycbvideo.classes import class_id
+from ycbvideo.frame import parse_instance_key
 from ycbvideo.errors import BadInputError
 from ycbvideo.frame import Frame
 from ycbvideo.geometry import inverse, project, rotation_angle
@@ -152,8 +152,8 @@ class ToolSession:
         if len(set(names)) != len(names):
             raise BadInputError("objects", f"an object is named twice: {', '.join(names)}")
         for n in names:
-            class_id(n)
-            models[n]  # MissingFileError for an object without a model
+            models.objects.info(_model(n))  # UnknownObjectError for a name outside the models' object set
+            models[_model(n)]  # MissingFileError for an object without a model
         if frame.depth is None:
             raise BadInputError(f"frame {frame.key}", "has no depth image: clicks and the refinement need one")
         if config.overlay_style not in STYLES:
@@ -166,10 +166,10 @@ class ToolSession:
         self.objects: dict[str, ObjectState] = {n: ObjectState(n) for n in names}
         self.version = 0  # bumped on every change; the page reloads the overlay when it changes
         self.saved_version: int | None = None
-        self._centres = {n: models[n].mesh.bounds.mean(axis=0) for n in names}
-        self._extents = {n: np.asarray(models[n].mesh.extents, dtype=np.float64) for n in names}
+        self._centres = {n: models[_model(n)].mesh.bounds.mean(axis=0) for n in names}
+        self._extents = {n: np.asarray(models[_model(n)].mesh.extents, dtype=np.float64) for n in names}
         self._views: dict[str, list[ViewCamera]] = {
-            n: model_view_cameras(*models[n].mesh.bounds, config.view_size) for n in names}
+            n: model_view_cameras(*models[_model(n)].mesh.bounds, config.view_size) for n in names}
         self._view_renders: dict[tuple[str, int], "RenderResult"] = {}
         self._grids: dict[str, "SdfGrid"] = {}
         if init is not None:
@@ -183,7 +183,7 @@ class ToolSession:
         from ycbvideo.models import ModelSet
         from ycbvideo.render import Renderer
 
-        subset = ModelSet([models[n] for n in names], models.root)
+        subset = ModelSet([models[m] for m in dict.fromkeys(_model(n) for n in names)], models.root, models.objects)
         renderer = Renderer(subset, width=frame.width, height=frame.height)
         try:
             return cls(frame, subset, renderer, names, init_path, config, init)
@@ -225,8 +225,8 @@ class ToolSession:
             f, m = o.pairs()
             objs.append({
                 "name": o.name,
-                "class_id": class_id(o.name),
-                "color": list(class_color(class_id(o.name))),
+                "class_id": self.models.objects.id_of(_model(o.name)),
+                "color": list(class_color(self.models.objects.id_of(_model(o.name)))),
                 "pose": None if o.T_cam_from_obj is None else o.T_cam_from_obj.tolist(),
                 "clicks": [c.to_json() for c in o.clicks],
                 "pairs": len(f),
@@ -348,7 +348,7 @@ class ToolSession:
         from ycbvideo.sdf import model_sdf
 
         if name not in self._grids:
-            self._grids[name] = model_sdf(self.models[name], self.config.sdf_cache, self.config.sdf_voxel_size)
+            self._grids[name] = model_sdf(self.models[_model(name)], self.config.sdf_cache, self.config.sdf_voxel_size)
         return self._grids[name]
 
     def refine(self, names: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
@@ -394,7 +394,8 @@ class ToolSession:
                     corr = Correspondences(model, frame_pixels=np.array([c.uv for c in f], dtype=np.float64))
                 else:
                     corr = Correspondences(model, frame_points=np.stack([c.point for c in f]))
-            out.append(InitObject(o.name, o.T_cam_from_obj.copy(), corr))
+            model, instance = parse_instance_key(o.name)
+            out.append(InitObject(model, o.T_cam_from_obj.copy(), corr, instance))
         return InitPoses(out, self.frame.key)
 
     def save(self) -> Path:
@@ -405,7 +406,7 @@ class ToolSession:
 
     def _load_init(self, init: InitPoses) -> None:
         for i, io_ in enumerate(init.objects):
-            o = self.object(io_.name)
+            o = self.object(io_.key)
             c = io_.correspondences
             if c is not None:
                 if c.frame_pixels is not None:
@@ -432,7 +433,7 @@ class ToolSession:
         style = self.config.overlay_style if style is None else style
         if style not in (*STYLES, "none"):
             raise BadInputError("style", f"expected one of {', '.join(STYLES)}, none; got {style!r}")
-        placed = [(n, o.T_cam_from_obj) for n, o in self.objects.items() if o.T_cam_from_obj is not None]
+        placed = [(_model(n), o.T_cam_from_obj) for n, o in self.objects.items() if o.T_cam_from_obj is not None]
         if style == "none" or not placed:
             return self.frame.rgb.copy()
         f = self.frame
@@ -453,7 +454,7 @@ class ToolSession:
         if key not in self._view_renders:
             cam = self._views[name][view]
             self._view_renders[key] = self.renderer.render(
-                cam.K, cam.size, cam.size, [(name, cam.T_cam_from_obj)], vertmap=True, color=True,
+                cam.K, cam.size, cam.size, [(_model(name), cam.T_cam_from_obj)], vertmap=True, color=True,
                 background=(0.15, 0.15, 0.15), znear=cam.znear, zfar=cam.zfar)
         return self._view_renders[key]
 
@@ -463,6 +464,11 @@ class ToolSession:
 
     def model_view_png(self, name: str, view: Any) -> bytes:
         return _png(self.model_view(name, view))
+
+
+def _model(key: str) -> str:
+    """The model name of an object key of the session ("my_cup#1" -> "my_cup")."""
+    return parse_instance_key(key)[0]
 
 
 def _number(where: str, value: Any) -> float:

@@ -152,8 +152,37 @@ def test_init_json_quaternion_and_3x4_forms():
     ([{"name": "025_mug", "T_cam_from_obj": [["a"] * 4] * 4}], "list of numbers", BadInputError),
 ])
 def test_init_json_errors_name_the_field(objects, where, error):
+    from ycbvideo.objects import ObjectSet
+
     with pytest.raises(error, match=where):
-        init_from_dict({"format": "ycbv-init", "version": 1, "objects": objects})
+        init_from_dict({"format": "ycbv-init", "version": 1, "objects": objects}, objects=ObjectSet.ycbv())
+
+
+def test_init_json_instances_of_any_object_set(tmp_path):
+    from ycbvideo.objects import ObjectSet
+
+    objects = ObjectSet.from_names(["my_cup", "my_box"])
+    T = np.eye(4)
+    base = {"format": "ycbv-init", "version": 1, "frame": "000007"}
+    init = init_from_dict({**base, "objects": [{"name": "my_cup", "T_cam_from_obj": T.tolist()},
+                                               {"name": "my_cup#1", "T_cam_from_obj": T.tolist()},
+                                               {"name": "my_cup", "instance": 2, "T_cam_from_obj": T.tolist()},
+                                               {"name": "my_box", "T_cam_from_obj": T.tolist()}]}, objects=objects)
+    assert init.keys == ["my_cup", "my_cup#1", "my_cup#2", "my_box"]
+    assert init.names == ["my_cup", "my_cup", "my_cup", "my_box"] and init.frame == "000007"
+    assert list(resolve_poses(init)) == init.keys
+    write_init_json(tmp_path / "i.json", init)
+    back = read_init_json(tmp_path / "i.json", objects)
+    assert back.keys == init.keys and [o.instance for o in back.objects] == [0, 1, 2, 0]
+    for bad, where in (([{"name": "my_cup", "T_cam_from_obj": T.tolist()}, {"name": "my_cup#0", "T_cam_from_obj": T.tolist()}],
+                        r"objects\[1\].name.*my_cup appears twice"),
+                       ([{"name": "my_cup#1", "instance": 2, "T_cam_from_obj": T.tolist()}], r"objects\[0\].instance"),
+                       ([{"name": "my_cup", "instance": -1, "T_cam_from_obj": T.tolist()}], r"objects\[0\].instance"),
+                       ([{"name": "my_cup#x", "T_cam_from_obj": T.tolist()}], r"objects\[0\].name")):
+        with pytest.raises(BadInputError, match=where):
+            init_from_dict({**base, "objects": bad}, objects=objects)
+    with pytest.raises(UnknownObjectError, match=r"objects\[0\].name.*'025_mug' is not an object.*my_cup"):
+        init_from_dict({**base, "objects": [{"name": "025_mug", "T_cam_from_obj": T.tolist()}]}, objects=objects)
 
 
 def test_init_json_file_errors(tmp_path):

@@ -137,3 +137,99 @@ def test_many_videos_locally_and_on_ray(sim_video, tmp_path):
     res = subprocess.run(cmd + ["--out", str(tmp_path / "ray"), "--ray", "local"], capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
     assert DatasetIndex(tmp_path / "ray").videos == ["0000", "0001"]
+
+
+def test_report_has_support_per_object_and_stage_and_the_object_set(annotated, sim_video):
+    cfg, res = annotated
+    data = json.loads((sim_video / "out" / "report" / "report.json").read_text())
+    assert res.flagged == {} and data["flagged"] == [] and data["init_frame"] == "000001"
+    for name in OBJECTS:
+        o = data["per_object"][name]
+        assert o["refine"]["accepted"] and o["refine"]["inliers"] > 100 and o["refine"]["support"]["status"] == "supported"
+        assert o["global"]["accepted"] and o["tracking"]["median_inliers"] > 50
+        assert o["final"]["supported_frames"] == 24 and o["final"]["unsupported_frames"] == []
+        assert o["final"]["median_silhouette_iou"] > 0.7 and o["final"]["median_depth_rms_mm"] < 4
+    assert data["camera"]["factor_depth_used"] == 10000 and 0.9 < data["depth_units_check"]["ratio"] < 1.1
+    root = sim_video / "out"
+    assert (root / "image_sets" / "classes.txt").read_text().split()[0] == "002_master_chef_can"
+    assert (root / "models").resolve() == (sim_video / "models").resolve()
+    f = DatasetIndex(root).read("0000/000005")
+    assert f.instance_label is not None and set(np.unique(f.instance_label)) <= set(range(len(OBJECTS) + 1))
+    assert {o.class_id for o in f.objects} == {2, 3, 7, 9}  # YCB-Video ids (classes.txt order)
+
+
+def _mm_copy(src, dst):
+    """The video with its depth PNGs in millimetres (as most RGB-D cameras write them)."""
+    import shutil
+
+    from ycbvideo.ycbv_format import read_depth, write_depth
+
+    dst.mkdir(parents=True)
+    shutil.copyfile(src / "camera.json", dst / "camera.json")  # intrinsics only: no factor_depth in it
+    for p in sorted(src.glob("*-color.png")):
+        shutil.copyfile(p, dst / p.name)
+        d = p.name.replace("color", "depth")
+        write_depth(dst / d, np.round(read_depth(src / d, 10000) * 1000) / 1000, 1000)
+    return dst
+
+
+def test_millimetre_depth_with_camera_factor_gives_the_same_poses(annotated, sim_video, tmp_path):
+    cfg, res = annotated
+    mm = _mm_copy(sim_video / "sim" / "data" / "0000", tmp_path / "mm" / "0000")
+    cam = json.loads((sim_video / "sim" / "data" / "0000" / "camera.json").read_text())
+    (tmp_path / "cam_mm.json").write_text(json.dumps({**cam, "factor_depth": 1000}))
+    with pytest.raises(BadInputError, match=r"depth units disagree.*factor_depth 10000.*--depth-scale 1000"):
+        run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "wrong"), init=cfg.init), progress=False)
+    again = run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "o"), init=cfg.init,
+                                        camera=str(tmp_path / "cam_mm.json")), progress=False)
+    from annotate.truth import add_errors
+    from ycbvideo.models import ModelSet
+
+    models = ModelSet.load(cfg.models)
+    for j, name in enumerate(res.names):
+        T_a = np.linalg.inv(res.T_world_from_cam) @ res.T_world_from_obj[j]
+        T_b = np.linalg.inv(again.T_world_from_cam) @ again.T_world_from_obj[j]
+        assert add_errors(T_b, T_a, models[name].points).max() < 1e-4, name  # 0.1 mm in every frame
+
+
+def test_unsupported_object_keeps_its_pose_is_flagged_and_strict_fails(annotated, sim_video, tmp_path):
+    from annotate.correspondences import read_init_json, write_init_json
+
+    cfg, res = annotated
+    init = read_init_json(cfg.init)
+    lost = init.objects[1]
+    lost.T_cam_from_obj = lost.T_cam_from_obj.copy()
+    lost.T_cam_from_obj[:3, 3] *= 0.75  # floating in front of the scene, where the sensor sees through
+    write_init_json(tmp_path / "init.json", init)
+    cmd = [sys.executable, "-m", "cli.main", "annotate", cfg.video, "--models", cfg.models, "--init", str(tmp_path / "init.json"),
+           "--out", str(tmp_path / "o"), "--quiet", "--strict", "--key-every", "6"]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 1, run.stderr[-3000:]
+    last = run.stdout.strip().splitlines()[-1]
+    assert last.startswith("flagged objects: ") and lost.name in last and "refinement refused" in last
+    assert all(n not in last for n in OBJECTS if n != lost.name), last
+    assert re.search(rf"^  {lost.name} .*REFUSED.*FLAGGED$", run.stdout, re.M), run.stdout
+    data = json.loads((tmp_path / "o" / "report" / "report.json").read_text())
+    assert data["flagged"] == [lost.name]
+    r = data["per_object"][lost.name]["refine"]
+    assert not r["accepted"] and r["inliers"] < 30
+    np.testing.assert_allclose(r["T_cam_from_obj"], lost.T_cam_from_obj, atol=1e-9)  # kept the manual pose
+    assert (tmp_path / "o" / "report" / "unsupported_frames.txt").read_text().count(lost.name) >= 1
+    run = subprocess.run([c for c in cmd if c != "--strict"], capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0 and run.stdout.strip().splitlines()[-1] == last  # resumed; same flags
+
+
+def test_any_init_frame_tracks_forward_and_backward(annotated, sim_video, tmp_path):
+    cfg, _ = annotated
+    truth = sim_video / "sim" / "ground_truth" / "0000.npz"
+    init = write_perturbed_init(tmp_path / "init.json", truth, 0.02, np.deg2rad(10), seed=2, frame=13)
+    assert json.loads(init.read_text())["frame"] == "000014"
+    res = run_annotate(AnnotateConfig(video=cfg.video, models=cfg.models, out=str(tmp_path / "o"), init=str(init),
+                                      truth=str(truth)), progress=False)
+    assert res.init_frame == "000014" and res.flagged == {}
+    np.testing.assert_allclose(res.T_world_from_cam[13], np.eye(4), atol=2e-3)  # the world is the init camera
+    assert res.errors["init"]["poses"] == len(OBJECTS)  # scored in frame 14
+    assert res.errors["refine"]["mean_add_mm"] < 3.0
+    assert res.errors["global"]["mean_add_mm"] < 3.0 and res.errors["global"]["poses"] == 24 * len(OBJECTS)
+    per_frame = np.array(res.errors["global"]["per_frame_mean_mm"])
+    assert per_frame[:13].max() < 5.0 and per_frame[13:].max() < 5.0  # backward and forward alike
