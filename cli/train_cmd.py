@@ -1,11 +1,13 @@
-"""``ycbv train``: train PoseCNN on a YCB-Video root (real videos and/or data_syn); under
-``torchrun --nproc_per_node N`` one rank of a data-parallel run (posecnn.train)."""
+"""``ycbv train``: train PoseCNN on a YCB-Video root (real videos and/or data_syn) or a pack, its outputs
+sized by the data's object set; under ``torchrun --nproc_per_node N`` one rank of a data-parallel run
+(posecnn.train)."""
 
 import click
 
 
 @click.command("train")
-@click.option("--data", required=True, type=click.Path(path_type=str), help="YCB-Video root (data/, data_syn/, models/).")
+@click.option("--data", required=True, type=click.Path(path_type=str),
+              help="YCB-Video root (data/, data_syn/, models/) or a packed dataset; its object set sizes the network.")
 @click.option("--out", required=True, type=click.Path(path_type=str), help="Run folder: checkpoints, logs, config.json.")
 @click.option("--config", "config_path", type=click.Path(path_type=str),
               help="JSON file of training settings (posecnn.train.TrainConfig fields); options below override it.")
@@ -18,6 +20,9 @@ import click
 @click.option("--val-frames", type=int, help="Held-out frames for validation.")
 @click.option("--synthetic-ratio", type=float, help="Fraction of training samples from data_syn.")
 @click.option("--vgg-weights", type=click.Path(path_type=str), help="Local ImageNet VGG16 weights (torchvision naming).")
+@click.option("--symmetric", type=click.Choice(["ycbv", "bop"]),
+              help="For YCB-Video data: which published convention marks the ADD-S objects (ShapeMatch-Loss; "
+                   "default ycbv). Other object sets carry their own.")
 @click.option("--seed", type=int, help="Seed of everything random.")
 @click.option("--device", help="torch device, e.g. cpu or cuda.")
 @click.option("--workers", "num_workers", type=int, help="DataLoader worker processes.")
@@ -25,13 +30,19 @@ import click
 @click.option("--resume-from", type=click.Path(path_type=str), help="Continue from this checkpoint.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_every, val_every, val_frames,
-          synthetic_ratio, vgg_weights, seed, device, num_workers, resume, resume_from, quiet) -> None:
+          synthetic_ratio, vgg_weights, symmetric, seed, device, num_workers, resume, resume_from, quiet) -> None:
     """Train PoseCNN: SGD, checkpoints every K steps, a log of every loss, periodic validation.
 
     Several GPUs: torchrun --nproc_per_node N -m cli.main train ... (each process one slice of every batch).
     """
+    import logging
+
+    from posecnn.losses import LossConfig
+    from posecnn.objectsets import describe
     from posecnn.train import TrainConfig, load_train_config
     from posecnn.train import train as run_train
+
+    logging.basicConfig(format="ycbv: %(message)s", level=logging.WARNING)
 
     overrides = dict(data=data, out=out, network=network, steps=steps, batch_size=batch_size, lr=lr,
                      checkpoint_every=checkpoint_every, val_every=val_every, val_frames=val_frames,
@@ -41,10 +52,14 @@ def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_eve
         cfg = load_train_config(config_path, **overrides)
     else:
         cfg = TrainConfig(**{k: v for k, v in overrides.items() if v is not None})
+    if symmetric is not None:
+        cfg = TrainConfig.from_dict({**cfg.to_dict(), "loss": LossConfig(**{**cfg.loss.__dict__, "symmetry": symmetric})})
     result = run_train(cfg, resume=resume_from or resume, progress=not quiet)
     if result.rank != 0:  # one report from a run of several processes
         return
     last = result.losses[-1] if result.losses else {}
+    if result.objects is not None:
+        click.echo(f"object set: {describe(result.objects)}; {result.objects.num_classes} class outputs")
     click.echo(f"step {result.step}: total loss {last.get('total', float('nan')):.4f} "
                f"(semantic {last.get('semantic', float('nan')):.4f}, centre {last.get('center', float('nan')):.4f}, "
                f"rotation {last.get('rotation', float('nan')):.5f})")

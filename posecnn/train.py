@@ -481,7 +481,8 @@ def _append(path: Path, row: dict) -> None:
 @dataclass
 class TrainResult:
     """What a run did: the run folder, the last step, the losses logged and the validations; ``rank`` and
-    ``world``: this process's place in a run of several processes (0 and 1 for a single one)."""
+    ``world``: this process's place in a run of several processes (0 and 1 for a single one); ``objects``:
+    the object set it trained on."""
 
     out: Path
     step: int
@@ -489,6 +490,7 @@ class TrainResult:
     validations: list[dict]
     rank: int = 0
     world: int = 1
+    objects: ObjectSet | None = None
 
 
 def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int | None = None,
@@ -662,4 +664,4 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
     if bar is not None:
         bar.close()
     barrier()  # rank 0's logs and checkpoints are complete
-    return TrainResult(out, step, _read_jsonl(loss_log), _read_jsonl(val_log), ddp.rank, ddp.world)
+    return TrainResult(out, step, _read_jsonl(loss_log), _read_jsonl(val_log), ddp.rank, ddp.world, objects)
