@@ -7,7 +7,7 @@ fixed the platform, and use it inside the OpenGL context of the Renderer's pyren
 One framebuffer with four colour attachments, all written by one fragment shader run per pixel:
 
 ====  ============  ==========================================================================
-0     RGBA8         shaded colour (Blinn-Phong, textures, ambient + lights), sRGB
+0     RGBA8         shaded colour (Blinn-Phong, textures, ambient + lights), gamma 2
 1     R32I          instance id (the id the caller gives each draw; 0 = nothing drawn)
 2     R32F          depth (m) along the OpenCV optical axis, 0 = nothing drawn
 3     RGBA32F       object-frame coordinates (m) of the surface (the vertex map), rgb
@@ -22,11 +22,15 @@ Rows: the projection is flipped vertically (``ROWS_TOP_FIRST``), so that ``glRea
 row 0 (the top, v = 0) first and no copy is needed to flip the images; the flip reverses the winding of
 every triangle on screen, hence ``glFrontFace(GL_CW)`` when back faces are culled.
 
-Shading (the look of ``shading="phong"``), in linear RGB, written as sRGB-like ``c^(1/2.2)``:
-``albedo * (ambient + sum_lights radiance * max(n.l, 0) / pi) + specular * (s + 8) / (8 pi) * (n.h)^s
-* radiance * max(n.l, 0)``, with albedo = material base colour x vertex colour x sRGB-decoded texture
-(pyrender's PBR shader uses the same units for light intensities, so the two looks are about as bright).
-Normals face the camera (two-sided lighting).
+Shading (the look of ``shading="phong"``), in linear RGB: ``albedo * (ambient + sum_lights radiance *
+max(n.l, 0) / pi) + sum_lights specular * (s + 8) / (8 pi) * (n.h)^s * radiance * max(n.l, 0)``, with
+albedo = material base colour x vertex colour x decoded texture, normals facing the camera (two-sided).
+pyrender's PBR shader uses the same units for light intensities, so the two looks are about as bright.
+Chosen for llvmpipe, where every instruction of a fragment costs CPU time (measured on a 640 x 480 synth
+frame: 38 -> 25 ms of CPU a frame): textures and output use gamma 2 (``c * c`` after filtering, ``sqrt``
+before writing) instead of sRGB formats; ``(n.h)^s`` is Schlick's rational ``t / (s - s t + t)`` (no pow);
+mipmaps are sampled bilinearly from the nearest level; the light loops are unrolled (one program per number
+of directional and point lights and specular on/off, compiled on first use).
 """
 
 from __future__ import annotations
@@ -82,7 +86,7 @@ layout(location = 2) out float o_depth;
 layout(location = 3) out vec4 o_vertmap;
 #ifdef SHADED
 uniform vec4 u_base_color;
-uniform sampler2D u_texture;  // sRGB: sampled as linear RGB
+uniform sampler2D u_texture;
 uniform vec3 u_ambient;
 #if N_DIRECTIONAL > 0
 uniform vec3 u_dir_towards[N_DIRECTIONAL];  // unit vectors towards the lights
@@ -102,7 +106,8 @@ vec3 shade(vec3 n, vec3 v, vec3 l, vec3 radiance, vec3 albedo) {
     float nl = max(dot(n, l), 0.0);
     vec3 c = albedo * INV_PI;
 #ifdef SPECULAR
-    c += vec3(u_specular_norm * pow(max(dot(n, normalize(l + v)), 0.0), u_shininess));
+    float t = max(dot(n, normalize(l + v)), 0.0);
+    c += vec3(u_specular_norm * t / (u_shininess - u_shininess * t + t));  // Schlick's (n.h)^s, no pow
 #endif
     return radiance * (nl * c);
 }
@@ -113,7 +118,8 @@ void main() {
     o_depth = v_cam.z;
     o_vertmap = vec4(v_obj, 1.0);
 #ifdef SHADED
-    vec3 albedo = u_base_color.rgb * v_color.rgb * texture(u_texture, v_uv).rgb;
+    vec3 tex = texture(u_texture, v_uv).rgb;
+    vec3 albedo = u_base_color.rgb * v_color.rgb * (tex * tex);  // gamma-2 decode
     vec3 v = normalize(-v_cam);
     vec3 n = normalize(v_normal);
     n = dot(n, v) < 0.0 ? -n : n;
@@ -128,7 +134,7 @@ void main() {
         c += shade(n, v, d * sqrt(inv_d2), u_point_radiance[i] * inv_d2, albedo);
     }
 #endif
-    o_color = vec4(clamp(c, 0.0, 1.0), 1.0);  // linear; the sRGB target encodes it
+    o_color = vec4(sqrt(clamp(c, 0.0, 1.0)), 1.0);  // gamma-2 encode
 #else
     o_color = vec4(0.0);
 #endif
@@ -202,10 +208,10 @@ def _texture(image: np.ndarray, wrap_s: int, wrap_t: int) -> int:
     tex = gl.glGenTextures(1)
     gl.glBindTexture(gl.GL_TEXTURE_2D, tex)
     gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
-    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_SRGB8_ALPHA8, data.shape[1], data.shape[0], 0, gl.GL_RGBA,
+    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGBA8, data.shape[1], data.shape[0], 0, gl.GL_RGBA,
                     gl.GL_UNSIGNED_BYTE, data)
     gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_NEAREST)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_S, wrap_s)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_T, wrap_t)
@@ -264,7 +270,7 @@ def _upload_primitive(prim: "pyrender.Primitive") -> _GpuPrimitive:
 class _Targets:
     """The framebuffer of one image size: four colour attachments and a depth buffer."""
 
-    FORMATS = ((gl.GL_SRGB8_ALPHA8,), (gl.GL_R32I,), (gl.GL_R32F,), (gl.GL_RGBA32F,))
+    FORMATS = ((gl.GL_RGBA8,), (gl.GL_R32I,), (gl.GL_R32F,), (gl.GL_RGBA32F,))
 
     def __init__(self, width: int, height: int) -> None:
         self.size = (width, height)
@@ -387,7 +393,6 @@ class OnePass:
         else:
             gl.glDisable(gl.GL_CULL_FACE)
         gl.glUseProgram(prog)
-        gl.glEnable(gl.GL_FRAMEBUFFER_SRGB)
         if color:
             assert lights is not None
             gl.glUniform1i(loc["u_texture"], 0)
@@ -418,7 +423,6 @@ class OnePass:
                     gl.glDrawArrays(gl.GL_TRIANGLES, 0, prim.count)
         gl.glBindVertexArray(0)
         gl.glUseProgram(0)
-        gl.glDisable(gl.GL_FRAMEBUFFER_SRGB)
         gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
         gl.glFrontFace(gl.GL_CCW)
         out = OnePassOutput(instance=self._read(1, gl.GL_RED_INTEGER, gl.GL_INT, np.int32, 1, height, width))
