@@ -124,11 +124,17 @@ def _check_ids_in_set(label: np.ndarray, objects: ObjectSet, where: str) -> None
                                    f"0 or an id of the object set ({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
 
 
-def _write_png(path: Path, img: np.ndarray) -> None:
+def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
     import cv2
 
-    with atomic_path(path) as tmp:  # zlib level 1: about twice as fast as the default, files ~7% larger
-        if not cv2.imwrite(str(tmp), img, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
+    if colour:  # Paeth filter + Huffman-only deflate: 20-35% faster than level 1 and 26% smaller on synthetic
+        # colour (its noise defeats deflate's string matching); depth and label compress better with matching
+        params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+        if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.11
+            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH]
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), img, params):
             raise BadInputError(path, "could not write PNG")
 
 
@@ -137,11 +143,14 @@ def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray |
     rgb = np.asarray(rgb)
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
         raise BadInputError(f"{path} (colour)", f"expected H x W x 3 uint8, got {rgb.dtype} {rgb.shape}")
-    bgr = rgb[:, :, ::-1]
-    if background_mask is not None:
-        alpha = np.where(np.asarray(background_mask, dtype=bool), 0, 255).astype(np.uint8)
-        bgr = np.dstack([bgr, alpha])
-    _write_png(Path(path), np.ascontiguousarray(bgr))
+    import cv2
+
+    if background_mask is None:
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    else:
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGRA)  # alpha 255
+        np.copyto(bgr[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
+    _write_png(Path(path), bgr, colour=True)
 
 
 def depth_to_png_values(depth_m: np.ndarray, factor_depth: float, where: str = "depth") -> np.ndarray:
