@@ -1,6 +1,7 @@
-"""``ycbv demo OUT``: the whole story on the procedural proxies, nothing downloaded.
+"""``ycbv demo OUT``: the whole story on the procedural proxies, nothing downloaded (or on any models
+folder: ``--models DIR``, e.g. one ``ycbv models import`` wrote).
 
-1. the 21 proxy models (``OUT/models``);
+1. the 21 proxy models (``OUT/models``), or the given models folder;
 2. a simulated RGB-D video of a clutter of the demo objects (``OUT/sim``, truth in ``OUT/sim/ground_truth``);
 3. its annotation without a person: first-frame poses = truth moved by up to 2 cm / 10 degrees, then SDF
    refinement, tracking, global refinement, labels (``OUT/annotation``), the ADD error after each stage;
@@ -33,7 +34,9 @@ class DemoConfig:
 
     Attributes:
         out: output folder.
-        objects: the classes of the video and of the training scenes.
+        objects: the objects of the video and of the training scenes; empty: the five demo classes of the
+            proxies, or the first six objects of ``models``.
+        models: a models folder of one's own objects; None: the procedural proxies of the YCB-Video classes.
         video_frames: frames of the simulated video (640 x 480, 30 fps).
         train_frames, test_frames: synthetic frames (320 x 240) to train on / to evaluate on.
         train_steps: optimisation steps of the CPU network.
@@ -42,7 +45,8 @@ class DemoConfig:
     """
 
     out: str
-    objects: tuple[str, ...] = DEMO_OBJECTS
+    objects: tuple[str, ...] = ()
+    models: str | None = None
     video_frames: int = 90
     train_frames: int = 300
     test_frames: int = 24
@@ -64,10 +68,16 @@ class DemoResult:
 
 
 def _subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
-    """A models folder holding only ``names`` (copies of the proxies)."""
+    """A models folder holding only ``names`` (copies), with the whole set's objects.json / models_info.json so
+    that every object keeps its id."""
+    from ycbvideo.objects import MODELS_INFO_FILE, OBJECTS_FILE
+
     for n in names:
         if not (out / n / "points.xyz").is_file():
             shutil.copytree(models_dir / n, out / n, dirs_exist_ok=True)
+    for record in (OBJECTS_FILE, MODELS_INFO_FILE):
+        if (models_dir / record).is_file():
+            shutil.copy2(models_dir / record, out / record)
     return out
 
 
@@ -90,14 +100,14 @@ def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path
     from ycbvideo.predictions import read_predictions
     from ycbvideo.render import Renderer
 
-    preds = read_predictions(predictions)
     index = DatasetIndex(dataset)
+    preds = read_predictions(predictions, objects=index.objects)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     with Renderer(ModelSet.load(models_dir), width=320, height=240) as r:
         for key in keys:
             frame = index.read(key, vertmap=False)
-            frame.objects = [ObjectAnnotation.from_class_id(p.class_id, p.T_cam_from_obj) for p in preds.get(key, [])]
+            frame.objects = [ObjectAnnotation.from_class_id(p.class_id, p.T_cam_from_obj, r.objects) for p in preds.get(key, [])]
             img = frame_overlay(frame, r, "edges")
             path = out / f"{key.replace('/', '_')}.png"
             cv2.imwrite(str(path), img[:, :, ::-1])
@@ -131,14 +141,21 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         seconds[name] = now - t0
         t0 = now
 
-    say("[1/7] procedural proxy models")
-    if not (out / "models" / "061_foam_brick" / "points.xyz").is_file():
-        make_proxies(out / "models")
-    demo_models = _subset_models(out / "models", cfg.objects, out / "models_demo")
+    if cfg.models is None:
+        say("[1/7] procedural proxy models")
+        all_models = out / "models"
+        if not (all_models / "061_foam_brick" / "points.xyz").is_file():
+            make_proxies(all_models)
+        objects = cfg.objects or DEMO_OBJECTS
+    else:
+        all_models = Path(cfg.models)
+        objects = cfg.objects or tuple(ModelSet.load(all_models).names[:6])
+        say(f"[1/7] models of {all_models}: {', '.join(objects)}")
+    demo_models = _subset_models(all_models, objects, out / "models_demo")
     step("models")
 
-    say(f"[2/7] simulated RGB-D video, {cfg.video_frames} frames of {len(cfg.objects)} objects")
-    video = synth_video(ModelSet.load(demo_models), VideoConfig(frames=cfg.video_frames, objects=cfg.objects, seed=cfg.seed),
+    say(f"[2/7] simulated RGB-D video, {cfg.video_frames} frames of {len(objects)} objects")
+    video = synth_video(ModelSet.load(demo_models), VideoConfig(frames=cfg.video_frames, objects=objects, seed=cfg.seed),
                         out / "sim", progress=progress)
     truth = out / "sim" / "ground_truth" / "0000.npz"
     step("video")
@@ -154,7 +171,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     step("annotate")
 
     say(f"[4/7] synthetic frames: {cfg.train_frames} to train on, {cfg.test_frames} held out")
-    n_obj = len(cfg.objects)
+    n_obj = len(objects)
     frame_cfg = FrameConfig(_small_camera(), SceneConfig(min_objects=min(3, n_obj), max_objects=n_obj, max_distractors=2))
     run_synth(SynthConfig(n=cfg.train_frames, out=str(out / "train_set"), frame=frame_cfg, models=str(demo_models),
                           seed=cfg.seed, workers=cfg.workers), progress=progress)
@@ -191,16 +208,15 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     step("predict")
 
     say("[7/7] evaluation")
-    from ycbvideo.evaluation import table_markdown
-
     tables, markdown, pictures = {}, {}, []
     for name, path in preds.items():
-        res = run_evaluation(EvalConfig(dataset=str(out / "test_set"), predictions=str(path), keyframes=str(keyframes),
-                                        out=str(out / "eval" / name)))
+        ecfg = EvalConfig(dataset=str(out / "test_set"), predictions=str(path), keyframes=str(keyframes),
+                          out=str(out / "eval" / name))
+        res = run_evaluation(ecfg)
         tables[name] = [asdict(r) for r in res.table]
-        markdown[name] = table_markdown(res.table)
+        markdown[name] = res.table_markdown(ecfg)
         pictures += [Path(p) for p in (res.files or {}).values() if str(p).endswith(".png")]
-        pictures += _write_overlays(out / "test_set", path, test_keys[:4], out / "eval" / name / "overlays", out / "models")
+        pictures += _write_overlays(out / "test_set", path, test_keys[:4], out / "eval" / name / "overlays", all_models)
     pictures += sorted((out / "annotation" / "report").glob("*.png")) + sorted((out / "annotation" / "report" / "overlays").glob("*.png"))
     step("eval")
     summary = {"annotation_errors": {k: {m: v for m, v in e.items() if m != "per_frame_mean_mm"} for k, e in ann.errors.items()},

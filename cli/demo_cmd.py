@@ -11,14 +11,18 @@ import click
 @click.option("--train-steps", type=int, default=1000, show_default=True, help="Training steps of the CPU network.")
 @click.option("--workers", type=int, default=2, show_default=True, help="Synthesis worker processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--models", type=click.Path(path_type=str),
+              help="Run the story on this models folder (e.g. from `ycbv models import`); default: the procedural proxies.")
+@click.option("--objects", default="", help="Comma-separated objects of the scenes; default: 5 demo classes, or the first 6 of --models.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def demo(out, video_frames, train_frames, test_frames, train_steps, workers, seed, quiet) -> None:
+def demo(out, video_frames, train_frames, test_frames, train_steps, workers, seed, models, objects, quiet) -> None:
     """Models -> simulated video -> annotation (errors per stage) -> synthetic frames -> training -> predictions
     with and without ICP -> the evaluation table, AUC curves and overlays."""
     from cli.demo import DemoConfig, run_demo
 
     cfg = DemoConfig(out=out, video_frames=video_frames, train_frames=train_frames, test_frames=test_frames,
-                     train_steps=train_steps, workers=workers, seed=seed)
+                     train_steps=train_steps, workers=workers, seed=seed, models=models,
+                     objects=tuple(n.strip() for n in objects.split(",") if n.strip()))
     res = run_demo(cfg, say=click.echo, progress=not quiet)
     click.echo("")
     click.echo("Annotation error against the simulated truth (ADD, mm):")
