@@ -19,6 +19,8 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
                    "pbr: pyrender's physically based multisampled colour plus a second pass (slower).")
 @click.option("--antialias", type=int, default=1, show_default=True,
               help="phong: supersample the colour NxN per pixel (odd N; labels, depth, vertex map unblended).")
+@click.option("--duplicates", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Chance that each object of a scene gets a second instance (repeated cls_indexes, -instance.png).")
 @click.option("--noise/--no-noise", default=False, show_default=True, help="Structured-light depth noise.")
 @click.option("--vertmap", is_flag=True, help="Write the vertex map into meta.mat (about 0.9 MB a frame).")
 @click.option("--backgrounds", type=click.Path(path_type=str), help="A folder of images for the backgrounds; default procedural.")
@@ -27,15 +29,15 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
               help="Also write the set as a BOP split BOP_OUT/train_synt (scenes of 1,000 images) with BOP_OUT/models.")
 @click.option("--ray", "ray_address", help="Run on a Ray cluster at this address ('local' starts one here); OUT must be shared.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth(n, out, models, workers, seed, only, mode, shading, antialias, noise, vertmap, backgrounds, camera, bop_out,
-          ray_address, quiet) -> None:
+def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplicates, noise, vertmap, backgrounds, camera,
+          bop_out, ray_address, quiet) -> None:
     """Render N random cluttered scenes of the object models as YCB-Video data_syn frames (resumable)."""
     from synth.compose import FrameConfig
     from synth.noise import DepthNoise
     from synth.run import SynthConfig, run_synth
     from synth.scene import SceneConfig
 
-    frame = FrameConfig(camera=load_camera(camera) if camera else YCBV_CAMERA_UW, scene=SceneConfig(mode=mode),
+    frame = FrameConfig(camera=load_camera(camera) if camera else YCBV_CAMERA_UW, scene=SceneConfig(mode=mode, duplicates=duplicates),
                         depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds,
                         shading=shading, antialias=antialias)
     cfg = SynthConfig(n=n, out=out, frame=frame, models=models, seed=seed, workers=workers)

@@ -37,6 +37,9 @@ class SceneConfig:
         flying_min_separation: object centres at least this far apart (m) in flying mode.
         flying_depth: (min, max) object depth (m) in flying mode.
         lights: (min, max) number of directional/point lights.
+        duplicates: chance that each chosen object gets a second instance in the scene (several instances
+            of one object, as the YCB-Video format allows); 0 draws nothing extra, so scenes of a set made
+            without duplicates are unchanged.
     """
 
     mode: SceneMode = "clutter"
@@ -52,8 +55,11 @@ class SceneConfig:
     flying_min_separation: float = 0.2
     flying_depth: tuple[float, float] = (0.5, 1.6)
     lights: tuple[int, int] = (1, 4)
+    duplicates: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.duplicates <= 1.0:
+            raise ValueError(f"duplicates must be a probability in [0, 1], got {self.duplicates}")
         if not 1 <= self.min_objects <= self.max_objects:
             raise ValueError(f"need 1 <= min_objects <= max_objects, got {self.min_objects}, {self.max_objects}")
         if self.mode not in ("clutter", "flying"):
@@ -140,11 +146,16 @@ def _resting_pose(shape: CollisionShape, rng: np.random.Generator) -> np.ndarray
 
 
 def _collides(shape, T, placed, shapes_of, limit, dense: bool = False) -> bool:
-    for p in placed:
+    """Whether ``shape`` at pose T penetrates any of ``placed`` by more than ``limit``. A shape it hits
+    moves to the front of ``placed`` (a list the caller owns for this one search), so that the next check
+    of a nearby pose tries it first; the answer does not depend on the order."""
+    for k, p in enumerate(placed):
         other = shapes_of(p)
         if np.linalg.norm(p.T_world_from_obj[:3, 3] - T[:3, 3]) > shape.radius + other.radius:
             continue  # bounding spheres apart
         if penetration(shape, T, other, p.T_world_from_obj, dense) > limit:
+            if k:
+                placed.insert(0, placed.pop(k))
             return True
     return False
 
@@ -177,6 +188,7 @@ def place_touching(
 
     if not placed:
         return at(0.0)
+    placed = list(placed)  # reordered by _collides: the last shape hit first
     lo, hi = 0.0, far  # lo: colliding (or the centre), hi: free
     if _collides(shape, at(hi), placed, shapes_of, cfg.max_penetration):
         return None
@@ -206,7 +218,7 @@ def sample_scene(
     """Draw one scene from ``seed``.
 
     Args:
-        names: the classes to draw targets from (distinct per scene).
+        names: the classes to draw targets from (distinct per scene, unless ``cfg.duplicates``).
         shapes: collision shape per class name (model frame).
         distractors: the distractor library.
     """
@@ -215,6 +227,8 @@ def sample_scene(
         raise ValueError("no object classes to draw scenes from")
     n = int(rng.integers(min(cfg.min_objects, len(names)), min(cfg.max_objects, len(names)) + 1))
     chosen = [names[i] for i in rng.choice(len(names), size=n, replace=False)]
+    if cfg.duplicates > 0:
+        chosen += [name for name in chosen if rng.random() < cfg.duplicates]
     n_dis = int(rng.integers(0, cfg.max_distractors + 1)) if distractors else 0
     dis_idx = [int(i) for i in rng.choice(len(distractors), size=n_dis, replace=True)] if n_dis else []
     lights = sample_lights(rng, cfg.lights)

@@ -187,3 +187,34 @@ def test_cli_bop_output(tmp_path, primitive_models, small_camera):
     f = DatasetIndex(tmp_path / "s").read("data_syn/000001", vertmap=False)
     assert [g["obj_id"] for g in gt["1"]] == [o.class_id for o in f.objects]
     assert (tmp_path / "bop" / "models" / "models_info.json").is_file()
+
+
+def test_duplicates_place_second_instances_and_leave_other_scenes_alone(synth_set, primitive_models):
+    """SceneConfig.duplicates: repeated objects in a scene; 0 draws exactly the scenes made without it."""
+    from dataclasses import replace
+
+    from synth.compose import collision_shapes
+    from synth.run import cache_dir
+    from synth.scene import sample_scene
+    from ycbvideo.models import ModelSet
+
+    shapes, distractors, _ = collision_shapes(ModelSet.load(str(primitive_models)), synth_set.frame, str(cache_dir(synth_set.out)))
+    names = sorted(shapes)
+    base = synth_set.frame.scene
+    for seed in range(3):
+        a = sample_scene(seed, names, shapes, distractors, base)
+        b = sample_scene(seed, names, shapes, distractors, replace(base, duplicates=0.0))
+        assert [o.name for o in a.objects] == [o.name for o in b.objects]
+        np.testing.assert_array_equal(a.T_cam_from_world, b.T_cam_from_world)
+    repeated = 0
+    for seed in range(6):
+        scene = sample_scene(seed, names, shapes, distractors, replace(base, duplicates=1.0, min_objects=2, max_objects=3))
+        placed = [o.name for o in scene.objects]
+        repeated += len(placed) - len(set(placed))
+        centres = [o.T_world_from_obj[:3, 3] for o in scene.objects]
+        for i in range(len(centres)):  # two instances never share a place
+            for j in range(i):
+                assert np.linalg.norm(centres[i] - centres[j]) > 0.01
+    assert repeated >= 6
+    with pytest.raises(ValueError, match="duplicates"):
+        replace(base, duplicates=1.5)
