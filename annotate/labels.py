@@ -13,7 +13,6 @@ record exist are skipped (meta last: a frame with meta is complete).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 from typing import Sequence
@@ -104,24 +103,16 @@ def write_annotated_video(
 
 
 def write_root_files(video_dir: str | Path, objects: ObjectSet, models_dir: str | Path) -> Path | None:
-    """Where the annotated video lies in a YCB-Video root (``ROOT/data/NNNN``): write the object set
-    there so the loader and ``ycbv eval`` read the annotation with its own objects:
-    ``ROOT/image_sets/classes.txt`` (names in id order; where the ids are 1..N) and ``ROOT/models`` (a
-    link to the models folder, where ROOT has none), and ``ROOT/objects.json`` (the set). Returns ROOT,
-    or None where the video is not inside a ``data/`` folder."""
+    """Where the annotated video lies in a YCB-Video root (``ROOT/data/NNNN``), make ROOT a root of the
+    object set (``ycbvideo.dataset_root.attach_object_set``: ``models`` linked to the models folder,
+    ``image_sets/classes.txt``) so the loader and ``ycbv eval`` read the annotation with its own objects.
+    Returns ROOT, or None where the video is not inside a ``data/`` folder. BadInputError where ROOT
+    already holds another object set."""
+    from ycbvideo.dataset_root import attach_object_set
+
     video_dir = Path(video_dir).resolve()
     if video_dir.parent.name != "data":
         return None
     root = video_dir.parent.parent
-    (root / "image_sets").mkdir(parents=True, exist_ok=True)
-    if objects.ids == list(range(1, len(objects) + 1)):
-        write_text_atomic(root / "image_sets" / "classes.txt", "".join(f"{n}\n" for n in objects.names))
-    write_text_atomic(root / "objects.json", json.dumps(objects.to_json(), indent=1))
-    models = root / "models"
-    target = Path(models_dir).resolve()
-    if not models.exists() and not models.is_symlink() and target != models.resolve():
-        try:
-            os.symlink(target, models, target_is_directory=True)
-        except OSError:  # no symlinks here: say where the models are instead
-            write_text_atomic(root / "models_path.txt", f"{target}\n")
+    attach_object_set(root, models_dir, objects)
     return root
