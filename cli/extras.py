@@ -12,6 +12,7 @@ OPTIONAL_MODULES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("networkx", "networkx", ("synth",)),
     ("torch", "torch", ("posecnn",)),
     ("ray", "ray", ("ray",)),
+    ("rosbags", "rosbags", ("recording",)),
 )
 
 

@@ -24,6 +24,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("cli.synth_video_cmd", "synth_video"),
     ("cli.annotate_cmd", "annotate"),
     ("cli.annotate_tool_cmd", "annotate_tool"),
+    ("cli.import_recording_cmd", "import_recording_cmd"),
     ("cli.demo_cmd", "demo"),
     ("cli.eval_cmd", "eval_cmd"),
     ("cli.export_keyframes_cmd", "export_keyframes_cmd"),
