@@ -16,7 +16,8 @@ pytest.importorskip("rosbags")
 
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from annotate.recording import RecordingConfig, import_recording, pair_by_time, register_depth  # noqa: E402
+from annotate.recording import RecordingConfig, import_recording  # noqa: E402
+from annotate.rgbd_sync import pair_by_time, register_depth  # noqa: E402
 from annotate.video import open_video  # noqa: E402
 from cli.main import main  # noqa: E402
 from ycbvideo.cameras import Camera  # noqa: E402
@@ -193,6 +194,36 @@ def test_register_depth_matches_what_the_colour_camera_would_measure():
     again = register_depth(scene_depth(fine, np.eye(4)), fine, color, np.eye(4))
     assert (again > 0).all() and np.percentile(np.abs(again - truth)[~edge], 99) < 0.0006
     np.testing.assert_array_equal(register_depth(truth, color, color, np.eye(4)), truth)
+
+
+def test_image_decoding_padding_byte_order_and_compressed_colour():
+    """Rows padded to ``step``, big-endian 16-bit depth, mono8 and PNG-compressed colour, unknown encodings."""
+    from types import SimpleNamespace
+
+    import cv2
+
+    from annotate import bag_messages as bm
+
+    mm = np.array([[1000, 0, 65535], [1, 2, 3]], dtype=np.uint16)
+    raw = np.zeros((2, 8), np.uint8)  # 3 pixels x 2 bytes + 2 bytes of padding per row
+    raw[:, :6] = mm.astype(">u2").view(np.uint8).reshape(2, 6)
+    msg = SimpleNamespace(height=2, width=3, step=8, encoding="16UC1", is_bigendian=1, data=raw.reshape(-1))
+    np.testing.assert_allclose(bm.depth_image(msg, "d"), mm / 1000.0, rtol=1e-6)
+    z16 = SimpleNamespace(**{**vars(msg), "encoding": "mono16"})
+    np.testing.assert_allclose(bm.depth_image(z16, "d", 0.0001), mm / 10000.0, rtol=1e-6)  # the stream's depth units
+    z16.depth_units = 0.00025  # RealSense's own field wins
+    np.testing.assert_allclose(bm.depth_image(z16, "d", 0.0001), mm * 0.00025, rtol=1e-6)
+    gray = SimpleNamespace(height=1, width=2, step=2, encoding="mono8", is_bigendian=0, data=np.array([5, 9], np.uint8))
+    np.testing.assert_array_equal(bm.color_image(gray, "c"), [[[5, 5, 5], [9, 9, 9]]])
+    rgb = colour_frame(3)
+    png = SimpleNamespace(format="png", data=np.frombuffer(cv2.imencode(".png", rgb[..., ::-1])[1].tobytes(), np.uint8))
+    np.testing.assert_array_equal(bm.color_image(png, "c"), rgb)
+    with pytest.raises(BadInputError, match="c: cannot decode the compressed image"):
+        bm.color_image(SimpleNamespace(format="jpeg", data=np.zeros(10, np.uint8)), "c")
+    with pytest.raises(BadInputError, match="d: depth encoding 'rgb8' is not supported"):
+        bm.depth_image(SimpleNamespace(**{**vars(msg), "encoding": "rgb8"}), "d")
+    with pytest.raises(BadInputError, match="holds 16 bytes"):
+        bm.depth_image(SimpleNamespace(**{**vars(msg), "step": 9}), "d")
 
 
 # ----------------------------------------------------------------------------- whole recordings
