@@ -21,7 +21,8 @@ depth, and each object alone for its unoccluded, in-frame silhouette); per objec
   still give when their few depth points do not.
 
 "supported" needs ``agree_pixels >= min_agree_pixels``, ``agree_fraction >= min_agree_fraction``,
-``violation_fraction <= max_violation_fraction`` and ``silhouette_iou >= min_silhouette_iou``; otherwise
+``violation_fraction <= max_violation_fraction``, ``depth_rms_m <= max_depth_rms`` and
+``silhouette_iou >= min_silhouette_iou``; otherwise
 "unsupported" with the reasons. A move larger than ``max_jump`` x the object's diameter also needs
 "strong" support (the ``jump_*`` thresholds).
 """
@@ -46,6 +47,10 @@ class SupportConfig:
         min_agree_pixels: fewer agreeing pixels: unsupported.
         min_agree_fraction: smallest share of agreeing visible pixels (with depth).
         max_violation_fraction: largest share of visible pixels whose measured depth is behind the model.
+        max_depth_rms: largest depth RMS (m) over the visible pixels. On the hard simulated scenes
+            (benchmarks/annotate_hard.py, Kinect-like noise) correct poses had medians of 1.4-2.6 mm (one
+            6.4 mm, a wood block at 1.4 mm ADD-S) and poses 2.5-25 mm off 10-40 mm; a sugar box 25 mm off
+            passed every other test (agreement 0.90, IoU 0.78).
         min_silhouette_iou: smallest IoU of the visible silhouette with the foreground cue.
         min_inliers: a refinement claiming fewer points than this keeps the previous pose.
         max_jump: a stage moving an object's model points by more than this fraction of its diameter (at
@@ -65,6 +70,7 @@ class SupportConfig:
     min_agree_pixels: int = 20
     min_agree_fraction: float = 0.5
     max_violation_fraction: float = 0.25
+    max_depth_rms: float = 0.008
     min_silhouette_iou: float = 0.4
     min_inliers: int = 30
     max_jump: float = 0.3
@@ -125,6 +131,8 @@ def classify(s: Support, config: SupportConfig) -> Support:
         reasons.append(f"{100 * s.agree_fraction:.0f}% of the visible pixels agree with the depth (< {100 * config.min_agree_fraction:.0f}%)")
     if s.violation_fraction > config.max_violation_fraction:
         reasons.append(f"{100 * s.violation_fraction:.0f}% stand in front of the measured surface (> {100 * config.max_violation_fraction:.0f}%)")
+    if np.isfinite(s.depth_rms_m) and s.depth_rms_m > config.max_depth_rms:
+        reasons.append(f"depth RMS {s.depth_rms_m * 1000:.1f} mm (> {config.max_depth_rms * 1000:.1f} mm)")
     if s.silhouette_iou < config.min_silhouette_iou:
         reasons.append(f"silhouette IoU {s.silhouette_iou:.2f} with the foreground (< {config.min_silhouette_iou:.2f})")
     s.status, s.reasons = ("unsupported", tuple(reasons)) if reasons else ("supported", ())
