@@ -1,14 +1,22 @@
-"""Benchmark `ycbv synth`: end-to-end frames/s against the render-only bound of the same scenes.
+"""Benchmark `ycbv synth`: end to end against the one-pass render bound and the old two-pass bound, in one run.
 
-  python benchmarks/synth.py [--frames 40] [--workers 2] [--memory-frames 2000]
+  python benchmarks/synth.py [--frames 200] [--e2e-frames 400] [--workers 2] [--memory-frames 2000]
 
-1. bound: each of W spawn workers draws its share of the scenes first (untimed), then renders them
-   (colour + depth + label, 640 x 480) as fast as it can; frames/s over all workers.
-2. end-to-end: `run_synth` makes the same number of frames with W workers (scene sampling, rendering,
-   background, writing PNGs and meta.mat), timed from the first to the last frame (worker start-up
-   excluded) and in total.
-3. memory: one renderer renders --memory-frames scenes; RSS after the first 100 and at the end.
-Prints the figures and the ratio end-to-end / bound (goal: >= 0.8).
+All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 distractors on a table.
+
+1. bounds: each of W spawned workers draws its share of --frames scenes first (untimed), then renders them
+   (``SceneRenderer.render_scene``: render, background, annotation) as fast as it can, once with
+   shading "phong" (one pass: every output from one draw) and once with "pbr" (the old two passes:
+   pyrender's 4x multisampled PBR colour, then the geometric pass); frames/s over all workers, same scenes.
+2. end to end: `run_synth` makes --e2e-frames frames with W workers (scene sampling with collision checks,
+   one-pass rendering, background, PNG/MAT writing), timed from the first finished frame to the last
+   (steady; worker start-up excluded) and in total.
+3. one process, --memory-frames frames made and written (always to the same file names, so the disk use
+   stays flat): CPU time per frame of each stage (scene sampling, rendering with compositing, writing;
+   ``time.process_time`` counts llvmpipe's threads too), and RSS every 100 frames (flat = no leak). The CPU
+   per frame gives the rate an idle machine with C cores could reach at most: C / CPU-seconds per frame.
+
+Prints each figure and the ratios end to end / old bound (goal >= 2) and end to end frames/s (goal >= 15).
 """
 
 from __future__ import annotations
@@ -16,9 +24,9 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
-import resource
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -31,18 +39,26 @@ def rss_mb() -> float:
         for line in f:
             if line.startswith("VmRSS"):
                 return int(line.split()[1]) / 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
 
 
-def _bound_worker(models_dir: str, seeds: list[int], start, out_q) -> None:
+def _frame_config(shading: str):
+    from synth.compose import FrameConfig
+    from ycbvideo.cameras import YCBV_CAMERA_UW
+
+    return FrameConfig(YCBV_CAMERA_UW, shading=shading)
+
+
+def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, start, out_q) -> None:
     import numpy as np
 
-    from synth.compose import FrameConfig, SceneRenderer
-    from ycbvideo.cameras import YCBV_CAMERA_UW
+    from synth.compose import SceneRenderer
     from ycbvideo.models import ModelSet
 
-    sr = SceneRenderer(ModelSet.load(models_dir), FrameConfig(YCBV_CAMERA_UW))
+    sr = SceneRenderer(ModelSet.load(models_dir), _frame_config(shading), cache_dir=cache)
     scenes = [sr.scene(s) for s in seeds]
+    sr.warm_up()
+    sr.render_scene(scenes[0], np.random.default_rng(1), noise=False)  # first-use uploads
     rng = np.random.default_rng(0)
     start.wait()
     t0 = time.perf_counter()
@@ -52,19 +68,22 @@ def _bound_worker(models_dir: str, seeds: list[int], start, out_q) -> None:
     sr.close()
 
 
-def bound_fps(models_dir: str, n: int, workers: int) -> float:
+def bound_fps(models_dir: str, cache: str, n: int, workers: int, shading: str) -> float:
+    """Frames/s of ``workers`` processes rendering the same ``n`` scenes (drawn beforehand)."""
     from synth.compose import frame_seed
 
     ctx = mp.get_context("spawn")
     start = ctx.Barrier(workers + 1)
     q = ctx.Queue()
     seeds = [frame_seed(0, i) for i in range(n)]
-    procs = [ctx.Process(target=_bound_worker, args=(models_dir, seeds[w::workers], start, q)) for w in range(workers)]
+    procs = [ctx.Process(target=_bound_worker, args=(models_dir, cache, seeds[w::workers], shading, start, q))
+             for w in range(workers)]
     for p in procs:
         p.start()
     start.wait()
     t0 = time.perf_counter()
-    [q.get() for _ in procs]
+    for _ in procs:
+        q.get()
     wall = time.perf_counter() - t0
     for p in procs:
         p.join()
@@ -72,70 +91,97 @@ def bound_fps(models_dir: str, n: int, workers: int) -> float:
 
 
 def end_to_end(models_dir: str, n: int, workers: int, out: str) -> tuple[float, float]:
-    from synth.compose import FrameConfig
+    """(steady frames/s from the first finished frame to the last, frames/s including start-up)."""
     from synth.run import SynthConfig, done_indices, run_synth
-    from ycbvideo.cameras import YCBV_CAMERA_UW
 
-    cfg = SynthConfig(n=n, out=out, frame=FrameConfig(YCBV_CAMERA_UW), models=models_dir, seed=0, workers=workers)
-    t0 = time.perf_counter()
-    import threading
+    cfg = SynthConfig(n=n, out=out, frame=_frame_config("phong"), models=models_dir, seed=0, workers=workers)
+    first: dict[str, float] = {}
 
-    first = {}
-
-    def watch():
+    def watch() -> None:
         while not done_indices(out):
             time.sleep(0.01)
         first["t"] = time.perf_counter()
 
+    t0 = time.perf_counter()
     th = threading.Thread(target=watch, daemon=True)
     th.start()
     run_synth(cfg, progress=False)
     t1 = time.perf_counter()
     th.join(timeout=1)
-    steady = (n - 1) / (t1 - first.get("t", t0))
-    return steady, n / (t1 - t0)
+    return (n - 1) / (t1 - first.get("t", t0)), n / (t1 - t0)
 
 
-def memory(models_dir: str, n: int) -> tuple[float, float]:
+def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
+    """CPU seconds per frame of each stage and RSS (MB) every 100 frames, over ``n`` frames made and written."""
     import numpy as np
 
-    from synth.compose import FrameConfig, SceneRenderer, frame_seed
-    from ycbvideo.cameras import YCBV_CAMERA_UW
+    from synth.compose import SceneRenderer, frame_seed
     from ycbvideo.models import ModelSet
+    from ycbvideo.ycbv_format import write_frame
 
-    sr = SceneRenderer(ModelSet.load(models_dir), FrameConfig(YCBV_CAMERA_UW))
-    rng = np.random.default_rng(0)
-    early = 0.0
+    sr = SceneRenderer(ModelSet.load(models_dir), _frame_config("phong"), cache_dir=cache)
+    sr.warm_up()
+    cpu = {"scene": 0.0, "render": 0.0, "write": 0.0}
+    rss = []
+    prefix = Path(out) / "data_syn" / "000000"
+    skip = min(20, n // 10)  # first frames: lazy surface samples and uploads
     for i in range(n):
-        sr.render_scene(sr.scene(frame_seed(1, i)), rng, noise=False)
-        if i == 99:
-            early = rss_mb()
-    end = rss_mb()
+        seed = frame_seed(1, i)
+        c0 = time.process_time()
+        scene = sr.scene(seed)
+        c1 = time.process_time()
+        frame = sr.render_scene(scene, np.random.default_rng([seed, 1]))
+        c2 = time.process_time()
+        write_frame(prefix, frame)
+        c3 = time.process_time()
+        if i >= skip:
+            cpu["scene"] += c1 - c0
+            cpu["render"] += c2 - c1
+            cpu["write"] += c3 - c2
+        if (i + 1) % 100 == 0:
+            rss.append(rss_mb())
     sr.close()
-    return early, end
+    return {"cpu": {k: v / (n - skip) for k, v in cpu.items()}, "rss": rss}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--frames", type=int, default=200, help="scenes rendered by each bound")
+    ap.add_argument("--e2e-frames", type=int, default=400, help="frames made end to end")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--memory-frames", type=int, default=2000)
+    ap.add_argument("--memory-frames", type=int, default=2000, help="frames of the one-process run (0: skip)")
     args = ap.parse_args()
+    from synth.compose import warm_caches
+    from ycbvideo.models import ModelSet
     from ycbvideo.proxies import make_proxies
 
     with tempfile.TemporaryDirectory() as tmp:
-        models_dir = str(Path(tmp) / "models")
+        models_dir, cache = str(Path(tmp) / "models"), str(Path(tmp) / "cache")
         make_proxies(models_dir)
-        bound = bound_fps(models_dir, args.frames, args.workers)
-        steady, total = end_to_end(models_dir, args.frames, args.workers, str(Path(tmp) / "out"))
-        print(f"frames {args.frames}, workers {args.workers}, 640x480, 5-8 objects, up to 5 distractors")
-        print(f"render-only bound      {bound:6.2f} frames/s")
-        print(f"end-to-end (steady)    {steady:6.2f} frames/s   ratio {steady / bound:.2f}")
-        print(f"end-to-end (with start) {total:5.2f} frames/s")
-        print(f"80,000 frames at the steady rate: {80000 / steady / 3600:.2f} h")
+        warm_caches(ModelSet.load(models_dir), _frame_config("phong"), cache)
+        print(f"workers {args.workers}, 640x480, 5-8 proxy objects, up to 5 distractors, a table; cores {os.cpu_count()}, "
+              f"load average at start {os.getloadavg()[0]:.1f}")
+        one = bound_fps(models_dir, cache, args.frames, args.workers, "phong")
+        two = bound_fps(models_dir, cache, args.frames, args.workers, "pbr")
+        print(f"one-pass render bound (phong)   {one:6.2f} frames/s   ({args.frames} scenes)")
+        print(f"two-pass render bound (pbr, old) {two:5.2f} frames/s   one-pass / two-pass {one / two:.2f}")
+        steady, total = end_to_end(models_dir, args.e2e_frames, args.workers, str(Path(tmp) / "out"))
+        print(f"end to end (steady)             {steady:6.2f} frames/s   ({args.e2e_frames} frames)   "
+              f"/ one-pass bound {steady / one:.2f}   / old bound {steady / two:.2f} (goal >= 2)")
+        print(f"end to end (with start-up)      {total:6.2f} frames/s")
+        print(f"80,000 frames at the steady rate: {80000 / steady / 60:.0f} min (goal: under 90; 15 frames/s)")
+        print(f"load average at the end {os.getloadavg()[0]:.1f}")
         if args.memory_frames:
-            early, end = memory(models_dir, args.memory_frames)
-            print(f"memory: RSS {early:.0f} MB after 100 frames, {end:.0f} MB after {args.memory_frames}")
+            res = one_process(models_dir, cache, args.memory_frames, str(Path(tmp) / "mem"))
+            c = res["cpu"]
+            per = sum(c.values())
+            print(f"one process, {args.memory_frames} frames: CPU per frame {1000 * per:.0f} ms (scene sampling "
+                  f"{1000 * c['scene']:.0f}, render + compositing {1000 * c['render']:.0f}, writing {1000 * c['write']:.0f}); "
+                  f"at most {os.cpu_count() / per:.1f} frames/s on {os.cpu_count()} idle cores")
+            rss = res["rss"]
+            if rss:
+                print(f"memory: RSS {rss[0]:.0f} MB after 100 frames, {max(rss):.0f} MB at most, {rss[-1]:.0f} MB "
+                      f"after {args.memory_frames} (every 100: {', '.join(f'{r:.0f}' for r in rss)})")
 
 
 if __name__ == "__main__":

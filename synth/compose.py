@@ -126,11 +126,13 @@ class SceneRenderer:
         scenery = [(f"distractor_{d.distractor:02d}", T_cw @ d.T_world_from_obj) for d in scene.distractors]
         if scene.support:
             scenery.append((f"table_{int(rng.integers(self.n_tables)):02d}", T_cw))
-        res = self.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True, label=True,
+        res = self.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True,
                                    vertmap=self.cfg.vertmap, color=True, lights=scene.lights, **self.shading_of(scene))
         bg = background_image(rng, cam.width, cam.height, self.backgrounds)
-        empty = res.instance == 0
-        rgb = np.where(empty[..., None], bg, res.color)
+        import cv2
+
+        rgb = res.color  # the render's own array: the background goes in in place (cv2: 15x np.copyto)
+        cv2.copyTo(bg, (res.instance == 0).view(np.uint8), rgb)
         depth = res.depth
         if noise and self.cfg.depth_noise is not None:
             depth = apply_depth_noise(depth, K, rng, self.cfg.depth_noise)
@@ -144,14 +146,34 @@ class SceneRenderer:
                 annotations.append(ObjectAnnotation(name, T, box=projected_box(K, T, self.models[name].points),
                                                     class_id=self.models.objects.id_of(name)))
                 renumber[i + 1] = len(annotations)
-        instance = np.clip(res.instance, 0, len(objects))
-        label = np.where(keep[instance] & (res.label > 0), res.label, 0).astype(np.uint8)
+        instance = res.instance  # 0..len(objects): scenery is 0 there
+        label = np.take(np.where(keep, np.concatenate([[0], res.class_ids]), 0).astype(np.uint8), instance)  # one look-up
         vertmap = None
         if res.vertmap is not None:
             vertmap = np.where((label > 0)[..., None], res.vertmap, 0).astype(np.float32)
         instance_label = renumber[instance] if len(set(n for n, _ in objects)) < len(objects) else None
         return Frame(rgb=rgb.astype(np.uint8, copy=False), depth=depth, label=label, K=K, objects=annotations,
                      T_cam_from_world=T_cw, vertmap=vertmap, background_mask=label == 0, instance_label=instance_label)
+
+    def warm_up(self) -> None:
+        """Compile now every shader variant the frames can need (one per number of directional and point
+        lights, see ycbvideo.render), by rendering a tiny view once with each: a worker pays these up front
+        instead of in its first frames (50-100 ms each on llvmpipe; next to nothing once Mesa's on-disk
+        shader cache holds them)."""
+        if self.cfg.shading != "phong":
+            return
+        from ycbvideo.render import Light
+
+        lo, hi = self.cfg.scene.lights
+        specular = self.cfg.specular[1]
+        T = np.eye(4)
+        T[2, 3] = 1.0
+        K = np.array([[20.0, 0.0, 8.0], [0.0, 20.0, 6.0], [0.0, 0.0, 1.0]])
+        for n in range(lo, hi + 1):
+            for n_point in range(n + 1):
+                lights = [Light("directional")] * (n - n_point) + [Light("point")] * n_point
+                self.renderer.render(K, 16, 12, [(self.names[0], T)], depth=True, vertmap=self.cfg.vertmap,
+                                     color=True, lights=lights, shading="phong", specular=specular)
 
     def shading_of(self, scene: Scene) -> dict:
         """The shading options of a scene's render: for "phong", its specular strength and shininess, drawn

@@ -175,7 +175,9 @@ def _init_worker(models_dir: str, cfg: SynthConfig) -> None:
     first frame, so that it reaches the caller as itself (an initializer's exception only breaks the pool)."""
     _WORKER["cfg"] = cfg
     try:
-        _WORKER["renderer"] = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
+        renderer = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
+        _WORKER["renderer"] = renderer
+        renderer.warm_up()  # 0.1 s with Mesa's shader cache on disk, 1-2 s without
     except Exception as e:
         _WORKER["error"] = e
 
