@@ -1,6 +1,7 @@
 """Benchmark: the headless renderer on a 6-object scene at 640 x 480.
 
-- frames/s for label-only, depth-only, vertex-map, and colour+depth renders with one renderer reused
+- frames/s for label-only, depth-only, vertex-map, and colour+depth renders (the two-pass "pbr" pipeline),
+  and colour+depth+label and all four outputs from the one-pass "phong" pipeline, with one renderer reused
   (each frame new random poses), against a renderer created, used for one frame and closed per frame
   (what code that does not keep its renderer pays); the ratio in the same run;
 - label-only with back-face culling on, against the default (off);
@@ -38,6 +39,9 @@ KINDS = {
     "depth-only": dict(depth=True),
     "vertex-map": dict(vertmap=True),
     "colour+depth": dict(color=True, depth=True),
+    # the one-pass pipeline: colour, depth and label (or all four outputs) from one draw
+    "1-pass c+d+l": dict(color=True, depth=True, label=True, shading="phong"),
+    "1-pass all": dict(color=True, depth=True, label=True, vertmap=True, shading="phong"),
 }
 
 
@@ -97,7 +101,7 @@ def time_reused(renderer: Renderer, names, rng, frames: int, kind: dict) -> floa
 def time_per_frame(meshes, names, rng, frames: int, kind: dict) -> float:
     t0 = time.perf_counter()
     for _ in range(frames):
-        with Renderer(meshes) as r:
+        with Renderer(meshes, shading=kind.get("shading", "pbr")) as r:  # uploads for that pipeline only
             r.render(K, W, H, random_scene(names, rng), **kind)
     return frames / (time.perf_counter() - t0)
 
