@@ -236,3 +236,19 @@ def test_back_face_culling_keeps_the_front_faces(tmp_path):
     plain, culled = np.load(tmp_path / "d.npy")
     assert (plain > 0).sum() > 200
     np.testing.assert_array_equal(plain, culled)
+
+
+def test_reused_across_sizes_without_reupload(renderer):
+    """Models are uploaded once; framebuffers follow the image size (the last two kept) and the same scene
+    renders the same after other sizes."""
+    objects = random_scene(np.random.default_rng(9), [BOX, CAN])
+    first = renderer.render(K640, 320, 240, objects, label=True, depth=True, color=True)
+    vaos = {name: [p.vao for p in prims] for name, prims in renderer._gl._onepass._uploaded.items()}
+    for w, h in ((160, 120), (320, 240), (64, 48), (200, 100)):
+        renderer.render(K640 * [[w / 320], [h / 240], [1]], w, h, objects, label=True, color=True)
+    again = renderer.render(K640, 320, 240, objects, label=True, depth=True, color=True)
+    np.testing.assert_array_equal(again.label, first.label)
+    np.testing.assert_array_equal(again.depth, first.depth)
+    np.testing.assert_array_equal(again.color, first.color)
+    assert {name: [p.vao for p in prims] for name, prims in renderer._gl._onepass._uploaded.items()} == vaos
+    assert len(renderer._gl._onepass._targets) == 2

@@ -308,7 +308,7 @@ class OnePass:
         self._uploaded: dict[str, list[_GpuPrimitive]] | None = None
         self._programs: dict[tuple[int, int, bool] | None, tuple[int, dict[str, int]]] = {}
         self._white = 0
-        self._targets: _Targets | None = None
+        self._targets: dict[tuple[int, int], _Targets] = {}
 
     def upload(self) -> None:
         """Upload every mesh and texture (once)."""
@@ -336,11 +336,15 @@ class OnePass:
         return self._programs[key]
 
     def _targets_for(self, width: int, height: int) -> _Targets:
-        if self._targets is None or self._targets.size != (width, height):
-            if self._targets is not None:
-                self._targets.delete()
-            self._targets = _Targets(width, height)
-        return self._targets
+        """The framebuffer of this size; the two last used sizes are kept (a supersampled render and its
+        full masks alternate between two)."""
+        size = (width, height)
+        if size not in self._targets:
+            if len(self._targets) >= 2:
+                self._targets.pop(next(iter(self._targets))).delete()
+            self._targets[size] = _Targets(width, height)
+        self._targets[size] = self._targets.pop(size)  # most recently used last
+        return self._targets[size]
 
     def render(
         self,
@@ -445,9 +449,9 @@ class OnePass:
 
     def delete(self) -> None:
         """Free what was uploaded (the context must still be current)."""
-        if self._targets is not None:
-            self._targets.delete()
-            self._targets = None
+        for t in self._targets.values():
+            t.delete()
+        self._targets = {}
         for prims in (self._uploaded or {}).values():
             for p in prims:
                 gl.glDeleteVertexArrays(1, [p.vao])
