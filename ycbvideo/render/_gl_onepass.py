@@ -367,14 +367,38 @@ class OnePass:
         the vertical flip of ``ROWS_TOP_FIRST`` is applied here. ``lights``: for ``color``.
         """
         self.upload()
-        assert self._uploaded is not None
-        t = self._targets_for(width, height)
         if color:
             lights = lights if lights is not None else PhongLights.from_lights(())
         prog, loc = self._program_for(lights if color else None)
+        t = self._targets_for(width, height)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, t.fbo)
+        try:
+            self._begin(width, height, (color, True, depth, vertmap), background, cull_back_faces)
+            gl.glUseProgram(prog)
+            if color:
+                self._set_lights(loc, lights)
+            self._draw(loc, ROWS_TOP_FIRST @ np.asarray(clip_from_cam, dtype=np.float64), draws, color)
+            out = OnePassOutput(instance=self._read(1, gl.GL_RED_INTEGER, gl.GL_INT, np.int32, 1, height, width))
+            if color:
+                out.color = self._read(0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, np.uint8, 3, height, width)
+            if depth:
+                out.depth = self._read(2, gl.GL_RED, gl.GL_FLOAT, np.float32, 1, height, width)
+            if vertmap:
+                out.vertmap = self._read(3, gl.GL_RGB, gl.GL_FLOAT, np.float32, 3, height, width)
+        finally:  # leave the state pyrender's passes expect
+            gl.glBindVertexArray(0)
+            gl.glUseProgram(0)
+            gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+            gl.glFrontFace(gl.GL_CCW)
+            gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        return out
+
+    @staticmethod
+    def _begin(width: int, height: int, wanted: tuple[bool, bool, bool, bool], background: tuple[float, float, float],
+               cull_back_faces: bool) -> None:
+        """Viewport, the draw buffers of the ``wanted`` targets (colour, instance, depth, vertex map), their
+        clear values, depth test and culling."""
         gl.glViewport(0, 0, width, height)
-        wanted = (color, True, depth, vertmap)
         gl.glDrawBuffers(4, [gl.GL_COLOR_ATTACHMENT0 + i if w else gl.GL_NONE for i, w in enumerate(wanted)])
         gl.glDisable(gl.GL_BLEND)
         gl.glDisable(gl.GL_SCISSOR_TEST)
@@ -382,13 +406,12 @@ class OnePass:
         gl.glDepthFunc(gl.GL_LESS)
         gl.glDepthMask(gl.GL_TRUE)
         gl.glColorMask(gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE)
-        if color:
+        if wanted[0]:
             gl.glClearBufferfv(gl.GL_COLOR, 0, np.array([*background, 1.0], np.float32))
         gl.glClearBufferiv(gl.GL_COLOR, 1, np.zeros(4, np.int32))
-        if depth:
-            gl.glClearBufferfv(gl.GL_COLOR, 2, np.zeros(4, np.float32))
-        if vertmap:
-            gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
+        for i in (2, 3):
+            if wanted[i]:
+                gl.glClearBufferfv(gl.GL_COLOR, i, np.zeros(4, np.float32))
         gl.glClearBufferfv(gl.GL_DEPTH, 0, np.ones(1, np.float32))
         if cull_back_faces:
             gl.glEnable(gl.GL_CULL_FACE)
@@ -396,20 +419,25 @@ class OnePass:
             gl.glFrontFace(gl.GL_CW)  # the row flip mirrors the screen
         else:
             gl.glDisable(gl.GL_CULL_FACE)
-        gl.glUseProgram(prog)
-        if color:
-            assert lights is not None
-            gl.glUniform1i(loc["u_texture"], 0)
-            gl.glUniform3fv(loc["u_ambient"], 1, lights.ambient)
-            for name, values in (("u_dir_towards", lights.dir_towards), ("u_dir_radiance", lights.dir_radiance),
-                                 ("u_point_position", lights.point_position), ("u_point_radiance", lights.point_radiance)):
-                if len(values):
-                    gl.glUniform3fv(loc[name], len(values), np.ascontiguousarray(values, np.float32))
-            if lights.specular > 0:
-                gl.glUniform1f(loc["u_specular_norm"], lights.specular * (lights.shininess + 8.0) / (8.0 * np.pi))
-                gl.glUniform1f(loc["u_shininess"], lights.shininess)
-            gl.glActiveTexture(gl.GL_TEXTURE0)
-        clip_from_cam = ROWS_TOP_FIRST @ np.asarray(clip_from_cam, dtype=np.float64)
+
+    @staticmethod
+    def _set_lights(loc: dict[str, int], lights: PhongLights) -> None:
+        """The shaded program's light uniforms (its program is in use)."""
+        gl.glUniform1i(loc["u_texture"], 0)
+        gl.glUniform3fv(loc["u_ambient"], 1, lights.ambient)
+        for name, values in (("u_dir_towards", lights.dir_towards), ("u_dir_radiance", lights.dir_radiance),
+                             ("u_point_position", lights.point_position), ("u_point_radiance", lights.point_radiance)):
+            if len(values):
+                gl.glUniform3fv(loc[name], len(values), np.ascontiguousarray(values, np.float32))
+        if lights.specular > 0:
+            gl.glUniform1f(loc["u_specular_norm"], lights.specular * (lights.shininess + 8.0) / (8.0 * np.pi))
+            gl.glUniform1f(loc["u_shininess"], lights.shininess)
+        gl.glActiveTexture(gl.GL_TEXTURE0)
+
+    def _draw(self, loc: dict[str, int], clip_from_cam: np.ndarray, draws: Sequence[tuple[str, np.ndarray, int]],
+              color: bool) -> None:
+        """Every primitive of every draw, with its matrices, instance id and (for colour) material."""
+        assert self._uploaded is not None
         for name, T_cam_from_obj, instance in draws:
             T = np.asarray(T_cam_from_obj, dtype=np.float64)
             # column-major upload: pass the transposes of the row-major matrices
@@ -425,19 +453,6 @@ class OnePass:
                     gl.glDrawElements(gl.GL_TRIANGLES, prim.count, gl.GL_UNSIGNED_INT, None)
                 else:
                     gl.glDrawArrays(gl.GL_TRIANGLES, 0, prim.count)
-        gl.glBindVertexArray(0)
-        gl.glUseProgram(0)
-        gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
-        gl.glFrontFace(gl.GL_CCW)
-        out = OnePassOutput(instance=self._read(1, gl.GL_RED_INTEGER, gl.GL_INT, np.int32, 1, height, width))
-        if color:
-            out.color = self._read(0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, np.uint8, 3, height, width)
-        if depth:
-            out.depth = self._read(2, gl.GL_RED, gl.GL_FLOAT, np.float32, 1, height, width)
-        if vertmap:
-            out.vertmap = self._read(3, gl.GL_RGB, gl.GL_FLOAT, np.float32, 3, height, width)
-        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
-        return out
 
     @staticmethod
     def _read(attachment: int, fmt: int, kind: int, dtype: type, channels: int, height: int, width: int) -> np.ndarray:
