@@ -24,13 +24,15 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 @click.option("--noise/--no-noise", default=False, show_default=True, help="Structured-light depth noise.")
 @click.option("--vertmap", is_flag=True, help="Write the vertex map into meta.mat (about 0.9 MB a frame).")
 @click.option("--backgrounds", type=click.Path(path_type=str), help="A folder of images for the backgrounds; default procedural.")
+@click.option("--distractors", "distractor_models", type=click.Path(path_type=str),
+              help="A models folder of other objects drawn as unlabelled distractors, beside the procedural ones.")
 @click.option("--camera", type=click.Path(path_type=str), help="Camera JSON (fx, fy, cx, cy, width, height); default YCB-Video asus-uw.")
 @click.option("--bop", "bop_out", type=click.Path(path_type=str),
               help="Also write the set as a BOP split BOP_OUT/train_synt (scenes of 1,000 images) with BOP_OUT/models.")
 @click.option("--ray", "ray_address", help="Run on a Ray cluster at this address ('local' starts one here); OUT must be shared.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplicates, noise, vertmap, backgrounds, camera,
-          bop_out, ray_address, quiet) -> None:
+def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplicates, noise, vertmap, backgrounds,
+          distractor_models, camera, bop_out, ray_address, quiet) -> None:
     """Render N random cluttered scenes of the object models as YCB-Video data_syn frames (resumable)."""
     from synth.compose import FrameConfig
     from synth.noise import DepthNoise
@@ -39,7 +41,7 @@ def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplica
 
     frame = FrameConfig(camera=load_camera(camera) if camera else YCBV_CAMERA_UW, scene=SceneConfig(mode=mode, duplicates=duplicates),
                         depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds,
-                        shading=shading, antialias=antialias)
+                        shading=shading, antialias=antialias, distractor_models=distractor_models)
     cfg = SynthConfig(n=n, out=out, frame=frame, models=models, seed=seed, workers=workers)
     made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address)
     click.echo(f"made {len(made)} frames; {out}/data_syn holds the set of {n}")

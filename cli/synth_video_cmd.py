@@ -13,9 +13,11 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 @click.option("--models", type=click.Path(path_type=str), help="Models folder; default: procedural proxies made in OUT/models.")
 @click.option("--camera", type=click.Path(path_type=str), help="Camera JSON; default YCB-Video asus-uw 640 x 480.")
 @click.option("--noise/--no-noise", default=True, show_default=True, help="Structured-light depth noise on the video's depth.")
+@click.option("--distractors", "distractor_models", type=click.Path(path_type=str),
+              help="A models folder of other objects placed in the scene as unlabelled distractors.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth_video(out, objects, frames, video_id, models, camera, noise, seed, quiet) -> None:
+def synth_video(out, objects, frames, video_id, models, camera, noise, distractor_models, seed, quiet) -> None:
     """Render one static clutter scene seen by a hand-held-like camera as a YCB-Video video."""
     from pathlib import Path
 
@@ -32,6 +34,6 @@ def synth_video(out, objects, frames, video_id, models, camera, noise, seed, qui
     names = tuple(n.strip() for n in objects.split(",") if n.strip())
     cfg = VideoConfig(frames=frames, objects=names, video_id=video_id,
                       camera=load_camera(camera) if camera else YCBV_CAMERA_UW,
-                      depth_noise=DepthNoise() if noise else None, seed=seed)
+                      depth_noise=DepthNoise() if noise else None, distractor_models=distractor_models, seed=seed)
     vdir = run(ModelSet.load(models), cfg, out, progress=not quiet)
     click.echo(f"wrote {frames} frames to {vdir}; ground truth in {Path(out) / 'ground_truth'}")

@@ -45,6 +45,8 @@ class FrameConfig:
         shininess: "phong": each frame's Blinn-Phong exponent, drawn log-uniformly from this (min, max).
         antialias: "phong": colour supersampled antialias x antialias per pixel (odd; 1 = off, the
             default); labels, depth and vertex map are never blended.
+        distractor_models: a models folder of other objects (another object set) whose meshes join the
+            procedural distractor library: drawn, never labelled. It may share no name with the targets.
     """
 
     camera: Camera
@@ -58,6 +60,7 @@ class FrameConfig:
     specular: tuple[float, float] = (0.0, 0.2)
     shininess: tuple[float, float] = (8.0, 64.0)
     antialias: int = 1
+    distractor_models: str | None = None
 
     def __post_init__(self) -> None:
         from ycbvideo.errors import BadInputError
@@ -78,8 +81,31 @@ def collision_shapes(models: ModelSet, cfg: FrameConfig, cache_dir: str | None =
     """(collision shape per class name, distractor collision shapes, distractor trimeshes) of a model set
     and the distractor library of ``cfg.library_seed``; grids and stable poses cached in ``cache_dir``."""
     shapes = {m.name: CollisionShape.from_trimesh(m.mesh, cache_dir=cache_dir) for m in models}
-    dis = distractor_library(cfg.library_seed)
+    dis = distractor_library(cfg.library_seed) + distractor_meshes(cfg.distractor_models, models)
     return shapes, [CollisionShape.from_trimesh(m, cache_dir=cache_dir) for m in dis], dis
+
+
+def distractor_models(folder: str | None, targets: ModelSet) -> ModelSet | None:
+    """The models folder ``folder`` of objects to draw as distractors beside ``targets`` (None where None).
+
+    Raises BadInputError where the folder holds an object of the targets' set: it would be drawn without a
+    label, so the frames' labels would be wrong."""
+    if folder is None:
+        return None
+    from ycbvideo.errors import BadInputError
+
+    others = ModelSet.load(folder)
+    shared = sorted(set(others.names) & set(targets.names))
+    if shared:
+        raise BadInputError(f"distractor models {folder}", f"hold target objects ({', '.join(shared)}): they would "
+                                                           "appear unlabelled; use a folder of other objects")
+    return others
+
+
+def distractor_meshes(folder: str | None, targets: ModelSet) -> list:
+    """The meshes of :func:`distractor_models` (none where ``folder`` is None)."""
+    others = distractor_models(folder, targets)
+    return [] if others is None else [m.mesh for m in others]
 
 
 def warm_caches(models: ModelSet, cfg: FrameConfig, cache_dir: str) -> None:

@@ -24,7 +24,7 @@ from ycbvideo.models import ModelSet
 from ycbvideo.dataset_root import attach_object_set
 from ycbvideo.provenance import to_jsonable, write_provenance
 
-from .compose import FrameConfig, SceneRenderer, frame_seed, warm_caches
+from .compose import FrameConfig, SceneRenderer, distractor_models, frame_seed, warm_caches
 
 # Measured bytes per pixel of the written files (640 x 480 frames of this synthesiser; see
 # benchmarks/RESULTS.md "synth"), with a margin applied in estimate_bytes.
@@ -135,7 +135,9 @@ def prepare_output(cfg: SynthConfig) -> Path:
             make_proxies(models_dir)
     else:
         models_dir = Path(cfg.models)
-    objects = ModelSet.load(models_dir).objects  # clear error for a missing or unreadable models folder now
+    targets = ModelSet.load(models_dir)  # clear error for a missing or unreadable models folder now
+    distractor_models(cfg.frame.distractor_models, targets)  # and for distractors that are targets
+    objects = targets.objects
     attach_object_set(out, models_dir, objects)  # classes.txt and models/ of the set; refuses another set's root
     write_provenance(prov, cfg, seed=cfg.seed, seed_rule="frame_seed(seed, index) = SeedSequence([seed, index]).generate_state(1)[0]",
                      object_set=objects.to_json())

@@ -50,6 +50,7 @@ class VideoConfig:
         jitter_m, jitter_aim_m: amplitude of the smooth hand-held jitter of the position and of the aim point.
         depth_noise: the sensor model applied to the video's depth (None: exact depth).
         distractors: allow distractor shapes in the scene.
+        distractor_models: a models folder of other objects that join the distractors (unlabelled).
         seed: scene, path and noise seed.
     """
 
@@ -65,6 +66,7 @@ class VideoConfig:
     jitter_aim_m: float = 0.004
     depth_noise: DepthNoise | None = field(default_factory=DepthNoise)
     distractors: bool = False
+    distractor_models: str | None = None
     seed: int = 0
 
 
@@ -119,7 +121,7 @@ def _scene_for_video(sr: SceneRenderer, cfg: VideoConfig, rng: np.random.Generat
             raise BadInputError(f"--objects {n}", "no model for this class in the models folder")
     n_objects = len(names) if names else None
     scene_cfg = SceneConfig(min_objects=n_objects or 4, max_objects=n_objects or 6,
-                            max_distractors=3 if cfg.distractors else 0)
+                            max_distractors=3 if cfg.distractors or cfg.distractor_models else 0)
     from .scene import sample_scene
 
     pool = names or sr.names
@@ -141,7 +143,7 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
     out = Path(out)
     vdir = video_dir(out, cfg.video_id)
     vdir.mkdir(parents=True, exist_ok=True)
-    sr = SceneRenderer(models, FrameConfig(cfg.camera, depth_noise=None))
+    sr = SceneRenderer(models, FrameConfig(cfg.camera, depth_noise=None, distractor_models=cfg.distractor_models))
     try:
         rng = np.random.default_rng([cfg.seed, 17])
         scene = _scene_for_video(sr, cfg, rng)

@@ -218,3 +218,34 @@ def test_duplicates_place_second_instances_and_leave_other_scenes_alone(synth_se
     assert repeated >= 6
     with pytest.raises(ValueError, match="duplicates"):
         replace(base, duplicates=1.5)
+
+
+def test_distractors_from_another_object_set(tmp_path, primitive_models, small_camera):
+    """--distractors DIR: another set's meshes join the distractor library, drawn but never labelled; a folder
+    sharing a target's name is refused before anything is made."""
+    from synth.compose import SceneRenderer
+    from synth.scene import SceneConfig
+    from tests.synth.conftest import write_primitive_models
+    from ycbvideo.models import ModelSet
+
+    others = write_primitive_models(tmp_path / "others", ["spare_box", "spare_can"])
+    models = ModelSet.load(primitive_models)
+    frame = FrameConfig(load_camera(small_camera), SceneConfig(max_distractors=14, min_objects=1, max_objects=2),
+                        distractor_models=str(others))
+    sr = SceneRenderer(models, frame)
+    try:
+        assert len(sr.distractors) == 12 + 2  # the procedural library, then the other set's two meshes
+        seen_other = 0
+        for seed in range(8):
+            scene = sr.scene(seed)
+            seen_other += sum(d.distractor >= 12 for d in scene.distractors)
+            f = sr.render_scene(scene, np.random.default_rng([seed, 1]))
+            assert set(np.unique(f.label)) <= {0, *models.objects.ids}  # distractors are background in labels
+        assert seen_other > 0
+    finally:
+        sr.close()
+    clash = write_primitive_models(tmp_path / "clash", [models.names[0]])
+    with pytest.raises(BadInputError, match="hold target objects"):
+        run_synth(SynthConfig(n=1, out=str(tmp_path / "o"), frame=FrameConfig(load_camera(small_camera), distractor_models=str(clash)),
+                              models=str(primitive_models), workers=1), progress=False)
+    assert not (tmp_path / "o" / "synth_config.json").exists() and not (tmp_path / "o" / "data_syn").exists()
