@@ -7,7 +7,8 @@ All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 
 1. bounds: each of W spawned workers draws its share of --frames scenes first (untimed), then renders them
    (``SceneRenderer.render_scene``: render, background, annotation) as fast as it can, once with
    shading "phong" (one pass: every output from one draw) and once with "pbr" (the old two passes:
-   pyrender's 4x multisampled PBR colour, then the geometric pass); frames/s over all workers, same scenes.
+   pyrender's 4x multisampled PBR colour, then the geometric pass); frames/s over all workers, same scenes,
+   and the rate of the Renderer.render calls alone (summed over the workers).
 2. end to end: `run_synth` makes --e2e-frames frames with W workers (scene sampling with collision checks,
    one-pass rendering, background, PNG/MAT writing), timed from the first finished frame to the last
    (steady; worker start-up excluded) and in total.
@@ -60,16 +61,27 @@ def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, s
     sr.warm_up()
     sr.render_scene(scenes[0], np.random.default_rng(1), noise=False)  # first-use uploads
     rng = np.random.default_rng(0)
+    in_renderer = [0.0]
+    render = sr.renderer.render
+
+    def timed_render(*a, **k):  # the Renderer.render calls alone, without compositing and annotation
+        t = time.perf_counter()
+        out = render(*a, **k)
+        in_renderer[0] += time.perf_counter() - t
+        return out
+
+    sr.renderer.render = timed_render
     start.wait()
     t0 = time.perf_counter()
     for sc in scenes:
         sr.render_scene(sc, rng, noise=False)
-    out_q.put(time.perf_counter() - t0)
+    out_q.put((time.perf_counter() - t0, len(scenes) / in_renderer[0]))
     sr.close()
 
 
-def bound_fps(models_dir: str, cache: str, n: int, workers: int, shading: str) -> float:
-    """Frames/s of ``workers`` processes rendering the same ``n`` scenes (drawn beforehand)."""
+def bound_fps(models_dir: str, cache: str, n: int, workers: int, shading: str) -> tuple[float, float]:
+    """(frames/s of ``workers`` processes making the frames of the same ``n`` scenes, drawn beforehand;
+    frames/s of their Renderer.render calls alone, summed over the workers)."""
     from synth.compose import frame_seed
 
     ctx = mp.get_context("spawn")
@@ -82,12 +94,11 @@ def bound_fps(models_dir: str, cache: str, n: int, workers: int, shading: str) -
         p.start()
     start.wait()
     t0 = time.perf_counter()
-    for _ in procs:
-        q.get()
+    renderer_alone = sum(q.get()[1] for _ in procs)
     wall = time.perf_counter() - t0
     for p in procs:
         p.join()
-    return n / wall
+    return n / wall, renderer_alone
 
 
 def end_to_end(models_dir: str, n: int, workers: int, out: str) -> tuple[float, float]:
@@ -161,10 +172,12 @@ def main() -> None:
         warm_caches(ModelSet.load(models_dir), _frame_config("phong"), cache)
         print(f"workers {args.workers}, 640x480, 5-8 proxy objects, up to 5 distractors, a table; cores {os.cpu_count()}, "
               f"load average at start {os.getloadavg()[0]:.1f}")
-        one = bound_fps(models_dir, cache, args.frames, args.workers, "phong")
-        two = bound_fps(models_dir, cache, args.frames, args.workers, "pbr")
-        print(f"one-pass render bound (phong)   {one:6.2f} frames/s   ({args.frames} scenes)")
-        print(f"two-pass render bound (pbr, old) {two:5.2f} frames/s   one-pass / two-pass {one / two:.2f}")
+        one, one_alone = bound_fps(models_dir, cache, args.frames, args.workers, "phong")
+        two, two_alone = bound_fps(models_dir, cache, args.frames, args.workers, "pbr")
+        print(f"one-pass render bound (phong)   {one:6.2f} frames/s   ({args.frames} scenes; the renderer calls alone "
+              f"{one_alone:.2f})")
+        print(f"two-pass render bound (pbr, old) {two:5.2f} frames/s   (the renderer calls alone {two_alone:.2f});"
+              f" one-pass / two-pass {one / two:.2f}")
         steady, total = end_to_end(models_dir, args.e2e_frames, args.workers, str(Path(tmp) / "out"))
         print(f"end to end (steady)             {steady:6.2f} frames/s   ({args.e2e_frames} frames)   "
               f"/ one-pass bound {steady / one:.2f}   / old bound {steady / two:.2f} (goal >= 2)")
