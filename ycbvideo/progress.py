@@ -119,6 +119,9 @@ def configure_logging(level: int = logging.WARNING, stream: IO[str] | None = Non
     handler.setFormatter(_LowerLevelFormatter(LOG_FORMAT))
     root.addHandler(handler)
     root.setLevel(level)
+    # off and on again: captureWarnings(True) does nothing while it is on, even where warnings.showwarning
+    # was replaced since (as warnings.catch_warnings does on leaving), and warnings would then bypass logging
+    logging.captureWarnings(False)
     logging.captureWarnings(True)
 
 
