@@ -12,7 +12,8 @@ depth, and each object alone for its unoccluded, in-frame silhouette); per objec
   *behind* the model (the model stands in space the sensor saw through: strong evidence against);
   the rest are in front (unannotated occluders);
 - ``depth_rms_m``: RMS of measured minus rendered depth over the visible pixels with depth, each
-  difference clipped to +-5 cm;
+  difference clipped to +-5 cm; ``core_rms_m``: the same over the best 90 % of those pixels (the worst
+  tenth, mixed pixels at depth edges and thin unannotated occluders, left out), the one the check uses;
 - ``silhouette_iou``: IoU of the visible silhouette with the foreground cue, in a ring around it: pixels
   with measured depth off the support plane (above the table), not explained by another annotated object;
   a pose slid off its object onto the table, or beside it, loses IoU on both sides;
@@ -21,7 +22,7 @@ depth, and each object alone for its unoccluded, in-frame silhouette); per objec
   still give when their few depth points do not.
 
 "supported" needs ``agree_pixels >= min_agree_pixels``, ``agree_fraction >= min_agree_fraction``,
-``violation_fraction <= max_violation_fraction``, ``depth_rms_m <= max_depth_rms`` and
+``violation_fraction <= max_violation_fraction``, ``core_rms_m <= max_depth_rms`` and
 ``silhouette_iou >= min_silhouette_iou``; otherwise
 "unsupported" with the reasons. A move larger than ``max_jump`` x the object's diameter also needs
 "strong" support (the ``jump_*`` thresholds).
@@ -47,10 +48,14 @@ class SupportConfig:
         min_agree_pixels: fewer agreeing pixels: unsupported.
         min_agree_fraction: smallest share of agreeing visible pixels (with depth).
         max_violation_fraction: largest share of visible pixels whose measured depth is behind the model.
-        max_depth_rms: largest depth RMS (m) over the visible pixels. On the hard simulated scenes
+            On the hard simulated scenes every correct pose (< 1.5 mm ADD-S) stayed at or below 0.023 in
+            every frame; the wrong ones were at 0.10 (a box turned onto a wrong pose that fits 90 % of its
+            pixels) to 1.0.
+        max_depth_rms: largest core depth RMS (m, the best 90 % of the visible pixels). On the hard simulated scenes
             (benchmarks/annotate_hard.py, Kinect-like noise) correct poses had medians of 1.4-2.6 mm (one
             6.4 mm, a wood block at 1.4 mm ADD-S) and poses 2.5-25 mm off 10-40 mm; a sugar box 25 mm off
-            passed every other test (agreement 0.90, IoU 0.78).
+            passed every other test (agreement 0.90, IoU 0.78). Over all visible pixels the RMS is swayed by
+            a few edge pixels (a box 68 % visible behind a wrongly placed can: 8-9 mm at its right pose).
         min_silhouette_iou: smallest IoU of the visible silhouette with the foreground cue.
         min_inliers: a refinement claiming fewer points than this keeps the previous pose.
         max_jump: a stage moving an object's model points by more than this fraction of its diameter (at
@@ -69,7 +74,7 @@ class SupportConfig:
     min_pixels: int = 20
     min_agree_pixels: int = 20
     min_agree_fraction: float = 0.5
-    max_violation_fraction: float = 0.25
+    max_violation_fraction: float = 0.06
     max_depth_rms: float = 0.008
     min_silhouette_iou: float = 0.4
     min_inliers: int = 30
@@ -98,6 +103,7 @@ class Support:
     depth_rms_m: float
     silhouette_iou: float
     edge_agreement: float
+    core_rms_m: float = float("nan")
     status: str = ""
     reasons: tuple[str, ...] = ()
 
@@ -131,8 +137,8 @@ def classify(s: Support, config: SupportConfig) -> Support:
         reasons.append(f"{100 * s.agree_fraction:.0f}% of the visible pixels agree with the depth (< {100 * config.min_agree_fraction:.0f}%)")
     if s.violation_fraction > config.max_violation_fraction:
         reasons.append(f"{100 * s.violation_fraction:.0f}% stand in front of the measured surface (> {100 * config.max_violation_fraction:.0f}%)")
-    if np.isfinite(s.depth_rms_m) and s.depth_rms_m > config.max_depth_rms:
-        reasons.append(f"depth RMS {s.depth_rms_m * 1000:.1f} mm (> {config.max_depth_rms * 1000:.1f} mm)")
+    if np.isfinite(s.core_rms_m) and s.core_rms_m > config.max_depth_rms:
+        reasons.append(f"depth RMS {s.core_rms_m * 1000:.1f} mm over the best 90 % of its pixels (> {config.max_depth_rms * 1000:.1f} mm)")
     if s.silhouette_iou < config.min_silhouette_iou:
         reasons.append(f"silhouette IoU {s.silhouette_iou:.2f} with the foreground (< {config.min_silhouette_iou:.2f})")
     s.status, s.reasons = ("unsupported", tuple(reasons)) if reasons else ("supported", ())
@@ -212,7 +218,9 @@ def frame_support(
         n_m = max(len(diff), 1)
         agree = int((np.abs(diff) < config.depth_tolerance).sum())
         behind = int((diff > config.depth_tolerance).sum())
-        rms = float(np.sqrt(np.mean(np.clip(diff, -0.05, 0.05) ** 2))) if len(diff) else float("nan")
+        clipped = np.clip(diff, -0.05, 0.05) ** 2
+        rms = float(np.sqrt(np.mean(clipped))) if len(diff) else float("nan")
+        core = float(np.sqrt(np.mean(np.sort(clipped)[: max(1, int(0.9 * len(clipped)))]))) if len(diff) else float("nan")
         if n_vis:
             near = cv2.dilate(vis.astype(np.uint8), kernel) > 0
             explained_elsewhere = (instance > 0) & ~vis
@@ -227,7 +235,7 @@ def frame_support(
             iou, edge = 0.0, 0.0
         full = int(full_masks[i].sum())
         out.append(classify(Support(full, n_vis, n_vis / full if full else 0.0, agree, agree / n_m, behind / n_m, rms,
-                                    iou, edge), config))
+                                    iou, edge, core), config))
     return out
 
 

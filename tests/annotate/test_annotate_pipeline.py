@@ -202,7 +202,7 @@ def test_unsupported_object_keeps_its_pose_is_flagged_and_strict_fails(annotated
     lost.T_cam_from_obj[:3, 3] *= 0.75  # floating in front of the scene, where the sensor sees through
     write_init_json(tmp_path / "init.json", init)
     cmd = [sys.executable, "-m", "cli.main", "annotate", cfg.video, "--models", cfg.models, "--init", str(tmp_path / "init.json"),
-           "--out", str(tmp_path / "o"), "--quiet", "--strict", "--key-every", "6"]
+           "--out", str(tmp_path / "o"), "--quiet", "--strict"]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert run.returncode == 1, run.stderr[-3000:]
     last = run.stdout.strip().splitlines()[-1]

@@ -45,7 +45,7 @@ def test_pose_slid_onto_the_table_or_into_free_space_is_not():
     assert floating.status == "unsupported" and floating.violation_fraction == 1.0 and floating.agree_pixels == 0
     assert floating.depth_rms_m == pytest.approx(0.05)  # clipped at 5 cm
     off = frame_support(_scene(), K, *_render(slice(40, 80), slice(50, 90), 0.891), PLANE)[0]  # 9 mm in front
-    assert off.agree_fraction == 1.0 and off.status == "unsupported" and "depth RMS 9.0 mm" in off.reasons[0]
+    assert off.agree_fraction == 1.0 and off.status == "unsupported" and "depth RMS 9.0 mm over the best 90 %" in off.reasons[0]
     half = frame_support(_scene(), K, *_render(slice(40, 80), slice(70, 110), 0.9), PLANE)[0]  # half on, half off
     assert half.status == "unsupported" and 0.3 < half.silhouette_iou < 0.6
 
