@@ -17,6 +17,7 @@ from ycbvideo.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import backproject, inverse, make_pose, matrix_to_quat, project, axis_angle_to_matrix
 from ycbvideo.models import ModelSet, write_points_xyz
 from ycbvideo.ycbv_format import write_frame
+from conftest import OWN_IDS
 
 CPU = NetworkConfig.cpu()
 NO_AUG = DataConfig(augment=False, model_points=64)
@@ -201,7 +202,6 @@ def test_samples_of_a_set_of_other_objects_keep_two_instances_apart(own_root):
     """Frames of the six-object own set (ids with gaps; two "wedge" instances, id 5, and a "tube", id 3):
     targets sized by the set (10 classes), each instance's pixels from the instance mask, their centre
     rays pointing at their own centres, and Hough voting on the targets finds both wedges."""
-    from conftest import OWN_IDS
 
     index = DatasetIndex(own_root)
     objects = index.objects

@@ -17,6 +17,7 @@ from ycbvideo.frame import Frame
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
 from ycbvideo.metrics import add_distance
 from ycbvideo.predictions import PredictedObject, read_predictions
+from conftest import own_objects
 
 
 def test_poses_of_hand_worked():
@@ -101,7 +102,6 @@ def test_two_instances_of_one_class_give_two_predictions_each_refined_on_its_own
     through predict_frames: two predictions of id 5 named by the set, and ICP on each instance's own mask
     brings each to its own pose (a mask holding both would pull them together)."""
     import torch.nn.functional as F
-    from conftest import own_objects
 
     from posecnn.network import NetworkConfig, PoseCNN
     from posecnn.predict import predict_frames
@@ -167,7 +167,6 @@ def test_predict_refuses_a_dataset_of_another_set_and_reads_old_checkpoints(own_
     assert str(ckpt) in msg and str(tiny_root) in msg and "5 wedge" in msg and "4 005_tomato_soup_can" in msg
     # on its own set: predictions of the set's ids and names
     path = run_predict(ckpt, own_root, tmp_path / "own.jsonl", keys=["data_syn/000000", "data_syn/000001"])
-    from conftest import own_objects
 
     preds = read_predictions(path, objects=own_objects())
     for objs in preds.values():

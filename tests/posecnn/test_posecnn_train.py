@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY_NET
+from conftest import TINY_NET, own_objects
 
 from posecnn.dataset import DataConfig
 from posecnn.train import TrainConfig, load_train_config, lr_factor, segmentation_iou, split_keys, train
@@ -88,7 +88,6 @@ def test_a_set_of_other_objects_sizes_the_network_and_is_recorded(own_root, tiny
     """Six objects that are not YCB-Video classes, ids 1, 2, 3, 5, 7, 9: 10 class outputs, 30 centre
     channels, 40 quaternion outputs; the set in config.json and the checkpoint; a resume on a dataset of
     another set is refused, naming both."""
-    from conftest import own_objects
 
     from posecnn.objectsets import checkpoint_objects
     from posecnn.predict import load_checkpoint
