@@ -4,15 +4,15 @@ camera. Arrays follow docs/conventions.md: depth H x W float metres (0: no readi
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
 from ycbvideo.cameras import Camera
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import depth_to_points, is_rotation, project, transform_points
+from ycbvideo.validate import read_json_file
 
 FOOTPRINT_CAP = 16  # a depth pixel covers at most 16 x 16 colour pixels (a 16 times finer colour camera)
 # each footprint grown by this many colour pixels on every side: neighbouring depth pixels at slightly
@@ -95,12 +95,7 @@ def read_extrinsic(path: str | Path) -> np.ndarray:
     """``T_color_from_depth`` (4x4) from a JSON file: ``{"T_color_from_depth": 4x4}`` or a bare 4x4 list
     (metres; maps depth-camera points into the colour camera)."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, "extrinsic file does not exist")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not valid JSON ({e})") from None
+    data = read_json_file(path, "extrinsic file")
     value = data.get("T_color_from_depth") if isinstance(data, dict) else data
     try:
         T = np.asarray(value, dtype=np.float64)

@@ -49,6 +49,7 @@ from .image_sets import make_key, parse_key, write_classes, write_frame_list
 from .models import ModelSet, write_points_xyz
 from .objects import ObjectInfo, ObjectSet, load_object_set, object_info_from_points, read_models_info
 from .ycbv_format import read_color, read_depth, write_boxes, write_frame, write_meta
+from .validate import read_json_file
 
 SYN_IMAGES_PER_SCENE = 1000
 TARGETS_FILE = "test_targets_bop19.json"
@@ -81,15 +82,6 @@ class BopImportResult:
 
 def _json_dump(path: Path, data: object) -> None:
     write_text_atomic(path, json.dumps(data, indent=1) + "\n")
-
-
-def _read_json(path: Path) -> Any:
-    if not path.is_file():
-        raise MissingFileError(path)
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not valid JSON ({e})") from None
 
 
 def _write_mask(path: Path, mask: np.ndarray) -> None:
@@ -165,7 +157,7 @@ def _update_meta(out: Path, split: str, record: dict) -> None:
     from . import __version__
 
     path = out / META_FILE
-    meta = _read_json(path) if path.is_file() else {}
+    meta = read_json_file(path) if path.is_file() else {}
     if meta.get("model_frame", record["model_frame"]) != record["model_frame"]:
         raise BadInputError(path, f"this BOP folder holds {meta['model_frame']}-frame data; export with the same frame")
     offsets = {**meta.get("frame_offsets_mm", {}), **record.pop("frame_offsets_mm")}
@@ -305,7 +297,7 @@ def _render_models(models: ModelSet) -> tuple[ModelSet, list[str]]:
 
 def _dataset_meta(split_dir: Path) -> dict:
     path = split_dir.parent / META_FILE
-    return _read_json(path) if path.is_file() else {}
+    return read_json_file(path) if path.is_file() else {}
 
 
 def bop_object_set(models_dir: Path | None, gt_ids: Iterable[int], objects: ObjectSet | None = None) -> ObjectSet:
@@ -528,9 +520,9 @@ def import_bop(
     models_dir = None if models_dir is None else Path(models_dir)
     meta = _dataset_meta(split_dir)
     cam_file = split_dir.parent / "camera.json"
-    default_scale = float(_read_json(cam_file).get("depth_scale", 1.0)) if cam_file.is_file() else 1.0
+    default_scale = float(read_json_file(cam_file).get("depth_scale", 1.0)) if cam_file.is_file() else 1.0
     sdirs = _scene_dirs(split_dir, scenes)
-    scene_gts = {int(s.name): _read_json(s / "scene_gt.json") for s in sdirs}
+    scene_gts = {int(s.name): read_json_file(s / "scene_gt.json") for s in sdirs}
     gt_ids = [g.get("obj_id", -1) for gts in scene_gts.values() for im in gts.values() for g in im]
     objects = bop_object_set(models_dir, gt_ids, objects)
     frame, offsets = _source_offsets(meta, objects, ycbv_models)
@@ -539,9 +531,9 @@ def import_bop(
     written, gt_only = [], 0
     for sdir in sdirs:
         scene = int(sdir.name)
-        cams = _read_json(sdir / "scene_camera.json")
+        cams = read_json_file(sdir / "scene_camera.json")
         info_path = sdir / "scene_gt_info.json"
-        infos = _read_json(info_path) if info_path.is_file() else {}
+        infos = read_json_file(info_path) if info_path.is_file() else {}
         for im_key in sorted(scene_gts[scene], key=int):
             fr, has_image = _import_image(sdir, int(im_key), cams.get(im_key), scene_gts[scene][im_key],
                                           infos.get(im_key), objects, offsets, default_scale)
@@ -566,7 +558,7 @@ def import_bop(
     write_frame_list(out_root / "image_sets" / f"{split_dir.name}.txt", written)
     targets_file = split_dir.parent / TARGETS_FILE
     if targets_file.is_file():
-        wanted = {make_key(int(t["scene_id"]), int(t["im_id"])) for t in _read_json(targets_file)}
+        wanted = {make_key(int(t["scene_id"]), int(t["im_id"])) for t in read_json_file(targets_file)}
         write_frame_list(out_root / "image_sets" / "keyframe.txt", [k for k in written if k in wanted])
     _json_dump(out_root / "bop_import.json", {
         "source": str(split_dir.resolve()), "model_frame": frame, "frames": len(written), "ground_truth_only": gt_only,

@@ -25,6 +25,7 @@ from typing import Any, Iterable, Iterator, Literal, Sequence
 import numpy as np
 
 from .errors import BadInputError, MissingFileError, UnknownObjectError
+from .validate import read_json_file
 
 SymmetryConvention = Literal["ycbv", "bop"]
 SYMMETRY_CONVENTIONS: tuple[str, ...] = ("ycbv", "bop")
@@ -398,15 +399,6 @@ def _info_from_entry(obj_id: int, name: str, e: dict[str, Any], where: str, unit
 # ----------------------------------------------------------------------------- reading from data
 
 
-def _read_json(path: Path) -> Any:
-    if not path.is_file():
-        raise MissingFileError(path)
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not valid JSON ({e})") from None
-
-
 def read_classes_txt(path: str | Path) -> list[str]:
     """Names of a classes.txt, one per line (ids are line numbers from 1); blank lines ignored."""
     path = Path(path)
@@ -427,7 +419,7 @@ def read_models_info(path: str | Path, names: dict[int, str] | None = None) -> O
     Names are ``names[obj_id]`` where given, else BOP's ``obj_000001`` form.
     """
     path = Path(path)
-    data = _read_json(path)
+    data = read_json_file(path)
     if not isinstance(data, dict) or not data:
         raise BadInputError(path, "expected {obj_id: {diameter, min_x, ..., symmetries_*}, ...}")
     objs = []
@@ -487,7 +479,7 @@ def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> Objec
     if not folder.is_dir():
         raise MissingFileError(folder, "models folder does not exist")
     if (folder / OBJECTS_FILE).is_file():
-        objects = ObjectSet.from_json(_read_json(folder / OBJECTS_FILE), str(folder / OBJECTS_FILE))
+        objects = ObjectSet.from_json(read_json_file(folder / OBJECTS_FILE), str(folder / OBJECTS_FILE))
         return _with_ycbv_convention(objects, symmetric)
     names = model_folder_names(folder)
     if (folder / MODELS_INFO_FILE).is_file():
@@ -558,7 +550,7 @@ def load_object_set(path: str | Path, symmetric: str = "ycbv") -> ObjectSet:
             return read_models_info(path)
         if path.suffix == ".txt":
             return ObjectSet.from_names(read_classes_txt(path), source=str(path), symmetric=symmetric)
-        return _with_ycbv_convention(ObjectSet.from_json(_read_json(path), str(path)), symmetric)
+        return _with_ycbv_convention(ObjectSet.from_json(read_json_file(path), str(path)), symmetric)
     if not path.is_dir():
         raise MissingFileError(path)
     if (path / "image_sets").is_dir() or (path / "data").is_dir() or (path / "data_syn").is_dir():

@@ -37,3 +37,20 @@ def check_array(
     if finite and arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
         raise BadInputError(where, "contains NaN or infinite values")
     return arr
+
+
+def read_json_file(path: "str | Path", what: str = "") -> Any:
+    """The parsed JSON of ``path``: MissingFileError where it is absent (``what`` names the file's role, e.g.
+    "extrinsic file"), BadInputError naming it where it is not valid UTF-8 JSON."""
+    import json
+    from pathlib import Path
+
+    from .errors import MissingFileError
+
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError(path, f"{what} does not exist" if what else "does not exist")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BadInputError(path, f"not valid JSON ({e})") from None
