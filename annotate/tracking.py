@@ -20,6 +20,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse, rotation_angle
+from ycbvideo.geometry import pixel_rays as rays_of_pixels
 from ycbvideo.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
@@ -117,9 +118,7 @@ def pixel_rays(K: np.ndarray, height: int, width: int, stride: int) -> tuple[np.
     K = check_array("K", K, (3, 3), "fiu", finite=True)
     sl = (slice(0, height, stride), slice(0, width, stride))
     v, u = np.mgrid[sl]
-    y = (v - K[1, 2]) / K[1, 1]
-    x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
-    return np.stack([x, y, np.ones_like(x)], axis=-1), sl
+    return rays_of_pixels(K, np.stack([u, v], axis=-1)), sl
 
 
 def sampled_points(depth: np.ndarray, rays: np.ndarray, sl: tuple[slice, slice]) -> np.ndarray:

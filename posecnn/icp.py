@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.geometry import axis_angle_to_matrix, depth_to_points, perturb_pose
+from ycbvideo.geometry import axis_angle_to_matrix, backproject, depth_to_points, perturb_pose, pixel_rays
 from ycbvideo.validate import check_array
 
 
@@ -55,8 +55,7 @@ class MeshRaycaster:
             camera frame, facing the camera).
         """
         R, t = T_cam_from_obj[:3, :3], T_cam_from_obj[:3, 3]
-        d_cam = np.stack([(pixels[:, 0] - K[0, 2]) / K[0, 0], (pixels[:, 1] - K[1, 2]) / K[1, 1],
-                          np.ones(len(pixels))], axis=1)  # z = 1: t_hit is the depth
+        d_cam = pixel_rays(K, pixels)  # z = 1: t_hit is the depth
         origin = -R.T @ t
         rays = np.concatenate([np.broadcast_to(origin, d_cam.shape), d_cam @ R], axis=1).astype(np.float32)
         hit = self.scene.cast_rays(self._o3d.core.Tensor(rays))
@@ -127,7 +126,7 @@ def _residuals(raycaster: MeshRaycaster, T: np.ndarray, K: np.ndarray, pixels: n
     depth, normals = raycaster.cast(T, K, pixels)
     ok = np.isfinite(depth)
     z = np.where(ok, depth, 0.0)
-    model = np.stack([(pixels[:, 0] - K[0, 2]) / K[0, 0] * z, (pixels[:, 1] - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    model = backproject(K, pixels, z)
     r = np.where(ok, ((model - observed) * normals).sum(axis=1), np.nan)
     return model, normals, r
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ycbvideo.geometry import pixel_rays
+
 
 @dataclass(frozen=True)
 class DepthNoise:
@@ -58,10 +60,7 @@ def _normals_cosine(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """|cos| of the angle between each pixel's surface normal (from depth gradients) and its viewing ray."""
     h, w = depth.shape
     v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    z = depth.astype(np.float64)
-    x = (u - K[0, 2]) / K[0, 0] * z
-    y = (v - K[1, 2]) / K[1, 1] * z
-    P = np.stack([x, y, z], axis=-1)
+    P = pixel_rays(K, np.stack([u, v], axis=-1)) * depth.astype(np.float64)[..., None]
     du = np.zeros_like(P)
     dv = np.zeros_like(P)
     du[:, 1:-1] = P[:, 2:] - P[:, :-2]

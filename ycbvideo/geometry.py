@@ -196,14 +196,23 @@ def project(K: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
+def pixel_rays(K: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Camera-frame ray directions with z = 1 (... x 3) of pixels ``uv`` (... x 2, (u, v) = (column, row)),
+    skew included: ``backproject`` is these rays times the depth."""
+    K = check_array("K", K, (3, 3), "fiu")
+    uv = np.asarray(uv, dtype=np.float64)
+    if uv.shape[-1:] != (2,):
+        raise BadInputError("uv", f"expected ... x 2 pixel coordinates, got shape {uv.shape}")
+    y = (uv[..., 1] - K[1, 2]) / K[1, 1]
+    x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    return np.stack([x, y, np.ones_like(x)], axis=-1)
+
+
 def backproject(K: np.ndarray, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """Camera-frame points (N x 3) of pixels ``uv`` (N x 2) at depths ``depth`` (N,), metres."""
-    K = check_array("K", K, (3, 3), "fiu")
     uv = check_array("uv", uv, (None, 2), "fiu")
     z = check_array("depth", depth, (uv.shape[0],), "fiu").astype(np.float64)
-    y = (uv[:, 1] - K[1, 2]) / K[1, 1] * z
-    x = (uv[:, 0] - K[0, 2] - K[0, 1] * y / np.where(z == 0, 1, z)) / K[0, 0] * z
-    return np.stack([x, y, z], axis=1)
+    return pixel_rays(K, uv) * z[:, None]
 
 
 def depth_to_points(

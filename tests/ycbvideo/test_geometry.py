@@ -121,3 +121,18 @@ def test_perturb_pose_bounds():
         assert np.linalg.norm(P[:3, 3] - T[:3, 3]) <= 0.02 + 1e-12
         assert g.rotation_angle(T[:3, :3].T @ P[:3, :3]) <= np.deg2rad(10) + 1e-9
         assert g.is_rotation(P[:3, :3])
+
+
+def test_pixel_rays_of_any_shape_project_back_with_skew():
+    """One back-projection for every package: grid-shaped rays (tracking, the noise model) and point lists
+    (ICP) of a skewed camera project back onto their pixels."""
+    from ycbvideo.geometry import backproject, pixel_rays, project
+
+    K = np.array([[600.0, 3.0, 320.5], [0.0, 610.0, 240.25], [0.0, 0.0, 1.0]])
+    v, u = np.mgrid[0:4, 0:5].astype(float) * 37.0
+    grid = np.stack([u, v], axis=-1)
+    rays = pixel_rays(K, grid)
+    assert rays.shape == (4, 5, 3) and np.all(rays[..., 2] == 1.0)
+    pts = rays.reshape(-1, 3) * 0.8
+    np.testing.assert_allclose(project(K, pts), grid.reshape(-1, 2), atol=1e-9)
+    np.testing.assert_allclose(backproject(K, grid.reshape(-1, 2), np.full(20, 0.8)), pts, atol=1e-12)
