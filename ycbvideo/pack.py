@@ -36,9 +36,14 @@ lacks an image (no depth, no label, no background) are left unwritten (no space,
 ``has_*`` flag is False.
 
 Resumable and atomic: each shard is written to a temporary name and renamed; ``index.json`` is
-removed at the start of a run that has shards to write and written last. A rerun keeps every shard
-whose keys and settings match the plan and writes only the missing or different ones. A folder
-without ``index.json`` is an unfinished pack. One packer per OUT at a time.
+removed at the start of a run that has shards to write and written last. Each shard records (attr
+``inputs``) a digest of what it was made from: the source root's path, its object set, and the size and
+modification time of every source file of its frames (:func:`shard_inputs`). A rerun keeps every shard
+whose keys, settings and inputs match the plan and writes only the missing or different ones, so a
+frame changed in ROOT, or another root packed into the same OUT, re-packs exactly the shards it touches.
+A folder without ``index.json`` is an unfinished pack. One packer per OUT at a time: a second one stops
+at once naming the first one's PID (:func:`ycbvideo.resume.output_lock`); the temporary files of a
+killed run are removed at the next start.
 """
 
 from __future__ import annotations
@@ -275,6 +280,22 @@ def _attr_equal(stored: Any, wanted: Any) -> bool:
 # ----------------------------------------------------------------------------- the whole pack
 
 
+def shard_inputs(index: DatasetIndex, keys: list[str], listings: dict[Path, dict[str, list[int]]]) -> str:
+    """Digest of what the shard of ``keys`` is made from: the root (resolved), its object set, and
+    [size, mtime] of every ``<prefix>-*`` file of each key. ``listings`` caches each source folder's
+    :func:`ycbvideo.resume.folder_stamps` (filled here)."""
+    from .resume import digest, folder_stamps
+
+    files = {}
+    for key in keys:
+        prefix = index.prefix(key)
+        if prefix.parent not in listings:
+            listings[prefix.parent] = folder_stamps(prefix.parent)
+        start = prefix.name + "-"
+        files[key] = sorted((n, s) for n, s in listings[prefix.parent].items() if n.startswith(start))
+    return digest({"root": str(index.root.resolve()), "objects": index.objects.to_json(), "files": files})
+
+
 def _image_sets(root: Path) -> dict[str, list[str]]:
     """Every ``image_sets/*.txt`` frame list (classes.txt excluded), read and checked."""
     from .image_sets import read_frame_list
@@ -286,11 +307,12 @@ def _image_sets(root: Path) -> dict[str, list[str]]:
 
 
 def _remove_leftovers(out: Path, planned: set[str]) -> None:
-    """Delete temporary shard files of killed runs, and shards the plan no longer has."""
+    """Delete temporary files of killed runs, and shards the plan no longer has."""
+    from .resume import remove_temporaries
+
+    remove_temporaries(out, recursive=False)  # OUT/models may be a link to the source: never walked
     for p in out.iterdir():
-        if p.name.startswith(".shard_") and ".tmp" in p.name:
-            p.unlink()
-        elif SHARD_PATTERN.match(p.name) and p.name not in planned:
+        if SHARD_PATTERN.match(p.name) and p.name not in planned:
             p.unlink()
 
 
@@ -330,27 +352,38 @@ def _write_shards_in_parallel(workers: int, jobs: list[tuple], bar) -> None:
 def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
     """Pack the frames of ``config.root`` into shards under ``config.out`` (see the module docstring).
 
-    Resumable: shards that already match are kept; ``index.json`` is written last.
-    Raises MissingFileError / BadInputError for a missing or malformed root, or a bad frame (naming its file).
+    Resumable: shards that already match (keys, settings and source files) are kept; ``index.json`` is
+    written last. Raises MissingFileError / BadInputError for a missing or malformed root, or a bad frame
+    (naming its file); ResourceError where another process is packing into ``config.out``.
     """
-    from ycbvideo.progress import progress_bar
-
-    from .provenance import to_jsonable, versions
+    from .resume import output_lock
 
     root, out = Path(config.root), Path(config.out)
     index = DatasetIndex(root)
-    image_sets = _image_sets(root)  # read first: a bad list fails before hours of packing
+    image_sets = _image_sets(root)  # read first: a bad list fails before hours of packing (and writes nothing)
     keys = index.keys(real=config.real, syn=config.syn)
     if not keys:
         raise BadInputError(root, "no frames to pack (no data/NNNN/*-meta.mat or data_syn/*-meta.mat)")
     if out.exists() and not out.is_dir():
         raise BadInputError(out, "output exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    with output_lock(out, "ycbv pack"):
+        return _pack_locked(config, index, image_sets, keys, progress)
+
+
+def _pack_locked(config: PackConfig, index: DatasetIndex, image_sets: dict[str, list[str]], keys: list[str],
+                 progress: bool) -> PackSummary:
+    """pack_dataset's work on the checked source, with the lock of ``config.out`` held."""
+    from ycbvideo.progress import progress_bar
+
+    from .provenance import to_jsonable, versions
+
+    root, out = Path(config.root), Path(config.out)
     n = config.frames_per_shard
     plan = [keys[i:i + n] for i in range(0, len(keys), n)]
     names = [shard_name(i) for i in range(len(plan))]
-    settings = config.shard_settings()
-    todo = [i for i, part in enumerate(plan) if not shard_matches(out / names[i], part, settings)]
+    listings: dict[Path, dict[str, list[int]]] = {}
+    settings = [{**config.shard_settings(), "inputs": shard_inputs(index, part, listings)} for part in plan]
+    todo = [i for i, part in enumerate(plan) if not shard_matches(out / names[i], part, settings[i])]
     if todo and (out / INDEX_NAME).exists():
         (out / INDEX_NAME).unlink()  # the pack is unfinished until the new index is written
     _remove_leftovers(out, set(names))
@@ -358,9 +391,9 @@ def pack_dataset(config: PackConfig, progress: bool = True) -> PackSummary:
     try:
         if config.workers == 1 or len(todo) < 2:
             for i in todo:
-                write_shard(out / names[i], index, plan[i], settings, progress=bar)
+                write_shard(out / names[i], index, plan[i], settings[i], progress=bar)
         else:
-            _write_shards_in_parallel(config.workers, [(out / names[i], index, plan[i], settings) for i in todo], bar)
+            _write_shards_in_parallel(config.workers, [(out / names[i], index, plan[i], settings[i]) for i in todo], bar)
     finally:
         bar.close()
     models = place_models(index.models_dir, out, config.models)

@@ -17,12 +17,13 @@ import pytest
 from ycbvideo.classes import class_name
 from ycbvideo.dataset_index import DatasetIndex
 from ycbvideo.datasets import open_dataset
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError, MissingFileError, ResourceError
 from ycbvideo.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 from ycbvideo.image_sets import write_classes, write_frame_list
 from ycbvideo.pack import PackConfig, pack_dataset, shard_name
 from ycbvideo.packed_index import PackedIndex
+from ycbvideo.resume import LOCK_NAME, output_lock
 from ycbvideo.ycbv_format import write_frame
 
 K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
@@ -235,7 +236,7 @@ def test_resume_packs_only_missing_or_changed_shards(small_root, tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         pack_dataset(cfg.__class__(small_root, other, frames_per_shard=2), progress=False)
     monkeypatch.setattr(DatasetIndex, "read", real_read)
-    assert sorted(p.name for p in other.iterdir()) == [shard_name(0)]
+    assert sorted(p.name for p in other.iterdir() if p.name != LOCK_NAME) == [shard_name(0)]
     with pytest.raises(BadInputError, match="unfinished pack"):
         open_dataset(other)
     with pytest.raises(BadInputError, match="unfinished pack"):
@@ -252,6 +253,50 @@ def test_resume_packs_only_missing_or_changed_shards(small_root, tmp_path, monke
     # fewer shards: the ones beyond the plan are removed
     assert pack_dataset(PackConfig(small_root, out, frames_per_shard=9, compression="lzf"), progress=False).shards == 1
     assert sorted(p.name for p in out.glob("shard_*.h5")) == [shard_name(0)]
+
+
+def test_a_pose_changed_in_root_repacks_that_shard_and_the_new_pose_is_used(small_root, tmp_path):
+    out = tmp_path / "pack"
+    cfg = PackConfig(small_root, out, frames_per_shard=2)
+    pack_dataset(cfg, progress=False)
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("shard_*.h5")}
+    frame = DatasetIndex(small_root).read("0003/000001")  # the 2nd frame of shard 1
+    moved = frame.objects[0].T_cam_from_obj.copy()
+    moved[2, 3] += 0.1
+    frame.objects[0] = ObjectAnnotation(frame.objects[0].name, moved, box=frame.objects[0].box,
+                                        center=frame.objects[0].center, class_id=frame.objects[0].class_id)
+    write_frame(small_root / "data" / "0003" / "000001", frame)
+    s = pack_dataset(cfg, progress=False)
+    assert (s.shards_written, s.shards_kept) == (1, 3)
+    np.testing.assert_allclose(PackedIndex(out).read("0003/000001").objects[0].T_cam_from_obj, moved)
+    assert {p.name for p in out.glob("shard_*.h5") if p.stat().st_mtime_ns != stamps[p.name]} == {shard_name(1)}
+    assert_pack_equals_source(DatasetIndex(small_root), PackedIndex(out), vertmap=False)
+
+
+def test_another_root_packed_into_the_same_out_keeps_no_old_shard(small_root, tmp_path):
+    import shutil
+
+    out = tmp_path / "pack"
+    pack_dataset(PackConfig(small_root, out, frames_per_shard=2), progress=False)
+    other = tmp_path / "other"
+    shutil.copytree(small_root, other)  # same keys, same file times (copy2); one frame's colour differs
+    frame = DatasetIndex(other).read("data_syn/000001")
+    frame.rgb = 255 - frame.rgb
+    write_frame(other / "data_syn" / "000001", frame)
+    s = pack_dataset(PackConfig(other, out, frames_per_shard=2), progress=False)
+    assert (s.shards_written, s.shards_kept) == (4, 0)
+    assert json.loads((out / "index.json").read_text())["source"] == str(other.resolve())
+    assert_pack_equals_source(DatasetIndex(other), PackedIndex(out), vertmap=False)
+
+
+def test_a_second_packer_on_the_same_out_is_refused_and_writes_nothing(small_root, tmp_path):
+    out = tmp_path / "pack"
+    with output_lock(out):  # this process holds OUT, as a running packer would
+        with pytest.raises(ResourceError, match=rf"{out}: process {os.getpid()} is writing this folder"):
+            pack_dataset(PackConfig(small_root, out), progress=False)
+        assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]
+    s = pack_dataset(PackConfig(small_root, out), progress=False)  # released: the lock file left is harmless
+    assert s.shards_written == 1
 
 
 def test_damaged_shards_are_clear_errors_and_a_rerun_replaces_a_truncated_one(small_root, tmp_path):
