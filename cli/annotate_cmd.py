@@ -21,14 +21,14 @@ import click
 @click.option("--truth", type=click.Path(path_type=str),
               help="Ground truth of a simulated video (with --videos: a folder of NNNN.npz): report the ADD error after each stage.")
 @click.option("--init-from-truth", is_flag=True, help="With --truth and no init.json: first-frame poses = truth perturbed (benchmarks).")
-@click.option("--perturb-cm", type=float, default=2.0, show_default=True, help="Largest translation error of --init-from-truth, cm.")
-@click.option("--perturb-deg", type=float, default=10.0, show_default=True, help="Largest rotation error of --init-from-truth, degrees.")
+@click.option("--perturb-cm", type=click.FloatRange(min=0), default=2.0, show_default=True, help="Largest translation error of --init-from-truth, cm.")
+@click.option("--perturb-deg", type=click.FloatRange(min=0, max=180), default=10.0, show_default=True, help="Largest rotation error of --init-from-truth, degrees.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of --init-from-truth.")
-@click.option("--key-every", type=int, default=3, show_default=True, help="Every k-th frame is a key frame of the global refinement.")
+@click.option("--key-every", type=click.IntRange(min=1), default=3, show_default=True, help="Every k-th frame is a key frame of the global refinement.")
 @click.option("--no-vertmap", is_flag=True, help="Leave the vertex map out of meta.mat (smaller files).")
 @click.option("--videos", help="VIDEO is a root with data/NNNN/: annotate these videos, e.g. 0000-0091 or 0001,0007.")
 @click.option("--init-dir", type=click.Path(path_type=str), help="With --videos: init files DIR/NNNN.json (default data/NNNN/init.json).")
-@click.option("--workers", type=int, default=2, show_default=True, help="With --videos: videos annotated in parallel.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True, help="With --videos: videos annotated in parallel.")
 @click.option("--ray", "ray_address", help="With --videos: run each video as a Ray task at this address ('local' starts one).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, init_from_truth, perturb_cm, perturb_deg,

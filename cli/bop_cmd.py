@@ -18,7 +18,7 @@ def bop() -> None:
 @click.option("--models", "models_dir", type=click.Path(path_type=str), help="Models folder with meshes; default ROOT/models.")
 @click.option("--frame", type=click.Choice(["ycbv", "bop"]), default="ycbv", show_default=True,
               help="Model frame of poses and models: the model files' (ycbv) or re-centred on each bounding box (bop, as BOP's YCB-V).")
-@click.option("--delta-mm", type=float, default=15.0, show_default=True, help="Visibility tolerance of visib_fract and mask_visib (mm).")
+@click.option("--delta-mm", type=click.FloatRange(min=0), default=15.0, show_default=True, help="Visibility tolerance of visib_fract and mask_visib (mm).")
 @click.option("--no-models", is_flag=True, help="Do not write OUT/models.")
 def export_cmd(root: str, out: str, split: str, keys_file: str | None, models_dir: str | None, frame: str,
                delta_mm: float, no_models: bool) -> None:

@@ -5,11 +5,11 @@ import click
 
 @click.command("demo")
 @click.argument("out", type=click.Path(path_type=str))
-@click.option("--video-frames", type=int, default=90, show_default=True, help="Frames of the simulated video.")
-@click.option("--train-frames", type=int, default=300, show_default=True, help="Synthetic training frames.")
-@click.option("--test-frames", type=int, default=24, show_default=True, help="Held-out synthetic frames to evaluate on.")
-@click.option("--train-steps", type=int, default=1000, show_default=True, help="Training steps of the CPU network.")
-@click.option("--workers", type=int, default=2, show_default=True, help="Synthesis worker processes.")
+@click.option("--video-frames", type=click.IntRange(min=1), default=90, show_default=True, help="Frames of the simulated video.")
+@click.option("--train-frames", type=click.IntRange(min=1), default=300, show_default=True, help="Synthetic training frames.")
+@click.option("--test-frames", type=click.IntRange(min=1), default=24, show_default=True, help="Held-out synthetic frames to evaluate on.")
+@click.option("--train-steps", type=click.IntRange(min=1), default=1000, show_default=True, help="Training steps of the CPU network.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True, help="Synthesis worker processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--models", type=click.Path(path_type=str),
               help="Run the story on this models folder (e.g. from `ycbv models import`); default: the procedural proxies.")

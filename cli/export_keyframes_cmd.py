@@ -8,9 +8,9 @@ import click
 @click.argument("out", type=click.Path(path_type=str))
 @click.option("--list", "list_path", type=click.Path(path_type=str),
               help="Take this frame list (e.g. keyframe.txt; NNNN/FFFFFF or DenseFusion's data/NNNN/FFFFFF lines).")
-@click.option("--every", type=int, help="Take every K-th frame of each video.")
-@click.option("--motion-cm", type=float, help="New keyframe once the camera has moved more than D cm since the last.")
-@click.option("--motion-deg", type=float, help="New keyframe once the camera has turned more than R degrees since the last.")
+@click.option("--every", type=click.IntRange(min=1), help="Take every K-th frame of each video.")
+@click.option("--motion-cm", type=click.FloatRange(min=0, min_open=True), help="New keyframe once the camera has moved more than D cm since the last.")
+@click.option("--motion-deg", type=click.FloatRange(min=0, min_open=True), help="New keyframe once the camera has turned more than R degrees since the last.")
 @click.option("--bop", is_flag=True, help="Also write a BOP test split (OUT/bop) with test_targets_bop19.json.")
 @click.option("--no-models", is_flag=True, help="Do not copy the models of the classes present.")
 @click.option("--densefusion-lists", type=click.Path(path_type=str), default=None,

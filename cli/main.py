@@ -11,7 +11,7 @@ import sys
 import click
 
 from ycbvideo import __version__
-from ycbvideo.errors import ResourceError, YcbvError
+from ycbvideo.errors import ResourceError, YcbvError, error_from_os_error
 from ycbvideo.progress import configure_logging
 
 # (module under cli/, attribute): each attribute is a click command or group.
@@ -46,7 +46,8 @@ def _register() -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the CLI; a YcbvError prints one line ``ycbv: error: ...`` and exits with its code."""
+    """Entry point: run the CLI; a YcbvError prints one line ``ycbv: error: ...`` and exits with its code; an
+    OSError (a path that is a file, read-only, missing; a full disk) is mapped by ``error_from_os_error``."""
     _register()
     configure_logging()  # warnings: one line each on stderr, Python warnings of the libraries too
     try:
@@ -60,6 +61,10 @@ def main(argv: list[str] | None = None) -> None:
     except YcbvError as e:
         click.echo(f"ycbv: error: {e}", err=True)
         sys.exit(e.exit_code)
+    except OSError as e:  # a path the library did not check: one line naming it, the code of its kind
+        err = error_from_os_error(e)
+        click.echo(f"ycbv: error: {err}", err=True)
+        sys.exit(err.exit_code)
     except ModuleNotFoundError as e:  # an optional dependency of a core-only install: say which extra
         from cli.extras import extra_hint
 

@@ -14,11 +14,11 @@ import click
 @click.option("--keys", "keys_file", type=click.Path(path_type=str), help="Predict the frames listed in this file (one key a line).")
 @click.option("--refine", type=click.Choice(["none", "icp"]), default="none", show_default=True,
               help="icp: refine each pose with the depth (needs the models' meshes).")
-@click.option("--max-instances", type=int, default=5, show_default=True,
+@click.option("--max-instances", type=click.IntRange(min=1), default=5, show_default=True,
               help="At most this many instances of one object per frame (Hough voting).")
-@click.option("--min-inliers", type=int, default=20, show_default=True,
+@click.option("--min-inliers", type=click.IntRange(min=0), default=20, show_default=True,
               help="Pixels whose rays must agree on a centre for it to be an instance.")
-@click.option("--batch-size", type=int, default=4, show_default=True, help="Frames per forward pass.")
+@click.option("--batch-size", type=click.IntRange(min=1), default=4, show_default=True, help="Frames per forward pass.")
 @click.option("--device", default="cpu", show_default=True, help="torch device.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def predict(checkpoint, data, out, image_set, keys_file, refine, max_instances, min_inliers, batch_size, device,

@@ -6,18 +6,18 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 
 
 @click.command("synth")
-@click.option("--n", "n", type=int, required=True, help="Number of frames in the set (indices 0..N-1).")
+@click.option("--n", "n", type=click.IntRange(min=0), required=True, help="Number of frames in the set (indices 0..N-1).")
 @click.option("--out", type=click.Path(path_type=str), required=True, help="Output root (data_syn/ goes inside).")
 @click.option("--models", type=click.Path(path_type=str), help="Models folder; default: procedural proxies made in OUT/models.")
-@click.option("--workers", type=int, default=2, show_default=True, help="Parallel worker processes, each with its own renderer.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True, help="Parallel worker processes, each with its own renderer.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Base seed; frame i has its own seed from (seed, i).")
-@click.option("--only", type=int, help="Regenerate exactly this frame index (overwriting it).")
+@click.option("--only", type=click.IntRange(min=0), help="Regenerate exactly this frame index (overwriting it).")
 @click.option("--mode", type=click.Choice(["clutter", "flying"]), default="clutter", show_default=True,
               help="clutter: objects resting on a table, touching; flying: PoseCNN's random poses in front of the camera.")
 @click.option("--shading", type=click.Choice(["phong", "pbr"]), default="phong", show_default=True,
               help="phong: every output of a frame from one render pass (Blinn-Phong, random specular); "
                    "pbr: pyrender's physically based multisampled colour plus a second pass (slower).")
-@click.option("--antialias", type=int, default=1, show_default=True,
+@click.option("--antialias", type=click.IntRange(min=1), default=1, show_default=True,
               help="phong: supersample the colour NxN per pixel (odd N; labels, depth, vertex map unblended).")
 @click.option("--duplicates", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
               help="Chance that each object of a scene gets a second instance (repeated cls_indexes, -instance.png).")

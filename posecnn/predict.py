@@ -228,14 +228,30 @@ def predict_dataset(model: PoseCNN, index: FrameIndex, keys: list[str], config: 
     return preds
 
 
-def load_checkpoint(checkpoint: str | Path, device: str | torch.device = "cpu") -> tuple[PoseCNN, ObjectSet]:
-    """The network of a training checkpoint (its own configuration, its weights), in eval mode, and the
-    object set it was trained on (a checkpoint without one: the YCB-Video set, with a log line)."""
-    path = Path(checkpoint)
+def read_checkpoint_state(path: str | Path, device: str | torch.device = "cpu") -> dict:
+    """The saved dict of a checkpoint file. MissingFileError where it does not exist; BadInputError naming
+    the file where it cannot be read as one (truncated, another kind of file: torch.load raises many types)."""
+    path = Path(path)
     if not path.is_file():
         raise MissingFileError(path, "checkpoint does not exist")
     try:
         state = torch.load(path, map_location=device, weights_only=False)
+    except OSError:
+        raise  # the CLI names the path and the reason (permission, disk)
+    except Exception as e:  # zip/pickle/EOF/Runtime errors of a corrupt or truncated file
+        reason = (str(e).strip().splitlines() or [""])[0][:200]
+        raise BadInputError(path, f"not a readable checkpoint, truncated or corrupt ({type(e).__name__}: {reason})") from None
+    if not isinstance(state, dict):
+        raise BadInputError(path, f"not a PoseCNN checkpoint (holds a {type(state).__name__}, not a dict)")
+    return state
+
+
+def load_checkpoint(checkpoint: str | Path, device: str | torch.device = "cpu") -> tuple[PoseCNN, ObjectSet]:
+    """The network of a training checkpoint (its own configuration, its weights), in eval mode, and the
+    object set it was trained on (a checkpoint without one: the YCB-Video set, with a log line)."""
+    path = Path(checkpoint)
+    state = read_checkpoint_state(path, device)
+    try:
         net = NetworkConfig.from_dict(state["network"])
         model = PoseCNN(net).to(device)
         model.load_state_dict(state["model"])

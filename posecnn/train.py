@@ -60,7 +60,7 @@ from .hough import HoughConfig
 from .losses import LossConfig, posecnn_losses, symmetric_classes
 from .network import NetworkConfig, PoseCNN, load_vgg16_weights
 from .objectsets import checkpoint_fields, checkpoint_objects, data_objects, require_same
-from .predict import poses_of, run_network
+from .predict import poses_of, read_checkpoint_state, run_network
 
 CHECKPOINT_FORMAT = 1
 
@@ -525,7 +525,7 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
         path = ckpt_dir / "latest.pt" if resume is True else Path(resume)
         if not path.is_file():
             raise MissingFileError(path, "no checkpoint to resume from")
-        state = torch.load(path, map_location=device, weights_only=False)
+        state = read_checkpoint_state(path, device)
         if state.get("format") != CHECKPOINT_FORMAT:
             raise BadInputError(path, f"checkpoint format {state.get('format')} is not {CHECKPOINT_FORMAT}")
         saved = TrainConfig.from_dict(state["config"])

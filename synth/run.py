@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.errors import BadInputError, ResourceError, YcbvError
+from ycbvideo.errors import BadInputError, ResourceError, YcbvError, format_bytes
 from ycbvideo.models import ModelSet
 from ycbvideo.dataset_root import attach_object_set
 from ycbvideo.provenance import to_jsonable, write_provenance
@@ -99,7 +99,7 @@ def check_disk(cfg: SynthConfig, n_frames: int) -> None:
     free = shutil.disk_usage(probe).free
     if need > free:
         raise ResourceError(
-            f"{cfg.out}: {n_frames} frames need about {need / 1e9:.1f} GB, but only {free / 1e9:.1f} GB are free"
+            f"{cfg.out}: {n_frames} frames need about {format_bytes(need)}, but only {format_bytes(free)} are free"
             + (" (--vertmap adds about 0.9 MB a frame)" if cfg.frame.vertmap else ""))
 
 

@@ -53,3 +53,63 @@ class ResourceError(YcbvError):
     """The machine cannot do what was asked: not enough disk, no renderer backend, ..."""
 
     exit_code = 5
+
+
+def format_bytes(n: float) -> str:
+    """A size for messages: "850 kB", "12.3 MB", "4.2 GB" (MB below 1 GB, so that small needs never read 0.0 GB)."""
+    n = float(n)
+    if n >= 1e9:
+        return f"{n / 1e9:.1f} GB"
+    if n >= 1e6:
+        return f"{n / 1e6:.1f} MB"
+    return f"{max(n, 0.0) / 1e3:.0f} kB"
+
+
+def free_bytes(path: str | Path) -> int | None:
+    """Free space (bytes) on the disk holding ``path`` (its nearest existing parent); None where unknown."""
+    import shutil
+
+    probe = Path(path).absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        return shutil.disk_usage(probe).free
+    except OSError:
+        return None
+
+
+def disk_full_error(path: str | Path, need: int | None = None) -> ResourceError:
+    """The ResourceError of a disk that filled up while writing ``path``: names the path, the free space
+    and, where known, the space still needed (bytes)."""
+    free = free_bytes(path)
+    free_txt = "unknown" if free is None else format_bytes(free)
+    need_txt = f", about {format_bytes(need)} needed" if need is not None else ""
+    return ResourceError(f"{path}: no space left on the device ({free_txt} free{need_txt}); free some space or "
+                         "choose another output folder, then rerun (finished items are kept)")
+
+
+def error_from_os_error(e: OSError) -> YcbvError:
+    """The project error an OSError stands for, naming its path: a missing file or folder (MissingFileError,
+    exit 3), a path of the wrong kind or without permission (BadInputError, exit 2), a full disk or
+    another failure of the machine (ResourceError, exit 5)."""
+    import errno
+
+    where = e.filename if e.filename is not None else "(no path)"
+    if e.filename2 is not None:
+        where = f"{e.filename} -> {e.filename2}"
+    reason = e.strerror or str(e) or type(e).__name__
+    if isinstance(e, FileNotFoundError):
+        return MissingFileError(where, f"does not exist ({reason})")
+    if isinstance(e, FileExistsError):
+        return BadInputError(where, f"exists and is in the way ({reason}): choose another path or remove it")
+    if isinstance(e, NotADirectoryError):
+        return BadInputError(where, f"a path component is a file, not a folder ({reason})")
+    if isinstance(e, IsADirectoryError):
+        return BadInputError(where, f"is a folder, expected a file ({reason})")
+    if isinstance(e, PermissionError):
+        return BadInputError(where, f"permission denied ({reason}): choose a folder you can write to")
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return disk_full_error(e.filename if e.filename is not None else ".")
+    if e.errno == errno.EROFS:
+        return BadInputError(where, f"read-only file system ({reason})")
+    return ResourceError(f"{where}: {reason}")

@@ -155,6 +155,32 @@ def _check_predictions(preds: Mapping[str, Iterable[PredictedObject]], where: st
                 raise BadInputError(where, f"frame {key}: expected PredictedObject, got {type(o).__name__}")
 
 
+#: Two predictions of one class in one frame whose poses agree this closely are one object given twice.
+DUPLICATE_TRANSLATION_M = 1e-4
+DUPLICATE_ROTATION_RAD = 1e-3
+
+
+def check_duplicates(key: str, objs: Sequence[PredictedObject], where: Sequence[str]) -> None:
+    """BadInputError naming the frame, the class and both places where a frame's predictions hold one
+    object twice: the same class at the same pose (translations within 0.1 mm, rotations within 1 mrad),
+    whatever their scores and boxes.
+
+    Several predictions of one class in a frame at different poses are instances, not duplicates: the
+    matching (ycbvideo.matching) shares the best-scoring ones among the ground-truth instances of that class.
+    """
+    for j in range(1, len(objs)):
+        b = objs[j]
+        for i in range(j):
+            a = objs[i]
+            if a.class_id != b.class_id:
+                continue
+            dt = float(np.linalg.norm(a.T_cam_from_obj[:3, 3] - b.T_cam_from_obj[:3, 3]))
+            cos = (np.trace(a.T_cam_from_obj[:3, :3].T @ b.T_cam_from_obj[:3, :3]) - 1.0) / 2.0
+            if dt <= DUPLICATE_TRANSLATION_M and np.arccos(np.clip(cos, -1.0, 1.0)) <= DUPLICATE_ROTATION_RAD:
+                raise BadInputError(where[j], f"frame {key}: class {a.name} ({a.class_id}) predicted twice at the same "
+                                              f"pose (also at {where[i]}): remove the duplicate row")
+
+
 # ----------------------------------------------------------------------------- JSON lines
 
 
@@ -178,7 +204,7 @@ def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Prediction
     path = _existing(path)
     preds: Predictions = {}
     first_line: dict[str, int] = {}
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for lineno, line in enumerate(_read_text(path).splitlines(), 1):
         if not line.strip():
             continue
         where = f"{path}:{lineno}"
@@ -201,6 +227,7 @@ def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Prediction
                 raise BadInputError(w, "'pose' must be a list [qw, qx, qy, qz, tx, ty, tz]")
             objs.append(_make_object(o["class"], o.get("score"), o["pose"], o.get("box"), w, objects))
         preds[key] = objs
+        check_duplicates(key, objs, [f"{where}: objects[{i}]" for i in range(len(objs))])
     return preds
 
 
@@ -226,13 +253,17 @@ def write_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]) 
 def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read CSV predictions (header ``key,class,score,qw,...,tz[,x1,y1,x2,y2]``); errors name file and line."""
     path = _existing(path)
-    rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8"))))
+    try:
+        rows = list(csv.reader(io.StringIO(_read_text(path))))
+    except csv.Error as e:
+        raise BadInputError(path, f"not a readable CSV file ({e})") from None
     if not rows:
         raise BadInputError(path, "empty file: expected the header " + ",".join(CSV_COLUMNS))
     header = [h.strip() for h in rows[0]]
     if tuple(header) not in (CSV_COLUMNS, CSV_COLUMNS[:10]):
         raise BadInputError(f"{path}:1", "expected the header " + ",".join(CSV_COLUMNS) + f", got {','.join(header)}")
     preds: Predictions = {}
+    lines: dict[str, list[str]] = {}
     for lineno, row in enumerate(rows[1:], 2):
         if not any(c.strip() for c in row):
             continue
@@ -245,6 +276,9 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
             raise BadInputError(where, "box columns x1,y1,x2,y2 must be all filled or all empty")
         box = box_cells if all(box_cells) and box_cells else None
         preds.setdefault(key, []).append(_make_object(row[1], row[2].strip() or None, row[3:10], box, where, objects))
+        lines.setdefault(key, []).append(where)
+    for key, objs in preds.items():
+        check_duplicates(key, objs, lines[key])
     return preds
 
 
@@ -307,8 +341,8 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSe
     from .bop_models import pose_from_bop
 
     path = _existing(path)
-    rows: list[tuple[str, PredictedObject]] = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    rows: list[tuple[str, PredictedObject, str]] = []
+    for lineno, line in enumerate(_read_text(path).splitlines(), 1):
         cells = [c.strip() for c in line.split(",")]
         if not line.strip() or (lineno == 1 and cells[0] == "scene_id"):
             continue
@@ -328,10 +362,15 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSe
         U, _, Vt = np.linalg.svd(R)
         T = make_pose(U @ Vt, t_mm / 1000.0)
         rows.append((f"{scene:04d}/{im:06d}",
-                     PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid))))
-    centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for _, o in rows}), str(path))
+                     PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid)), where))
+    centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for _, o, _ in rows}), str(path))
+    by_key: dict[str, list[tuple[PredictedObject, str]]] = {}
+    for key, o, where in rows:
+        by_key.setdefault(key, []).append((o, where))
+    for key, items in by_key.items():
+        check_duplicates(key, [o for o, _ in items], [w for _, w in items])
     preds: Predictions = {}
-    for key, o in rows:
+    for key, o, _ in rows:
         if centres is not None:
             o = PredictedObject(o.class_id, o.score, pose_from_bop(o.T_cam_from_obj, centres[o.class_id]), o.box,
                                 o.object_name)
@@ -434,6 +473,14 @@ def read_toolbox_results(
 # ----------------------------------------------------------------------------- by file type
 
 
+def _read_text(path: Path) -> str:
+    """A predictions file's text (UTF-8); BadInputError naming the file where it is not text."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise BadInputError(path, f"not a UTF-8 text file (byte {e.start}: {e.reason})") from None
+
+
 def _existing(path: str | Path) -> Path:
     path = Path(path)
     if not path.is_file():
@@ -457,7 +504,7 @@ def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_f
     if suffix in (".jsonl", ".json"):
         return read_jsonl(path, objects)
     if suffix == ".csv":
-        with path.open(encoding="utf-8") as f:
+        with path.open(encoding="utf-8", errors="replace") as f:
             first = f.readline()
         if first.split(",")[0].strip() == "scene_id":
             return read_bop_csv(path, objects=objects, frame=bop_frame)

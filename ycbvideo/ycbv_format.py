@@ -27,7 +27,7 @@ import numpy as np
 
 from .atomic import atomic_path, write_text_atomic
 from .classes import default_objects
-from .errors import BadInputError, MissingFileError, UnknownObjectError
+from .errors import BadInputError, MissingFileError, UnknownObjectError, disk_full_error, free_bytes
 from .frame import Frame, ObjectAnnotation, projected_centers
 from .objects import MAX_OBJECT_ID, ObjectSet
 
@@ -135,6 +135,10 @@ def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
             params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH]
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), img, params):
+            # OpenCV says only False: a disk without room for the uncompressed image is a full disk (exit 5)
+            free = free_bytes(tmp)
+            if free is not None and free < img.nbytes + (1 << 20):
+                raise disk_full_error(path, img.nbytes)
             raise BadInputError(path, "could not write PNG")
 
 
