@@ -30,9 +30,11 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 @click.option("--bop", "bop_out", type=click.Path(path_type=str),
               help="Also write the set as a BOP split BOP_OUT/train_synt (scenes of 1,000 images) with BOP_OUT/models.")
 @click.option("--ray", "ray_address", help="Run on a Ray cluster at this address ('local' starts one here); OUT must be shared.")
+@click.option("--force", is_flag=True, help="Where the options or input files changed since OUT's frames were made: "
+                                            "discard them and make the set again (without it such a rerun is refused).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplicates, noise, vertmap, backgrounds,
-          distractor_models, camera, bop_out, ray_address, quiet) -> None:
+          distractor_models, camera, bop_out, ray_address, force, quiet) -> None:
     """Render N random cluttered scenes of the object models as YCB-Video data_syn frames (resumable)."""
     from synth.compose import FrameConfig
     from synth.noise import DepthNoise
@@ -43,7 +45,7 @@ def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplica
                         depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds,
                         shading=shading, antialias=antialias, distractor_models=distractor_models)
     cfg = SynthConfig(n=n, out=out, frame=frame, models=models, seed=seed, workers=workers)
-    made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address)
+    made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address, force=force)
     click.echo(f"made {len(made)} frames; {out}/data_syn holds the set of {n}")
     if bop_out:
         from ycbvideo.bop import export_bop

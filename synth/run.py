@@ -6,7 +6,10 @@ config, the base seed, the versions); ``seeds.csv`` (index, seed of every frame)
 
 Each frame's seed is ``frame_seed(seed, index)``, so ``--only INDEX`` regenerates exactly that frame.
 A frame is complete once its meta.mat exists (written last, each file through a temporary name), so a
-run killed at any moment loses at most the frames in flight, and a rerun makes only the missing ones.
+run killed at any moment loses at most the frames in flight, and a rerun makes only the missing ones
+(the killed run's temporary files are removed first). The root's ``.ycbv-inputs.json`` records what the
+frames were made from (:func:`input_digests`): a rerun whose config, models, backgrounds or distractors
+differ is refused, or with ``force`` makes the set again. One run per root at a time (``.ycbv.lock``).
 """
 
 from __future__ import annotations
@@ -74,15 +77,6 @@ def done_indices(out: str | Path) -> set[int]:
     return {int(p.name[:6]) for p in d.glob("[0-9][0-9][0-9][0-9][0-9][0-9]-meta.mat")}
 
 
-def remove_partial_files(out: str | Path) -> int:
-    """Delete temporary files left by a killed run; returns how many."""
-    d = syn_dir(out)
-    stale = list(d.glob(".*.tmp*")) if d.is_dir() else []
-    for p in stale:
-        p.unlink(missing_ok=True)
-    return len(stale)
-
-
 def estimate_bytes(cfg: SynthConfig, n_frames: int) -> int:
     """Disk the frames will need (bytes), with a 25% margin."""
     px = cfg.frame.camera.width * cfg.frame.camera.height
@@ -126,7 +120,8 @@ def prepare_output(cfg: SynthConfig) -> Path:
             raise BadInputError(prov, "unreadable synth_config.json; use a new output folder") from None
         old = {k: v for k, v in old.items() if k not in ("n", "workers", "out")}
         if old != record:
-            raise BadInputError(out, "was made with a different synth config; resume with the same options or use a new folder")
+            raise BadInputError(out, "was made with a different synth config; resume with the same options, rerun with "
+                                     "--force to redo every frame, or use a new folder")
     if cfg.models is None:
         models_dir = out / "models"
         if not (models_dir / "061_foam_brick" / "points.xyz").is_file():
@@ -262,13 +257,41 @@ def _run_ray(cfg: SynthConfig, todo: list[int], models_dir: Path, address: str, 
     return made
 
 
-def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, ray_address: str | None = None) -> list[int]:
+def input_digests(cfg: SynthConfig) -> dict[str, str]:
+    """What a set's frames are made from, as ycbvideo.resume digests: the config (camera, scene, shading,
+    seed, ...), and the files of the models, backgrounds and distractor folders given."""
+    from ycbvideo.resume import digest, tree_stamp
+
+    out = {"config": digest(_config_record(cfg))}
+    for name, folder in (("models", cfg.models), ("backgrounds", cfg.frame.backgrounds),
+                         ("distractors", cfg.frame.distractor_models)):
+        if folder is not None:
+            out[name] = tree_stamp([folder])
+    return out
+
+
+def discard_frames(out: str | Path) -> None:
+    """Remove what a set's frames were made from and of (``--force``): data_syn/, the shape cache, the
+    seeds and the provenance (the models folder stays)."""
+    out = Path(out)
+    for d in (syn_dir(out), cache_dir(out)):
+        if d.is_dir():
+            shutil.rmtree(d)
+    for name in ("seeds.csv", "synth_config.json"):
+        (out / name).unlink(missing_ok=True)
+
+
+def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, ray_address: str | None = None,
+              force: bool = False) -> list[int]:
     """Make the missing frames of the set (or exactly frame ``only``); returns the indices made.
 
     ``ray_address``: run the frames as Ray actors instead of local processes ("local" starts a local
     Ray instance); the output folder must then be on a file system every node sees.
+    ``force``: where the inputs changed since the kept frames were made (:func:`input_digests`), discard
+    them and make the set again; without it such a rerun is refused (BadInputError naming what changed).
+    One run per output folder at a time: a second stops at once (ResourceError naming the first's PID).
     """
-    from ycbvideo.progress import progress_bar
+    from ycbvideo.resume import changed_inputs, output_lock, record_inputs, refuse_changed, remove_temporaries
 
     if cfg.n < 1:
         raise BadInputError("--n", f"must be at least 1, got {cfg.n}")
@@ -276,17 +299,26 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
         raise BadInputError("--workers", f"must be at least 1, got {cfg.workers}")
     if only is not None and not 0 <= only < cfg.n:
         raise BadInputError("--only", f"frame index {only} is not in 0..{cfg.n - 1}")
-    done = {i for i in done_indices(cfg.out) if i < cfg.n}
-    check_disk(cfg, 1 if only is not None else cfg.n - len(done))
-    todo = [only] if only is not None else [i for i in range(cfg.n) if i not in done]
-    models_dir = prepare_output(cfg)
-    _write_seeds(cfg)
-    remove_partial_files(cfg.out)
-    if not todo:
-        return []
-    syn_dir(cfg.out).mkdir(parents=True, exist_ok=True)
-    # once here rather than in every worker: each would otherwise compute the same grids and stable poses
-    warm_caches(ModelSet.load(models_dir), cfg.frame, str(cache_dir(cfg.out)))
-    if ray_address is not None:
-        return _run_ray(cfg, todo, models_dir, ray_address, progress)
-    return _run_pool(cfg, todo, models_dir, progress)
+    done = set() if force else {i for i in done_indices(cfg.out) if i < cfg.n}
+    check_disk(cfg, 1 if only is not None else cfg.n - len(done))  # before anything is written
+    with output_lock(cfg.out, "ycbv synth"):
+        remove_temporaries(cfg.out)
+        digests = input_digests(cfg)
+        changed = changed_inputs(cfg.out, digests)
+        if changed and not force:
+            raise refuse_changed(cfg.out, changed, "every frame")
+        if changed or force:
+            discard_frames(cfg.out)
+        done = {i for i in done_indices(cfg.out) if i < cfg.n}
+        todo = [only] if only is not None else [i for i in range(cfg.n) if i not in done]
+        models_dir = prepare_output(cfg)
+        record_inputs(cfg.out, digests)
+        _write_seeds(cfg)
+        if not todo:
+            return []
+        syn_dir(cfg.out).mkdir(parents=True, exist_ok=True)
+        # once here rather than in every worker: each would otherwise compute the same grids and stable poses
+        warm_caches(ModelSet.load(models_dir), cfg.frame, str(cache_dir(cfg.out)))
+        if ray_address is not None:
+            return _run_ray(cfg, todo, models_dir, ray_address, progress)
+        return _run_pool(cfg, todo, models_dir, progress)

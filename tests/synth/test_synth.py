@@ -115,7 +115,7 @@ def test_the_run_cached_every_shape_once_before_its_workers(synth_set, primitive
 def test_rerun_makes_nothing_and_a_different_config_is_refused(synth_set):
     assert run_synth(synth_set, progress=False) == []
     other = SynthConfig(n=N, out=synth_set.out, frame=synth_set.frame, models=synth_set.models, seed=8)
-    with pytest.raises(BadInputError, match="different synth config"):
+    with pytest.raises(BadInputError, match=r"other inputs \(config changed since\); rerun with --force"):
         run_synth(other, progress=False)
 
 
