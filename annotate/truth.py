@@ -24,7 +24,9 @@ import numpy as np
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import inverse
+from ycbvideo.metrics import add_distance
 from ycbvideo.models import ModelSet
+from ycbvideo.raycast import triangle_scene
 
 
 def read_truth(path: str | Path) -> dict:
@@ -40,20 +42,9 @@ def read_truth(path: str | Path) -> dict:
         raise BadInputError(path, f"not a ground-truth file (T_cam_from_world, T_world_from_obj, names): {e}") from None
 
 
-def add_errors(T_est: np.ndarray, T_gt: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(F,) ADD (m): mean distance of the model points (P x 3) under F estimated vs true 4x4 T_cam_from_obj."""
-    d = np.einsum("fij,pj->fpi", T_est[:, :3, :3] - T_gt[:, :3, :3], points) + (T_est[:, None, :3, 3] - T_gt[:, None, :3, 3])
-    return np.linalg.norm(d, axis=-1).mean(axis=1)
-
-
 def surface_scene(mesh):
     """An open3d ray-casting scene of a mesh (trimesh, model frame), for :func:`surface_distances`."""
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-                        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)))
-    return scene
+    return triangle_scene(mesh.vertices, mesh.faces)
 
 
 def surface_distances(T_est: np.ndarray, T_gt: np.ndarray, points: np.ndarray, scene) -> np.ndarray:
@@ -96,7 +87,7 @@ def stage_errors(truth: dict, keys: Sequence[str], models: ModelSet, T_world_fro
         name = parse_instance_key(key)[0]
         T_gt = T_cw_gt @ truth["T_world_from_obj"][gt_keys.index(key)]
         T_est = T_cw @ T_world_from_obj[j]
-        add[:, j] = add_errors(T_est, T_gt, models[name].points)
+        add[:, j] = add_distance(T_est, T_gt, models[name].points)
         adds[:, j] = surface_distances(T_est, T_gt, models[name].points, scenes[name])
     return add, adds
 

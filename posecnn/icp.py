@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, backproject, depth_to_points, perturb_pose, pixel_rays
+from ycbvideo.raycast import triangle_scene
 from ycbvideo.validate import check_array
 
 
@@ -33,13 +33,8 @@ class MeshRaycaster:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         import open3d as o3d
 
-        v = check_array("mesh vertices", vertices, (None, 3), "fiu", finite=True)
-        f = check_array("mesh faces", faces, (None, 3), "iu")
-        if len(f) == 0:
-            raise BadInputError("mesh faces", "no triangles")
         self._o3d = o3d
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+        self.scene = triangle_scene(vertices, faces)
 
     @classmethod
     def from_trimesh(cls, mesh) -> "MeshRaycaster":

@@ -83,13 +83,10 @@ class CollisionShape:
         """(N,) exact signed distance (m, negative inside) of N x 3 points given in the shape frame."""
         import open3d as o3d
 
+        from ycbvideo.raycast import triangle_scene
+
         if self._scene is None:
-            mesh = o3d.t.geometry.TriangleMesh()
-            mesh.vertex.positions = o3d.core.Tensor(self.vertices.astype(np.float32))
-            mesh.triangle.indices = o3d.core.Tensor(np.asarray(self.faces, dtype=np.int32))
-            scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(mesh)
-            self._scene = scene
+            self._scene = triangle_scene(self.vertices, self.faces)
         q = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
         return self._scene.compute_signed_distance(q).numpy().astype(np.float64)
 

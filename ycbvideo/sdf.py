@@ -25,6 +25,7 @@ import numpy as np
 
 from ycbvideo.atomic import atomic_path
 from ycbvideo.errors import BadInputError
+from ycbvideo.raycast import triangle_scene
 from ycbvideo.validate import check_array
 
 if TYPE_CHECKING:
@@ -105,8 +106,7 @@ def compute_sdf_grid(vertices: np.ndarray, faces: np.ndarray, voxel_size: float 
     origin, shape = grid_axes(vertices.min(axis=0), vertices.max(axis=0), voxel_size, margin)
     if int(np.prod(shape)) > MAX_VOXELS:
         raise BadInputError("voxel_size", f"{voxel_size} m gives a {shape} grid (over {MAX_VOXELS} voxels)")
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    scene = triangle_scene(vertices, faces)
     axes = [origin[d] + voxel_size * np.arange(shape[d]) for d in range(3)]
     query = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).astype(np.float32)
     values = scene.compute_signed_distance(o3d.core.Tensor(query), nsamples=SIGN_RAYS).numpy()

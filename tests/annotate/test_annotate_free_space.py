@@ -8,7 +8,8 @@ import trimesh
 
 from annotate.free_space import DepthView, free_space_terms, resting_above, support_terms, surface_samples, violations
 from annotate.gauss_newton import increment_pose
-from annotate.truth import add_errors, surface_distances, surface_scene
+from annotate.truth import surface_distances, surface_scene
+from ycbvideo.metrics import add_distance as add_errors
 from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose
 from ycbvideo.sdf import compute_sdf_grid
 

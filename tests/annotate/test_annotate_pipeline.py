@@ -182,7 +182,7 @@ def test_millimetre_depth_with_camera_factor_gives_the_same_poses(annotated, sim
         run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "wrong"), init=cfg.init), progress=False)
     again = run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "o"), init=cfg.init,
                                         camera=str(tmp_path / "cam_mm.json")), progress=False)
-    from annotate.truth import add_errors
+    from ycbvideo.metrics import add_distance as add_errors
     from ycbvideo.models import ModelSet
 
     models = ModelSet.load(cfg.models)
