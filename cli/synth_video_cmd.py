@@ -16,8 +16,10 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
 @click.option("--distractors", "distractor_models", type=click.Path(path_type=str),
               help="A models folder of other objects placed in the scene as unlabelled distractors.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--force", is_flag=True, help="Where the options or models changed since data/NNNN was rendered: render "
+                                            "the video again (without it such a rerun is refused).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth_video(out, objects, frames, video_id, models, camera, noise, distractor_models, seed, quiet) -> None:
+def synth_video(out, objects, frames, video_id, models, camera, noise, distractor_models, seed, force, quiet) -> None:
     """Render one static clutter scene seen by a hand-held-like camera as a YCB-Video video."""
     from pathlib import Path
 
@@ -35,5 +37,5 @@ def synth_video(out, objects, frames, video_id, models, camera, noise, distracto
     cfg = VideoConfig(frames=frames, objects=names, video_id=video_id,
                       camera=load_camera(camera) if camera else YCBV_CAMERA_UW,
                       depth_noise=DepthNoise() if noise else None, distractor_models=distractor_models, seed=seed)
-    vdir = run(ModelSet.load(models), cfg, out, progress=not quiet)
+    vdir = run(ModelSet.load(models), cfg, out, progress=not quiet, force=force)
     click.echo(f"wrote {frames} frames to {vdir}; ground truth in {Path(out) / 'ground_truth'}")

@@ -9,7 +9,10 @@ Output root:
   sensor noise model applied; ``data/NNNN/camera.json`` and ``objects.txt`` (what annotate needs).
 - ``ground_truth/NNNN.npz``: the exact truth kept apart: ``T_cam_from_world`` (F x 4 x 4),
   ``T_world_from_obj`` (N x 4 x 4), ``names`` (N,), ``K``.
-Resumable: a rerun renders only the frames whose meta.mat is missing.
+Resumable: a rerun renders only the frames whose meta.mat is missing (the temporary files of a killed
+run are removed first). ``data/NNNN/.ycbv-inputs.json`` records what the video was made from (the config,
+the models' files): a rerun with other inputs is refused naming them, or with ``force`` renders the video
+again. One writer per video folder at a time (``.ycbv.lock``; a second stops naming the first's PID).
 """
 
 from __future__ import annotations
@@ -132,17 +135,60 @@ def _scene_for_video(sr: SceneRenderer, cfg: VideoConfig, rng: np.random.Generat
     raise BadInputError("--objects", f"could not place all of {names} in one clutter scene")
 
 
-def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: bool = True) -> Path:
-    """Render the video (resumably) and its ground truth; returns the video folder."""
-    from ycbvideo.progress import progress_bar
+def video_input_digests(models: ModelSet, cfg: VideoConfig) -> dict[str, str]:
+    """What a video is made from, as ycbvideo.resume digests: the config, and the models' files (or, for a
+    set without a folder, its object set)."""
+    from ycbvideo.resume import digest, tree_stamp
 
-    from ycbvideo.ycbv_format import frame_file, write_frame
+    out = {"config": digest(cfg), "models": tree_stamp([models.root]) if models.root is not None
+           else digest(models.objects.to_json())}
+    if cfg.distractor_models is not None:
+        out["distractors"] = tree_stamp([cfg.distractor_models])
+    return out
+
+
+def _discard_video(out: Path, vdir: Path, video_id: int) -> None:
+    """Remove what synth-video wrote of a video (``force``): its frames, camera.json, objects.txt and ground
+    truth; other files (an init.json placed there) stay."""
+    for p in vdir.iterdir():
+        if p.is_file() and (p.name[:6].isdigit() and p.name[6:7] == "-" or p.name in ("camera.json", "objects.txt")):
+            p.unlink()
+    (out / "ground_truth" / f"{video_id:04d}.npz").unlink(missing_ok=True)
+
+
+def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: bool = True, force: bool = False) -> Path:
+    """Render the video (resumably) and its ground truth; returns the video folder.
+
+    ``force``: where the inputs changed since the kept frames were rendered (:func:`video_input_digests`),
+    render the video again; without it such a rerun is refused (BadInputError naming what changed).
+    """
+    from ycbvideo.resume import changed_inputs, output_lock, record_inputs, refuse_changed, remove_temporaries
 
     if cfg.frames < 2:
         raise BadInputError("--frames", f"a video needs at least 2 frames, got {cfg.frames}")
     out = Path(out)
     vdir = video_dir(out, cfg.video_id)
-    vdir.mkdir(parents=True, exist_ok=True)
+    with output_lock(vdir, "ycbv synth-video"):
+        remove_temporaries(vdir)
+        remove_temporaries(out / "ground_truth")
+        digests = video_input_digests(models, cfg)
+        changed = changed_inputs(vdir, digests)
+        if changed and not force:
+            raise refuse_changed(vdir, changed, "the video")
+        if changed or force:
+            _discard_video(out, vdir, cfg.video_id)
+        record_inputs(vdir, digests)
+        _render_video(models, cfg, out, vdir, progress)
+    return vdir
+
+
+def _render_video(models: ModelSet, cfg: VideoConfig, out: Path, vdir: Path, progress: bool) -> None:
+    """synth_video's work, with the video folder locked: the scene, the path, the truth and every frame
+    whose meta.mat is missing."""
+    from ycbvideo.progress import progress_bar
+
+    from ycbvideo.ycbv_format import frame_file, write_frame
+
     sr = SceneRenderer(models, FrameConfig(cfg.camera, depth_noise=None, distractor_models=cfg.distractor_models))
     try:
         rng = np.random.default_rng([cfg.seed, 17])
@@ -172,7 +218,6 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
             write_frame(prefix, frame)
     finally:
         sr.close()
-    return vdir
 
 
 def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarray, rng, cfg: VideoConfig) -> Frame:

@@ -61,3 +61,28 @@ def test_video_depth_carries_noise(video, primitive_models):
     # zero-mean noise of about the model's sigma(z), plus disparity quantisation
     assert abs(np.median(err)) < 0.001
     assert 0.5 * DepthNoise().sigma(z).mean() < np.std(err) < 4 * DepthNoise().sigma(z).mean() + 0.002
+
+
+def test_a_rerun_with_other_inputs_is_refused_or_redone_with_force(tmp_path, primitive_models, small_camera):
+    from ycbvideo.errors import BadInputError
+
+    models = ModelSet.load(primitive_models)
+    cfg = VideoConfig(frames=3, objects=OBJECTS[:2], camera=load_camera(small_camera), seed=1)
+    vdir = synth_video(models, cfg, tmp_path, progress=False)
+    leftover = vdir / ".000002-meta.a1b2c3d4.tmp.mat"  # a killed run's 0-byte temporary meta
+    leftover.write_bytes(b"")
+    synth_video(models, cfg, tmp_path, progress=False)
+    assert not leftover.exists()
+    kept = {p.name: p.read_bytes() for p in vdir.glob("0*")}
+    other = VideoConfig(frames=3, objects=OBJECTS[:2], camera=load_camera(small_camera), seed=2)
+    with pytest.raises(BadInputError) as e:
+        synth_video(models, other, tmp_path, progress=False)
+    assert str(e.value) == (f"{vdir}: was made from other inputs (config changed since); rerun with --force to redo "
+                            "the video, or use a new output folder")
+    assert {p.name: p.read_bytes() for p in vdir.glob("0*")} == kept  # nothing touched
+    synth_video(models, other, tmp_path, progress=False, force=True)
+    truth = read_truth(tmp_path, 0)
+    for f_idx, key in enumerate(DatasetIndex(tmp_path).frames("0000")):  # every frame is the new seed's
+        np.testing.assert_allclose(DatasetIndex(tmp_path).read(key).T_cam_from_world, truth["T_cam_from_world"][f_idx],
+                                   atol=1e-12)
+    assert {p.name: p.read_bytes() for p in vdir.glob("0*-meta.mat")} != {k: v for k, v in kept.items() if "meta" in k}
