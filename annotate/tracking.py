@@ -265,10 +265,3 @@ def track_sequence(
         np.stack(poses), np.array([f.inliers for f in fits]), np.array([f.rms for f in fits]),
         np.array([f.lost for f in fits]), fits)
 
-
-def scene_from_first_frame(
-    grids: Sequence[SdfGrid], T_cam0_from_obj: Sequence[np.ndarray], plane_cam0: np.ndarray | None = None,
-) -> SceneModel:
-    """The scene model whose world frame is the first camera frame: T_world_from_obj = T_cam0_from_obj."""
-    return SceneModel(list(grids), [np.asarray(T, dtype=np.float64) for T in T_cam0_from_obj],
-                      None if plane_cam0 is None else np.asarray(plane_cam0, dtype=np.float64))

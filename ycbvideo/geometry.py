@@ -30,14 +30,6 @@ def make_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
-def pose_from_3x4(Rt: np.ndarray) -> np.ndarray:
-    """4x4 pose from a 3x4 ``[R | t]`` (as YCB-Video meta ``poses[:, :, i]``)."""
-    Rt = check_array("pose 3x4", Rt, (3, 4), "fiu")
-    T = np.eye(4)
-    T[:3, :] = Rt
-    return T
-
-
 def inverse(T: np.ndarray) -> np.ndarray:
     """Inverse of a rigid 4x4 pose (or a stack ...x4x4): ``T_b_from_a`` from ``T_a_from_b``."""
     T = np.asarray(T, dtype=np.float64)
@@ -141,12 +133,6 @@ def quats_equal(q1_wxyz: np.ndarray, q2_wxyz: np.ndarray, atol: float = 1e-9) ->
     q1 = np.asarray(q1_wxyz, dtype=np.float64)
     q2 = np.asarray(q2_wxyz, dtype=np.float64)
     return bool(np.allclose(q1, q2, atol=atol) or np.allclose(q1, -q2, atol=atol))
-
-
-def pose_to_quat_t(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(q (w, x, y, z), t (3,)) of a 4x4 pose."""
-    T = check_array("pose", T, (4, 4), "fiu")
-    return matrix_to_quat(T[:3, :3]), T[:3, 3].copy()
 
 
 def pose_from_quat_t(q_wxyz: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,11 +40,10 @@ def check_array(
     return arr
 
 
-def read_json_file(path: "str | Path", what: str = "") -> Any:
+def read_json_file(path: str | Path, what: str = "") -> Any:
     """The parsed JSON of ``path``: MissingFileError where it is absent (``what`` names the file's role, e.g.
     "extrinsic file"), BadInputError naming it where it is not valid UTF-8 JSON."""
     import json
-    from pathlib import Path
 
     from .errors import MissingFileError
 

@@ -21,6 +21,7 @@ Depth is converted to float32 metres here and only here.
 from __future__ import annotations
 
 from pathlib import Path
+from io import BytesIO
 from typing import Any
 
 import numpy as np
@@ -236,6 +237,15 @@ def write_boxes(path: str | Path, objects: list[ObjectAnnotation]) -> None:
 # ----------------------------------------------------------------------------- meta.mat
 
 
+def _numeric(path: Path, m: dict, key: str) -> np.ndarray:
+    """Field ``key`` of a loaded MAT file as a float64 array; BadInputError naming the file and field where
+    it is not numbers (text, a struct, a cell array)."""
+    try:
+        return np.asarray(m[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BadInputError(f"{path}: {key}", f"must be numbers, got {np.asarray(m[key]).dtype} values") from None
+
+
 def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None = None) -> dict[str, Any]:
     """Read ``-meta.mat`` into normalised fields.
 
@@ -258,7 +268,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     for required in ("poses", "cls_indexes"):
         if required not in m:
             raise BadInputError(path, f"meta.mat has no '{required}' field")
-    cls = np.asarray(m["cls_indexes"]).reshape(-1)
+    cls = _numeric(path, m, "cls_indexes").reshape(-1)
     if cls.size and (not np.all(np.isfinite(cls)) or not np.all(cls == np.round(cls))):
         raise BadInputError(f"{path}: cls_indexes", "class indexes must be integers")
     cls = cls.astype(np.int64)
@@ -268,7 +278,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
             raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
                                                             f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
     n = cls.size
-    poses = np.asarray(m["poses"], dtype=np.float64)
+    poses = _numeric(path, m, "poses")
     if poses.ndim == 2:
         poses = poses[:, :, None]
     if poses.shape[:2] != (3, 4) or poses.shape[2] != n:
@@ -278,34 +288,40 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     out: dict[str, Any] = {"poses": T, "cls_indexes": cls}
     center = m.get("center")
     if center is not None:
-        center = np.asarray(center, dtype=np.float64).reshape(-1, 2)
+        center = _numeric(path, m, "center")
+        if center.size != 2 * n:
+            raise BadInputError(f"{path}: center", f"expected {n} x 2, got {m['center'].shape}")
+        center = center.reshape(-1, 2)
         if center.shape[0] != n:
             raise BadInputError(f"{path}: center", f"expected {n} x 2, got {m['center'].shape}")
     out["center"] = center
-    out["factor_depth"] = float(np.asarray(m["factor_depth"]).reshape(-1)[0]) if "factor_depth" in m else DEFAULT_FACTOR_DEPTH
+    factor = _numeric(path, m, "factor_depth").reshape(-1) if "factor_depth" in m else np.array([DEFAULT_FACTOR_DEPTH])
+    if factor.size != 1:
+        raise BadInputError(f"{path}: factor_depth", f"expected one number, got {factor.size}")
+    out["factor_depth"] = float(factor[0])
     if "intrinsic_matrix" not in m:
         raise BadInputError(path, "meta.mat has no 'intrinsic_matrix' field")
-    K = np.asarray(m["intrinsic_matrix"], dtype=np.float64)
+    K = _numeric(path, m, "intrinsic_matrix")
     if K.shape != (3, 3):
         raise BadInputError(f"{path}: intrinsic_matrix", f"expected 3x3, got {K.shape}")
     out["intrinsic_matrix"] = K
     rt = m.get("rotation_translation_matrix")
     if rt is not None:
-        rt = np.asarray(rt, dtype=np.float64)
+        rt = _numeric(path, m, "rotation_translation_matrix")
         if rt.shape != (3, 4):
             raise BadInputError(f"{path}: rotation_translation_matrix", f"expected 3x4, got {rt.shape}")
         rt = np.vstack([rt, [0.0, 0.0, 0.0, 1.0]])
     out["rotation_translation_matrix"] = rt
     vm = m.get("vertmap") if vertmap else None
     if vm is not None:
-        vm = np.asarray(vm, dtype=np.float32)
+        vm = _numeric(path, m, "vertmap").astype(np.float32)
         if vm.ndim != 3 or vm.shape[2] != 3:
             raise BadInputError(f"{path}: vertmap", f"expected H x W x 3, got {vm.shape}")
     out["vertmap"] = vm
     return out
 
 
-def _mat_without(path: Path, skip: set[str]) -> "io.BytesIO":
+def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
     """An in-memory copy of a MAT v5 file without the variables named in ``skip``.
 
     scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
