@@ -363,3 +363,32 @@ def write_init_json(path: str | Path, init: InitPoses) -> Path:
     """Write init.json atomically (indented JSON, full float precision)."""
     init_from_dict(init_to_dict(init), str(path))  # validate before writing
     return write_text_atomic(path, json.dumps(init_to_dict(init), indent=2) + "\n")
+
+
+#: How far outside the image an init pose's model origin may project, as a fraction of the image size
+#: (objects partly outside the first frame are legitimate; an origin a whole image away is a wrong pose).
+VIEW_MARGIN = 0.5
+
+
+def check_init_in_view(init: InitPoses, K: np.ndarray, width: int, height: int, where: str,
+                       margin: float = VIEW_MARGIN) -> None:
+    """BadInputError naming init.json's object where a given pose puts the model origin behind the camera
+    (z <= 0, camera frame, metres) or projects it further than ``margin`` x the image size outside the
+    ``width`` x ``height`` image (``K`` 3x3, OpenCV convention), or where camera-frame correspondence
+    points lie behind the camera. Poses fitted from picked pixels are in the image by construction."""
+    K = check_array("K", K, (3, 3), "fiu", finite=True)
+    lo_u, hi_u = -margin * width, (1.0 + margin) * width - 1.0
+    lo_v, hi_v = -margin * height, (1.0 + margin) * height - 1.0
+    for i, o in enumerate(init.objects):
+        w = f"{where}: objects[{i}] ({o.key})"
+        if o.T_cam_from_obj is not None:
+            t = np.asarray(o.T_cam_from_obj, dtype=np.float64)[:3, 3]
+            if not t[2] > 0:
+                raise BadInputError(w, f"the pose puts the object behind the camera (z = {t[2]:.3f} m; z points forward)")
+            u, v = (K @ t)[:2] / t[2]
+            if not (lo_u <= u <= hi_u and lo_v <= v <= hi_v):
+                raise BadInputError(w, f"the pose projects the object to pixel ({u:.0f}, {v:.0f}), far outside the "
+                                       f"{width}x{height} image: a wrong pose or camera")
+        c = o.correspondences
+        if c is not None and c.frame_points is not None and not np.all(c.frame_points[:, 2] > 0):
+            raise BadInputError(f"{w}.correspondences.frame_points_m", "points behind the camera (z <= 0 m)")

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
 from ycbvideo.frame import parse_instance_key
 from ycbvideo.geometry import inverse
 from ycbvideo.models import ModelSet
@@ -44,13 +44,13 @@ from ycbvideo.objects import ObjectSet, load_models_folder_set
 from ycbvideo.provenance import write_provenance
 from ycbvideo.sdf import model_sdf
 
-from .correspondences import InitObject, InitPoses, read_init_json, resolve_poses, write_init_json
+from .correspondences import InitObject, InitPoses, check_init_in_view, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine
 from .plane import fit_support_plane
 from .refine import RefineConfig, frame_points, refine_frame
 from .support import SupportConfig, model_jump, render_support
 from .tracking import SceneModel, TrackingConfig, pixel_rays, plane_in_camera, predict_pose, sampled_points, track_frame
-from .video import VideoInput, open_video
+from .video import VideoInput, check_frames, open_video
 
 
 @dataclass(frozen=True)
@@ -147,6 +147,27 @@ def init_frame_index(video: VideoInput, init: InitPoses, where: str) -> int:
         raise BadInputError(f"{where}: frame", f"frame {init.frame!r} is not in the video {video.folder} "
                                                f"(frames {video.frame_ids[0]}..{video.frame_ids[-1]})")
     return video.frame_ids.index(frame)
+
+
+def check_inputs(cfg: AnnotateConfig) -> tuple[VideoInput, ObjectSet]:
+    """(the video, the models folder's object set) after checking, before anything is written, every input a
+    run reads: every frame's colour and depth PNG complete and of the camera's size (:func:`check_frames`),
+    init.json's objects in the set, its frame in the video and its poses in front of the camera and near the
+    image (:func:`check_init_in_view`), ``key_every`` >= 1, and the output folders writable or creatable."""
+    video = open_video(cfg.video, cfg.camera, cfg.depth_scale)
+    check_frames(video)
+    if not Path(cfg.init).is_file():
+        raise MissingFileError(cfg.init, "init.json with the init frame's poses does not exist")
+    objects = load_models_folder_set(cfg.models)
+    init = read_init_json(cfg.init, objects)
+    init_frame_index(video, init, cfg.init)
+    check_init_in_view(init, video.camera.K, video.camera.width, video.camera.height, cfg.init)
+    if cfg.key_every < 1:
+        raise BadInputError("key_every", f"must be at least 1, got {cfg.key_every}")
+    check_output_dir(cfg.out)
+    if cfg.data_dir:
+        check_output_dir(cfg.data_dir, "annotated video folder")
+    return video, objects
 
 
 # ----------------------------------------------------------------------------- stages 1-3
@@ -379,10 +400,7 @@ def run_annotate(cfg: AnnotateConfig, progress: bool = True) -> AnnotateResult:
     from .truth import ground_truth_errors
     from .units import check_depth_units
 
-    video = open_video(cfg.video, cfg.camera, cfg.depth_scale)
-    if not Path(cfg.init).is_file():
-        raise MissingFileError(cfg.init, "init.json with the init frame's poses does not exist")
-    objects = load_models_folder_set(cfg.models)
+    video, objects = check_inputs(cfg)  # everything checked before the first write
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     init, i0 = stage_init(cfg, video, objects)

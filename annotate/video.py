@@ -11,6 +11,7 @@ metre) from, in order: the explicit factor (``--depth-scale``), the explicit cam
 from __future__ import annotations
 
 import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,3 +125,49 @@ def open_video(folder: str | Path, camera: str | Path | None = None, factor_dept
         raise BadInputError(source, f"depth factor must be positive, got {factor}")
     video_id = folder.name if folder.name.isdigit() and len(folder.name) == 4 else "0000"
     return VideoInput(folder, tuple(ids), cam, float(factor), video_id, source)
+
+
+#: PNG colour types: 0 grey, 2 RGB, 6 RGBA (the PNG specification's IHDR field).
+_PNG_GREY, _PNG_RGB, _PNG_RGBA = 0, 2, 6
+
+
+def png_header(path: Path) -> tuple[int, int, int, int]:
+    """(width, height, bit depth, colour type) of a PNG from its IHDR chunk, after checking without decoding
+    that the file starts with the PNG signature and IHDR and ends with the IEND chunk (a truncated file does
+    not). BadInputError naming the file otherwise, MissingFileError where it does not exist."""
+    if not path.is_file():
+        raise MissingFileError(path)
+    with path.open("rb") as f:
+        head = f.read(26)
+        size = f.seek(0, 2)
+        f.seek(max(size - 12, 0))
+        tail = f.read(12)
+    if len(head) < 26 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        raise BadInputError(path, "not a PNG file")
+    if len(tail) < 12 or tail[4:8] != b"IEND":
+        raise BadInputError(path, "truncated PNG (no IEND chunk at the end)")
+    w, h = struct.unpack(">II", head[16:24])
+    if w == 0 or h == 0:
+        raise BadInputError(path, f"PNG of size {w} x {h}")
+    return w, h, head[24], head[25]
+
+
+def check_frames(video: VideoInput) -> None:
+    """Check every frame's files before anything is written (headers only, no decoding): colour an 8-bit RGB
+    or RGBA PNG and depth a 16-bit one-channel PNG, both complete (IEND) and both of the camera's image size.
+    BadInputError naming the first file that is wrong."""
+    cam = video.camera
+    for f in video.frame_ids:
+        color, depth = frame_file(video.prefix(f), "color.png"), frame_file(video.prefix(f), "depth.png")
+        cw, ch, cbits, ctype = png_header(color)
+        if cbits != 8 or ctype not in (_PNG_RGB, _PNG_RGBA):
+            raise BadInputError(color, f"colour must be an 8-bit RGB or RGBA PNG, got bit depth {cbits}, colour type {ctype}")
+        dw, dh, dbits, dtype = png_header(depth)
+        if dbits != 16 or dtype != _PNG_GREY:
+            raise BadInputError(depth, f"depth must be a 16-bit one-channel PNG (metres x factor_depth), got bit depth "
+                                       f"{dbits}, colour type {dtype}")
+        if (dw, dh) != (cw, ch):
+            raise BadInputError(depth, f"depth is {dw}x{dh} but colour is {cw}x{ch}")
+        if (cw, ch) != (cam.width, cam.height):
+            raise BadInputError(color, f"the frame is {cw}x{ch} but the camera ({cam.name or 'camera file'}) says "
+                                       f"{cam.width}x{cam.height}: give the camera file of these frames")

@@ -113,3 +113,22 @@ def error_from_os_error(e: OSError) -> YcbvError:
     if e.errno == errno.EROFS:
         return BadInputError(where, f"read-only file system ({reason})")
     return ResourceError(f"{where}: {reason}")
+
+
+def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """``path`` as a Path after checking, without writing anything, that it is a writable folder or can be
+    created as one: BadInputError naming it where it is an existing file, where a parent is a file, or where
+    it (or the nearest existing parent) is not writable."""
+    import os
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise BadInputError(path, f"the {what} is an existing file, not a folder: choose another path")
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise BadInputError(path, f"cannot create the {what}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise BadInputError(path, f"the {what} cannot be written: {probe} is not writable")
+    return path
