@@ -93,11 +93,9 @@ def make_video(root: Path, frames: int, objects: tuple[str, ...], seed: int) -> 
     ground_truth/0000.npz, models/, as ``ycbv synth-video --out ROOT``; reused where already rendered:
     synth_video is resumable)."""
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.proxies import ensure_proxies
 
-    models = root / "models"
-    if not (models / "061_foam_brick" / "points.xyz").is_file():
-        make_proxies(models)
+    models = ensure_proxies(root / "models")
     t0 = time.perf_counter()
     vdir = synth_video(ModelSet.load(models), VideoConfig(frames=frames, objects=objects, seed=seed), root, progress=False)
     return vdir, root / "ground_truth" / "0000.npz", models, time.perf_counter() - t0

@@ -84,13 +84,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     from cli.demo import DEMO_OBJECTS, _subset_models
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.proxies import ensure_proxies
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if not (out / "models_all" / "061_foam_brick" / "points.xyz").is_file():
-        make_proxies(out / "models_all")
-    models = _subset_models(out / "models_all", DEMO_OBJECTS, out / "models")
+    models = _subset_models(ensure_proxies(out / "models_all"), DEMO_OBJECTS, out / "models")
     print(f"load average at start {os.getloadavg()[0]:.1f}; {args.train_frames} training frames, {args.test_frames} held out, "
           f"{args.steps} steps", flush=True)
     rates = make_sets(out, models, args.train_frames, args.test_frames, args.workers)

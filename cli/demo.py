@@ -128,7 +128,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     from ycbvideo.evaluation import EvalConfig, run_evaluation
     from ycbvideo.image_sets import write_frame_list
     from ycbvideo.models import ModelSet
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.proxies import ensure_proxies
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -143,9 +143,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
 
     if cfg.models is None:
         say("[1/7] procedural proxy models")
-        all_models = out / "models"
-        if not (all_models / "061_foam_brick" / "points.xyz").is_file():
-            make_proxies(all_models)
+        all_models = ensure_proxies(out / "models")
         objects = cfg.objects or DEMO_OBJECTS
     else:
         all_models = Path(cfg.models)

@@ -28,11 +28,9 @@ def synth_video(out, objects, frames, video_id, models, camera, noise, distracto
     from ycbvideo.models import ModelSet
 
     if models is None:
-        from ycbvideo.proxies import make_proxies
+        from ycbvideo.proxies import ensure_proxies
 
-        models = str(Path(out) / "models")
-        if not (Path(models) / "061_foam_brick" / "points.xyz").is_file():
-            make_proxies(models)
+        models = str(ensure_proxies(Path(out) / "models"))
     names = tuple(n.strip() for n in objects.split(",") if n.strip())
     cfg = VideoConfig(frames=frames, objects=names, video_id=video_id,
                       camera=load_camera(camera) if camera else YCBV_CAMERA_UW,

@@ -5,6 +5,7 @@ the boxes at their real sizes, an open bowl and mug, a bent banana, a drill, cla
 YCB model layout. Everything is deterministic: two runs write byte-identical files.
 
     make_proxies(out_dir, names=None) -> ModelSet   # write models/<name>/..., load them back
+    ensure_proxies(out_dir) -> Path                 # make all 21 unless a finished set is there
     proxy_mesh(name, textured=False) -> trimesh.Trimesh
 """
 
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterable
 
 from ..classes import CLASS_NAMES, class_id
+from ..models import POINTS_FILE
 from .build import POINT_COUNT, Proxy, build_proxy
 from .catalogue import CATALOGUE, ProxySpec, proxy_spec
 
@@ -22,7 +24,7 @@ if TYPE_CHECKING:
 
     from ..models import ModelSet
 
-__all__ = ["make_proxies", "proxy_mesh", "build_proxy", "proxy_spec", "Proxy", "ProxySpec", "CATALOGUE", "POINT_COUNT"]
+__all__ = ["ensure_proxies", "make_proxies", "proxy_mesh", "build_proxy", "proxy_spec", "Proxy", "ProxySpec", "CATALOGUE", "POINT_COUNT"]
 
 
 def make_proxies(out_dir: str | Path, names: Iterable[str] | None = None) -> "ModelSet":
@@ -39,6 +41,15 @@ def make_proxies(out_dir: str | Path, names: Iterable[str] | None = None) -> "Mo
     for n in wanted:
         write_proxy(build_proxy(n), out_dir / n)
     return ModelSet.load(out_dir, names=wanted)
+
+
+def ensure_proxies(out_dir: str | Path) -> Path:
+    """``out_dir`` holding all 21 proxies: made there unless a finished set is (the last class's points.xyz
+    is written last); returns ``out_dir``."""
+    out_dir = Path(out_dir)
+    if not (out_dir / CLASS_NAMES[-1] / POINTS_FILE).is_file():
+        make_proxies(out_dir)
+    return out_dir
 
 
 def proxy_mesh(name: str, textured: bool = False) -> "trimesh.Trimesh":
