@@ -27,12 +27,16 @@ def make_proxies_cmd(out: str, names: tuple[str, ...]) -> None:
 @click.option("--points", "n_points", type=click.IntRange(min=1), default=2620, show_default=True,
               help="Surface points sampled (fixed seed) into each points.xyz, for ADD/ADD-S.")
 @click.option("--detect-symmetry", is_flag=True, help="Propose discrete/continuous symmetries into objects.json and models_info.json.")
+@click.option("--symmetry-tolerance", type=float, default=0.01, show_default=True,
+              help="--detect-symmetry keeps a turn whose surface lies within this share of the diameter of the original.")
 @click.option("--no-preview", is_flag=True, help="Skip the preview.png renders.")
-def import_cmd(meshes: str, out: str, units: str | None, n_points: int, detect_symmetry: bool, no_preview: bool) -> None:
+def import_cmd(meshes: str, out: str, units: str | None, n_points: int, detect_symmetry: bool, symmetry_tolerance: float,
+               no_preview: bool) -> None:
     """Turn a folder of meshes (OBJ, PLY, GLB/GLTF, STL; one file or sub-folder per object) into a models folder
     OUT: <name>/textured.obj (or .ply with vertex colours), points.xyz, preview.png; objects.json; models_info.json."""
     from ycbvideo.model_import import ImportConfig, import_models
 
-    cfg = ImportConfig(meshes, out, units=units, n_points=n_points, detect_symmetry=detect_symmetry, preview=not no_preview)  # type: ignore[arg-type]
+    cfg = ImportConfig(meshes, out, units=units, n_points=n_points, detect_symmetry=detect_symmetry,  # type: ignore[arg-type]
+                       symmetry_tolerance=symmetry_tolerance, preview=not no_preview)
     imported = import_models(cfg, log=click.echo)
     click.echo(f"wrote {len(imported)} models to {out} (ids 1..{len(imported)} in name order: objects.json)")
