@@ -525,13 +525,11 @@ def load_root_set(root: str | Path, symmetric: str = "ycbv") -> ObjectSet:
         objects = ObjectSet.from_names(names, source=str(classes), symmetric=symmetric)
         if models.is_dir() and ((models / OBJECTS_FILE).is_file() or (models / MODELS_INFO_FILE).is_file()):
             from_models = load_models_folder_set(models, symmetric)
-            if not objects.is_ycbv or not from_models.is_ycbv:
-                try:
-                    objects.require_same_ids(from_models, str(classes), str(models))
-                except BadInputError:
-                    if not set(from_models.names) <= set(objects.names):
-                        raise
-                objects = objects.with_info({o.name: o for o in from_models})
+            # the models' records may cover some of the classes, but must give each the same id
+            if any(o.name not in objects or objects.id_of(o.name) != o.id for o in from_models):
+                objects.subset([o.name for o in from_models if o.name in objects]).require_same_ids(
+                    from_models, str(classes), str(models / OBJECTS_FILE))
+            objects = objects.with_info({o.name: o for o in from_models})
         return _with_ycbv_convention(objects, symmetric)
     if models.is_dir():
         try:

@@ -115,3 +115,15 @@ def test_legacy_classes_module_is_the_default_set():
 
     assert len(CLASS_NAMES) == 21 and class_id("025_mug") == 14 and class_name(14) == "025_mug"
     assert is_symmetric("025_mug", "bop") and not is_symmetric("025_mug", "ycbv")
+
+
+def test_root_whose_models_number_objects_differently_is_refused(tmp_path):
+    root = tmp_path / "root"
+    (root / "image_sets").mkdir(parents=True)
+    (root / "image_sets" / "classes.txt").write_text("my_cup\nmy_box\n")
+    (root / "models").mkdir()
+    ObjectSet([ObjectInfo(1, "my_cup", diameter=0.1)], "m").save(root / "models" / "objects.json")
+    assert load_root_set(root).info("my_cup").diameter == pytest.approx(0.1)  # a subset with the same ids: its geometry
+    ObjectSet([ObjectInfo(1, "my_box"), ObjectInfo(2, "my_cup")], "m").save(root / "models" / "objects.json")
+    with pytest.raises(BadInputError, match=r"classes.txt vs .*objects.json"):
+        load_root_set(root)
