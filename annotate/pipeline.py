@@ -24,7 +24,11 @@ Stages, each with its own folder under ``OUT/stages/``:
 
 Objects are instances, keyed "name" / "name#k" (:func:`ycbvideo.frame.instance_key`), of the models
 folder's object set (any names; the YCB-Video classes are one set among others). World frame: the init
-frame's camera. A rerun skips finished stages and frames; a killed run loses at most the frame in flight.
+frame's camera. A rerun skips finished stages and frames; a killed run loses at most the frame in flight,
+and its temporary files are removed at the next start. ``stages/.ycbv-inputs.json`` records what the kept
+stages were made from (:func:`stage_inputs`: the frames, the camera, the init file's content, the models'
+files, each stage's settings); a rerun with other inputs is refused naming them, or with ``force`` redoes
+the stages from the first one they affect (:data:`FIRST_STAGE`). One run per OUT at a time (``OUT/.ycbv.lock``).
 """
 
 from __future__ import annotations
@@ -388,21 +392,97 @@ def stage_final(cfg, video, scene_refined: SceneModel, tracked: list[dict], key_
                          start, progress, "final")
 
 
+# ----------------------------------------------------------------------------- what the stages are made from
+
+#: The stage folders in order, and the first one each input of :func:`stage_inputs` affects.
+STAGES = ("1_init", "2_sdf", "3_refine", "4_track", "5_global", "6_final", "7_support")
+FIRST_STAGE = {"frames": "1_init", "camera": "1_init", "init": "1_init", "models": "2_sdf", "sdf": "2_sdf",
+               "refine": "3_refine", "tracking": "4_track", "global": "5_global", "labels": "7_support"}
+
+
+def stage_inputs(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> dict[str, str]:
+    """What the stages are made from, as ycbvideo.resume digests (keys: :data:`FIRST_STAGE`): the video's
+    colour and depth files (size, mtime), the camera and depth factor, the init file's content, the files of
+    the models it names (and the set's records), and each stage's settings."""
+    from ycbvideo.objects import MODELS_INFO_FILE, OBJECTS_FILE
+    from ycbvideo.resume import content_digest, digest, folder_stamps, tree_stamp
+
+    wanted = {f"{f}-{kind}.png" for f in video.frame_ids for kind in ("color", "depth")}
+    frames = {n: st for n, st in folder_stamps(video.folder).items() if n in wanted}
+    names = sorted({model_name(o.key) for o in read_init_json(cfg.init, objects).objects})
+    models = Path(cfg.models)
+    return {
+        "frames": digest(frames),
+        "camera": digest({"camera": video.camera.to_json(), "factor_depth": video.factor_depth}),
+        "init": str(content_digest(cfg.init)),
+        "models": tree_stamp([models / n for n in names] + [models / OBJECTS_FILE, models / MODELS_INFO_FILE]),
+        "sdf": digest(cfg.sdf_voxel),
+        "refine": digest({"refine": cfg.refine, "support": cfg.support}),
+        "tracking": digest(cfg.tracking),
+        "global": digest({"global": cfg.global_refine, "key_every": cfg.key_every, "support": cfg.support}),
+        "labels": digest({"vertmap": cfg.vertmap, "support": cfg.support,
+                          "data_dir": str(Path(cfg.data_dir).resolve()) if cfg.data_dir else None}),
+    }
+
+
+def prepare_stages(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, force: bool) -> list[str]:
+    """Check the kept stages against their inputs (the lock of OUT held); returns the stage folders removed
+    to be redone. Changed inputs without ``force`` are a BadInputError naming them and ``--force``;
+    ``force`` redoes every stage from the first one the changed inputs affect (all stages where none changed)."""
+    import shutil
+
+    from ycbvideo.resume import changed_inputs, record_inputs, refuse_changed
+
+    stages = Path(cfg.out) / "stages"
+    digests = stage_inputs(cfg, video, objects)
+    changed = changed_inputs(stages, digests)
+    first = min((STAGES.index(FIRST_STAGE[c]) for c in changed if c in FIRST_STAGE), default=0)
+    if changed and not force:
+        raise refuse_changed(stages, changed, f"the stages from {STAGES[first]} on")
+    removed = []
+    if changed or force:
+        for name in STAGES[first:]:
+            if (stages / name).is_dir():
+                shutil.rmtree(stages / name)
+                removed.append(name)
+    stages.mkdir(parents=True, exist_ok=True)
+    record_inputs(stages, digests)
+    return removed
+
+
 # ----------------------------------------------------------------------------- the run
 
 
-def run_annotate(cfg: AnnotateConfig, progress: bool = True) -> AnnotateResult:
-    """Run (or resume) every stage; returns the final poses, the flagged objects and, with ``cfg.truth``, the errors."""
+def run_annotate(cfg: AnnotateConfig, progress: bool = True, force: bool = False) -> AnnotateResult:
+    """Run (or resume) every stage; returns the final poses, the flagged objects and, with ``cfg.truth``, the errors.
+
+    ``force``: redo the stages whose inputs changed since they were kept (see :func:`prepare_stages`);
+    without it such a rerun is refused. A second run on the same OUT stops at once (ResourceError naming
+    the first's PID).
+    """
+    from ycbvideo.resume import output_lock
+
+    video, objects = check_inputs(cfg)  # everything checked before the first write (the lock file)
+    with output_lock(cfg.out, "ycbv annotate"):
+        return _run_locked(cfg, video, objects, progress, force)
+
+
+def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, progress: bool, force: bool) -> AnnotateResult:
+    """run_annotate's stages, with OUT locked: leftovers of a killed run removed, the kept stages checked
+    against their inputs, then every stage run or resumed."""
     from ycbvideo.render import Renderer
+    from ycbvideo.resume import remove_temporaries
 
     from .labels import write_annotated_video, write_root_files
     from .report import flag_objects, poor_fit_frames, write_report
     from .truth import ground_truth_errors
     from .units import check_depth_units
 
-    video, objects = check_inputs(cfg)  # everything checked before the first write
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(out)
+    if cfg.data_dir:
+        remove_temporaries(cfg.data_dir)
+    prepare_stages(cfg, video, objects, force)
     init, i0 = stage_init(cfg, video, objects)
     keys = list(init)
     names = list(dict.fromkeys(model_name(k) for k in keys))

@@ -30,9 +30,11 @@ import click
 @click.option("--init-dir", type=click.Path(path_type=str), help="With --videos: init files DIR/NNNN.json (default data/NNNN/init.json).")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True, help="With --videos: videos annotated in parallel.")
 @click.option("--ray", "ray_address", help="With --videos: run each video as a Ray task at this address ('local' starts one).")
+@click.option("--force", is_flag=True, help="Where the frames, camera, init, models or settings changed since OUT's stages "
+                                            "were made: redo the stages they affect (without it such a rerun is refused).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, init_from_truth, perturb_cm, perturb_deg,
-             seed, key_every, no_vertmap, videos, init_dir, workers, ray_address, quiet) -> None:
+             seed, key_every, no_vertmap, videos, init_dir, workers, ray_address, force, quiet) -> None:
     """Refine the init frame's poses on the depth, track the camera forward and backward, refine globally,
     write every frame's annotation; objects whose poses the depth does not support are flagged."""
     import numpy as np
@@ -46,6 +48,9 @@ def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, 
     template = AnnotateConfig(video=video, models=models, out=out, init=init_path or "", camera=camera, truth=truth,
                               key_every=key_every, vertmap=not no_vertmap,
                               depth_scale=parse_depth_scale(depth_scale) if depth_scale else None)
+    if videos and force:
+        raise BadInputError("--force", "redoes the stages of one video; with --videos remove OUT/work/NNNN of the "
+                                       "videos to redo instead")
     if videos:
         _annotate_many(video, out, videos, template, init_dir, truth, init_from_truth, perturb, workers, ray_address, quiet,
                        strict)
@@ -56,7 +61,7 @@ def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, 
         init_path = _perturbed_init(Path(out) / "init_from_truth.json", truth, perturb)
     from dataclasses import replace
 
-    res = run_annotate(replace(template, init=init_path), progress=not quiet)
+    res = run_annotate(replace(template, init=init_path), progress=not quiet, force=force)
     click.echo(f"annotated {len(res.T_world_from_cam)} frames of {len(res.names)} objects (init frame {res.init_frame}) "
                f"-> {res.video_dir}")
     _echo_support(Path(out) / "report" / "report.json")

@@ -104,7 +104,7 @@ def test_cli_prints_the_errors_per_stage(sim_video, tmp_path):
     truth = sim_video / "sim" / "ground_truth" / "0000.npz"
     res = subprocess.run([sys.executable, "-m", "cli.main", "annotate", str(sim_video / "sim" / "data" / "0000"),
                           "--models", str(sim_video / "models"), "--truth", str(truth), "--init-from-truth",
-                          "--out", str(sim_video / "out"), "--quiet"], capture_output=True, text=True, timeout=600)
+                          "--seed", "1", "--out", str(sim_video / "out"), "--quiet"], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     assert "annotated 24 frames of 4 objects" in res.stdout
     for metric in ("ADD", "ADD-S", "ADD(-S)"):
