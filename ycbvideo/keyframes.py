@@ -175,21 +175,27 @@ class KeyframeExport:
 
 
 def _copy_atomic(src: Path, dst: Path) -> None:
+    """Copy ``src`` to ``dst`` through a temporary name, keeping its modification time (the copy's
+    :func:`ycbvideo.resume.file_stamp` is then the source's: what a rerun compares)."""
     with atomic_path(dst) as tmp:
-        shutil.copyfile(src, tmp)
+        shutil.copy2(src, tmp)
 
 
 def copy_frame(src_prefix: Path, dst_prefix: Path) -> bool:
-    """Copy every ``src_prefix-*`` file to ``dst_prefix-*``, the meta last; False if already complete."""
+    """Copy every ``src_prefix-*`` file to ``dst_prefix-*``, the meta last; False where every copy is
+    already there with its source's size and modification time (a changed source file is copied again)."""
+    from .resume import file_stamp
+
     src_meta = src_prefix.with_name(src_prefix.name + META_SUFFIX)
     dst_meta = dst_prefix.with_name(dst_prefix.name + META_SUFFIX)
     if not src_meta.is_file():
         raise MissingFileError(src_meta)
-    if dst_meta.is_file() and dst_meta.stat().st_size == src_meta.stat().st_size:
+    files = [f for f in sorted(src_prefix.parent.glob(src_prefix.name + "-*")) if f != src_meta and f.is_file()]
+    if all(file_stamp(f) == file_stamp(dst_prefix.with_name(f.name)) for f in [*files, src_meta]):
         return False
-    for f in sorted(src_prefix.parent.glob(src_prefix.name + "-*")):
-        if f != src_meta and f.is_file():
-            _copy_atomic(f, dst_prefix.with_name(f.name))
+    dst_meta.unlink(missing_ok=True)  # the frame is incomplete until its meta is copied again
+    for f in files:
+        _copy_atomic(f, dst_prefix.with_name(f.name))
     _copy_atomic(src_meta, dst_meta)
     return True
 
@@ -238,6 +244,10 @@ def export_keyframes(
 ) -> KeyframeExport:
     """Choose keyframes from ``root`` and export them (and their ground truth) to ``out``.
 
+    Resumable: a frame whose copies carry their sources' size and modification time is kept, any other
+    copied again (a frame changed in ``root``, or another root exported into ``out``); the temporary files
+    of a killed run are removed first. One export per ``out`` at a time (a second stops naming the PID).
+
     Args:
         root: annotated YCB-Video root (data/NNNN/, models/).
         out: the new root; its ``image_sets/keyframe.txt`` is the list used.
@@ -248,7 +258,7 @@ def export_keyframes(
         densefusion_lists: also write DenseFusion's train/test lists of ``root`` to this folder
             (``write_densefusion_lists``; e.g. ``root/dataset_config``).
     """
-    from . import __version__
+    from .resume import output_lock
 
     index = DatasetIndex(root)
     out = Path(out)
@@ -257,6 +267,18 @@ def export_keyframes(
     keys = choose_keyframes(index, selection)
     if not keys:
         raise BadInputError(root, f"the {selection.method} selection chose no frames")
+    with output_lock(out, "ycbv export-keyframes"):
+        return _export_locked(index, out, keys, selection, bop, copy_models, densefusion_lists)
+
+
+def _export_locked(index: DatasetIndex, out: Path, keys: list[str], selection: KeyframeSelection, bop: bool,
+                   copy_models: bool, densefusion_lists: str | Path | None) -> KeyframeExport:
+    """export_keyframes' copies and lists, with ``out`` locked and a killed run's temporaries removed."""
+    from . import __version__
+    from .resume import remove_temporaries
+
+    root = index.root
+    remove_temporaries(out)
     n_copied, classes = 0, Counter()
     for key in keys:
         n_copied += copy_frame(index.prefix(key), out / "data" / key)

@@ -108,6 +108,23 @@ def test_export_copies_frames_ground_truth_and_list(tmp_path):
         export_keyframes(tmp_path / "src", tmp_path / "src", KeyframeSelection(every=2))
 
 
+def test_a_frame_changed_in_the_root_is_copied_again_and_leftovers_removed(tmp_path):
+    import shutil
+
+    make_root(tmp_path / "src")
+    export_keyframes(tmp_path / "src", tmp_path / "out", KeyframeSelection(every=2))
+    box = tmp_path / "src" / "data" / "0049" / "000003-box.txt"
+    box.write_text(box.read_text().replace(" ", "  ", 1))  # the box list rewritten in the source
+    leftover = tmp_path / "out" / "data" / "0048" / ".000003-meta.zz9_ab12.tmp.mat"  # a killed run's 0-byte meta
+    leftover.write_bytes(b"")
+    again = export_keyframes(tmp_path / "src", tmp_path / "out", KeyframeSelection(every=2))
+    assert again.n_copied == 1 and not leftover.exists()
+    assert (tmp_path / "out" / "data" / "0049" / "000003-box.txt").read_bytes() == box.read_bytes()
+    # another root with the same keys exported into the same folder: every frame is the new root's
+    shutil.copytree(tmp_path / "src", tmp_path / "src2", copy_function=shutil.copyfile)  # new file times
+    assert export_keyframes(tmp_path / "src2", tmp_path / "out", KeyframeSelection(every=2)).n_copied == 4
+
+
 def test_export_as_bop_test_split_with_targets(tmp_path):
     made = make_root(tmp_path / "src")
     kf = tmp_path / "src" / "image_sets" / "keyframe.txt"
