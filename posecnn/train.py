@@ -507,9 +507,15 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
     Returns:
         TrainResult (on every rank, read from rank 0's logs).
     """
+    import contextlib
+
+    from ycbvideo.resume import output_lock
+
     ddp, device = start_distributed(cfg)
     try:
-        return _train(cfg, ddp, device, resume, stop_after, progress)
+        # one run per run folder: rank 0 holds its lock (a second `ycbv train` on it stops naming the PID)
+        with output_lock(cfg.out, "ycbv train") if ddp.main else contextlib.nullcontext():
+            return _train(cfg, ddp, device, resume, stop_after, progress)
     finally:
         if ddp.owns_group:
             dist.destroy_process_group()

@@ -139,3 +139,16 @@ def test_symmetric_objects_of_the_set_take_shape_match_loss(own_root, tiny_confi
     cls, symmetric = seen[0]
     assert symmetric.tolist() == [False, True, False, True, False, False, False, False, False, False]
     assert set(cls) == {3, 5} and cls.count(5) == 2 * cls.count(3)
+
+
+def test_a_second_run_on_the_same_run_folder_is_refused_naming_the_holder(tiny_root, tiny_config, tmp_path):
+    import os
+
+    from ycbvideo.errors import ResourceError
+    from ycbvideo.resume import LOCK_NAME, output_lock
+
+    out = tmp_path / "run"
+    with output_lock(out):  # as a running `ycbv train --out RUN` holds it
+        with pytest.raises(ResourceError, match=rf"{out}: process {os.getpid()} is writing this folder \(ycbv train\)"):
+            train(tiny_config(tiny_root, out))
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing written
