@@ -470,8 +470,8 @@ def model_folder_names(folder: Path) -> list[str]:
 def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> ObjectSet:
     """The object set a models folder defines.
 
-    ``objects.json`` where present; else ``models_info.json`` (BOP, with the names of ``objects.json``
-    absent: sub-folders are matched by obj_id order only where their count agrees); else the class folders
+    ``objects.json`` where present; else ``models_info.json`` (BOP: objects named ``obj_000001`` ..., which
+    the model files must be; other folder names need an objects.json naming each id); else the class folders
     themselves: folders named only with YCB-Video classes give the 21-class YCB-Video set (ids as
     classes.txt, convention ``symmetric``), any other folders ids 1..N in sorted name order.
     """
@@ -531,11 +531,9 @@ def load_root_set(root: str | Path, symmetric: str = "ycbv") -> ObjectSet:
                     from_models, str(classes), str(models / OBJECTS_FILE))
             objects = objects.with_info({o.name: o for o in from_models})
         return _with_ycbv_convention(objects, symmetric)
-    if models.is_dir():
-        try:
-            return load_models_folder_set(models, symmetric)
-        except BadInputError:
-            pass
+    if models.is_dir() and ((models / OBJECTS_FILE).is_file() or (models / MODELS_INFO_FILE).is_file()
+                            or model_folder_names(models) or any(models.glob("obj_*.ply"))):
+        return load_models_folder_set(models, symmetric)  # a bad record is an error, never the default set
     return ObjectSet.ycbv(symmetric)
 
 

@@ -127,3 +127,12 @@ def test_root_whose_models_number_objects_differently_is_refused(tmp_path):
     ObjectSet([ObjectInfo(1, "my_box"), ObjectInfo(2, "my_cup")], "m").save(root / "models" / "objects.json")
     with pytest.raises(BadInputError, match=r"classes.txt vs .*objects.json"):
         load_root_set(root)
+
+
+def test_a_corrupt_objects_json_is_an_error_not_the_default_set(tmp_path):
+    (tmp_path / "root" / "models").mkdir(parents=True)
+    (tmp_path / "root" / "data_syn").mkdir()
+    assert load_root_set(tmp_path / "root").is_ycbv  # nothing there: the default
+    (tmp_path / "root" / "models" / "objects.json").write_text('{"objects": [{"id": 1}]}')
+    with pytest.raises(BadInputError, match=r"objects\[0\]"):
+        load_root_set(tmp_path / "root")
