@@ -46,7 +46,6 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
-from ycbvideo import __version__ as ycbv_version
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.datasets import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
@@ -54,6 +53,7 @@ from ycbvideo.matching import matched_poses
 from ycbvideo.metrics import auc, instance_errors
 from ycbvideo.models import ModelSet
 from ycbvideo.objects import ObjectSet
+from ycbvideo.provenance import versions
 
 from .dataset import DataConfig, PoseCNNDataset, mixed_keys
 from .hough import HoughConfig
@@ -453,10 +453,6 @@ def save_checkpoint(path: Path, model: PoseCNN, opt: torch.optim.Optimizer, sche
         state["world_size"] = len(rng_ranks)
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
-
-
-def versions() -> dict:
-    return {"ycbv": ycbv_version, "torch": torch.__version__, "numpy": np.__version__}
 
 
 def _read_jsonl(path: Path) -> list[dict]:

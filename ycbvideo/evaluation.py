@@ -11,8 +11,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import platform
-import sys
 from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -29,6 +27,7 @@ from .metrics import ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ClassScores, Instance
 from .models import ModelSet
 from .objects import ObjectSet, check_convention
 from .predictions import PredictedObject, read_predictions
+from .provenance import versions
 
 
 @dataclass(frozen=True)
@@ -247,16 +246,6 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
         fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
     return path
-
-
-def versions() -> dict[str, str]:
-    """Versions of ycbv, Python and the numeric libraries used."""
-    import scipy
-
-    from . import __version__
-
-    return {"ycbv": __version__, "python": sys.version.split()[0], "numpy": np.__version__,
-            "scipy": scipy.__version__, "platform": platform.platform()}
 
 
 def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:
