@@ -14,7 +14,7 @@ import click
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
               help="Draw every K-th frame only.")
 def render(folder: str, out: str | None, models: str | None, style: str, every: int) -> None:
-    """Render the annotated models of DIR (ROOT/data/NNNN or ROOT/data_syn) at their poses over DIR's
+    """Render the annotated models of DIR (ROOT/data/NNNN, ROOT/data_syn or a pack) at their poses over DIR's
     images, in each class's colour with the class names: OUT/<frame>-overlay.png, one per frame."""
     from ycbvideo.overlay import write_folder_overlays
 

@@ -20,6 +20,7 @@ from .errors import BadInputError, UnknownObjectError
 from .validate import check_array
 
 if TYPE_CHECKING:
+    from .datasets import FrameIndex
     from .frame import Frame
     from .render import Renderer
 
@@ -124,19 +125,28 @@ def frame_overlay(frame: "Frame", renderer: "Renderer", style: OverlayStyle = "s
     return annotation_overlay(frame.rgb, res.visible_masks, res.class_ids, style, names, renderer.objects)
 
 
-def _folder_keys(folder: Path) -> tuple[Path, list[str]]:
-    """(dataset root, frame keys) of a video folder ``root/data/NNNN`` or of ``root/data_syn``."""
-    from .dataset_index import DatasetIndex
+def _folder_keys(folder: Path) -> tuple["FrameIndex", list[str]]:
+    """(the dataset, frame keys) of a video folder ``root/data/NNNN``, of ``root/data_syn``, or of a pack
+    (``ycbv pack`` output: every frame; ``PACK/NNNN`` or ``PACK/data_syn``: one video's or the synthetic ones,
+    though no such folders exist in a pack)."""
+    from .datasets import open_dataset
+    from .pack import INDEX_NAME
 
+    if (folder / INDEX_NAME).is_file():
+        index = open_dataset(folder)
+        return index, index.keys()
+    if (folder.parent / INDEX_NAME).is_file():
+        index = open_dataset(folder.parent)
+        return index, index.syn_frames() if folder.name == "data_syn" else index.frames(folder.name)
     if not folder.is_dir():
         raise BadInputError(folder, "folder does not exist")
     if folder.name == "data_syn":
-        root = folder.parent
-        return root, DatasetIndex(root).syn_frames()
+        index = open_dataset(folder.parent)
+        return index, index.syn_frames()
     if folder.parent.name == "data" and folder.name.isdigit() and len(folder.name) == 4:
-        root = folder.parent.parent
-        return root, DatasetIndex(root).frames(folder.name)
-    raise BadInputError(folder, "not a YCB-Video video folder (ROOT/data/NNNN) or a ROOT/data_syn folder")
+        index = open_dataset(folder.parent.parent)
+        return index, index.frames(folder.name)
+    raise BadInputError(folder, "not a YCB-Video video folder (ROOT/data/NNNN), a ROOT/data_syn folder or a pack")
 
 
 def write_folder_overlays(
@@ -167,7 +177,6 @@ def write_folder_overlays(
     from ycbvideo.progress import progress_bar
 
     from .atomic import write_atomic
-    from .dataset_index import DatasetIndex
     from .models import ModelSet
     from .render import Renderer
 
@@ -176,13 +185,13 @@ def write_folder_overlays(
     if int(every) < 1:
         raise BadInputError("every", f"must be at least 1, got {every}")
     folder = Path(folder)
-    root, keys = _folder_keys(folder)
+    index, keys = _folder_keys(folder)
     keys = keys[:: int(every)]
     if not keys:
         raise BadInputError(folder, "no frames (no *-meta.mat files) in it")
-    index = DatasetIndex(root)
     out = Path(out) if out is not None else Path("overlays") / folder.name
     models_dir = Path(models) if models is not None else index.models_dir
+    one_folder = len({k.rsplit("/", 1)[0] for k in keys}) == 1  # else the video goes into the file name
     objects = index.objects
     used = sorted({objects.name_of(int(c)) for k in keys for c in index.read_meta(k)["cls_indexes"]})
     written = []
@@ -191,7 +200,7 @@ def write_folder_overlays(
         for key in progress_bar(keys, desc=f"render {folder.name}", unit="frame", disable=not progress):
             frame = index.read(key, vertmap=False)
             image = frame_overlay(frame, renderer, style) if frame.objects else frame.rgb
-            path = out / f"{index.prefix(key).name}-overlay.png"
+            path = out / f"{key.split('/')[-1] if one_folder else key.replace('/', '-')}-overlay.png"
             write_atomic(path, lambda p: Image.fromarray(image).save(p))
             written.append(path)
     return written

@@ -138,3 +138,16 @@ def test_errors_are_one_clear_line(real_root, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["render", str(real_root / "data" / "0000"), "--every", "0"])
     assert e.value.code == 2
+
+
+def test_render_of_a_pack_equals_the_png_root(real_root, tmp_path, capsys):
+    """``ycbv render`` takes a pack (``ycbv pack`` output) like the root it was packed from: the same pixels."""
+    from ycbvideo.pack import PackConfig, pack_dataset
+
+    pack_dataset(PackConfig(real_root, tmp_path / "pack", models="copy"), progress=False)
+    main(["render", str(real_root / "data" / "0000"), "--out", str(tmp_path / "png")])
+    main(["render", str(tmp_path / "pack"), "--out", str(tmp_path / "packed")])
+    assert "wrote 2 overlays" in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "packed").iterdir()) == ["000001-overlay.png", "000002-overlay.png"]
+    for name in ("000001-overlay.png", "000002-overlay.png"):
+        np.testing.assert_array_equal(read_png(tmp_path / "packed" / name), read_png(tmp_path / "png" / name))
