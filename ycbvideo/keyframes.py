@@ -34,9 +34,11 @@ import numpy as np
 from .atomic import atomic_path, write_text_atomic
 from .objects import MODELS_INFO_FILE, OBJECTS_FILE
 from .dataset_index import DatasetIndex
+from .datasets import FrameIndex, open_dataset
 from .errors import BadInputError, MissingFileError
 from .geometry import rotation_angle
 from .image_sets import parse_key, read_frame_list, write_classes, write_frame_list
+from .ycbv_format import frame_file, write_frame
 from .validate import check_array
 
 META_SUFFIX = "-meta.mat"
@@ -126,26 +128,26 @@ class KeyframeSelection:
         return "list" if self.list_path is not None else "every" if self.every is not None else "motion"
 
 
-def camera_poses(index: DatasetIndex, keys: Sequence[str]) -> np.ndarray:
+def camera_poses(index: FrameIndex, keys: Sequence[str]) -> np.ndarray:
     """n x 4 x 4 ``T_cam_from_world`` of ``keys`` from their meta files; an error names a meta without one."""
     out = np.empty((len(keys), 4, 4))
     for i, key in enumerate(keys):
         T = index.read_meta(key)["rotation_translation_matrix"]
         if T is None:
-            raise BadInputError(index.prefix(key).with_name(index.prefix(key).name + META_SUFFIX),
+            raise BadInputError(f"{index.root}: {key} meta",
                                 "no rotation_translation_matrix (camera pose): cannot choose keyframes by motion")
         out[i] = T
     return out
 
 
-def choose_keyframes(index: DatasetIndex, selection: KeyframeSelection) -> list[str]:
+def choose_keyframes(index: FrameIndex, selection: KeyframeSelection) -> list[str]:
     """The keys ``selection`` picks from the real videos of ``index`` (a given list must exist there)."""
     if selection.list_path is not None:
         keys = read_frame_list(selection.list_path)
+        present = set(index.keys())
         for key in keys:
-            meta = index.prefix(key).with_name(index.prefix(key).name + META_SUFFIX)
-            if not meta.is_file():
-                raise MissingFileError(meta, f"frame {key} of {selection.list_path} is not in the dataset")
+            if key not in present:
+                raise MissingFileError(f"{index.root}: {key}", f"frame {key} of {selection.list_path} is not in the dataset")
         return keys
     all_keys = index.keys(syn=False)
     if selection.every is not None:
@@ -200,7 +202,7 @@ def copy_frame(src_prefix: Path, dst_prefix: Path) -> bool:
     return True
 
 
-def bop_test_targets(index: DatasetIndex, keys: Sequence[str]) -> list[dict]:
+def bop_test_targets(index: FrameIndex, keys: Sequence[str]) -> list[dict]:
     """BOP'19 test targets: one entry per (scene, image, object id) with its instance count."""
     out = []
     for key in sorted(keys, key=parse_key):
@@ -260,8 +262,10 @@ def export_keyframes(
     """
     from .resume import output_lock
 
-    index = DatasetIndex(root)
+    index = open_dataset(root)
     out = Path(out)
+    if densefusion_lists is not None and not isinstance(index, DatasetIndex):
+        raise BadInputError(root, "DenseFusion lists name PNG files under a root: export them from the root the pack was made of")
     if out.resolve() == index.root.resolve():
         raise BadInputError(out, "the export folder must differ from the dataset root")
     keys = choose_keyframes(index, selection)
@@ -271,7 +275,7 @@ def export_keyframes(
         return _export_locked(index, out, keys, selection, bop, copy_models, densefusion_lists)
 
 
-def _export_locked(index: DatasetIndex, out: Path, keys: list[str], selection: KeyframeSelection, bop: bool,
+def _export_locked(index: FrameIndex, out: Path, keys: list[str], selection: KeyframeSelection, bop: bool,
                    copy_models: bool, densefusion_lists: str | Path | None) -> KeyframeExport:
     """export_keyframes' copies and lists, with ``out`` locked and a killed run's temporaries removed."""
     from . import __version__
@@ -281,7 +285,11 @@ def _export_locked(index: DatasetIndex, out: Path, keys: list[str], selection: K
     remove_temporaries(out)
     n_copied, classes = 0, Counter()
     for key in keys:
-        n_copied += copy_frame(index.prefix(key), out / "data" / key)
+        if isinstance(index, DatasetIndex):
+            n_copied += copy_frame(index.prefix(key), out / "data" / key)
+        elif not frame_file(out / "data" / key, "meta.mat").is_file():  # a pack: its frames written out
+            write_frame(out / "data" / key, index.read(key))
+            n_copied += 1
         classes.update(int(c) for c in index.read_meta(key)["cls_indexes"])
     write_frame_list(out / "image_sets" / "keyframe.txt", keys)
     objects = index.objects
@@ -301,7 +309,7 @@ def _export_locked(index: DatasetIndex, out: Path, keys: list[str], selection: K
         from .bop import export_bop
 
         bop_dir = out / "bop"
-        export_bop(root, bop_dir, keys=keys, split="test")
+        export_bop(root if isinstance(index, DatasetIndex) else out, bop_dir, keys=keys, split="test")
         write_text_atomic(bop_dir / "test_targets_bop19.json", json.dumps(bop_test_targets(index, keys), indent=1))
     df_dir, n_train = None, 0
     if densefusion_lists is not None:

@@ -137,3 +137,26 @@ def test_export_as_bop_test_split_with_targets(tmp_path):
     assert {(t["scene_id"], t["im_id"]) for t in targets} == {(48, 1), (48, 3), (49, 1), (49, 3)}
     gt = json.loads((tmp_path / "out" / "bop" / "test" / "000049" / "scene_gt.json").read_text())
     assert sorted(gt) == ["1", "3"] and sorted(o["obj_id"] for o in gt["3"]) == [2, 14, 21]
+
+
+def test_export_from_a_pack_equals_the_export_from_its_root(tmp_path):
+    """export-keyframes takes a pack (issue 13): the same keyframes, the same frames, the same BOP targets."""
+    from ycbvideo.pack import PackConfig, pack_dataset
+
+    made = make_root(tmp_path / "src")
+    pack_dataset(PackConfig(tmp_path / "src", tmp_path / "pack", frames_per_shard=3, models="copy"), progress=False)
+    a = export_keyframes(tmp_path / "src", tmp_path / "a", KeyframeSelection(motion_cm=1.5), bop=True)
+    b = export_keyframes(tmp_path / "pack", tmp_path / "b", KeyframeSelection(motion_cm=1.5), bop=True)
+    assert a.keys == b.keys == made["keyframe"] and (a.n_objects, b.n_copied) == (b.n_objects, len(b.keys))
+    ra, rb = DatasetIndex(tmp_path / "a"), DatasetIndex(tmp_path / "b")
+    for key in a.keys:
+        fa, fb = ra.read(key), rb.read(key)
+        np.testing.assert_array_equal(fa.rgb, fb.rgb)
+        np.testing.assert_array_equal(fa.depth, fb.depth)
+        assert fa.class_ids.tolist() == fb.class_ids.tolist()
+        np.testing.assert_allclose(np.stack([o.T_cam_from_obj for o in fa.objects]),
+                                   np.stack([o.T_cam_from_obj for o in fb.objects]))
+    targets = [json.loads((tmp_path / d / "bop" / "test_targets_bop19.json").read_text()) for d in "ab"]
+    assert targets[0] == targets[1] and len(targets[0]) == 10
+    with pytest.raises(BadInputError, match="DenseFusion lists"):
+        export_keyframes(tmp_path / "pack", tmp_path / "c", KeyframeSelection(every=2), densefusion_lists=tmp_path / "df")
