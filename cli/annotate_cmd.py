@@ -71,7 +71,7 @@ def annotate(video, models, init_path, out, camera, depth_scale, strict, truth, 
             click.echo(f"  {label:<7} after {stage:<9} mean {e[f'mean_{m}_mm']:6.2f} mm  median {e[f'median_{m}_mm']:6.2f}  "
                        f"p99 {e[f'p99_{m}_mm']:6.2f}  max {e[f'max_{m}_mm']:6.2f}  ({e['poses']} poses)")
     if res.errors:
-        click.echo("  ADD-S: distance to the model surface; ADD(-S): ADD-S for BOP's symmetric classes, ADD otherwise")
+        click.echo("  ADD-S: distance to the model surface; ADD(-S): ADD-S for the set's symmetric objects (YCB-Video: BOP's), ADD otherwise")
     click.echo(f"report: {Path(out) / 'report'}")
     _final_line(res.flagged, strict)
 
