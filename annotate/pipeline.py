@@ -47,6 +47,7 @@ from ycbvideo.models import ModelSet
 from ycbvideo.objects import ObjectSet, load_models_folder_set
 from ycbvideo.provenance import write_provenance
 from ycbvideo.sdf import model_sdf
+from ycbvideo.symmetry import hold_spin
 
 from .correspondences import InitObject, InitPoses, check_init_in_view, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine
@@ -213,6 +214,15 @@ def _accept(key: str, before: np.ndarray, after: np.ndarray, inliers: int | None
         return False, (f"a jump of {jump * 1000:.0f} mm (> {cfg.max_jump:g} x the {m.diameter * 1000:.0f} mm diameter) "
                        "without strong support"), jump
     return True, "", jump
+
+
+def spin_of_manual_pose(T: np.ndarray, T_manual: np.ndarray, model) -> np.ndarray:
+    """``T`` (4x4, init camera / world frame) with its spin about each continuous symmetry axis of ``model``'s
+    object set record set to the manual pose's: that angle is unobservable, so the fits must not move it
+    (the surface, and so every label, depth and ADD-S, is unchanged). Objects without one: ``T``."""
+    for c in model.info.symmetry.continuous:
+        T = hold_spin(T, T_manual, np.asarray(c.axis), np.asarray(c.offset))
+    return T
 
 
 def stage_refine(cfg: AnnotateConfig, video: VideoInput, i0: int, grids: dict, init: dict[str, np.ndarray],
@@ -500,10 +510,12 @@ def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, prog
     cam = video.camera
     with Renderer(models, width=cam.width, height=cam.height) as renderer:
         refined, plane, refine_records = stage_refine(cfg, video, i0, grids, init, models, symmetric, renderer)
+        refined = {k: spin_of_manual_pose(refined[k], init[k], models[model_name(k)]) for k in keys}
         scene = SceneModel([grids[model_name(k)] for k in keys], [refined[k] for k in keys], plane)
         tracked = stage_track(cfg, video, scene, i0, progress)
         key_poses, objs, key_idx, global_records = stage_global(cfg, video, scene, tracked, i0, keys, models, symmetric,
                                                                 renderer)
+        objs = np.stack([spin_of_manual_pose(objs[j], init[k], models[model_name(k)]) for j, k in enumerate(keys)])
         scene_refined = SceneModel(scene.grids, list(objs), plane)
         final = stage_final(cfg, video, scene_refined, tracked, key_poses, key_idx, i0, progress)
         T_wc = np.stack([np.array(d["T_world_from_cam"]) for d in final])

@@ -108,3 +108,25 @@ def _group_closure(generators: list[np.ndarray], limit: int = 48) -> list[np.nda
         group.append(T)
         frontier.extend(T @ g for g in generators)
     return group[1:]
+
+
+def hold_spin(T: np.ndarray, T_ref: np.ndarray, axis: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """``T`` (4x4 ``T_a_from_obj``) turned about the object's continuous symmetry axis so that its spin about
+    that axis equals ``T_ref``'s: the same surface in frame a (the turn maps the model onto itself), with the
+    unobservable angle taken from the reference (the manual pose) instead of wherever a fit left it.
+
+    Args:
+        T, T_ref: 4x4 poses of the object in the same frame (metres).
+        axis: (3,) the symmetry axis in the model frame; offset: (3,) a point on it (metres, model frame).
+    Returns:
+        4x4 ``T @ S`` with ``S`` the turn about the axis (through ``offset``) that removes the twist of
+        ``T_ref^-1 T`` about the axis (swing-twist decomposition).
+    """
+    from .geometry import matrix_to_quat
+
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    R_delta = np.asarray(T_ref, dtype=np.float64)[:3, :3].T @ np.asarray(T, dtype=np.float64)[:3, :3]
+    q = matrix_to_quat(R_delta)  # (w, x, y, z)
+    twist = 2.0 * np.arctan2(float(q[1:] @ a), float(q[0]))
+    return np.asarray(T, dtype=np.float64) @ _turn_about(a, -twist, np.asarray(offset, dtype=np.float64))

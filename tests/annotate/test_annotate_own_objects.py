@@ -74,3 +74,22 @@ def test_labels_and_instance_masks_keep_the_copies_apart(annotated):
     assert np.all(f.label[(f.instance_label == a) | (f.instance_label == b)] == can)
     T_a, T_b = f.objects[a - 1].T_cam_from_obj, f.objects[b - 1].T_cam_from_obj
     assert np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]) > 0.05  # two copies, two places
+
+
+def test_the_cans_unobservable_spin_stays_at_the_manual_pose(annotated):
+    """Issue 12: a body of revolution's spin about its axis is not observable, so the final pose keeps the
+    manual pose's spin (the fits moved only what the depth supports); its surface still fits (ADD-S < 2 mm)."""
+    from annotate.correspondences import read_init_json
+    from ycbvideo.geometry import matrix_to_quat
+    from ycbvideo.models import ModelSet
+
+    root, init_path, res = annotated
+    objects = ModelSet.load(root / "models").objects
+    axis = np.asarray(objects.info("my_can").symmetry.continuous[0].axis)
+    init = {o.key: o.T_cam_from_obj for o in read_init_json(init_path, objects).objects}
+    for key in ("my_can", "my_can#1"):
+        T_final = res.T_world_from_obj[res.names.index(key)]  # world = the init frame's camera
+        q = matrix_to_quat(init[key][:3, :3].T @ T_final[:3, :3])
+        twist = 2 * np.arctan2(q[1:] @ axis, q[0])
+        assert abs(np.rad2deg(twist)) < 0.01, key
+        assert res.errors["global"]["per_object"][key]["adds_mm"] < 2.0
