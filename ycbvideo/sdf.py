@@ -26,7 +26,6 @@ import numpy as np
 from ycbvideo.atomic import atomic_path
 from ycbvideo.errors import BadInputError
 from ycbvideo.raycast import triangle_scene
-from ycbvideo.validate import check_array
 
 if TYPE_CHECKING:
     from ycbvideo.models import ObjectModel
@@ -93,12 +92,8 @@ def compute_sdf_grid(vertices: np.ndarray, faces: np.ndarray, voxel_size: float 
     """
     import open3d as o3d
 
-    vertices = check_array("mesh vertices", vertices, (None, 3), "fiu", finite=True)
-    faces = check_array("mesh faces", faces, (None, 3), "iu")
-    if len(vertices) == 0 or len(faces) == 0:
-        raise BadInputError("mesh", "no triangles")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise BadInputError("mesh faces", f"vertex index out of range 0..{len(vertices) - 1}")
+    scene = triangle_scene(vertices, faces)  # checks the mesh: triangles, finite vertices, indices in range
+    vertices = np.asarray(vertices, dtype=np.float64)
     if not (np.isfinite(voxel_size) and voxel_size > 0):
         raise BadInputError("voxel_size", f"must be positive, got {voxel_size}")
     if not (np.isfinite(margin) and margin >= 0):
@@ -106,7 +101,6 @@ def compute_sdf_grid(vertices: np.ndarray, faces: np.ndarray, voxel_size: float 
     origin, shape = grid_axes(vertices.min(axis=0), vertices.max(axis=0), voxel_size, margin)
     if int(np.prod(shape)) > MAX_VOXELS:
         raise BadInputError("voxel_size", f"{voxel_size} m gives a {shape} grid (over {MAX_VOXELS} voxels)")
-    scene = triangle_scene(vertices, faces)
     axes = [origin[d] + voxel_size * np.arange(shape[d]) for d in range(3)]
     query = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).astype(np.float32)
     values = scene.compute_signed_distance(o3d.core.Tensor(query), nsamples=SIGN_RAYS).numpy()
