@@ -14,7 +14,8 @@ All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 
    (steady; worker start-up excluded) and in total.
 3. one process, --memory-frames frames made and written (always to the same file names, so the disk use
    stays flat): CPU time per frame of each stage (scene sampling, rendering with compositing, writing;
-   ``time.process_time`` counts llvmpipe's threads too), and RSS every 100 frames (flat = no leak). The CPU
+   ``time.process_time`` counts llvmpipe's threads too; one raster thread, as run_synth's workers have when
+   they fill the cores), and RSS every 100 frames (flat = no leak). The CPU
    per frame gives the rate an idle machine with C cores could reach at most: C / CPU-seconds per frame.
 
 Prints each figure and the ratios end to end / old bound (goal >= 2) and end to end frames/s (goal >= 15).
@@ -50,8 +51,11 @@ def _frame_config(shading: str):
     return FrameConfig(YCBV_CAMERA_UW, shading=shading)
 
 
-def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, start, out_q) -> None:
+def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, workers: int, start, out_q) -> None:
     import numpy as np
+
+    if workers >= (os.cpu_count() or 1):  # llvmpipe's threads as run_synth's workers have them
+        os.environ.setdefault("LP_NUM_THREADS", "1")
 
     from synth.compose import SceneRenderer
     from ycbvideo.models import ModelSet
@@ -88,7 +92,7 @@ def bound_fps(models_dir: str, cache: str, n: int, workers: int, shading: str) -
     start = ctx.Barrier(workers + 1)
     q = ctx.Queue()
     seeds = [frame_seed(0, i) for i in range(n)]
-    procs = [ctx.Process(target=_bound_worker, args=(models_dir, cache, seeds[w::workers], shading, start, q))
+    procs = [ctx.Process(target=_bound_worker, args=(models_dir, cache, seeds[w::workers], shading, workers, start, q))
              for w in range(workers)]
     for p in procs:
         p.start()
@@ -130,6 +134,7 @@ def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
     from ycbvideo.models import ModelSet
     from ycbvideo.ycbv_format import write_frame
 
+    os.environ.setdefault("LP_NUM_THREADS", "1")  # as each of run_synth's workers on a machine they fill
     sr = SceneRenderer(ModelSet.load(models_dir), _frame_config("phong"), cache_dir=cache)
     sr.warm_up()
     cpu = {"scene": 0.0, "render": 0.0, "write": 0.0}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import errno
 import json
 import multiprocessing as mp
+import os
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -171,6 +172,10 @@ def _init_worker(models_dir: str, cfg: SynthConfig) -> None:
     """Pool initializer: open this worker's renderer once. A failure is kept and raised by the worker's
     first frame, so that it reaches the caller as itself (an initializer's exception only breaks the pool)."""
     _WORKER["cfg"] = cfg
+    if cfg.workers >= (os.cpu_count() or 1):
+        # every core has its worker: one llvmpipe raster thread each costs 10-20% less CPU per frame than one
+        # per core each (measured on 2 cores); a GPU driver ignores the variable
+        os.environ.setdefault("LP_NUM_THREADS", "1")
     try:
         renderer = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
         _WORKER["renderer"] = renderer
