@@ -46,6 +46,8 @@ class HoughConfig:
         nms_radius: non-maximum suppression window half-size, in cells.
         min_separation: centres closer than this (pixels) after refinement are one instance.
         max_instances: at most this many centres per class.
+        max_rejections: stop looking for more centres of a class after this many peaks in a row are
+            rejected (peaks come best first, so later ones are weaker still); bounds the time on noisy labels.
         margin: candidate centres may lie this many pixels outside the image (truncated objects).
         max_ray_length: rays are followed this far (pixels); None: the accumulator's diagonal.
         refine_iterations: rounds of inlier assignment and least-squares ray intersection (0: none).
@@ -62,13 +64,15 @@ class HoughConfig:
     nms_radius: int = 2
     min_separation: float = 6.0
     max_instances: int = 5
+    max_rejections: int = 3
     margin: int = 0
     max_ray_length: float | None = None
     refine_iterations: int = 3
 
     def __post_init__(self) -> None:
-        if self.cell < 1 or self.max_voting_pixels < 1 or self.max_instances < 1 or self.nms_radius < 0:
-            raise BadInputError("hough config", "cell, max_voting_pixels, max_instances must be >= 1, nms_radius >= 0")
+        if self.cell < 1 or self.max_voting_pixels < 1 or self.max_instances < 1 or self.max_rejections < 1 or self.nms_radius < 0:
+            raise BadInputError("hough config", "cell, max_voting_pixels, max_instances, max_rejections must be >= 1, "
+                                                "nms_radius >= 0")
         if not -1.0 < self.inlier_cos < 1.0:
             raise BadInputError("hough config inlier_cos", f"must be in (-1, 1), got {self.inlier_cos}")
         if not 0.0 <= self.min_agreement <= 1.0:
@@ -276,8 +280,9 @@ def _class_instances(pixels: torch.Tensor, directions: torch.Tensor, height: int
     centers: list[torch.Tensor] = []
     votes: list[torch.Tensor] = []
     r = cfg.nms_radius
+    rejected_in_a_row = 0
     for _ in range(3 * cfg.max_instances):  # accepted plus rejected peaks
-        if len(centers) == cfg.max_instances:
+        if len(centers) == cfg.max_instances or rejected_in_a_row == cfg.max_rejections:
             break
         cells, score = _peaks(acc, r, min_score, 1)
         if score.numel() == 0:
@@ -294,7 +299,9 @@ def _class_instances(pixels: torch.Tensor, directions: torch.Tensor, height: int
         if not good:
             i, j = cells[0].tolist()
             acc[max(i - r, 0): i + r + 1, max(j - r, 0): j + r + 1] = 0
+            rejected_in_a_row += 1
             continue
+        rejected_in_a_row = 0
         mine = idx[owner >= 0]
         centers.append(c[0])
         votes.append(score[0])
