@@ -8,7 +8,6 @@ config and the frame's seed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 

@@ -19,7 +19,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
@@ -124,11 +124,9 @@ def prepare_output(cfg: SynthConfig) -> Path:
             raise BadInputError(out, "was made with a different synth config; resume with the same options, rerun with "
                                      "--force to redo every frame, or use a new folder")
     if cfg.models is None:
-        models_dir = out / "models"
-        if not (models_dir / "061_foam_brick" / "points.xyz").is_file():
-            from ycbvideo.proxies import make_proxies
+        from ycbvideo.proxies import ensure_proxies
 
-            make_proxies(models_dir)
+        models_dir = ensure_proxies(out / "models")
     else:
         models_dir = Path(cfg.models)
     targets = ModelSet.load(models_dir)  # clear error for a missing or unreadable models folder now

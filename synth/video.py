@@ -27,7 +27,6 @@ from ycbvideo.cameras import YCBV_CAMERA_UW, Camera
 from ycbvideo.dataset_root import attach_object_set
 from ycbvideo.errors import BadInputError
 from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
-from ycbvideo.geometry import inverse
 from ycbvideo.models import ModelSet
 from ycbvideo.provenance import write_provenance
 from ycbvideo.render.lights import Light
