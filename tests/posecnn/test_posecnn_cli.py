@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from conftest import TINY_NET
+from posecnn_tiny import TINY_NET
 
 from ycbvideo.predictions import read_predictions
 

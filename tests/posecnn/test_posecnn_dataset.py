@@ -17,7 +17,7 @@ from ycbvideo.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import backproject, inverse, make_pose, matrix_to_quat, project, axis_angle_to_matrix
 from ycbvideo.models import ModelSet, write_points_xyz
 from ycbvideo.ycbv_format import write_frame
-from conftest import OWN_IDS
+from posecnn_tiny import OWN_IDS
 
 CPU = NetworkConfig.cpu()
 NO_AUG = DataConfig(augment=False, model_points=64)

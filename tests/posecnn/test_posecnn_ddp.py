@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from conftest import TINY_NET, write_tiny_root
+from posecnn_tiny import TINY_NET, write_tiny_root
 
 from posecnn.network import NetworkConfig, PoseCNN
 from posecnn.train import Distributed, global_batch_losses, launch_env, train

@@ -17,7 +17,7 @@ from ycbvideo.frame import Frame
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
 from ycbvideo.metrics import add_distance
 from ycbvideo.predictions import PredictedObject, read_predictions
-from conftest import own_objects
+from posecnn_tiny import own_objects
 
 
 def test_poses_of_hand_worked():

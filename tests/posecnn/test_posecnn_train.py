@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY_NET, own_objects
+from posecnn_tiny import TINY_NET, own_objects
 
 from posecnn.dataset import DataConfig
 from posecnn.train import TrainConfig, load_train_config, lr_factor, segmentation_iou, split_keys, train
