@@ -117,11 +117,12 @@ def read_instance_label(path: str | Path, n_objects: int) -> np.ndarray:
 
 def _check_ids_in_set(label: np.ndarray, objects: ObjectSet, where: str) -> None:
     """BadInputError naming ``where`` when ``label`` holds a value that is neither 0 nor an id of ``objects``."""
-    present = np.flatnonzero(np.bincount(np.asarray(label, dtype=np.int64).reshape(-1).clip(-1, 256) + 1, minlength=1))[1:] - 1 \
-        if label.size else np.zeros(0, int)
+    label = np.asarray(label)
+    # the values present: one bincount for 8-bit images (the PNGs), np.unique for anything else
+    present = np.flatnonzero(np.bincount(label.ravel())) if label.dtype == np.uint8 else np.unique(label)
     bad = [int(v) for v in present if v != 0 and v not in objects]
-    if (label.size and label.min() < 0) or bad:
-        raise BadInputError(where, f"label holds class id {bad[0] if bad else int(label.min())}, which is not "
+    if bad:
+        raise BadInputError(where, f"label holds class id {bad[0]}, which is not "
                                    f"0 or an id of the object set ({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
 
 

@@ -265,3 +265,18 @@ def test_skipping_the_vertmap_gives_what_scipy_gives_for_the_other_names(sample_
     for k in names:
         assert ours[k].dtype == theirs[k].dtype and ours[k].shape == theirs[k].shape, k
         np.testing.assert_array_equal(ours[k], theirs[k], err_msg=k)
+
+
+def test_a_label_of_one_unknown_id_everywhere_is_refused(tmp_path):
+    """Every value of a label is checked against the object set, also when no pixel is background."""
+    import cv2
+
+    from ycbvideo.objects import ObjectInfo, ObjectSet
+    from ycbvideo.ycbv_format import read_label
+
+    objects = ObjectSet([ObjectInfo(1, "a"), ObjectInfo(3, "b")], "test")
+    cv2.imwrite(str(tmp_path / "full-label.png"), np.full((4, 5), 2, np.uint8))
+    with pytest.raises(BadInputError, match="class id 2"):
+        read_label(tmp_path / "full-label.png", objects)
+    cv2.imwrite(str(tmp_path / "ok-label.png"), np.array([[1, 3], [3, 1]], np.uint8))
+    assert read_label(tmp_path / "ok-label.png", objects).tolist() == [[1, 3], [3, 1]]
