@@ -46,10 +46,10 @@ from typing import Any
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.errors import BadInputError, UnknownObjectError
 from ycbvideo.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import backproject, pose_from_quat_t, transform_points
-from ycbvideo.validate import check_array
+from ycbvideo.validate import check_array, read_json_file
 
 INIT_FORMAT = "ycbv-init"
 INIT_VERSION = 1
@@ -350,12 +350,7 @@ def read_init_json(path: str | Path, objects=None) -> InitPoses:
     """Read and validate init.json; errors name the file and the field. ``objects``: the ObjectSet the
     names must belong to (None: not checked here)."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not valid JSON ({e})") from None
+    data = read_json_file(path)
     return init_from_dict(data, str(path), objects)
 
 

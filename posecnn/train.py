@@ -54,6 +54,7 @@ from ycbvideo.metrics import auc, instance_errors
 from ycbvideo.models import ModelSet
 from ycbvideo.objects import ObjectSet
 from ycbvideo.provenance import versions
+from ycbvideo.validate import read_json_file
 
 from .dataset import DataConfig, PoseCNNDataset, mixed_keys
 from .hough import HoughConfig
@@ -170,12 +171,7 @@ class TrainConfig:
 def load_train_config(path: str | Path, **overrides: Any) -> TrainConfig:
     """A TrainConfig from a JSON file, with ``overrides`` (those not None) on top."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, "training config file does not exist")
-    try:
-        d = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not valid JSON ({e})") from None
+    d = read_json_file(path, "training config file")
     if not isinstance(d, dict):
         raise BadInputError(path, "expected a JSON object of training settings")
     d.update({k: v for k, v in overrides.items() if v is not None})
