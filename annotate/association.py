@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ycbvideo.sdf import SdfGrid, sdf_lookup
+from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.cameras import Camera
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import make_pose, quat_to_matrix
 

@@ -33,7 +33,7 @@ least-squares sense (Kabsch / Umeyama without scale), as LabelFusion does.
 
 A 3x4 ``T_cam_from_obj`` (no last row) is accepted too. The writer writes the 4x4 form, the instance
 where it is not 0, and the correspondences where present. Objects are keyed by their instance key
-(:func:`ycbvideo.frame.instance_key`: "025_mug", "025_mug#1").
+(:func:`ycbvideo.formats.frame.instance_key`: "025_mug", "025_mug#1").
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, UnknownObjectError
-from ycbvideo.frame import instance_key, parse_instance_key
+from ycbvideo.formats.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import backproject, pose_from_quat_t, transform_points
 from ycbvideo.validate import check_array, read_json_file
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ycbvideo.sdf import SdfGrid, sdf_lookup
+from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
 

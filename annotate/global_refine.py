@@ -32,7 +32,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse
-from ycbvideo.sdf import sdf_lookup
+from ycbvideo.models.sdf import sdf_lookup
 from ycbvideo.validate import check_array
 
 from .free_space import SurfaceSamples, resting_above, support_terms, surface_samples

@@ -20,11 +20,11 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
-from ycbvideo.models import ModelSet
-from ycbvideo.objects import ObjectSet
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.maps import label_from_instances
-from ycbvideo.ycbv_format import frame_file, write_boxes, write_instance_label, write_label, write_meta
+from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 
 from .support import SupportConfig, frame_support
 from .tracking import plane_in_camera
@@ -104,11 +104,11 @@ def write_annotated_video(
 
 def write_root_files(video_dir: str | Path, objects: ObjectSet, models_dir: str | Path) -> Path | None:
     """Where the annotated video lies in a YCB-Video root (``ROOT/data/NNNN``), make ROOT a root of the
-    object set (``ycbvideo.dataset_root.attach_object_set``: ``models`` linked to the models folder,
+    object set (``ycbvideo.formats.root.attach_object_set``: ``models`` linked to the models folder,
     ``image_sets/classes.txt``) so the loader and ``ycbv eval`` read the annotation with its own objects.
     Returns ROOT, or None where the video is not inside a ``data/`` folder. BadInputError where ROOT
     already holds another object set."""
-    from ycbvideo.dataset_root import attach_object_set
+    from ycbvideo.formats.root import attach_object_set
 
     video_dir = Path(video_dir).resolve()
     if video_dir.parent.name != "data":

@@ -22,7 +22,7 @@ Stages, each with its own folder under ``OUT/stages/``:
    of every object per stage, the flagged objects and, for a simulated video with its ground truth, the
    errors after each stage.
 
-Objects are instances, keyed "name" / "name#k" (:func:`ycbvideo.frame.instance_key`), of the models
+Objects are instances, keyed "name" / "name#k" (:func:`ycbvideo.formats.frame.instance_key`), of the models
 folder's object set (any names; the YCB-Video classes are one set among others). World frame: the init
 frame's camera. A rerun skips finished stages and frames; a killed run loses at most the frame in flight,
 and its temporary files are removed at the next start. ``stages/.ycbv-inputs.json`` records what the kept
@@ -41,13 +41,13 @@ import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
-from ycbvideo.frame import parse_instance_key
+from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.geometry import inverse
-from ycbvideo.models import ModelSet
-from ycbvideo.objects import ObjectSet, load_models_folder_set
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.models.objects import ObjectSet, load_models_folder_set
 from ycbvideo.provenance import write_provenance
-from ycbvideo.sdf import model_sdf
-from ycbvideo.symmetry import hold_spin
+from ycbvideo.models.sdf import model_sdf
+from ycbvideo.geometry.symmetry import hold_spin
 
 from .correspondences import InitObject, InitPoses, check_init_in_view, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine
@@ -67,7 +67,7 @@ class AnnotateConfig:
         models: the object models folder (its object set: objects.json, models_info.json or the folders).
         out: output root (stages/, data/NNNN/, report/).
         init: init.json with the init frame's poses.
-        camera: camera file (any format ycbvideo.cameras.load_camera reads); default camera.json beside
+        camera: camera file (any format ycbvideo.geometry.camera.load_camera reads); default camera.json beside
             the frames or the first meta.mat. Its factor_depth / depth_scale is honoured.
         depth_scale: depth PNG units per metre, overriding every file (None: from the files).
         sdf_voxel: SDF grid spacing (m).
@@ -414,7 +414,7 @@ def stage_inputs(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> 
     """What the stages are made from, as ycbvideo.resume digests (keys: :data:`FIRST_STAGE`): the video's
     colour and depth files (size, mtime), the camera and depth factor, the init file's content, the files of
     the models it names (and the set's records), and each stage's settings."""
-    from ycbvideo.objects import MODELS_INFO_FILE, OBJECTS_FILE
+    from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
     from ycbvideo.resume import content_digest, digest, folder_stamps, tree_stamp
 
     wanted = {f"{f}-{kind}.png" for f in video.frame_ids for kind in ("color", "depth")}

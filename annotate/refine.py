@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import depth_to_points, inverse
-from ycbvideo.sdf import SdfGrid, sdf_lookup
+from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
 from .association import associate
@@ -330,7 +330,7 @@ def frame_points(depth: np.ndarray, K: np.ndarray, stride: int = 1) -> np.ndarra
     depth = check_array("depth", depth, (None, None), "fiu")
     mask = np.zeros(depth.shape, dtype=bool)
     mask[::stride, ::stride] = True
-    return depth_to_points(depth, K, mask)[0]
+    return depth_to_points(K, depth, mask)[0]
 
 
 def refine_frame(

@@ -144,9 +144,9 @@ def write_report(
     import cv2
 
     from ycbvideo.atomic import write_text_atomic
-    from ycbvideo.frame import parse_instance_key
-    from ycbvideo.overlay import annotation_overlay
-    from ycbvideo.ycbv_format import frame_file, read_instance_label
+    from ycbvideo.formats.frame import parse_instance_key
+    from ycbvideo.eval.overlay import annotation_overlay
+    from ycbvideo.formats.native import frame_file, read_instance_label
 
     out = Path(out)
     (out / "overlays").mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Two RGB-D streams made one: colour and depth frames paired by time, and depth moved into the colour
 camera. Arrays follow docs/conventions.md: depth H x W float metres (0: no reading), poses 4x4
-``T_a_from_b``, OpenCV pinhole cameras (ycbvideo.cameras.Camera)."""
+``T_a_from_b``, OpenCV pinhole cameras (ycbvideo.geometry.camera.Camera)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Iterable
 
 import numpy as np
 
-from ycbvideo.cameras import Camera
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import depth_to_points, is_rotation, project, transform_points
 from ycbvideo.validate import read_json_file
@@ -62,7 +62,7 @@ def register_depth(depth_m: np.ndarray, depth_camera: Camera, color_camera: Came
     T = np.asarray(T_color_from_depth, dtype=np.float64)
     H, W = color_camera.height, color_camera.width
     out = np.zeros((H, W), dtype=np.float32)
-    points, vu = depth_to_points(np.asarray(depth_m, dtype=np.float64), depth_camera.K)
+    points, vu = depth_to_points(depth_camera.K, np.asarray(depth_m, dtype=np.float64))
     if points.shape[0] == 0:
         return out
     centre = transform_points(T, points)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ycbvideo.frame import parse_instance_key
+from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.geometry import perturb_pose
 
 from .correspondences import InitObject, InitPoses, write_init_json

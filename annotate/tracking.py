@@ -21,7 +21,7 @@ import numpy as np
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse, rotation_angle
 from ycbvideo.geometry import pixel_rays as rays_of_pixels
-from ycbvideo.sdf import SdfGrid, sdf_lookup
+from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
 from .association import ObjectPoints, associate

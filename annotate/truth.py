@@ -11,7 +11,7 @@ Three errors per pose, metres, over the model points x_i (points.xyz):
   sets: their own flags, see :func:`annotate.pipeline.symmetric_flags`), ADD for the others.
 
 Several copies of one object are told apart by their instance keys: the truth's k-th object of a name
-(in its order) is "name#k" (:func:`ycbvideo.frame.instance_key`).
+(in its order) is "name#k" (:func:`ycbvideo.formats.frame.instance_key`).
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.frame import instance_key, parse_instance_key
+from ycbvideo.formats.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import inverse
-from ycbvideo.metrics import add_distance
-from ycbvideo.models import ModelSet
-from ycbvideo.raycast import triangle_scene
+from ycbvideo.eval.metrics import add_distance
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.geometry.raycast import triangle_scene
 
 
 def read_truth(path: str | Path) -> dict:

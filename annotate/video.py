@@ -1,7 +1,7 @@
 """The input of ``ycbv annotate``: a folder of RGB-D frames in YCB-Video naming.
 
 ``FFFFFF-color.png`` and ``FFFFFF-depth.png`` per frame (16-bit depth, metres x factor_depth). The
-intrinsics come from, in order: an explicit camera file (any format :func:`ycbvideo.cameras.load_camera`
+intrinsics come from, in order: an explicit camera file (any format :func:`ycbvideo.geometry.camera.load_camera`
 reads), ``camera.json`` in the folder, the first frame's ``-meta.mat``. The depth factor (PNG units per
 metre) from, in order: the explicit factor (``--depth-scale``), the explicit camera file's
 ``factor_depth`` / ``depth_scale``, ``camera.json`` in the folder, the first meta, 10000 (YCB-Video's
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ycbvideo.cameras import Camera, load_camera
+from ycbvideo.geometry.camera import Camera, load_camera
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.frame import Frame
-from ycbvideo.ycbv_format import DEFAULT_FACTOR_DEPTH, frame_file, read_color, read_depth, read_meta
+from ycbvideo.formats.frame import Frame
+from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, read_color, read_depth, read_meta
 
 _COLOR = re.compile(r"^(\d{6})-color\.png$")
 

@@ -49,7 +49,7 @@ import annotate.truth  # noqa: E402
 from annotate.simulated_init import write_perturbed_init  # noqa: E402
 from annotate.tracking import TrackingConfig  # noqa: E402
 from annotate.video import VideoInput, open_video  # noqa: E402
-from ycbvideo.models import ModelSet  # noqa: E402
+from ycbvideo.models.model_set import ModelSet  # noqa: E402
 
 sys.path.append(str(_HERE))
 from annotate_tracking import icp_target, icp_track  # noqa: E402
@@ -93,7 +93,7 @@ def make_video(root: Path, frames: int, objects: tuple[str, ...], seed: int) -> 
     ground_truth/0000.npz, models/, as ``ycbv synth-video --out ROOT``; reused where already rendered:
     synth_video is resumable)."""
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.proxies import ensure_proxies
+    from ycbvideo.models.proxies import ensure_proxies
 
     models = ensure_proxies(root / "models")
     t0 = time.perf_counter()

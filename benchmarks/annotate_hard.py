@@ -43,7 +43,7 @@ def run_scene(models, names, out: Path, frames: int, seed: int, starts) -> list[
     from annotate.pipeline import AnnotateConfig, run_annotate
     from annotate.simulated_init import write_perturbed_init
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.cameras import Camera
+    from ycbvideo.geometry.camera import Camera
 
     cam = Camera(380.0, 380.0, 159.5, 119.5, 320, 240, "narrow-320")
     sim = out / "sim"
@@ -102,7 +102,7 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=len(SCENES))
     ap.add_argument("--starts", default="2cm10deg,5cm25deg")
     args = ap.parse_args()
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.proxies import make_proxies
 
     out = Path(args.out)
     names = sorted({n for s in SCENES[: args.scenes] for n in s})

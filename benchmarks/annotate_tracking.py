@@ -36,7 +36,7 @@ from annotate_scenes import orbit, proxy_scene, render_depth  # noqa: E402
 
 from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_sequence  # noqa: E402
 from ycbvideo.geometry import inverse  # noqa: E402
-from ycbvideo.metrics import add_distance  # noqa: E402
+from ycbvideo.eval.metrics import add_distance  # noqa: E402
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 SIZE = (480, 640)

@@ -1,6 +1,6 @@
 """Benchmark: every metric (ADD, ADD-S, rotation, translation) for 13,000 poses on 2,620-point models.
 
-The fast path (ycbvideo.metrics.instance_errors: one KD-tree per class, batched queries) against two
+The fast path (ycbvideo.eval.metrics.instance_errors: one KD-tree per class, batched queries) against two
 per-pose loops measured on a subset and extrapolated linearly to the full count (said in the output):
 
 - brute force: per pose, all pairwise distances between the two posed point sets (numpy, one pose at
@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.metrics import instance_errors
+from ycbvideo.eval.metrics import instance_errors
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO.parent / "shared" / "data" / "ycbv_sample"
@@ -33,7 +33,7 @@ SAMPLE = REPO.parent / "shared" / "data" / "ycbv_sample"
 
 def model_points(n_points: int, rng: np.random.Generator) -> dict[int, np.ndarray]:
     """The sample's real points.xyz (2,620 points) where present, else random surface points of boxes."""
-    from ycbvideo.classes import class_id
+    from ycbvideo.models.classes import class_id
 
     models = {}
     if (SAMPLE / "models").is_dir():
@@ -124,10 +124,10 @@ def end_to_end(rng: np.random.Generator) -> None:
     meta (3 objects), predictions = ground truth + noise as JSON lines; with the full report written."""
     import tempfile
 
-    from ycbvideo.evaluation import EvalConfig, run_evaluation
-    from ycbvideo.image_sets import read_frame_list
-    from ycbvideo.predictions import PredictedObject, write_predictions
-    from ycbvideo.ycbv_format import read_meta
+    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
+    from ycbvideo.formats.image_sets import read_frame_list
+    from ycbvideo.eval.predictions import PredictedObject, write_predictions
+    from ycbvideo.formats.native import read_meta
 
     meta_path = SAMPLE / "data" / "0000" / "000001-meta.mat"
     meta = read_meta(meta_path, vertmap=False)

@@ -2,7 +2,7 @@
 
   python benchmarks/loader.py [--frames 300] [--workers 0 2] [--batch 8] [--repeats 2] [--work DIR]
 
-1. Writes --frames 640 x 480 frames in the YCB-Video layout with ycbvideo.ycbv_format.write_frame, 80 %
+1. Writes --frames 640 x 480 frames in the YCB-Video layout with ycbvideo.formats.native.write_frame, 80 %
    in real videos of 100 frames and 20 % in data_syn: each is the real sample frame (data/0000/000001, or
    data_syn/000000 with its RGBA background) rolled by a random offset, so colour, depth and label compress
    like real data (without the sample: smooth random images with noise). No vertmap (the pack's default).
@@ -11,7 +11,7 @@
    - a minimal Dataset: Frame records through the index, rgb/depth/label stacked into tensors;
    - posecnn.dataset.PoseCNNDataset (no augmentation, CPU network size) where posecnn is present, on
      --posecnn-frames of the frames (it is slow: its targets, not the reading, dominate),
-   the index coming from ycbvideo.datasets.open_dataset(path) either way. Frames/s is the best of
+   the index coming from ycbvideo.formats.open.open_dataset(path) either way. Frames/s is the best of
    --repeats passes; all files are read once before timing, so both layouts come from the page cache:
    this measures decoding, not disk or network file system latency (where the PNG layout's 5 files a
    frame cost more still).
@@ -39,14 +39,14 @@ FRAMES_PER_VIDEO = 100
 
 def source_frames():
     """(real, syn) template Frames of 640 x 480: the sample's, or smooth random ones."""
-    from ycbvideo.dataset_index import DatasetIndex
+    from ycbvideo.formats.index import DatasetIndex
 
     if (SAMPLE / "data").is_dir() and (SAMPLE / "data_syn").is_dir():
         index = DatasetIndex(SAMPLE)
         return index.read("0000/000001", vertmap=False), index.read("data_syn/000000", vertmap=False)
     import cv2
 
-    from ycbvideo.frame import Frame
+    from ycbvideo.formats.frame import Frame
 
     rng = np.random.default_rng(0)
 
@@ -67,7 +67,7 @@ def write_root(root: Path, n: int) -> list[str]:
     """``n`` frames in root/data/NNNN and root/data_syn, each a rolled copy of a template frame."""
     from dataclasses import replace
 
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.formats.native import write_frame
 
     real, syn = source_frames()
     rng = np.random.default_rng(1)
@@ -119,7 +119,7 @@ def minimal_dataset(index, keys):
 def posecnn_dataset(index, keys):
     from posecnn.dataset import DataConfig, PoseCNNDataset
     from posecnn.network import NetworkConfig
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     models = ModelSet.load(index.models_dir) if index.models_dir.is_dir() else None
     return PoseCNNDataset(index, keys, models, NetworkConfig.cpu(), DataConfig(augment=False))
@@ -150,8 +150,8 @@ def main() -> None:
 
     import torch
 
-    from ycbvideo.datasets import open_dataset
-    from ycbvideo.pack import PackConfig, pack_dataset
+    from ycbvideo.formats.open import open_dataset
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory(dir=args.work) as tmp:

@@ -46,7 +46,7 @@ def rss_mb() -> float:
 
 def _frame_config(shading: str):
     from synth.compose import FrameConfig
-    from ycbvideo.cameras import YCBV_CAMERA_UW
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW
 
     return FrameConfig(YCBV_CAMERA_UW, shading=shading)
 
@@ -58,7 +58,7 @@ def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, w
         os.environ.setdefault("LP_NUM_THREADS", "1")
 
     from synth.compose import SceneRenderer
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     sr = SceneRenderer(ModelSet.load(models_dir), _frame_config(shading), cache_dir=cache)
     scenes = [sr.scene(s) for s in seeds]
@@ -131,8 +131,8 @@ def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
     import numpy as np
 
     from synth.compose import SceneRenderer, frame_seed
-    from ycbvideo.models import ModelSet
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.formats.native import write_frame
 
     os.environ.setdefault("LP_NUM_THREADS", "1")  # as each of run_synth's workers on a machine they fill
     sr = SceneRenderer(ModelSet.load(models_dir), _frame_config("phong"), cache_dir=cache)
@@ -168,8 +168,8 @@ def main() -> None:
     ap.add_argument("--memory-frames", type=int, default=2000, help="frames of the one-process run (0: skip)")
     args = ap.parse_args()
     from synth.compose import warm_caches
-    from ycbvideo.models import ModelSet
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.models.proxies import make_proxies
 
     with tempfile.TemporaryDirectory() as tmp:
         models_dir, cache = str(Path(tmp) / "models"), str(Path(tmp) / "cache")

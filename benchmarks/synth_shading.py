@@ -33,7 +33,7 @@ def make_sets(out: Path, models: Path, n_train: int, n_test: int, workers: int) 
     from synth.compose import FrameConfig
     from synth.run import SynthConfig, run_synth
     from synth.scene import SceneConfig
-    from ycbvideo.image_sets import write_frame_list
+    from ycbvideo.formats.image_sets import write_frame_list
 
     rates = {}
     for shading in SHADINGS:
@@ -66,8 +66,8 @@ def train_one(out: Path, shading: str, steps: int) -> tuple[Path, float]:
 def validate_on(checkpoint: Path, test_root: Path) -> dict:
     from posecnn.predict import load_model
     from posecnn.train import TrainConfig, validate
-    from ycbvideo.datasets import open_dataset
-    from ycbvideo.models import ModelSet
+    from ycbvideo.formats.open import open_dataset
+    from ycbvideo.models.model_set import ModelSet
 
     index = open_dataset(str(test_root))
     model = load_model(checkpoint)
@@ -84,7 +84,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     from cli.demo import DEMO_OBJECTS, _subset_models
-    from ycbvideo.proxies import ensure_proxies
+    from ycbvideo.models.proxies import ensure_proxies
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

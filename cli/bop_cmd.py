@@ -2,7 +2,7 @@
 
 import click
 
-from ycbvideo.image_sets import read_frame_list
+from ycbvideo.formats.image_sets import read_frame_list
 
 
 @click.group("bop")
@@ -23,9 +23,9 @@ def bop() -> None:
 def export_cmd(root: str, out: str, split: str, keys_file: str | None, models_dir: str | None, frame: str,
                delta_mm: float, no_models: bool) -> None:
     """Export frames of ROOT as the BOP split OUT/SPLIT (masks, gt info, OUT/models in mm, camera.json)."""
-    from ycbvideo.bop import export_bop
+    from ycbvideo.formats.bop.dataset import export_bop
     from ycbvideo.errors import BadInputError
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     if not delta_mm > 0:
         raise BadInputError("--delta-mm", f"must be positive, got {delta_mm}")
@@ -50,8 +50,8 @@ def export_cmd(root: str, out: str, split: str, keys_file: str | None, models_di
               help="Move BOP-frame poses and models into the frame of these model files (e.g. YCB-Video's models/ for BOP's YCB-V).")
 def import_cmd(split_dir: str, out: str, models_dir: str | None, objects_path: str | None, ycbv_models: str | None) -> None:
     """Import the BOP scenes in SPLIT_DIR as YCB-Video videos OUT/data/NNNN."""
-    from ycbvideo.bop import import_bop
-    from ycbvideo.objects import load_object_set
+    from ycbvideo.formats.bop.dataset import import_bop
+    from ycbvideo.models.objects import load_object_set
 
     objects = load_object_set(objects_path) if objects_path else None
     res = import_bop(split_dir, out, models_dir=models_dir, objects=objects, ycbv_models=ycbv_models)

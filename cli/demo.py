@@ -70,7 +70,7 @@ class DemoResult:
 def _subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
     """A models folder holding only ``names`` (copies), with the whole set's objects.json / models_info.json so
     that every object keeps its id."""
-    from ycbvideo.objects import MODELS_INFO_FILE, OBJECTS_FILE
+    from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
 
     for n in names:
         if not (out / n / "points.xyz").is_file():
@@ -82,7 +82,7 @@ def _subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
 
 
 def _small_camera():
-    from ycbvideo.cameras import YCBV_CAMERA_UW, Camera
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
 
     c = YCBV_CAMERA_UW
     return Camera(c.fx / 2, c.fy / 2, (c.cx + 0.5) / 2 - 0.5, (c.cy + 0.5) / 2 - 0.5, 320, 240, "asus-uw-half")
@@ -93,11 +93,11 @@ def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path
     class the network can predict."""
     import cv2
 
-    from ycbvideo.dataset_index import DatasetIndex
-    from ycbvideo.frame import ObjectAnnotation
-    from ycbvideo.models import ModelSet
-    from ycbvideo.overlay import frame_overlay
-    from ycbvideo.predictions import read_predictions
+    from ycbvideo.formats.index import DatasetIndex
+    from ycbvideo.formats.frame import ObjectAnnotation
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.eval.overlay import frame_overlay
+    from ycbvideo.eval.predictions import read_predictions
     from ycbvideo.render import Renderer
 
     index = DatasetIndex(dataset)
@@ -125,10 +125,10 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     from synth.run import SynthConfig, run_synth
     from synth.scene import SceneConfig
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.evaluation import EvalConfig, run_evaluation
-    from ycbvideo.image_sets import write_frame_list
-    from ycbvideo.models import ModelSet
-    from ycbvideo.proxies import ensure_proxies
+    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
+    from ycbvideo.formats.image_sets import write_frame_list
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.models.proxies import ensure_proxies
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)

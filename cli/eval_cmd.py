@@ -23,7 +23,7 @@ import click
 def eval_cmd(dataset: str, predictions: str, keyframes: str | None, symmetric: str, out: str | None,
              rois_folder: str | None, poses_field: str, bop_frame: str) -> None:
     """Evaluate PREDICTIONS against the ground truth of DATASET and print the per-class table."""
-    from ycbvideo.evaluation import EvalConfig, run_evaluation
+    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
 
     config = EvalConfig(dataset=dataset, predictions=predictions, keyframes=keyframes, symmetric=symmetric,  # type: ignore[arg-type]
                         out=out, rois_folder=rois_folder, poses_field=poses_field, bop_frame=bop_frame)

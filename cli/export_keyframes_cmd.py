@@ -20,7 +20,7 @@ def export_keyframes_cmd(root: str, out: str, list_path: str | None, every: int 
                          motion_deg: float | None, bop: bool, no_models: bool, densefusion_lists: str | None) -> None:
     """Choose keyframes of ROOT (a list, every K-th frame, or by camera motion) and export them to OUT
     as a YCB-Video root; the list used is OUT/image_sets/keyframe.txt."""
-    from ycbvideo.keyframes import KeyframeSelection, export_keyframes
+    from ycbvideo.formats.keyframes import KeyframeSelection, export_keyframes
 
     selection = KeyframeSelection(list_path=list_path, every=every, motion_cm=motion_cm, motion_deg=motion_deg)
     res = export_keyframes(root, out, selection, bop=bop, copy_models=not no_models, densefusion_lists=densefusion_lists)

@@ -2,7 +2,7 @@
 
 import click
 
-from ycbvideo.describe import describe
+from ycbvideo.formats.describe import describe
 
 
 @click.command("info")

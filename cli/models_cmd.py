@@ -13,7 +13,7 @@ def models() -> None:
 @click.option("--only", "names", multiple=True, help="Make only these classes (repeatable), e.g. --only 025_mug.")
 def make_proxies_cmd(out: str, names: tuple[str, ...]) -> None:
     """Write the 21 YCB-Video classes as procedural textured proxy models into OUT (the YCB model layout)."""
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.proxies import make_proxies
 
     made = make_proxies(out, names=list(names) or None)
     click.echo(f"wrote {len(made)} proxy models to {out}")
@@ -34,7 +34,7 @@ def import_cmd(meshes: str, out: str, units: str | None, n_points: int, detect_s
                no_preview: bool) -> None:
     """Turn a folder of meshes (OBJ, PLY, GLB/GLTF, STL; one file or sub-folder per object) into a models folder
     OUT: <name>/textured.obj (or .ply with vertex colours), points.xyz, preview.png; objects.json; models_info.json."""
-    from ycbvideo.model_import import ImportConfig, import_models
+    from ycbvideo.formats.model_import import ImportConfig, import_models
 
     cfg = ImportConfig(meshes, out, units=units, n_points=n_points, detect_symmetry=detect_symmetry,  # type: ignore[arg-type]
                        symmetry_tolerance=symmetry_tolerance, preview=not no_preview)

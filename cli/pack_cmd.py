@@ -16,7 +16,7 @@ import click
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def pack(root, out, frames_per_shard, vertmap, compression, models, workers, quiet) -> None:
     """Pack ROOT's frames (real videos and data_syn) into OUT/shard_*.h5 and OUT/index.json (resumable)."""
-    from ycbvideo.pack import PackConfig, pack_dataset
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
 
     cfg = PackConfig(root=root, out=out, frames_per_shard=frames_per_shard, compression=compression,
                      vertmap=vertmap, models=models, workers=workers)

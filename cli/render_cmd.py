@@ -16,7 +16,7 @@ import click
 def render(folder: str, out: str | None, models: str | None, style: str, every: int) -> None:
     """Render the annotated models of DIR (ROOT/data/NNNN, ROOT/data_syn or a pack) at their poses over DIR's
     images, in each class's colour with the class names: OUT/<frame>-overlay.png, one per frame."""
-    from ycbvideo.overlay import write_folder_overlays
+    from ycbvideo.eval.overlay import write_folder_overlays
 
     written = write_folder_overlays(folder, out=out, models=models, style=style, every=every)  # type: ignore[arg-type]
     click.echo(f"wrote {len(written)} overlays to {written[0].parent}")

@@ -2,7 +2,7 @@
 
 import click
 
-from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
 
 
 @click.command("synth")
@@ -48,10 +48,10 @@ def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplica
     made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address, force=force)
     click.echo(f"made {len(made)} frames; {out}/data_syn holds the set of {n}")
     if bop_out:
-        from ycbvideo.bop import export_bop
-        from ycbvideo.dataset_index import DatasetIndex
+        from ycbvideo.formats.bop.dataset import export_bop
+        from ycbvideo.formats.index import DatasetIndex
 
-        from ycbvideo.models import ModelSet
+        from ycbvideo.models.model_set import ModelSet
 
         res = export_bop(out, bop_out, keys=DatasetIndex(out).syn_frames(), split="train_synt",
                          models=ModelSet.load(models or f"{out}/models"))

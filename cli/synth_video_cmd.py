@@ -2,7 +2,7 @@
 
 import click
 
-from ycbvideo.cameras import YCBV_CAMERA_UW, load_camera
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
 
 
 @click.command("synth-video")
@@ -25,10 +25,10 @@ def synth_video(out, objects, frames, video_id, models, camera, noise, distracto
 
     from synth.noise import DepthNoise
     from synth.video import VideoConfig, synth_video as run
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     if models is None:
-        from ycbvideo.proxies import ensure_proxies
+        from ycbvideo.models.proxies import ensure_proxies
 
         models = str(ensure_proxies(Path(out) / "models"))
     names = tuple(n.strip() for n in objects.split(",") if n.strip())

@@ -1,6 +1,6 @@
 """A torch Dataset mapping YCB-Video frames (ycbvideo records) to PoseCNN training targets.
 
-Item ``i`` reads ``keys[i]`` through the index's ``read`` (``ycbvideo.datasets.open_dataset``: a YCB-Video
+Item ``i`` reads ``keys[i]`` through the index's ``read`` (``ycbvideo.formats.open.open_dataset``: a YCB-Video
 root or a packed dataset), resizes it to the
 network's input size (half-pixel convention: K is scaled with it), and builds the targets
 (``posecnn.targets``). With ``augment``, colours are jittered and the background of synthetic frames
@@ -30,11 +30,11 @@ import cv2
 import numpy as np
 import torch
 
-from ycbvideo.datasets import FrameIndex
+from ycbvideo.formats.open import FrameIndex
 from ycbvideo.errors import BadInputError
-from ycbvideo.frame import Frame
+from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import matrix_to_quat, project
-from ycbvideo.models import ModelSet
+from ycbvideo.models.model_set import ModelSet
 
 from .network import NetworkConfig, normalize_image
 from .targets import center_targets, instance_map, resize_intrinsics, resize_nearest, visible_boxes

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ycbvideo.geometry import axis_angle_to_matrix, backproject, depth_to_points, perturb_pose, pixel_rays
-from ycbvideo.raycast import triangle_scene
+from ycbvideo.geometry.raycast import triangle_scene
 from ycbvideo.validate import check_array
 
 
@@ -256,7 +256,7 @@ def refine_pose(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, raycaster: M
     depth = check_array("depth", depth, (None, None), "f")
     mask = check_array("mask", mask, depth.shape, "b")
     T_init = check_array("T_init", T_init, (4, 4), "fiu", finite=True).astype(np.float64)
-    observed, vu = depth_to_points(depth, K, mask)
+    observed, vu = depth_to_points(K, depth, mask)
     if len(observed) > cfg.max_points:
         pick = np.linspace(0, len(observed) - 1, cfg.max_points).round().astype(np.int64)
         observed, vu = observed[pick], vu[pick]

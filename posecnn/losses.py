@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.objects import ObjectSet, SymmetryConvention
+from ycbvideo.models.objects import ObjectSet, SymmetryConvention
 
 
 def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.validate import check_known_fields
 
 from .roi_align import roi_align
 
@@ -117,10 +118,7 @@ class NetworkConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "NetworkConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise BadInputError("network config", f"unknown fields {unknown}")
+        check_known_fields(cls, d, "network config")
         return cls(**d)
 
 

@@ -13,9 +13,9 @@ import dataclasses
 import logging
 from typing import Any
 
-from ycbvideo.datasets import FrameIndex
+from ycbvideo.formats.open import FrameIndex
 from ycbvideo.errors import BadInputError
-from ycbvideo.objects import ObjectSet, check_convention
+from ycbvideo.models.objects import ObjectSet, check_convention
 
 LOG = logging.getLogger("posecnn")
 

@@ -1,4 +1,4 @@
-"""PoseCNN inference: frames -> predicted poses in ycbvideo.predictions' format, optionally ICP-refined.
+"""PoseCNN inference: frames -> predicted poses in ycbvideo.eval.predictions' format, optionally ICP-refined.
 
 Per image: the semantic scores' argmax over the background and the object set's classes gives the labels,
 Hough voting (posecnn.hough) gives every instance it finds (several per class where the votes support
@@ -21,13 +21,13 @@ from typing import Literal
 import numpy as np
 import torch
 
-from ycbvideo.datasets import FrameIndex, open_dataset
+from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.frame import Frame
+from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import make_pose, quat_to_matrix
-from ycbvideo.models import ModelSet
-from ycbvideo.objects import ObjectSet
-from ycbvideo.predictions import PredictedObject, Predictions, write_predictions
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.models.objects import ObjectSet
+from ycbvideo.eval.predictions import PredictedObject, Predictions, write_predictions
 
 from .dataset import network_image
 from .hough import HoughConfig, HoughDetections, hough_voting_batch, instance_masks

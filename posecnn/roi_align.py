@@ -1,7 +1,7 @@
 """RoI pooling in plain PyTorch: RoI-align by bilinear sampling with gathers (no compiled extension).
 
 Coordinates: a box ``(x1, y1, x2, y2)`` is in input-image pixels and spans pixel centres inclusively
-(``x2`` is the last column of the object, as ``ycbvideo.frame.boxes_from_label`` gives), so it covers
+(``x2`` is the last column of the object, as ``ycbvideo.formats.frame.boxes_from_label`` gives), so it covers
 the continuous extent ``[x1 - 0.5, x2 + 0.5]``. A feature map at ``spatial_scale`` s (1/8, 1/16) has
 feature pixel j covering image extent ``[j / s - 0.5, (j + 1) / s - 0.5]``.
 

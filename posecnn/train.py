@@ -38,7 +38,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,14 +47,14 @@ import torch
 import torch.distributed as dist
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.datasets import FrameIndex, open_dataset
+from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.matching import matched_poses
-from ycbvideo.metrics import auc, instance_errors
-from ycbvideo.models import ModelSet
-from ycbvideo.objects import ObjectSet
+from ycbvideo.eval.matching import matched_poses
+from ycbvideo.eval.metrics import auc, instance_errors
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.models.objects import ObjectSet
 from ycbvideo.provenance import versions
-from ycbvideo.validate import read_json_file
+from ycbvideo.validate import check_known_fields, read_json_file
 
 from .dataset import DataConfig, PoseCNNDataset, mixed_keys
 from .hough import HoughConfig
@@ -147,18 +147,12 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
         """From a plain dict (config.json, a checkpoint); nested configs as dicts; unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise BadInputError("train config", f"unknown fields {unknown} (known: {sorted(known)})")
+        check_known_fields(cls, d, "train config")
         d = dict(d)
         nested = {"data_config": DataConfig, "loss": LossConfig, "hough": HoughConfig}
         for name, typ in nested.items():
             if isinstance(d.get(name), dict):
-                sub_known = {f.name for f in fields(typ)}
-                bad = sorted(set(d[name]) - sub_known)
-                if bad:
-                    raise BadInputError(f"train config {name}", f"unknown fields {bad}")
+                check_known_fields(typ, d[name], f"train config {name}")
                 d[name] = typ(**d[name])
         if "lr_milestones" in d:
             d["lr_milestones"] = tuple(d["lr_milestones"])

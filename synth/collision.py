@@ -41,8 +41,8 @@ class CollisionShape:
 
     @cached_property
     def grid(self):
-        """The shape's signed distance grid (ycbvideo.sdf.SdfGrid), 1 cm beyond its bounding box."""
-        from ycbvideo.sdf import cached_sdf_grid
+        """The shape's signed distance grid (ycbvideo.models.sdf.SdfGrid), 1 cm beyond its bounding box."""
+        from ycbvideo.models.sdf import cached_sdf_grid
 
         return cached_sdf_grid(self.vertices, self.faces, self.cache_dir, "shape", self.voxel_size, 0.01)
 
@@ -75,7 +75,7 @@ class CollisionShape:
 
     def approx_signed_distance(self, points: np.ndarray) -> np.ndarray:
         """(N,) signed distance (m, negative inside) of N x 3 shape-frame points, trilinear in the grid."""
-        from ycbvideo.sdf import sdf_lookup
+        from ycbvideo.models.sdf import sdf_lookup
 
         return sdf_lookup(self.grid, points, gradient=False)
 
@@ -83,7 +83,7 @@ class CollisionShape:
         """(N,) exact signed distance (m, negative inside) of N x 3 points given in the shape frame."""
         import open3d as o3d
 
-        from ycbvideo.raycast import triangle_scene
+        from ycbvideo.geometry.raycast import triangle_scene
 
         if self._scene is None:
             self._scene = triangle_scene(self.vertices, self.faces)
@@ -98,7 +98,7 @@ class CollisionShape:
         from pathlib import Path
 
         from ycbvideo.atomic import atomic_path
-        from ycbvideo.sdf import mesh_key
+        from ycbvideo.models.sdf import mesh_key
 
         path = None if self.cache_dir is None else Path(self.cache_dir) / f"stable-{mesh_key(self.vertices, self.faces, 0.0, 0.0)[:20]}.npz"
         if path is not None and path.is_file():

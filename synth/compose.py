@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ycbvideo.cameras import Camera
-from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
-from ycbvideo.models import ModelSet
+from ycbvideo.geometry.camera import Camera
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.models.model_set import ModelSet
 from ycbvideo.render.renderer import Shading
 
 from .collision import CollisionShape

@@ -24,8 +24,8 @@ from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, ResourceError, YcbvError, format_bytes
-from ycbvideo.models import ModelSet
-from ycbvideo.dataset_root import attach_object_set
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.formats.root import attach_object_set
 from ycbvideo.provenance import to_jsonable, write_provenance
 
 from .compose import FrameConfig, SceneRenderer, distractor_models, frame_seed, warm_caches
@@ -124,7 +124,7 @@ def prepare_output(cfg: SynthConfig) -> Path:
             raise BadInputError(out, "was made with a different synth config; resume with the same options, rerun with "
                                      "--force to redo every frame, or use a new folder")
     if cfg.models is None:
-        from ycbvideo.proxies import ensure_proxies
+        from ycbvideo.models.proxies import ensure_proxies
 
         models_dir = ensure_proxies(out / "models")
     else:
@@ -150,7 +150,7 @@ def make_one(renderer: SceneRenderer, cfg: SynthConfig, index: int) -> None:
 
 def write_one(cfg: SynthConfig, index: int, frame) -> int:
     """Write frame ``index`` (meta.mat last); a full disk becomes a ResourceError. Returns ``index``."""
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.formats.native import write_frame
 
     try:
         write_frame(frame_prefix(cfg.out, index), frame)

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.cameras import YCBV_CAMERA_UW, Camera
-from ycbvideo.dataset_root import attach_object_set
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
+from ycbvideo.formats.root import attach_object_set
 from ycbvideo.errors import BadInputError
-from ycbvideo.frame import Frame, ObjectAnnotation, projected_box
-from ycbvideo.models import ModelSet
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.models.model_set import ModelSet
 from ycbvideo.provenance import write_provenance
 from ycbvideo.render.lights import Light
 
@@ -186,7 +186,7 @@ def _render_video(models: ModelSet, cfg: VideoConfig, out: Path, vdir: Path, pro
     whose meta.mat is missing."""
     from ycbvideo.progress import progress_bar
 
-    from ycbvideo.ycbv_format import frame_file, write_frame
+    from ycbvideo.formats.native import frame_file, write_frame
 
     sr = SceneRenderer(models, FrameConfig(cfg.camera, depth_noise=None, distractor_models=cfg.distractor_models))
     try:

@@ -46,6 +46,6 @@ def mesh_offsets(shared_data: Path) -> dict[str, np.ndarray]:
 def real_models(sample_root: Path, shared_data: Path, mesh_offsets):
     """ModelSet of the sample's three objects: points.xyz from the sample, meshes from ycb_meshes
     shifted into the model frame."""
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     return ModelSet.load(sample_root / "models", mesh_root=shared_data / "ycb_meshes", mesh_translations=mesh_offsets)

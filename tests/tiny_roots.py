@@ -1,4 +1,4 @@
-"""Tiny YCB-Video roots for tests: 8 x 8 frames written by ycbvideo.ycbv_format, sparse model points,
+"""Tiny YCB-Video roots for tests: 8 x 8 frames written by ycbvideo.formats.native, sparse model points,
 and cameras moving on known paths around static objects."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ycbvideo.classes import class_name
-from ycbvideo.frame import Frame, ObjectAnnotation
+from ycbvideo.models.classes import class_name
+from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose
-from ycbvideo.image_sets import write_classes, write_frame_list
-from ycbvideo.models import write_points_xyz
-from ycbvideo.ycbv_format import write_frame
+from ycbvideo.formats.image_sets import write_classes, write_frame_list
+from ycbvideo.models.model_set import write_points_xyz
+from ycbvideo.formats.native import write_frame
 
 K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
 #: 8 corners of a 10 cm cube: a 1 cm shift leaves each corner nearest to its own original.

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import write_text_atomic
+from ycbvideo.atomic import write_text_atomic
 
 TRACKED_PACKAGES = ("ycbv", "numpy", "scipy", "opencv-python-headless", "trimesh", "pyrender-maintained",
                     "open3d-cpu", "torch", "h5py")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from typing import Iterator
 
-from .errors import ResourceError
+from ycbvideo.errors import ResourceError
 
 
 @contextlib.contextmanager

@@ -32,8 +32,8 @@ import re
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
 
-from .atomic import write_text_atomic
-from .errors import BadInputError, ResourceError
+from ycbvideo.atomic import write_text_atomic
+from ycbvideo.errors import BadInputError, ResourceError
 
 LOCK_NAME = ".ycbv.lock"
 MANIFEST_NAME = ".ycbv-inputs.json"
@@ -125,7 +125,7 @@ def remove_temporaries(folder: str | Path, recursive: bool = True) -> list[Path]
 
 def digest(value: Any) -> str:
     """SHA-256 (hex) of a JSON-able value (dataclasses, paths and numpy values converted), keys sorted."""
-    from .provenance import to_jsonable
+    from ycbvideo.provenance import to_jsonable
 
     text = json.dumps(to_jsonable(value), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

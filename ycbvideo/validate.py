@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import BadInputError
+from ycbvideo.errors import BadInputError
 
 
 def check_array(
@@ -45,7 +45,7 @@ def read_json_file(path: str | Path, what: str = "") -> Any:
     "extrinsic file"), BadInputError naming it where it is not valid UTF-8 JSON."""
     import json
 
-    from .errors import MissingFileError
+    from ycbvideo.errors import MissingFileError
 
     path = Path(path)
     if not path.is_file():
@@ -54,3 +54,14 @@ def read_json_file(path: str | Path, what: str = "") -> Any:
         return json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BadInputError(path, f"not valid JSON ({e})") from None
+
+
+def check_known_fields(record_type: type, data: dict, where: str) -> None:
+    """Raise BadInputError naming ``where`` where ``data`` has a key that is not a field of the dataclass
+    ``record_type`` (a config read back from JSON or a checkpoint: a typo must not pass silently)."""
+    from dataclasses import fields
+
+    known = {f.name for f in fields(record_type)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise BadInputError(where, f"unknown fields {unknown} (known: {sorted(known)})")

@@ -42,13 +42,13 @@ def open_pose_tool(
         host, port: where to listen (port 0: any free port).
         verbose: log every request.
     """
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     video = Path(video)
     rgbd = read_rgbd_frame(video, frame, camera, factor_depth)
     init_path = Path(init_path) if init_path is not None else video / "init.json"
-    from ycbvideo.frame import parse_instance_key
-    from ycbvideo.objects import load_models_folder_set
+    from ycbvideo.formats.frame import parse_instance_key
+    from ycbvideo.models.objects import load_models_folder_set
 
     object_set = load_models_folder_set(models_dir)
     init = read_init_json(init_path, object_set) if init_path.is_file() else None

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.frame import Frame
+from ycbvideo.formats.frame import Frame
 
 from ..video import open_video
 
@@ -28,7 +28,7 @@ def read_rgbd_frame(video: str | Path, frame: int = 1, camera: str | Path | None
 def read_object_list(video: str | Path) -> list[str]:
     """The objects in the folder's ``objects.txt`` (one model name a line; a name repeated for several
     copies), as instance keys ("my_cup", "my_cup#1"), or [] where there is none."""
-    from ycbvideo.frame import instance_key
+    from ycbvideo.formats.frame import instance_key
 
     path = Path(video) / "objects.txt"
     if not path.is_file():

@@ -27,17 +27,17 @@ from annotate.correspondences import (
     write_init_json,
 )
 from annotate.refine import RefineConfig, refine_frame
-from ycbvideo.frame import parse_instance_key
+from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.errors import BadInputError
-from ycbvideo.frame import Frame
+from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import inverse, project, rotation_angle
-from ycbvideo.overlay import STYLES, annotation_overlay, class_color
+from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
 
 from .poses import NudgeMode, ViewCamera, model_view_cameras, nudge_pose
 
 if TYPE_CHECKING:
-    from ycbvideo.sdf import SdfGrid
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.sdf import SdfGrid
+    from ycbvideo.models.model_set import ModelSet
     from ycbvideo.render import Renderer, RenderResult
 
 ClickTarget = Literal["frame", "model"]
@@ -180,7 +180,7 @@ class ToolSession:
              config: ToolConfig = ToolConfig(), init: InitPoses | None = None) -> "ToolSession":
         """A session with its own Renderer of the ``names`` models; create it in the thread that will
         call the session (the OpenGL context belongs to it)."""
-        from ycbvideo.models import ModelSet
+        from ycbvideo.models.model_set import ModelSet
         from ycbvideo.render import Renderer
 
         subset = ModelSet([models[m] for m in dict.fromkeys(_model(n) for n in names)], models.root, models.objects)
@@ -345,7 +345,7 @@ class ToolSession:
 
     def grid(self, name: str) -> "SdfGrid":
         """The object's SDF grid (computed, or read from the cache, on first use)."""
-        from ycbvideo.sdf import model_sdf
+        from ycbvideo.models.sdf import model_sdf
 
         if name not in self._grids:
             self._grids[name] = model_sdf(self.models[_model(name)], self.config.sdf_cache, self.config.sdf_voxel_size)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from ycbvideo.sdf import SdfGrid, compute_sdf_grid
+from ycbvideo.models.sdf import SdfGrid, compute_sdf_grid
 from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose
 
 K_SMALL = np.array([[240.0, 0.0, 79.5], [0.0, 240.0, 59.5], [0.0, 0.0, 1.0]])  # 160 x 120

@@ -10,10 +10,10 @@ import pytest
 
 from annotate.units import check_depth_units, depth_ratio
 from annotate.video import open_video, parse_depth_scale
-from ycbvideo.cameras import load_camera
+from ycbvideo.geometry.camera import load_camera
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.geometry import make_pose
-from ycbvideo.ycbv_format import write_color, write_depth
+from ycbvideo.formats.native import write_color, write_depth
 
 K = np.array([[618.0, 0.0, 320.5], [0.0, 619.0, 240.25], [0.0, 0.0, 1.0]])
 DIST = [0.1, -0.2, 0.001, 0.002, 0.05]

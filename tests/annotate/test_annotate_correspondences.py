@@ -14,8 +14,8 @@ from annotate.correspondences import (
 )
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.geometry import make_pose, matrix_to_quat, project, transform_points
-from ycbvideo.metrics import add_distance
-from ycbvideo.ycbv_format import read_frame
+from ycbvideo.eval.metrics import add_distance
+from ycbvideo.formats.native import read_frame
 
 K = np.array([[500.0, 0, 80], [0, 500.0, 60], [0, 0, 1]])
 
@@ -152,14 +152,14 @@ def test_init_json_quaternion_and_3x4_forms():
     ([{"name": "025_mug", "T_cam_from_obj": [["a"] * 4] * 4}], "list of numbers", BadInputError),
 ])
 def test_init_json_errors_name_the_field(objects, where, error):
-    from ycbvideo.objects import ObjectSet
+    from ycbvideo.models.objects import ObjectSet
 
     with pytest.raises(error, match=where):
         init_from_dict({"format": "ycbv-init", "version": 1, "objects": objects}, objects=ObjectSet.ycbv())
 
 
 def test_init_json_instances_of_any_object_set(tmp_path):
-    from ycbvideo.objects import ObjectSet
+    from ycbvideo.models.objects import ObjectSet
 
     objects = ObjectSet.from_names(["my_cup", "my_box"])
     T = np.eye(4)

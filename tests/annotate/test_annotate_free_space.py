@@ -9,9 +9,9 @@ import trimesh
 from annotate.free_space import DepthView, free_space_terms, resting_above, support_terms, surface_samples, violations
 from annotate.gauss_newton import increment_pose
 from annotate.truth import surface_distances, surface_scene
-from ycbvideo.metrics import add_distance as add_errors
+from ycbvideo.eval.metrics import add_distance as add_errors
 from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose
-from ycbvideo.sdf import compute_sdf_grid
+from ycbvideo.models.sdf import compute_sdf_grid
 
 K = np.array([[500.0, 0.0, 159.5], [0.0, 500.0, 119.5], [0.0, 0.0, 1.0]])
 PLANE = np.array([0.0, 0.0, 1.0, 0.0])  # z = 0 in frame x, normal up

@@ -12,7 +12,7 @@ from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, sampled_po
 from annotate_scenes import K_SMALL, SIZE_SMALL, orbit, proxy_scene, render_depth
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse, perturb_pose
-from ycbvideo.metrics import add_distance
+from ycbvideo.eval.metrics import add_distance
 
 N_FRAMES = 24
 

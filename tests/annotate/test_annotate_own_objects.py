@@ -11,8 +11,8 @@ import trimesh
 
 from annotate.pipeline import AnnotateConfig, run_annotate
 from annotate.simulated_init import write_perturbed_init
-from ycbvideo.cameras import Camera
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.geometry.camera import Camera
+from ycbvideo.formats.index import DatasetIndex
 
 OBJECTS = ("my_box", "my_can", "my_can", "my_block", "my_tube")
 
@@ -20,8 +20,8 @@ OBJECTS = ("my_box", "my_can", "my_can", "my_block", "my_tube")
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.model_import import ImportConfig, import_models
-    from ycbvideo.models import ModelSet
+    from ycbvideo.formats.model_import import ImportConfig, import_models
+    from ycbvideo.models.model_set import ModelSet
 
     root = tmp_path_factory.mktemp("own")
     (root / "meshes").mkdir()
@@ -81,7 +81,7 @@ def test_the_cans_unobservable_spin_stays_at_the_manual_pose(annotated):
     manual pose's spin (the fits moved only what the depth supports); its surface still fits (ADD-S < 2 mm)."""
     from annotate.correspondences import read_init_json
     from ycbvideo.geometry import matrix_to_quat
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     root, init_path, res = annotated
     objects = ModelSet.load(root / "models").objects

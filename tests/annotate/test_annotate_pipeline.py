@@ -13,8 +13,8 @@ import pytest
 
 from annotate.pipeline import AnnotateConfig, run_annotate
 from annotate.simulated_init import write_perturbed_init
-from ycbvideo.cameras import Camera
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.geometry.camera import Camera
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError
 
 OBJECTS = ("003_cracker_box", "004_sugar_box", "008_pudding_box", "010_potted_meat_can")
@@ -23,7 +23,7 @@ OBJECTS = ("003_cracker_box", "004_sugar_box", "008_pudding_box", "010_potted_me
 @pytest.fixture(scope="module")
 def sim_video(tmp_path_factory):
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.proxies import make_proxies
 
     root = tmp_path_factory.mktemp("annot")
     models = make_proxies(root / "models", names=list(OBJECTS))
@@ -114,7 +114,7 @@ def test_cli_prints_the_errors_per_stage(sim_video, tmp_path):
 def test_many_videos_locally_and_on_ray(sim_video, tmp_path):
     from annotate.batch import parse_videos
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     assert parse_videos("0000-0002,7") == ["0000", "0001", "0002", "0007"]
     with pytest.raises(BadInputError):
@@ -162,7 +162,7 @@ def _mm_copy(src, dst):
     """The video with its depth PNGs in millimetres (as most RGB-D cameras write them)."""
     import shutil
 
-    from ycbvideo.ycbv_format import read_depth, write_depth
+    from ycbvideo.formats.native import read_depth, write_depth
 
     dst.mkdir(parents=True)
     shutil.copyfile(src / "camera.json", dst / "camera.json")  # intrinsics only: no factor_depth in it
@@ -182,8 +182,8 @@ def test_millimetre_depth_with_camera_factor_gives_the_same_poses(annotated, sim
         run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "wrong"), init=cfg.init), progress=False)
     again = run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "o"), init=cfg.init,
                                         camera=str(tmp_path / "cam_mm.json")), progress=False)
-    from ycbvideo.metrics import add_distance as add_errors
-    from ycbvideo.models import ModelSet
+    from ycbvideo.eval.metrics import add_distance as add_errors
+    from ycbvideo.models.model_set import ModelSet
 
     models = ModelSet.load(cfg.models)
     for j, name in enumerate(res.names):

@@ -7,12 +7,12 @@ import pytest
 
 from annotate.plane import fit_support_plane, plane_distance
 from annotate.refine import RefineConfig, refine_frame, refine_poses
-from ycbvideo.sdf import model_sdf
+from ycbvideo.models.sdf import model_sdf
 from annotate_scenes import K_SMALL, cam_poses, orbit, proxy_scene, render_depth
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, perturb_pose
-from ycbvideo.metrics import add_distance, adds_distance
-from ycbvideo.ycbv_format import read_frame
+from ycbvideo.eval.metrics import add_distance, adds_distance
+from ycbvideo.formats.native import read_frame
 
 
 def offset_pose(T: np.ndarray, rng: np.random.Generator, translation: float, angle: float) -> np.ndarray:

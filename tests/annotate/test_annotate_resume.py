@@ -13,7 +13,7 @@ import pytest
 from annotate.correspondences import read_init_json, write_init_json
 from annotate.pipeline import AnnotateConfig, run_annotate
 from annotate.simulated_init import write_perturbed_init
-from ycbvideo.cameras import Camera
+from ycbvideo.geometry.camera import Camera
 
 OBJECTS = ("003_cracker_box", "004_sugar_box")
 
@@ -21,7 +21,7 @@ OBJECTS = ("003_cracker_box", "004_sugar_box")
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):
     from synth.video import VideoConfig, synth_video
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.proxies import make_proxies
 
     root = tmp_path_factory.mktemp("annot_resume")
     models = make_proxies(root / "models", names=list(OBJECTS))

@@ -9,7 +9,7 @@ from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_po
 from annotate_scenes import K_SMALL, SIZE_SMALL, orbit, proxy_scene, render_depth
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, depth_to_points, inverse, make_pose, rotation_angle
-from ycbvideo.metrics import add_distance
+from ycbvideo.eval.metrics import add_distance
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +65,7 @@ def test_tracking_recovers_from_a_poor_prediction(sequence):
     _, scene, depths, truth = sequence
     rays, sl = pixel_rays(K_SMALL, *SIZE_SMALL, 1)
     pts = sampled_points(depths[12], rays, sl)
-    np.testing.assert_allclose(np.sort(pts[:, 2]), np.sort(depth_to_points(depths[12], K_SMALL)[0][:, 2]))
+    np.testing.assert_allclose(np.sort(pts[:, 2]), np.sort(depth_to_points(K_SMALL, depths[12])[0][:, 2]))
     start = truth[12] @ make_pose(axis_angle_to_matrix([0.0, np.deg2rad(2), 0.0]), [0.01, 0.0, 0.0])
     fit = track_frame(pts, scene, start, TrackingConfig(rounds=5, iterations=4))
     t, r = pose_errors(fit.T_world_from_cam[None], truth[12][None])

@@ -25,10 +25,10 @@ from annotate.webtool.poses import look_at
 from webtool_video import OBJECTS, VIEW_SIZE, RenderedVideo, make_test_video, pick_pairs
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.geometry import transform_points
-from ycbvideo.metrics import add_distance
-from ycbvideo.models import ModelSet
-from ycbvideo.overlay import class_color
-from ycbvideo.classes import class_id
+from ycbvideo.eval.metrics import add_distance
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.eval.overlay import class_color
+from ycbvideo.models.classes import class_id
 
 BOX, BOTTLE = OBJECTS
 REPO = Path(__file__).resolve().parents[2]
@@ -464,9 +464,9 @@ def test_real_frame_from_a_perturbed_init_json_refines_to_the_annotation(shared_
     meshes): start from an init.json 1 cm and 5 degrees off the annotated poses, refine through the API."""
     from annotate.correspondences import InitObject, InitPoses, write_init_json
     from annotate.webtool import ToolServer, ToolSession
-    from ycbvideo.classes import class_name
+    from ycbvideo.models.classes import class_name
     from ycbvideo.geometry import axis_angle_to_matrix
-    from ycbvideo.ycbv_format import read_meta
+    from ycbvideo.formats.native import read_meta
 
     video = shared_data / "ycbv_sample" / "data" / "0000"
     meta = read_meta(video / "000001-meta.mat", vertmap=False)

@@ -15,10 +15,10 @@ from annotate.correspondences import read_init_json
 from annotate.webtool import ToolConfig, open_pose_tool
 from cdp_client import CHROMIUM, Browser
 from webtool_video import OBJECTS, VIEW_SIZE, make_test_video, pick_pairs
-from ycbvideo.classes import class_id
-from ycbvideo.metrics import add_distance
-from ycbvideo.models import ModelSet
-from ycbvideo.overlay import class_color
+from ycbvideo.models.classes import class_id
+from ycbvideo.eval.metrics import add_distance
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.eval.overlay import class_color
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
 BOX, BOTTLE = OBJECTS

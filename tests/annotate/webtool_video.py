@@ -53,10 +53,10 @@ def make_test_video(root: Path) -> RenderedVideo:
     import trimesh
 
     from annotate.webtool.poses import look_at, model_view_cameras
-    from ycbvideo.frame import Frame, ObjectAnnotation
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.formats.frame import Frame, ObjectAnnotation
+    from ycbvideo.models.proxies import make_proxies
     from ycbvideo.render import Renderer
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.formats.native import write_frame
 
     models = make_proxies(root / "models", names=OBJECTS)
     T_cam_from_world = look_at(np.array([0.05, -0.75, 0.55]), np.array([0.0, 0.0, 0.07]), np.array([0.0, 0.0, 1.0]))

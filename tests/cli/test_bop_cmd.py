@@ -11,7 +11,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parents[1] / "ycbvideo"))
 import bop_scenes  # noqa: E402
 
-from ycbvideo.dataset_index import DatasetIndex  # noqa: E402
+from ycbvideo.formats.index import DatasetIndex  # noqa: E402
 
 
 def ycbv(*args: str) -> subprocess.CompletedProcess:

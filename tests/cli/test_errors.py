@@ -12,7 +12,7 @@ import pytest
 
 from cli.main import main
 from ycbvideo.errors import BadInputError, ResourceError, error_from_os_error, format_bytes
-from ycbvideo.ycbv_format import write_color, write_depth
+from ycbvideo.formats.native import write_color, write_depth
 
 W, H = 32, 24
 
@@ -36,7 +36,7 @@ def one_error_line(err: str) -> str:
 @pytest.fixture(scope="module")
 def video(tmp_path_factory) -> Path:
     """A two-frame RGB-D video (32 x 24), its camera.json, a models folder and a good init.json."""
-    from ycbvideo.proxies import make_proxies
+    from ycbvideo.models.proxies import make_proxies
 
     root = tmp_path_factory.mktemp("errvid")
     v = root / "video"
@@ -150,7 +150,7 @@ def test_os_errors_map_to_the_codes():
 def test_disk_full_while_writing_a_png_is_exit_5(tmp_path, monkeypatch):
     import cv2
 
-    import ycbvideo.ycbv_format as fmt
+    import ycbvideo.formats.native as fmt
 
     monkeypatch.setattr(cv2, "imwrite", lambda *a, **k: False)
     import ycbvideo.errors as errors
@@ -166,7 +166,7 @@ def test_disk_full_while_writing_a_png_is_exit_5(tmp_path, monkeypatch):
 
 
 def test_enospc_at_the_cli_boundary_is_exit_5(capsys, video, tmp_path, monkeypatch):
-    import ycbvideo.proxies as proxies
+    import ycbvideo.models.proxies as proxies
 
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "m" / "x.obj"))
@@ -182,7 +182,7 @@ def test_small_preflight_need_is_in_mb(tmp_path, monkeypatch):
 
     from synth.run import SynthConfig, check_disk
     from synth.compose import FrameConfig
-    from ycbvideo.cameras import YCBV_CAMERA_UW
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW
 
     monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**9, 10**9 - 1000, 1000))
     with pytest.raises(ResourceError) as e:

@@ -11,10 +11,10 @@ import scipy.io
 from tiny_roots import make_root
 
 from cli.main import main
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
-from ycbvideo.image_sets import write_frame_list
-from ycbvideo.predictions import PredictedObject, write_bop_csv, write_predictions
+from ycbvideo.formats.image_sets import write_frame_list
+from ycbvideo.eval.predictions import PredictedObject, write_bop_csv, write_predictions
 
 TURN_Z = make_pose(axis_angle_to_matrix([0.0, 0.0, np.pi]), np.zeros(3))
 

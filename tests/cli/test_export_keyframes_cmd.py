@@ -7,8 +7,8 @@ import json
 from test_eval_cmd import ground_truth_predictions, run
 from tiny_roots import make_root
 
-from ycbvideo.image_sets import read_frame_list
-from ycbvideo.predictions import write_predictions
+from ycbvideo.formats.image_sets import read_frame_list
+from ycbvideo.eval.predictions import write_predictions
 
 
 def test_export_by_motion_then_evaluate(tmp_path, capsys):

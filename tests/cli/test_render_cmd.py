@@ -13,7 +13,7 @@ from PIL import Image
 from scipy.ndimage import binary_dilation, binary_erosion
 
 from cli.main import main
-from ycbvideo.overlay import PALETTE, class_color
+from ycbvideo.eval.overlay import PALETTE, class_color
 
 SAMPLE_FILES = ("color.png", "depth.png", "label.png", "meta.mat", "box.txt")
 
@@ -57,7 +57,7 @@ def test_palette_has_21_distinct_colours():
 
 
 def test_overlay_functions_blend_outline_and_name():
-    from ycbvideo.overlay import annotation_overlay, overlay_silhouettes
+    from ycbvideo.eval.overlay import annotation_overlay, overlay_silhouettes
 
     rgb = np.full((40, 60, 3), 100, dtype=np.uint8)
     masks = np.zeros((2, 40, 60), dtype=bool)
@@ -142,7 +142,7 @@ def test_errors_are_one_clear_line(real_root, tmp_path, capsys):
 
 def test_render_of_a_pack_equals_the_png_root(real_root, tmp_path, capsys):
     """``ycbv render`` takes a pack (``ycbv pack`` output) like the root it was packed from: the same pixels."""
-    from ycbvideo.pack import PackConfig, pack_dataset
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
 
     pack_dataset(PackConfig(real_root, tmp_path / "pack", models="copy"), progress=False)
     main(["render", str(real_root / "data" / "0000"), "--out", str(tmp_path / "png")])

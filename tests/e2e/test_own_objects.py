@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from ycbvideo.datasets import open_dataset
-from ycbvideo.metrics import add_and_adds
-from ycbvideo.models import ModelSet
+from ycbvideo.formats.open import open_dataset
+from ycbvideo.eval.metrics import add_and_adds
+from ycbvideo.models.model_set import ModelSet
 
 pytestmark = pytest.mark.timeout(1200)
 

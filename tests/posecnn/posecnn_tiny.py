@@ -14,7 +14,7 @@ OWN_SLOTS = ("wedge", "tube", "wedge")
 
 def own_objects():
     """The ObjectSet of OWN_IDS."""
-    from ycbvideo.objects import ObjectInfo, ObjectSet
+    from ycbvideo.models.objects import ObjectInfo, ObjectSet
 
     return ObjectSet([ObjectInfo(i, n, symmetric=n in OWN_SYMMETRIC) for n, i in OWN_IDS.items()], source="own")
 
@@ -26,11 +26,11 @@ def write_tiny_root(root, n_frames: int = 8, slots=TINY_CLASSES, objects=None):
     (written as models/objects.json) whose ids the frames use; None: the YCB-Video set (no file)."""
     import numpy as np
 
-    from ycbvideo.classes import class_id
-    from ycbvideo.frame import Frame, ObjectAnnotation
+    from ycbvideo.models.classes import class_id
+    from ycbvideo.formats.frame import Frame, ObjectAnnotation
     from ycbvideo.geometry import axis_angle_to_matrix, backproject, inverse, make_pose
-    from ycbvideo.models import write_points_xyz
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.models.model_set import write_points_xyz
+    from ycbvideo.formats.native import write_frame
 
     H, W = 48, 32 * len(slots)
     K = np.array(TINY_K)

@@ -8,7 +8,7 @@ import sys
 
 from posecnn_tiny import TINY_NET
 
-from ycbvideo.predictions import read_predictions
+from ycbvideo.eval.predictions import read_predictions
 
 
 def run_ycbv(*args: str) -> subprocess.CompletedProcess:

@@ -11,12 +11,12 @@ from posecnn.dataset import DataConfig, PoseCNNDataset, mixed_keys
 from posecnn.hough import hough_voting
 from posecnn.network import NetworkConfig, normalize_image
 from posecnn.targets import center_targets, instance_map, resize_intrinsics, resize_nearest, visible_boxes
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError
-from ycbvideo.frame import Frame, ObjectAnnotation
+from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import backproject, inverse, make_pose, matrix_to_quat, project, axis_angle_to_matrix
-from ycbvideo.models import ModelSet, write_points_xyz
-from ycbvideo.ycbv_format import write_frame
+from ycbvideo.models.model_set import ModelSet, write_points_xyz
+from ycbvideo.formats.native import write_frame
 from posecnn_tiny import OWN_IDS
 
 CPU = NetworkConfig.cpu()

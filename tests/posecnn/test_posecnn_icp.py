@@ -8,10 +8,10 @@ import pytest
 import trimesh
 
 from posecnn.icp import ICPConfig, MeshRaycaster, alignment, refine_pose
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.metrics import add_distance, adds_distance
+from ycbvideo.eval.metrics import add_distance, adds_distance
 
 K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
 H, W = 120, 160
@@ -88,7 +88,7 @@ def test_icp_lowers_add_from_2cm_10deg_on_noisy_raycast_depth(noisy_scene):
 def _obs(depth, mask):
     from ycbvideo.geometry import depth_to_points
 
-    pts, vu = depth_to_points(depth, K, mask)
+    pts, vu = depth_to_points(K, depth, mask)
     return vu[:, ::-1].astype(np.float64), pts
 
 

@@ -20,10 +20,10 @@ from posecnn.losses import (
     shape_match_loss,
     symmetric_classes,
 )
-from ycbvideo.classes import class_id
+from ycbvideo.models.classes import class_id
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix
-from ycbvideo.objects import ObjectInfo, ObjectSet
+from ycbvideo.models.objects import ObjectInfo, ObjectSet
 
 Q_ID = torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
 

@@ -5,9 +5,9 @@ import json
 
 import numpy as np
 
-from ycbvideo.evaluation import EvalConfig, run_evaluation
-from ycbvideo.image_sets import write_frame_list
-from ycbvideo.pack import PackConfig, pack_dataset
+from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
+from ycbvideo.formats.image_sets import write_frame_list
+from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
 
 
 def test_train_predict_eval_on_shards_equal_the_png_root(tiny_root, tiny_config, tmp_path):

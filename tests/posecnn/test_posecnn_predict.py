@@ -13,10 +13,10 @@ from posecnn.icp import MeshRaycaster
 from posecnn.predict import NetworkPrediction, PredictConfig, load_model, poses_of, refine_objects, run_predict
 from posecnn.train import train
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.frame import Frame
+from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
-from ycbvideo.metrics import add_distance
-from ycbvideo.predictions import PredictedObject, read_predictions
+from ycbvideo.eval.metrics import add_distance
+from ycbvideo.eval.predictions import PredictedObject, read_predictions
 from posecnn_tiny import own_objects
 
 
@@ -53,7 +53,7 @@ def test_predict_writes_readable_predictions(tiny_root, tiny_config, tmp_path):
         load_model(tmp_path / "bad.pt")
     with pytest.raises(BadInputError, match="models"):
         from posecnn.predict import predict_dataset
-        from ycbvideo.dataset_index import DatasetIndex
+        from ycbvideo.formats.index import DatasetIndex
 
         predict_dataset(model, DatasetIndex(tiny_root), keys, PredictConfig(refine="icp"))
 

@@ -13,7 +13,7 @@ from posecnn_tiny import TINY_NET, own_objects
 
 from posecnn.dataset import DataConfig
 from posecnn.train import TrainConfig, load_train_config, lr_factor, segmentation_iou, split_keys, train
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError
 
 def test_resume_reproduces_the_uninterrupted_losses(tiny_root, tiny_config, tmp_path):

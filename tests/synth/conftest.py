@@ -14,7 +14,7 @@ def write_primitive_models(out: Path, names: list[str]) -> Path:
     import trimesh
 
     from synth.scenery import _textured, noise_texture
-    from ycbvideo.models import write_points_xyz
+    from ycbvideo.models.model_set import write_points_xyz
 
     rng = np.random.default_rng(0)
     for i, name in enumerate(names):
@@ -34,7 +34,7 @@ def write_primitive_models(out: Path, names: list[str]) -> Path:
 
 @pytest.fixture(scope="session")
 def primitive_models(tmp_path_factory) -> Path:
-    from ycbvideo.classes import CLASS_NAMES
+    from ycbvideo.models.classes import CLASS_NAMES
 
     return write_primitive_models(tmp_path_factory.mktemp("prim_models"), list(CLASS_NAMES[:10]))
 

@@ -15,11 +15,11 @@ from synth.collision import CollisionShape, penetration
 from synth.compose import FrameConfig, frame_seed
 from synth.run import SynthConfig, done_indices, estimate_bytes, run_synth
 from synth.scene import SceneConfig
-from ycbvideo.cameras import load_camera
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.geometry.camera import load_camera
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError, ResourceError
 from ycbvideo.geometry import inverse, project
-from ycbvideo.models import ModelSet
+from ycbvideo.models.model_set import ModelSet
 
 N = 6
 
@@ -107,7 +107,7 @@ def test_the_run_cached_every_shape_once_before_its_workers(synth_set, primitive
         raise AssertionError("computed again instead of read from the cache")
 
     monkeypatch.setattr(CollisionShape, "_compute_stable_poses", no_compute)
-    monkeypatch.setattr("ycbvideo.sdf.compute_sdf_grid", no_compute)
+    monkeypatch.setattr("ycbvideo.models.sdf.compute_sdf_grid", no_compute)
     for shape in [*shapes.values(), *distractors]:
         assert len(shape.stable_poses[1]) >= 1 and shape.grid.values.size > 0
 
@@ -196,7 +196,7 @@ def test_duplicates_place_second_instances_and_leave_other_scenes_alone(synth_se
     from synth.compose import collision_shapes
     from synth.run import cache_dir
     from synth.scene import sample_scene
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     shapes, distractors, _ = collision_shapes(ModelSet.load(str(primitive_models)), synth_set.frame, str(cache_dir(synth_set.out)))
     names = sorted(shapes)
@@ -226,7 +226,7 @@ def test_distractors_from_another_object_set(tmp_path, primitive_models, small_c
     from synth.compose import SceneRenderer
     from synth.scene import SceneConfig
     from tests.synth.conftest import write_primitive_models
-    from ycbvideo.models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
     others = write_primitive_models(tmp_path / "others", ["spare_box", "spare_can"])
     models = ModelSet.load(primitive_models)

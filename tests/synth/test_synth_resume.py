@@ -15,8 +15,8 @@ import pytest
 from synth.compose import FrameConfig, frame_seed
 from synth.run import SynthConfig, done_indices, run_synth
 from synth.scene import SceneConfig
-from ycbvideo.cameras import load_camera
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.geometry.camera import load_camera
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError
 from ycbvideo.resume import LOCK_NAME, lock_holder
 

@@ -8,9 +8,9 @@ import pytest
 
 from synth.compose import FrameConfig, SceneRenderer, frame_seed
 from synth.scene import SceneConfig
-from ycbvideo.cameras import YCBV_CAMERA_UW
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW
 from ycbvideo.errors import BadInputError
-from ycbvideo.models import ModelSet
+from ycbvideo.models.model_set import ModelSet
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ycbvideo.frame import Frame, ObjectAnnotation
+from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.image_sets import write_frame_list
-from ycbvideo.models import write_points_xyz
-from ycbvideo.objects import ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, object_info_from_points
+from ycbvideo.formats.image_sets import write_frame_list
+from ycbvideo.models.model_set import write_points_xyz
+from ycbvideo.models.objects import ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, object_info_from_points
 
 W, H = 160, 120
 K = np.array([[200.0, 0.0, 79.5], [0.0, 200.0, 59.5], [0.0, 0.0, 1.0]])
@@ -81,10 +81,10 @@ def scene_poses() -> list[list[tuple[str, np.ndarray]]]:
 def write_root(root: Path) -> tuple[ObjectSet, list[str]]:
     """A YCB-Video root of the three objects: models/, two frames of video 0001 with colour, depth, label,
     instance mask and camera pose; image_sets/classes.txt and keyframe.txt. Returns (set, keys)."""
-    from ycbvideo.image_sets import write_classes
-    from ycbvideo.models import ModelSet
+    from ycbvideo.formats.image_sets import write_classes
+    from ycbvideo.models.model_set import ModelSet
     from ycbvideo.render import Renderer
-    from ycbvideo.ycbv_format import write_frame
+    from ycbvideo.formats.native import write_frame
 
     objects = object_set()
     write_models(root / "models", objects)

@@ -12,11 +12,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import bop_scenes  # noqa: E402
 
-from ycbvideo.bop import bop_scene_image, export_bop, import_bop  # noqa: E402
-from ycbvideo.bop_info import depth_to_distance  # noqa: E402
-from ycbvideo.dataset_index import DatasetIndex  # noqa: E402
+from ycbvideo.formats.bop.dataset import bop_scene_image, export_bop, import_bop  # noqa: E402
+from ycbvideo.formats.bop.info import depth_to_distance  # noqa: E402
+from ycbvideo.formats.index import DatasetIndex  # noqa: E402
 from ycbvideo.errors import BadInputError  # noqa: E402
-from ycbvideo.symmetry import find_symmetries  # noqa: E402
+from ycbvideo.geometry.symmetry import find_symmetries  # noqa: E402
 
 PLY_TYPES = {"float": "<f4", "double": "<f8", "int": "<i4", "uint": "<u4", "uchar": "u1"}  # bop_toolkit load_ply's
 

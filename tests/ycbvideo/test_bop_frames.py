@@ -12,14 +12,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import bop_scenes  # noqa: E402
 
-from ycbvideo.bop import export_bop, import_bop  # noqa: E402
-from ycbvideo.bop_models import bbox_centres, model_set_geometry  # noqa: E402
-from ycbvideo.dataset_index import DatasetIndex  # noqa: E402
+from ycbvideo.formats.bop.dataset import export_bop, import_bop  # noqa: E402
+from ycbvideo.formats.bop.models import bbox_centres, model_set_geometry  # noqa: E402
+from ycbvideo.formats.index import DatasetIndex  # noqa: E402
 from ycbvideo.errors import BadInputError, UnknownObjectError  # noqa: E402
-from ycbvideo.evaluation import evaluate, load_ground_truth, load_model_points  # noqa: E402
+from ycbvideo.eval.evaluate import evaluate, load_ground_truth, load_model_points  # noqa: E402
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose  # noqa: E402
-from ycbvideo.models import ModelSet  # noqa: E402
-from ycbvideo.predictions import PredictedObject, read_bop_csv, read_predictions, write_bop_csv  # noqa: E402
+from ycbvideo.models.model_set import ModelSet  # noqa: E402
+from ycbvideo.eval.predictions import PredictedObject, read_bop_csv, read_predictions, write_bop_csv  # noqa: E402
 
 
 def perturbed(T: np.ndarray, rng: np.random.Generator, deg: float = 4.0, mm: float = 6.0) -> np.ndarray:

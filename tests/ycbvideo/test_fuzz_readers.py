@@ -15,10 +15,10 @@ import pytest
 
 from annotate.correspondences import read_init_json
 from annotate.video import png_header
-from ycbvideo.cameras import load_camera
+from ycbvideo.geometry.camera import load_camera
 from ycbvideo.errors import YcbvError
-from ycbvideo.predictions import read_predictions
-from ycbvideo.ycbv_format import read_color, read_depth, read_label, read_meta
+from ycbvideo.eval.predictions import read_predictions
+from ycbvideo.formats.native import read_color, read_depth, read_label, read_meta
 
 SAMPLE = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ycbv_sample" / "data" / "0000" / "000001"
 CASES_PER_KIND = 24  # 15 kinds (+4 from the sample) x 24 = 456 cases
@@ -28,7 +28,7 @@ def _write_bases(d: Path) -> dict[str, tuple[Path, Callable[[Path], Any]]]:
     """Small valid files of every kind, each with its reader."""
     import scipy.io
 
-    from ycbvideo.ycbv_format import write_color, write_depth, write_label
+    from ycbvideo.formats.native import write_color, write_depth, write_label
 
     rng = np.random.default_rng(0)
     write_color(d / "c-color.png", rng.integers(0, 255, (12, 16, 3), dtype=np.uint8))

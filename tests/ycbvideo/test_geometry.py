@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ycbvideo import geometry as g
-from ycbvideo.cameras import YCBV_CAMERA_CMU, YCBV_CAMERA_UW, Camera, load_camera, ycbv_camera_for_video
+from ycbvideo.geometry.camera import YCBV_CAMERA_CMU, YCBV_CAMERA_UW, Camera, load_camera, ycbv_camera_for_video
 
 
 def random_pose(rng):
@@ -93,12 +93,12 @@ def test_depth_image_point_cloud_round_trip():
     K = Camera(500.0, 500.0, 31.5, 23.5, 64, 48).K
     depth = np.zeros((48, 64), np.float32)
     depth[10:30, 5:50] = np.linspace(0.5, 1.2, 45, dtype=np.float32)[None, :]
-    pts, pix = g.depth_to_points(depth, K)
+    pts, pix = g.depth_to_points(K, depth)
     assert pts.shape == (20 * 45, 3)
     # pixel (row 10, col 5) back-projects on the ray through its centre
     i = np.flatnonzero((pix[:, 0] == 10) & (pix[:, 1] == 5))[0]
     np.testing.assert_allclose(pts[i], [(5 - 31.5) / 500 * 0.5, (10 - 23.5) / 500 * 0.5, 0.5], atol=1e-7)
-    np.testing.assert_allclose(g.points_to_depth(pts, K, 48, 64), depth, atol=1e-7)
+    np.testing.assert_allclose(g.points_to_depth(K, pts, 48, 64), depth, atol=1e-7)
 
 
 def test_ycbv_cameras():
@@ -143,7 +143,7 @@ def test_hold_spin_keeps_the_surface_and_takes_the_reference_spin():
     from scipy.spatial import cKDTree
 
     from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-    from ycbvideo.symmetry import hold_spin
+    from ycbvideo.geometry.symmetry import hold_spin
 
     t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
     h = np.linspace(-0.05, 0.07, 13)

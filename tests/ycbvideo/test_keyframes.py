@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from tiny_roots import camera, make_root
 
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.geometry import inverse
-from ycbvideo.image_sets import read_frame_list
-from ycbvideo.keyframes import (
+from ycbvideo.formats.image_sets import read_frame_list
+from ycbvideo.formats.keyframes import (
     KeyframeSelection,
     camera_motion,
     choose_keyframes,
@@ -141,7 +141,7 @@ def test_export_as_bop_test_split_with_targets(tmp_path):
 
 def test_export_from_a_pack_equals_the_export_from_its_root(tmp_path):
     """export-keyframes takes a pack (issue 13): the same keyframes, the same frames, the same BOP targets."""
-    from ycbvideo.pack import PackConfig, pack_dataset
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
 
     made = make_root(tmp_path / "src")
     pack_dataset(PackConfig(tmp_path / "src", tmp_path / "pack", frames_per_shard=3, models="copy"), progress=False)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ycbvideo.geometry import make_pose
-from ycbvideo.matching import match_frame, matched_poses
-from ycbvideo.predictions import PredictedObject
+from ycbvideo.eval.matching import match_frame, matched_poses
+from ycbvideo.eval.predictions import PredictedObject
 
 
 def at(x: float) -> np.ndarray:

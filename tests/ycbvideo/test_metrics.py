@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from ycbvideo import metrics as M
+from ycbvideo.eval import metrics as M
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 
@@ -260,8 +260,8 @@ def test_bad_inputs_are_named():
 
 def test_linemod_diameter_share_and_set_symmetries():
     """ADD(-S) < 10% of the diameter per object and ALL, with the ADD-S flags of a non-YCB object set."""
-    from ycbvideo.metrics import instance_errors, score_table
-    from ycbvideo.objects import ObjectInfo, ObjectSet
+    from ycbvideo.eval.metrics import instance_errors, score_table
+    from ycbvideo.models.objects import ObjectInfo, ObjectSet
 
     ring = np.stack([np.cos(t := np.linspace(0, 2 * np.pi, 200, endpoint=False)), np.sin(t), np.zeros_like(t)], 1) * 0.05
     objects = ObjectSet([ObjectInfo(3, "ring", symmetric=True, diameter=0.1), ObjectInfo(7, "stick")], "test")

@@ -10,9 +10,9 @@ import pytest
 import trimesh
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.model_import import ImportConfig, decide_units, find_meshes, import_models
-from ycbvideo.models import ModelSet, read_points_xyz
-from ycbvideo.objects import load_object_set
+from ycbvideo.formats.model_import import ImportConfig, decide_units, find_meshes, import_models
+from ycbvideo.models.model_set import ModelSet, read_points_xyz
+from ycbvideo.models.objects import load_object_set
 
 
 def mug_like() -> trimesh.Trimesh:

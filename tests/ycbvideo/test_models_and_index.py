@@ -6,11 +6,11 @@ import sys
 import numpy as np
 import pytest
 
-from ycbvideo.classes import CLASS_NAMES, SYMMETRIC_CLASSES, class_id, class_name, is_symmetric
-from ycbvideo.dataset_index import DatasetIndex
+from ycbvideo.models.classes import CLASS_NAMES, SYMMETRIC_CLASSES, class_id, class_name, is_symmetric
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
-from ycbvideo.image_sets import make_key, parse_key, read_classes, read_frame_list, write_frame_list
-from ycbvideo.models import ModelSet, points_diameter
+from ycbvideo.formats.image_sets import make_key, parse_key, read_classes, read_frame_list, write_frame_list
+from ycbvideo.models.model_set import ModelSet, points_diameter
 
 
 def test_class_ids_follow_classes_txt(sample_root):
@@ -108,7 +108,7 @@ def test_frame_lists(tmp_path):
 def test_densefusion_frame_lists(tmp_path):
     """DenseFusion / PVN3D / FFB6D lists (dataset_config/test_data_list.txt): data/NNNN/FFFFFF and
     data_syn/FFFFFF lines read as ycbv keys, and are written back in either form."""
-    from ycbvideo.image_sets import list_line
+    from ycbvideo.formats.image_sets import list_line
 
     (tmp_path / "test_data_list.txt").write_text("data/0048/000001\ndata/0059/001860\r\n\ndata_syn/000000\n0050/000002\n")
     keys = read_frame_list(tmp_path / "test_data_list.txt")
@@ -131,8 +131,8 @@ def test_densefusion_frame_lists(tmp_path):
 
 def test_import_ycbvideo_is_light():
     code = (
-        "import sys, ycbvideo, ycbvideo.models, ycbvideo.ycbv_format, ycbvideo.dataset_index, ycbvideo.bop, "
-        "ycbvideo.geometry, ycbvideo.describe\n"
+        "import sys, ycbvideo, ycbvideo.models.model_set, ycbvideo.formats.native, ycbvideo.formats.index, ycbvideo.formats.bop.dataset, "
+        "ycbvideo.geometry, ycbvideo.formats.describe\n"
         "heavy = [m for m in ('torch', 'pyrender', 'open3d', 'trimesh', 'matplotlib') if m in sys.modules]\n"
         "print(','.join(heavy))"
     )

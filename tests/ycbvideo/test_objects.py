@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ycbvideo.errors import BadInputError, UnknownObjectError
-from ycbvideo.objects import (ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, load_object_set, load_root_set,
+from ycbvideo.models.objects import (ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, load_object_set, load_root_set,
                               read_models_info, write_models_info)
 
 
@@ -111,7 +111,7 @@ def test_root_set_from_classes_txt_and_model_folders(tmp_path):
 
 
 def test_legacy_classes_module_is_the_default_set():
-    from ycbvideo.classes import CLASS_NAMES, class_id, class_name, is_symmetric
+    from ycbvideo.models.classes import CLASS_NAMES, class_id, class_name, is_symmetric
 
     assert len(CLASS_NAMES) == 21 and class_id("025_mug") == 14 and class_name(14) == "025_mug"
     assert is_symmetric("025_mug", "bop") and not is_symmetric("025_mug", "ycbv")

@@ -14,17 +14,17 @@ import cv2
 import numpy as np
 import pytest
 
-from ycbvideo.classes import class_name
-from ycbvideo.dataset_index import DatasetIndex
-from ycbvideo.datasets import open_dataset
+from ycbvideo.models.classes import class_name
+from ycbvideo.formats.index import DatasetIndex
+from ycbvideo.formats.open import open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError, ResourceError
-from ycbvideo.frame import Frame, ObjectAnnotation
+from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.image_sets import write_classes, write_frame_list
-from ycbvideo.pack import PackConfig, pack_dataset, shard_name
-from ycbvideo.packed_index import PackedIndex
+from ycbvideo.formats.image_sets import write_classes, write_frame_list
+from ycbvideo.formats.packed.writer import PackConfig, pack_dataset, shard_name
+from ycbvideo.formats.packed.reader import PackedIndex
 from ycbvideo.resume import LOCK_NAME, output_lock
-from ycbvideo.ycbv_format import write_frame
+from ycbvideo.formats.native import write_frame
 
 K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ycbvideo import predictions as P
+from ycbvideo.eval import predictions as P
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
 

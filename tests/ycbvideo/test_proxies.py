@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ycbvideo.classes import CLASS_NAMES
+from ycbvideo.models.classes import CLASS_NAMES
 from ycbvideo.errors import UnknownObjectError
-from ycbvideo.models import ModelSet, points_diameter
-from ycbvideo.proxies import CATALOGUE, make_proxies, proxy_mesh, proxy_spec
+from ycbvideo.models.model_set import ModelSet, points_diameter
+from ycbvideo.models.proxies import CATALOGUE, make_proxies, proxy_mesh, proxy_spec
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -174,7 +174,7 @@ def test_two_runs_write_identical_files(proxies, tmp_path):
     root, _ = proxies
     other = tmp_path / "again"
     env = dict(os.environ, PYTHONHASHSEED="12345")
-    code = "import sys; from ycbvideo.proxies import make_proxies; make_proxies(sys.argv[1])"
+    code = "import sys; from ycbvideo.models.proxies import make_proxies; make_proxies(sys.argv[1])"
     subprocess.run([sys.executable, "-c", code, str(other)], check=True, cwd=REPO, env=env, timeout=300)
     first, second = file_hashes(root), file_hashes(other)
     assert len(first) == 4 * 21

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.proxies.atlas import symmetrize
-from ycbvideo.proxies.primitives import circle, rounded_rectangle
-from ycbvideo.proxies.shapes import revolved
-from ycbvideo.proxies.triangulate import signed_area, triangulate_region
+from ycbvideo.models.proxies.atlas import symmetrize
+from ycbvideo.models.proxies.primitives import circle, rounded_rectangle
+from ycbvideo.models.proxies.shapes import revolved
+from ycbvideo.models.proxies.triangulate import signed_area, triangulate_region
 
 
 def test_square_with_a_hole_is_tiled_exactly():

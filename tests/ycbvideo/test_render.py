@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from ycbvideo.classes import class_id
+from ycbvideo.models.classes import class_id
 from ycbvideo.errors import BadInputError, ResourceError, UnknownObjectError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, project
 from ycbvideo.render import Light, Renderer, choose_gl_platform, opengl_camera, probe_gl_platform
@@ -325,7 +325,7 @@ def test_models_are_checked():
 
 
 def test_real_frame_label_and_vertmap_match_the_dataset(renderer, shading, real_frame_prefix):
-    from ycbvideo.ycbv_format import read_frame
+    from ycbvideo.formats.native import read_frame
 
     frame = read_frame(real_frame_prefix)
     res = renderer.render(frame.K, frame.width, frame.height, frame.objects, label=True, vertmap=True, shading=shading)

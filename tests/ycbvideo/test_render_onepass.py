@@ -127,7 +127,7 @@ def test_one_pass_agrees_with_two_passes_at_640x480(renderer):
 
 
 def test_real_frame_in_one_pass_matches_two_passes(renderer, real_frame_prefix):
-    from ycbvideo.ycbv_format import read_frame
+    from ycbvideo.formats.native import read_frame
 
     frame = read_frame(real_frame_prefix)
     kw = dict(depth=True, label=True, vertmap=True)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from ycbvideo.sdf import SdfGrid, cached_sdf_grid, compute_sdf_grid, load_sdf_grid, mesh_key, model_sdf, sdf_lookup
+from ycbvideo.models.sdf import SdfGrid, cached_sdf_grid, compute_sdf_grid, load_sdf_grid, mesh_key, model_sdf, sdf_lookup
 from ycbvideo.errors import BadInputError
 
 RADIUS = 0.05
@@ -91,7 +91,7 @@ def test_cache_hit_reuses_file(tmp_path, monkeypatch):
     files = list(tmp_path.glob("box-*.npz"))
     assert len(files) == 1
     mtime = os.stat(files[0]).st_mtime_ns
-    import ycbvideo.sdf as sdf_mod
+    import ycbvideo.models.sdf as sdf_mod
 
     def fail(*a, **k):
         raise AssertionError("recomputed despite a cache file")

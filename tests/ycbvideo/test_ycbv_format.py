@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ycbvideo.classes import class_id
+from ycbvideo.models.classes import class_id
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
-from ycbvideo.frame import Frame, ObjectAnnotation, boxes_from_label, projected_box
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, boxes_from_label, projected_box
 from ycbvideo.geometry import project, transform_points
-from ycbvideo.models import ModelSet, read_points_xyz
-from ycbvideo.ycbv_format import (
+from ycbvideo.models.model_set import ModelSet, read_points_xyz
+from ycbvideo.formats.native import (
     frame_file,
     read_boxes,
     read_depth,
@@ -254,7 +254,7 @@ def test_skipping_the_vertmap_gives_what_scipy_gives_for_the_other_names(sample_
     loadmat(variable_names=...), on the dataset's real files: the same variables, values and dtypes.
     (scipy's reader is not used: it inflates the first block of the compressed vertmap to skip it,
     0.67 against 8.98 ms per read_meta here, 2 against 26 s for the 2,949 keyframes of an eval.)"""
-    from ycbvideo.ycbv_format import _mat_without
+    from ycbvideo.formats.native import _mat_without
 
     path = sample_root / rel
     names = [n for n, _, _ in scipy.io.whosmat(path) if n != "vertmap"]
@@ -271,8 +271,8 @@ def test_a_label_of_one_unknown_id_everywhere_is_refused(tmp_path):
     """Every value of a label is checked against the object set, also when no pixel is background."""
     import cv2
 
-    from ycbvideo.objects import ObjectInfo, ObjectSet
-    from ycbvideo.ycbv_format import read_label
+    from ycbvideo.models.objects import ObjectInfo, ObjectSet
+    from ycbvideo.formats.native import read_label
 
     objects = ObjectSet([ObjectInfo(1, "a"), ObjectInfo(3, "b")], "test")
     cv2.imwrite(str(tmp_path / "full-label.png"), np.full((4, 5), 2, np.uint8))

@@ -41,8 +41,8 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 from OpenGL import GL as gl
 
-from ..errors import ResourceError
-from .lights import PhongLights
+from ycbvideo.errors import ResourceError
+from ycbvideo.render.lights import PhongLights
 
 if TYPE_CHECKING:
     import pyrender

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 import pyrender
 
-from ._gl_onepass import OnePass, OnePassOutput
-from .lights import Light, PhongLights, ambient_rgb, light_pose
+from ycbvideo.render._gl_onepass import OnePass, OnePassOutput
+from ycbvideo.render.lights import Light, PhongLights, ambient_rgb, light_pose
 
 if TYPE_CHECKING:
     import trimesh

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import BadInputError
-from ..validate import check_array
+from ycbvideo.errors import BadInputError
+from ycbvideo.validate import check_array
 
 
 def opengl_camera(

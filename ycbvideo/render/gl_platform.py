@@ -12,7 +12,7 @@ import subprocess
 import sys
 from typing import Callable, Mapping
 
-from ..errors import ResourceError
+from ycbvideo.errors import ResourceError
 
 PLATFORM_ENV = "PYOPENGL_PLATFORM"
 HEADLESS_PLATFORMS: tuple[str, ...] = ("egl", "osmesa")  # in order of preference

@@ -7,7 +7,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from ..errors import BadInputError
+from ycbvideo.errors import BadInputError
 
 LightKind = Literal["ambient", "directional", "point"]
 

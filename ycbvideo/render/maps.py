@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import backproject
-from ..validate import check_array
+from ycbvideo.geometry import backproject
+from ycbvideo.validate import check_array
 
 MAX_INSTANCES = 2**24 - 1
 

@@ -12,19 +12,19 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Seq
 
 import numpy as np
 
-from ..classes import default_objects
-from ..objects import ObjectSet
-from ..errors import BadInputError, ResourceError
-from ..geometry import is_rotation
-from ..validate import check_array
-from .gl_camera import opengl_camera
-from .lights import Light, PhongLights, default_lights
-from .maps import decode_instances, instance_colors, label_from_instances, masks_from_instances, vertmap_from_depth
+from ycbvideo.models.classes import default_objects
+from ycbvideo.models.objects import ObjectSet
+from ycbvideo.errors import BadInputError, ResourceError
+from ycbvideo.geometry import is_rotation
+from ycbvideo.validate import check_array
+from ycbvideo.render.gl_camera import opengl_camera
+from ycbvideo.render.lights import Light, PhongLights, default_lights
+from ycbvideo.render.maps import decode_instances, instance_colors, label_from_instances, masks_from_instances, vertmap_from_depth
 
 if TYPE_CHECKING:
     import trimesh
 
-    from ..models import ModelSet
+    from ycbvideo.models.model_set import ModelSet
 
 DEFAULT_ZNEAR = 0.1
 DEFAULT_ZFAR = 10.0
@@ -172,7 +172,7 @@ class Renderer:
         scenery: "Mapping[str, trimesh.Trimesh] | None" = None,
         shading: Shading = "pbr",
     ) -> None:
-        from .gl_platform import PLATFORM_ENV, ensure_gl_platform
+        from ycbvideo.render.gl_platform import PLATFORM_ENV, ensure_gl_platform
 
         _check_shading(shading)
         if not 0.0 < znear < zfar:
@@ -186,7 +186,7 @@ class Renderer:
                 raise BadInputError(f"scenery[{key!r}]", "must be a triangle mesh under a key that is not a model name")
         platform = ensure_gl_platform()
         try:
-            from ._gl_scene import GLScene
+            from ycbvideo.render._gl_scene import GLScene
 
             gl_scene = GLScene({**meshes, **scenery}, int(width), int(height), cull_back_faces)
         except Exception as e:  # pyrender/PyOpenGL raise many types when a context cannot be made

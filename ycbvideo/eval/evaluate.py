@@ -1,0 +1,322 @@
+"""Evaluate pose predictions against a YCB-Video root and write the report.
+
+The report (folder ``out``): ``table.csv`` and ``table.md`` (per class as PoseCNN's Table 1: ADD AUC and
+ADD-S AUC, with ADD(-S) AUC and ADD-S < 2 cm as DenseFusion reports, then ALL pooled), ``errors.csv``
+(every ground-truth instance's errors; ``inf`` for a miss), ``curves.png`` (accuracy-threshold curves)
+and ``eval_config.json`` (the resolved config, counts and versions).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass, field, replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from ycbvideo.atomic import atomic_path, write_text_atomic
+from ycbvideo.models.classes import SymmetryConvention, default_objects
+from ycbvideo.formats.open import FrameIndex, open_dataset
+from ycbvideo.errors import BadInputError
+from ycbvideo.eval.matching import matched_poses
+from ycbvideo.eval.metrics import ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ClassScores, InstanceErrors, instance_errors, score_table
+from ycbvideo.models.model_set import ModelSet
+from ycbvideo.models.objects import ObjectSet, check_convention
+from ycbvideo.eval.predictions import PredictedObject, read_predictions
+from ycbvideo.provenance import versions
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What ``ycbv eval`` evaluates and how.
+
+    Attributes:
+        dataset: YCB-Video style root holding data/, models/ and image_sets/ (or its ``ycbv pack`` shards);
+            its object set (image_sets/classes.txt with models/) names the objects and their symmetries.
+        predictions: predictions file (.jsonl, .csv, BOP .csv) or toolbox/DenseFusion result folder.
+        keyframes: frame list to evaluate on; None: ``dataset/image_sets/keyframe.txt``.
+        symmetric: symmetry convention for ADD(-S) of the YCB-Video classes: "ycbv" (PoseCNN/DenseFusion)
+            or "bop"; objects of other sets use their own symmetries (models_info.json / objects.json).
+        out: report folder; None: no files written.
+        max_distance: AUC upper threshold, metres (the toolbox: 0.1).
+        threshold: accuracy threshold, metres (DenseFusion's ADD-S < 2 cm: 0.02).
+        rois_folder: PoseCNN result folder giving the classes of DenseFusion result files.
+        poses_field: which poses of a toolbox MAT file to evaluate ("poses", or PoseCNN's "poses_icp").
+        bop_frame: the model frame of a BOP results CSV: "ycbv" (the models' own frame, as ycbv writes) or
+            "bop" (BOP's YCB-V release: each model re-centred on its bounding box), converted with the
+            models' boxes.
+    """
+
+    dataset: str
+    predictions: str
+    keyframes: str | None = None
+    symmetric: SymmetryConvention = "ycbv"
+    out: str | None = None
+    max_distance: float = AUC_MAX_DISTANCE
+    threshold: float = ACCURACY_THRESHOLD
+    rois_folder: str | None = None
+    poses_field: str = "poses"
+    bop_frame: str = "ycbv"
+
+    def __post_init__(self) -> None:
+        check_convention(self.symmetric)
+        if self.bop_frame not in ("ycbv", "bop"):
+            raise BadInputError("bop_frame", f"must be ycbv or bop, got {self.bop_frame!r}")
+        if not 0 < self.threshold <= self.max_distance:
+            raise BadInputError("threshold", f"need 0 < threshold <= max_distance, got {self.threshold}, {self.max_distance}")
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The ground-truth instances of a list of frames (parallel arrays, frames in list order).
+
+    Attributes:
+        keys: (n,) frame key of each instance.
+        object_index: (n,) 0-based index of the instance in its frame's meta.
+        class_ids: (n,) 1-based class ids.
+        poses: n x 4 x 4 ``T_cam_from_obj``, metres.
+    """
+
+    keys: np.ndarray
+    object_index: np.ndarray
+    class_ids: np.ndarray
+    poses: np.ndarray
+
+
+@dataclass
+class EvalResult:
+    """Errors per instance, the table rows, the object set they were scored with, and what was written."""
+
+    ground_truth: GroundTruth
+    errors: InstanceErrors
+    table: list[ClassScores]
+    counts: dict[str, int] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+    objects: ObjectSet | None = None
+
+    def table_markdown(self, config: "EvalConfig") -> str:
+        """The table as Markdown, symmetric objects marked as the evaluation chose them."""
+        objects = self.objects or default_objects(config.symmetric)
+        return table_markdown(self.table, config.symmetric if objects.is_ycbv else objects, config.threshold)
+
+
+def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
+    """Read poses and class ids of ``keys`` from their meta.mat files only (no images, no vertmap)."""
+    k_out, i_out, c_out, p_out = [], [], [], []
+    for key in keys:
+        meta = index.read_meta(key)
+        n = len(meta["cls_indexes"])
+        k_out += [key] * n
+        i_out.append(np.arange(n))
+        c_out.append(meta["cls_indexes"])
+        p_out.append(meta["poses"])
+    if not k_out:
+        return GroundTruth(np.array([], dtype=str), np.zeros(0, int), np.zeros(0, int), np.zeros((0, 4, 4)))
+    return GroundTruth(np.array(k_out), np.concatenate(i_out), np.concatenate(c_out).astype(np.int64),
+                       np.concatenate(p_out))
+
+
+def load_model_points(models_dir: str | Path, class_ids: Sequence[int], objects: ObjectSet | None = None) -> dict[int, np.ndarray]:
+    """class id -> M x 3 model points (``models/<name>/points.xyz``) for each distinct id of ``objects``
+    (default: the YCB-Video set)."""
+    objects = objects or default_objects()
+    ids = sorted({int(c) for c in class_ids})
+    models = ModelSet.load(models_dir, names=[objects.name_of(c) for c in ids], objects=objects) if ids else None
+    return {c: models[objects.name_of(c)].points for c in ids} if models else {}
+
+
+def estimated_poses(gt: GroundTruth, predictions: Mapping[str, Sequence[PredictedObject]]) -> np.ndarray:
+    """n x 4 x 4 matched predicted pose per ground-truth instance, NaN for a miss (see ycbvideo.eval.matching)."""
+    est = np.full((len(gt.keys), 4, 4), np.nan)
+    starts = np.flatnonzero(np.r_[True, gt.keys[1:] != gt.keys[:-1]]) if len(gt.keys) else np.zeros(0, int)
+    for s, e in zip(starts, np.r_[starts[1:], len(gt.keys)]):
+        preds = predictions.get(str(gt.keys[s]), [])
+        if preds:
+            est[s:e] = matched_poses(gt.class_ids[s:e], gt.poses[s:e], preds)
+    return est
+
+
+def evaluate(
+    gt: GroundTruth,
+    predictions: Mapping[str, Sequence[PredictedObject]],
+    model_points: Mapping[int, np.ndarray],
+    convention: SymmetryConvention | ObjectSet = "ycbv",
+    max_distance: float = AUC_MAX_DISTANCE,
+    threshold: float = ACCURACY_THRESHOLD,
+) -> tuple[InstanceErrors, list[ClassScores]]:
+    """Match, measure every instance, and score per class and pooled. ``convention``: the object set
+    (names, ADD-S flags, diameters), or the YCB-Video set's symmetry convention."""
+    objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
+    errors = instance_errors(gt.class_ids, estimated_poses(gt, predictions), gt.poses, model_points, objects)
+    return errors, score_table(errors, max_distance, threshold, objects)
+
+
+# ----------------------------------------------------------------------------- report files
+
+TABLE_COLUMNS = ("object", "ADD", "ADD-S", "ADD(-S)", "ADD-S<2cm", "ADD(-S)<2cm", "ADD(-S)<0.1d", "instances", "misses")
+
+
+def _row_values(r: ClassScores) -> list:
+    return [r.name, r.auc_add, r.auc_adds, r.auc_add_or_adds, r.adds_under, r.add_or_adds_under,
+            r.add_or_adds_under_diameter, r.instances, r.misses]
+
+
+def table_csv(rows: Sequence[ClassScores]) -> str:
+    """The table as CSV (percent, 4 decimals)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(TABLE_COLUMNS)
+    for r in rows:
+        w.writerow([f"{v:.4f}" if isinstance(v, float) else v for v in _row_values(r)])
+    return buf.getvalue()
+
+
+def table_markdown(rows: Sequence[ClassScores], convention: SymmetryConvention | ObjectSet = "ycbv", threshold: float = 0.02) -> str:
+    """The table as Markdown (percent, 1 decimal as PoseCNN's Table 1); symmetric objects (of the object
+    set, or of the YCB-Video convention) marked with *."""
+    objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
+    label = f"{convention} convention" if isinstance(convention, str) else "the object set's symmetries"
+    cm = f"{threshold * 100:g}cm"
+    head = [c.replace("2cm", cm) for c in TABLE_COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    for r in rows:
+        vals = _row_values(r)
+        name = f"{r.name} *" if r.name in objects and objects.is_symmetric(r.name) else r.name
+        cells = [name] + [f"{v:.1f}" if isinstance(v, float) else str(v) for v in vals[1:]]
+        if r.name == "ALL":
+            cells = [f"**{c}**" for c in cells]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"AUC of the accuracy-threshold curve up to the maximum threshold, percent; * symmetric "
+                 f"({label}): ADD(-S) uses ADD-S for them. ADD(-S)<0.1d: percent of instances with ADD(-S) "
+                 "below 10% of the object's diameter (the LINEMOD / LM-O figure).")
+    return "\n".join(lines) + "\n"
+
+
+def errors_csv(gt: GroundTruth, errors: InstanceErrors, objects: ObjectSet | None = None) -> str:
+    """Every instance's errors (metres, degrees; inf for a miss), objects named by ``objects``."""
+    objects = objects or default_objects()
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["key", "object_index", "class", "add_m", "adds_m", "add_or_adds_m", "rotation_deg", "translation_m"])
+    for i in range(len(errors)):
+        w.writerow([gt.keys[i], int(gt.object_index[i]), objects.name_of(int(errors.class_ids[i])),
+                    *(f"{float(a[i]):.6g}" for a in (errors.add, errors.adds, errors.add_or_adds,
+                                                     errors.rotation_deg, errors.translation_m))])
+    return buf.getvalue()
+
+
+def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = AUC_MAX_DISTANCE,
+                objects: ObjectSet | None = None) -> Path:
+    """Accuracy-threshold curves (ADD, ADD-S, ADD(-S)): one thin line per class, ALL in black; PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ycbvideo.eval.metrics import auc
+
+    objects = objects or default_objects()
+    t = np.linspace(0.0, max_distance, 201)
+    fig, axes = plt.subplots(1, 3, figsize=(18, 6), sharey=True)
+    classes = np.unique(errors.class_ids)
+    cmap = plt.get_cmap("tab20", max(len(classes), 1))
+    for ax, title, d_all in zip(axes, ("ADD", "ADD-S", "ADD(-S)"), (errors.add, errors.adds, errors.add_or_adds)):
+        for j, c in enumerate(classes):
+            d = d_all[errors.class_ids == c]
+            ax.plot(t, (d[None, :] <= t[:, None]).mean(axis=1), lw=1, color=cmap(j),
+                    label=f"{objects.name_of(int(c))} ({auc(d, max_distance):.1f})")
+        if d_all.size:
+            ax.plot(t, (d_all[None, :] <= t[:, None]).mean(axis=1), lw=3, color="black",
+                    label=f"ALL ({auc(d_all, max_distance):.1f})")
+        ax.set_title(f"{title} (AUC in legend)")
+        ax.set_xlabel(f"{title} threshold (m)")
+        ax.set_xlim(0, max_distance)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    axes[0].set_ylabel("accuracy")
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return path
+
+
+def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:
+    """Write table.csv, table.md, errors.csv, curves.png and eval_config.json (with the object set) into ``out``."""
+    objects = result.objects or default_objects(config.symmetric)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {
+        "table_csv": write_text_atomic(out / "table.csv", table_csv(result.table)),
+        "table_md": write_text_atomic(out / "table.md", result.table_markdown(config)),
+        "errors_csv": write_text_atomic(out / "errors.csv", errors_csv(result.ground_truth, result.errors, objects)),
+        "curves_png": plot_curves(out / "curves.png", result.errors, config.max_distance, objects),
+    }
+    meta = {"config": asdict(config), "objects": objects.to_json(), "object_set_digest": objects.digest(),
+            "counts": result.counts, "versions": versions(),
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "files": {k: p.name for k, p in files.items()}}
+    files["config_json"] = write_text_atomic(out / "eval_config.json", json.dumps(meta, indent=1) + "\n")
+    return files
+
+
+def resolve_config(config: EvalConfig) -> EvalConfig:
+    """``config`` with absolute paths and the default keyframe list filled in."""
+    def absolute(p: str | None) -> str | None:
+        return None if p is None else str(Path(p).resolve())
+
+    keyframes = config.keyframes or str(Path(config.dataset) / "image_sets" / "keyframe.txt")
+    return replace(config, dataset=absolute(config.dataset), predictions=absolute(config.predictions),
+                   keyframes=absolute(keyframes), out=absolute(config.out), rois_folder=absolute(config.rois_folder))
+
+
+def run_evaluation(config: EvalConfig) -> EvalResult:
+    """Read ground truth, predictions and models as ``config`` says, evaluate, and write the report
+    (with the resolved config) where ``config.out`` is set."""
+    from ycbvideo.formats.image_sets import read_frame_list
+
+    index = open_dataset(config.dataset)
+    objects = _dataset_objects(index, config.symmetric)
+    default_list = config.keyframes is None
+    config = resolve_config(config)
+    if default_list and not Path(config.keyframes).is_file() and "keyframe" in index.image_sets:
+        keys = index.image_set("keyframe")  # a pack keeps its frame lists inside
+    else:
+        keys = read_frame_list(config.keyframes)  # type: ignore[arg-type]
+    if config.bop_frame == "bop":  # BOP's re-centred frame: the conversion needs each model's box
+        from ycbvideo.formats.bop.models import model_set_geometry
+
+        objects = objects.with_info({o.name: o for o in model_set_geometry(ModelSet.load(index.models_dir, objects=objects))})
+    preds = read_predictions(config.predictions, keys=keys, rois_folder=config.rois_folder,
+                             poses_field=config.poses_field, objects=objects, bop_frame=config.bop_frame)
+    in_list = set(keys)
+    used = [k for k in preds if k in in_list]
+    if preds and not used:
+        example = next(iter(preds))
+        raise BadInputError(config.predictions, f"none of its {len(preds)} frames (e.g. {example!r}) is in the "
+                                                f"keyframe list (e.g. {keys[0]!r})" if keys else "the keyframe list is empty")
+    gt = load_ground_truth(index, keys)
+    points = load_model_points(index.models_dir, gt.class_ids, objects)
+    errors, table = evaluate(gt, preds, points, objects, config.max_distance, config.threshold)
+    counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(~np.isfinite(errors.translation_m))),
+              "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
+              "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list))}
+    result = EvalResult(gt, errors, table, counts, objects=objects)
+    if config.out is not None:
+        result.files = write_report(config.out, result, config)
+    return result
+
+
+def _dataset_objects(index: FrameIndex, symmetric: SymmetryConvention) -> ObjectSet:
+    """The dataset's object set with the YCB-Video ADD-S flags of ``symmetric`` where it is that set."""
+    objects = index.objects
+    if objects.is_ycbv:
+        return default_objects(symmetric)
+    return objects

@@ -1,0 +1,280 @@
+"""``ycbv models import``: any folder of meshes becomes a models folder in the YCB-Video layout.
+
+Input: mesh files (OBJ, PLY, GLB/GLTF, STL, OFF; textured, vertex-coloured or plain) directly in the folder
+(the object's name is the file stem) or one per sub-folder (the name is the folder's). Output, per object:
+``OUT/<name>/textured.obj`` (+ material and texture; ``textured.ply`` where the mesh has vertex colours),
+``points.xyz`` (a fixed-seed area-uniform surface sample, metres), a ``preview.png``; and for the set
+``OUT/objects.json`` (ours, metres) and ``OUT/models_info.json`` (BOP's form, millimetres).
+
+Units: meshes are converted to metres. With ``units`` None, a mesh whose largest extent is only plausible in
+one unit (0.01-2 as metres, 10-2000 as millimetres) is read in that unit and the report says so; any other
+size is refused, naming the mesh and its extent. Never a silent guess.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.models.model_set import POINTS_FILE, load_mesh, points_diameter, write_points_xyz
+from ycbvideo.models.objects import ObjectInfo, ObjectSet, Symmetry, write_models_info
+
+if TYPE_CHECKING:
+    import trimesh
+
+Units = Literal["m", "mm"]
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
+#: plausible largest extents of a hand-held-to-furniture object: metres, and the same sizes in millimetres
+METRE_RANGE = (0.01, 2.0)
+MILLIMETRE_RANGE = (10.0, 2000.0)
+DEFAULT_POINTS = 2620  # as the YCB-Video models' points.xyz (2,620 points)
+SYMMETRY_REFERENCE_POINTS = 20000  # the dense sample symmetry candidates are measured against
+
+
+@dataclass(frozen=True)
+class ImportConfig:
+    """What ``ycbv models import`` does.
+
+    Attributes:
+        meshes: folder of mesh files, or of one sub-folder per object.
+        out: the models folder to write.
+        units: the meshes' length unit ("m" or "mm"); None: decided per mesh from its size, or refused.
+        n_points: surface points sampled into points.xyz.
+        seed: seed of that sample (fixed, so points.xyz and ADD are reproducible).
+        detect_symmetry: propose geometric symmetries (discrete and continuous) into the set's files.
+        symmetry_tolerance: a candidate symmetry is kept when the turned surface lies within this share of
+            the diameter of the original (mean closest-point distance).
+        preview: write a preview.png per object (needs the renderer).
+    """
+
+    meshes: str
+    out: str
+    units: Units | None = None
+    n_points: int = DEFAULT_POINTS
+    seed: int = 0
+    detect_symmetry: bool = False
+    symmetry_tolerance: float = 0.01
+    preview: bool = True
+
+    def __post_init__(self) -> None:
+        if self.units not in (None, "m", "mm"):
+            raise BadInputError("--units", f"must be m or mm, got {self.units!r}")
+        if self.n_points < 1:
+            raise BadInputError("--points", f"must be >= 1, got {self.n_points}")
+        if not 0 < self.symmetry_tolerance < 0.2:
+            raise BadInputError("--symmetry-tolerance", f"must be in (0, 0.2), got {self.symmetry_tolerance}")
+
+
+@dataclass
+class ImportedObject:
+    """One imported object: its record, where its mesh came from, and the unit decision in words."""
+
+    info: ObjectInfo
+    source: Path
+    units: Units
+    units_note: str
+    files: list[str] = field(default_factory=list)
+
+
+def find_meshes(folder: str | Path) -> list[tuple[str, Path]]:
+    """(name, mesh file) of every object in ``folder``: mesh files directly in it, or one per sub-folder.
+
+    Raises MissingFileError for a missing folder, BadInputError for no meshes, two meshes of one name or a
+    sub-folder with several meshes.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MissingFileError(folder, "mesh folder does not exist")
+    found: dict[str, Path] = {}
+
+    def add(name: str, path: Path) -> None:
+        if name in found:
+            raise BadInputError(path, f"a second mesh named {name!r} (first: {found[name]})")
+        found[name] = path
+
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith("."):
+            continue
+        if p.is_file() and p.suffix.lower() in MESH_SUFFIXES:
+            add(p.stem, p)
+        elif p.is_dir():
+            inner = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in MESH_SUFFIXES)
+            if len(inner) > 1:
+                preferred = [f for f in inner if f.stem in ("textured", "mesh", "model", p.name)]
+                if len(preferred) != 1:
+                    raise BadInputError(p, f"{len(inner)} meshes ({', '.join(f.name for f in inner)}): keep one per object folder")
+                inner = preferred
+            if inner:
+                add(p.name, inner[0])
+    if not found:
+        raise BadInputError(folder, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in it or its sub-folders")
+    return sorted(found.items())
+
+
+def decide_units(name: str, path: Path, largest_extent: float, units: Units | None) -> tuple[Units, str]:
+    """The unit of a mesh and a sentence saying how it was decided.
+
+    Raises BadInputError naming the mesh and its extent where ``units`` is None and the size is plausible
+    in neither or both units, or where a given unit makes the object implausibly large or small.
+    """
+    in_m = METRE_RANGE[0] <= largest_extent <= METRE_RANGE[1]
+    in_mm = MILLIMETRE_RANGE[0] <= largest_extent <= MILLIMETRE_RANGE[1]
+    if units is not None:
+        size_m = largest_extent / (1000.0 if units == "mm" else 1.0)
+        if not METRE_RANGE[0] / 10 <= size_m <= METRE_RANGE[1] * 5:
+            raise BadInputError(path, f"largest extent {largest_extent:g} read in {units} is {size_m:g} m: "
+                                      "implausible for an object; check --units")
+        return units, f"{name}: units {units} as given (largest extent {size_m * 100:.1f} cm)"
+    if in_m and not in_mm:
+        return "m", f"{name}: largest extent {largest_extent:g}: plausible only in metres ({largest_extent * 100:.1f} cm): read as m"
+    if in_mm and not in_m:
+        return "mm", f"{name}: largest extent {largest_extent:g}: plausible only in millimetres ({largest_extent / 10:.1f} cm): read as mm"
+    raise BadInputError(path, f"largest extent {largest_extent:g} (mesh units) is not a plausible object size in "
+                              f"metres ({METRE_RANGE[0]:g}-{METRE_RANGE[1]:g}) or millimetres "
+                              f"({MILLIMETRE_RANGE[0]:g}-{MILLIMETRE_RANGE[1]:g}): give --units m or --units mm")
+
+
+def sample_surface(mesh: "trimesh.Trimesh", n: int, seed: int) -> np.ndarray:
+    """(n, 3) float64 points sampled area-uniformly on ``mesh`` with a fixed seed."""
+    import trimesh
+
+    points, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return np.asarray(points, dtype=np.float64)
+
+
+def detect_symmetry(mesh: "trimesh.Trimesh", points: np.ndarray, diameter: float, tolerance: float) -> Symmetry:
+    """Proposed symmetries of a mesh (metres) from its N x 3 surface points, measured against a dense
+    fixed-seed sample of the surface: see ycbvideo.geometry.symmetry.find_symmetries."""
+    from ycbvideo.geometry.symmetry import find_symmetries
+
+    dense = sample_surface(mesh, SYMMETRY_REFERENCE_POINTS, seed=1)
+    discrete, continuous = find_symmetries(points, tolerance=tolerance * diameter, reference=dense)
+    from ycbvideo.models.objects import ContinuousSymmetry
+
+    return Symmetry(
+        tuple(tuple(float(v) for v in np.asarray(T, dtype=np.float64).reshape(-1)) for T in discrete),
+        tuple(ContinuousSymmetry(tuple(float(a) for a in c["axis"]), tuple(float(o) for o in c["offset"]))  # type: ignore[arg-type]
+              for c in continuous),
+    )
+
+
+def _has_vertex_colours(mesh: "trimesh.Trimesh") -> bool:
+    visual = mesh.visual
+    return getattr(visual, "kind", None) == "vertex" and hasattr(visual, "vertex_colors")
+
+
+def _write_mesh(mesh: "trimesh.Trimesh", folder: Path) -> str:
+    """Write the mesh (metres) into ``folder``: textured.obj with its material, or textured.ply for
+    vertex colours (OBJ has no standard vertex colours). Returns the file name."""
+    from ycbvideo.atomic import atomic_path
+
+    name = "textured.ply" if _has_vertex_colours(mesh) else "textured.obj"
+    if name.endswith(".ply"):
+        with atomic_path(folder / name) as tmp:
+            tmp.write_bytes(mesh.export(file_type="ply"))
+    else:
+        mesh.export(folder / name, file_type="obj")  # writes its .mtl and texture beside it
+    return name
+
+
+def _load_any(path: Path) -> "trimesh.Trimesh":
+    """One triangle mesh from any supported file (a GLB/GLTF scene is merged with its transforms)."""
+    import trimesh
+
+    if path.suffix.lower() in (".glb", ".gltf"):
+        try:
+            scene = trimesh.load(path, force="scene")
+        except Exception as e:  # trimesh raises many types for bad files
+            raise BadInputError(path, f"cannot read mesh ({e})") from None
+        meshes = [g for g in scene.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        if not meshes:
+            raise BadInputError(path, "no triangles in mesh")
+        return meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)
+    return load_mesh(path)
+
+
+def import_models(cfg: ImportConfig, log=print) -> list[ImportedObject]:
+    """Import every mesh of ``cfg.meshes`` into ``cfg.out`` (see the module docstring); ids 1..N by name.
+
+    Everything is read and checked before the first file is written, so a bad mesh writes nothing.
+    """
+    sources = find_meshes(cfg.meshes)
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise BadInputError(out, "output exists and is not a folder")
+    loaded = []
+    for obj_id, (name, path) in enumerate(sources, start=1):
+        mesh = _load_any(path)
+        extent = float(np.max(mesh.extents))
+        units, note = decide_units(name, path, extent, cfg.units)
+        if units == "mm":
+            mesh.apply_scale(0.001)
+        loaded.append((obj_id, name, path, mesh, units, note))
+    ObjectSet([ObjectInfo(i, n) for i, n, *_ in loaded], str(cfg.meshes))  # names valid as folder names, unique
+    out.mkdir(parents=True, exist_ok=True)
+    imported = []
+    for obj_id, name, path, mesh, units, note in loaded:
+        log(note)
+        folder = out / name
+        folder.mkdir(exist_ok=True)
+        mesh_file = _write_mesh(mesh, folder)
+        points = sample_surface(mesh, cfg.n_points, cfg.seed)
+        write_points_xyz(folder / POINTS_FILE, points)
+        diameter = points_diameter(np.asarray(mesh.convex_hull.vertices) if len(mesh.vertices) > 3 else points)
+        symmetry = detect_symmetry(mesh, points, diameter, cfg.symmetry_tolerance) if cfg.detect_symmetry else Symmetry()
+        lo, hi = mesh.bounds
+        info = ObjectInfo(obj_id, name, symmetry, bool(symmetry), diameter,
+                          tuple(float(v) for v in hi - lo), tuple(float(v) for v in lo))  # type: ignore[arg-type]
+        if symmetry:
+            log(f"{name}: proposed symmetries: {describe_symmetry(symmetry)} (kept in objects.json and "
+                "models_info.json: edit or delete them there to override)")
+        imported.append(ImportedObject(info, path, units, note, [mesh_file, POINTS_FILE]))
+    objects = ObjectSet([o.info for o in imported], str(out / "objects.json"))
+    objects.save(out / "objects.json")
+    write_models_info(out / "models_info.json", objects)
+    if cfg.preview:
+        _write_previews(out, objects, imported)
+    from ycbvideo.atomic import write_text_atomic
+
+    write_text_atomic(out / "import_report.json", json.dumps(
+        {"config": cfg.__dict__, "objects": [{"id": o.info.id, "name": o.info.name, "source": str(o.source),
+                                              "units": o.units, "note": o.units_note, "files": o.files} for o in imported]},
+        indent=1) + "\n")
+    return imported
+
+
+def describe_symmetry(symmetry: Symmetry) -> str:
+    """A short text: continuous axes and the number of discrete symmetries."""
+    parts = [f"continuous about axis ({', '.join(f'{a:+.2f}' for a in c.axis)})" for c in symmetry.continuous]
+    if symmetry.discrete:
+        parts.append(f"{len(symmetry.discrete)} discrete")
+    return "; ".join(parts) or "none"
+
+
+def _write_previews(out: Path, objects: ObjectSet, imported: list[ImportedObject]) -> None:
+    """preview.png per object: the model rendered from an oblique view, filling about two thirds of 256 px."""
+    from PIL import Image
+
+    from ycbvideo.geometry import axis_angle_to_matrix, make_pose
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.render import Renderer
+
+    models = ModelSet.load(out, objects=objects)
+    size = 256
+    with Renderer(models, width=size, height=size) as renderer:
+        for o in imported:
+            d = float(o.info.diameter or 0.1)
+            centre = np.asarray(o.info.bbox_min) + np.asarray(o.info.extents) / 2
+            R = axis_angle_to_matrix(np.array([0.9, 0.0, 0.0])) @ axis_angle_to_matrix(np.array([0.0, 0.0, 0.6]))
+            dist = 1.6 * d
+            f = size * 0.7 * dist / d
+            K = np.array([[f, 0, size / 2 - 0.5], [0, f, size / 2 - 0.5], [0, 0, 1.0]])
+            T = make_pose(R, -R @ centre + np.array([0.0, 0.0, dist]))
+            res = renderer.render(K, size, size, [(o.info.name, T)], color=True, znear=max(0.01, dist - d), zfar=dist + d)
+            Image.fromarray(res.color).save(out / o.info.name / "preview.png")
+            o.files.append("preview.png")

@@ -1,0 +1,478 @@
+"""The YCB-Video native frame format, read and written exactly.
+
+A frame is a group of files sharing a prefix, e.g. ``data/0000/000001``:
+
+- ``-color.png``: 8-bit RGB (data_syn: RGBA, alpha 0 marks the background);
+- ``-depth.png``: 16-bit, metres x ``factor_depth`` (10000, i.e. 0.1 mm);
+- ``-label.png``: 8-bit class id per pixel (0 background, ids of the object set: 1..21 in classes.txt
+  order for YCB-Video);
+- ``-instance.png`` (ycbv's addition, where a frame has it): 8-bit, 0 background, i + 1 for the i-th
+  object of the meta, so that two instances of one class are told apart;
+- ``-box.txt``: ``name x1 y1 x2 y2`` per object;
+- ``-meta.mat``: ``poses`` 3x4xN object-to-camera (3x4 when N = 1), ``cls_indexes`` (real videos N x 1
+  uint8; data_syn 1 x N float32), ``center`` N x 2, ``factor_depth``, ``intrinsic_matrix`` 3x3,
+  ``rotation_translation_matrix`` 3x4 (world -> camera; absent in data_syn), ``vertmap`` H x W x 3.
+
+The reader accepts both the real-video and the data_syn forms; the writer writes the real videos' form
+(uint8 N x 1 ``cls_indexes``, float64 ``poses``/``center``, uint16 ``factor_depth``, compressed MAT v5).
+Depth is converted to float32 metres here and only here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from io import BytesIO
+from typing import Any
+
+import numpy as np
+
+from ycbvideo.atomic import atomic_path, write_text_atomic
+from ycbvideo.models.classes import default_objects
+from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError, disk_full_error, free_bytes
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_centers
+from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
+
+SUFFIXES = ("color.png", "depth.png", "label.png", "box.txt", "meta.mat")
+INSTANCE_SUFFIX = "instance.png"
+DEFAULT_FACTOR_DEPTH = 10000.0
+
+
+def frame_file(prefix: str | Path, suffix: str) -> Path:
+    """Path of one of a frame's files: ``frame_file("data/0000/000001", "meta.mat")``."""
+    prefix = Path(prefix)
+    return prefix.with_name(f"{prefix.name}-{suffix}")
+
+
+# ----------------------------------------------------------------------------- images
+
+
+def _read_png(path: Path) -> np.ndarray:
+    """Decode a PNG with every channel and bit depth as stored; clear errors for missing/corrupt files."""
+    import cv2
+
+    if not path.is_file():
+        raise MissingFileError(path)
+    data = np.fromfile(path, dtype=np.uint8)
+    if data.size < 8 or data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
+        raise BadInputError(path, "not a PNG file")
+    if data[-12:].tobytes()[4:8] != b"IEND":
+        raise BadInputError(path, "truncated PNG (no IEND chunk at the end)")
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise BadInputError(path, "corrupt PNG (cannot be decoded)")
+    return img
+
+
+def read_color(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Read a colour PNG: (H x W x 3 uint8 RGB, background mask H x W bool or None).
+
+    An RGBA file (data_syn) gives the mask ``alpha == 0``; RGB files give None.
+    """
+    path = Path(path)
+    img = _read_png(path)
+    if img.dtype != np.uint8:
+        raise BadInputError(path, f"colour must be 8-bit, got {img.dtype}")
+    if img.ndim == 2:
+        raise BadInputError(path, "colour image has one channel; expected RGB or RGBA")
+    if img.shape[2] == 4:
+        return np.ascontiguousarray(img[:, :, 2::-1]), img[:, :, 3] == 0
+    if img.shape[2] != 3:
+        raise BadInputError(path, f"colour image has {img.shape[2]} channels; expected 3 or 4")
+    return np.ascontiguousarray(img[:, :, ::-1]), None
+
+
+def read_depth(path: str | Path, factor_depth: float = DEFAULT_FACTOR_DEPTH) -> np.ndarray:
+    """Read a 16-bit depth PNG as H x W float32 metres (0 = no measurement)."""
+    path = Path(path)
+    img = _read_png(path)
+    if img.ndim != 2:
+        raise BadInputError(path, f"depth must have one channel, got shape {img.shape}")
+    if img.dtype != np.uint16:
+        raise BadInputError(path, f"depth must be a 16-bit PNG (metres x factor_depth), got {img.dtype}")
+    if not factor_depth > 0:
+        raise BadInputError(path, f"factor_depth must be positive, got {factor_depth}")
+    return (img.astype(np.float64) / factor_depth).astype(np.float32)
+
+
+def read_label(path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
+    """Read a label PNG: H x W uint8 class ids, 0 or ids of ``objects`` (default: YCB-Video, 0..21)."""
+    path = Path(path)
+    img = _read_png(path)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise BadInputError(path, f"label must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    _check_ids_in_set(img, objects or default_objects(), str(path))
+    return img
+
+
+def read_instance_label(path: str | Path, n_objects: int) -> np.ndarray:
+    """Read an ``-instance.png``: H x W uint8, 0 background, i + 1 for the meta's i-th object."""
+    path = Path(path)
+    img = _read_png(path)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise BadInputError(path, f"instance mask must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    if int(img.max(initial=0)) > n_objects:
+        raise BadInputError(path, f"instance index {int(img.max())} but the meta has {n_objects} objects")
+    return img
+
+
+def _check_ids_in_set(label: np.ndarray, objects: ObjectSet, where: str) -> None:
+    """BadInputError naming ``where`` when ``label`` holds a value that is neither 0 nor an id of ``objects``."""
+    label = np.asarray(label)
+    # the values present: one bincount for 8-bit images (the PNGs), np.unique for anything else
+    present = np.flatnonzero(np.bincount(label.ravel())) if label.dtype == np.uint8 else np.unique(label)
+    bad = [int(v) for v in present if v != 0 and v not in objects]
+    if bad:
+        raise BadInputError(where, f"label holds class id {bad[0]}, which is not "
+                                   f"0 or an id of the object set ({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
+
+
+def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
+    import cv2
+
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
+    if colour:  # Paeth filter + Huffman-only deflate: 20-35% faster than level 1 and 26% smaller on synthetic
+        # colour (its noise defeats deflate's string matching); depth and label compress better with matching
+        params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+        if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.11
+            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH]
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), img, params):
+            # OpenCV says only False: a disk without room for the uncompressed image is a full disk (exit 5)
+            free = free_bytes(tmp)
+            if free is not None and free < img.nbytes + (1 << 20):
+                raise disk_full_error(path, img.nbytes)
+            raise BadInputError(path, "could not write PNG")
+
+
+def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray | None = None) -> None:
+    """Write H x W x 3 uint8 RGB as PNG; with ``background_mask``, as RGBA with alpha 0 there (data_syn)."""
+    rgb = np.asarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise BadInputError(f"{path} (colour)", f"expected H x W x 3 uint8, got {rgb.dtype} {rgb.shape}")
+    import cv2
+
+    if background_mask is None:
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    else:
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGRA)  # alpha 255
+        np.copyto(bgr[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
+    _write_png(Path(path), bgr, colour=True)
+
+
+def depth_to_png_values(depth_m: np.ndarray, factor_depth: float, where: str = "depth") -> np.ndarray:
+    """H x W float metres -> uint16 PNG values ``round(depth * factor)``; errors out of range."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    if d.ndim != 2:
+        raise BadInputError(where, f"depth must be H x W, got shape {d.shape}")
+    d = np.where(np.isfinite(d), d, 0.0)
+    if d.min(initial=0) < 0:
+        raise BadInputError(where, "negative depth")
+    v = np.rint(d * factor_depth)
+    if v.max(initial=0) > 65535:
+        raise BadInputError(
+            where, f"depth up to {d.max():.2f} m does not fit 16 bits at factor {factor_depth:g} (max {65535 / factor_depth:.4f} m)"
+        )
+    return v.astype(np.uint16)
+
+
+def write_depth(path: str | Path, depth_m: np.ndarray, factor_depth: float = DEFAULT_FACTOR_DEPTH) -> None:
+    """Write H x W float metres as a 16-bit PNG of ``round(depth * factor_depth)``."""
+    _write_png(Path(path), depth_to_png_values(depth_m, factor_depth, f"{path} (depth)"))
+
+
+def write_label(path: str | Path, label: np.ndarray, objects: ObjectSet | None = None) -> None:
+    """Write an H x W label image (0 or class ids of ``objects``, default YCB-Video) as an 8-bit PNG."""
+    _write_png(Path(path), _check_label(label, path, objects).astype(np.uint8))
+
+
+def write_instance_label(path: str | Path, instance: np.ndarray, n_objects: int) -> None:
+    """Write an ``-instance.png``: H x W, 0 background, i + 1 for the meta's i-th object (of ``n_objects``)."""
+    inst = np.asarray(instance)
+    if inst.ndim != 2 or (inst.size and (inst.min() < 0 or inst.max() > min(n_objects, 255))):
+        raise BadInputError(path, f"instance mask must be H x W with values 0..{n_objects}, got shape {inst.shape}")
+    _write_png(Path(path), inst.astype(np.uint8))
+
+
+def _check_label(label: np.ndarray, path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
+    label = np.asarray(label)
+    if label.ndim != 2:
+        raise BadInputError(f"{path} (label)", f"expected H x W, got shape {label.shape}")
+    if label.size and (label.min() < 0 or label.max() > MAX_OBJECT_ID):
+        raise BadInputError(f"{path} (label)", f"class ids must be in 0..{MAX_OBJECT_ID}, got {label.min()}..{label.max()}")
+    if objects is not None:
+        _check_ids_in_set(label, objects, f"{path} (label)")
+    return label
+
+
+# ----------------------------------------------------------------------------- box.txt
+
+
+def read_boxes(path: str | Path, objects: ObjectSet | None = None) -> list[tuple[str, tuple[float, float, float, float]]]:
+    """Read ``-box.txt``: [(class name, (x1, y1, x2, y2))] in file order; names must be in ``objects``
+    (default: YCB-Video). A name appears once per instance."""
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError(path)
+    out = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        parts = line.split()
+        if len(parts) != 5:
+            raise BadInputError(f"{path}:{lineno}", f"expected 'name x1 y1 x2 y2', got {line!r}")
+        try:
+            box = tuple(float(x) for x in parts[1:])
+        except ValueError:
+            raise BadInputError(f"{path}:{lineno}", f"box coordinates are not numbers: {line!r}") from None
+        (objects or default_objects()).info(parts[0])
+        out.append((parts[0], box))  # type: ignore[arg-type]
+    return out
+
+
+def write_boxes(path: str | Path, objects: list[ObjectAnnotation]) -> None:
+    """Write ``-box.txt`` (two decimals, as the dataset) for the objects that have a box."""
+    lines = [f"{o.name} {o.box[0]:.2f} {o.box[1]:.2f} {o.box[2]:.2f} {o.box[3]:.2f}\n" for o in objects if o.box is not None]
+    write_text_atomic(path, "".join(lines))
+
+
+# ----------------------------------------------------------------------------- meta.mat
+
+
+def _numeric(path: Path, m: dict, key: str) -> np.ndarray:
+    """Field ``key`` of a loaded MAT file as a float64 array; BadInputError naming the file and field where
+    it is not numbers (text, a struct, a cell array)."""
+    try:
+        return np.asarray(m[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BadInputError(f"{path}: {key}", f"must be numbers, got {np.asarray(m[key]).dtype} values") from None
+
+
+def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None = None) -> dict[str, Any]:
+    """Read ``-meta.mat`` into normalised fields.
+
+    Returns a dict with ``poses`` (N x 4 x 4 float64, T_cam_from_obj), ``cls_indexes`` (N,) int64,
+    ``center`` (N x 2 float64 or None), ``factor_depth`` float, ``intrinsic_matrix`` 3x3 float64,
+    ``rotation_translation_matrix`` (4x4 T_cam_from_world or None), ``vertmap`` (H x W x 3 float32 or
+    None; skipped when ``vertmap`` is False, which reads faster). Class ids must be ids of ``objects``
+    (default: the YCB-Video set); an id outside it is an UnknownObjectError naming the file.
+    """
+    import scipy.io
+
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError(path)
+    try:
+        source = path if vertmap else _mat_without(path, {"vertmap"})
+        m = scipy.io.loadmat(source)
+    except Exception as e:  # scipy raises ValueError, TypeError, zlib errors ... for corrupt files
+        raise BadInputError(path, f"cannot read MAT file ({type(e).__name__}: {e})") from None
+    for required in ("poses", "cls_indexes"):
+        if required not in m:
+            raise BadInputError(path, f"meta.mat has no '{required}' field")
+    cls = _numeric(path, m, "cls_indexes").reshape(-1)
+    if cls.size and (not np.all(np.isfinite(cls)) or not np.all(cls == np.round(cls))):
+        raise BadInputError(f"{path}: cls_indexes", "class indexes must be integers")
+    cls = cls.astype(np.int64)
+    objects = objects or default_objects()
+    for c in cls:
+        if int(c) not in objects:
+            raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
+                                                            f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
+    n = cls.size
+    poses = _numeric(path, m, "poses")
+    if poses.ndim == 2:
+        poses = poses[:, :, None]
+    if poses.shape[:2] != (3, 4) or poses.shape[2] != n:
+        raise BadInputError(f"{path}: poses", f"expected 3x4x{n} for {n} objects, got {'x'.join(map(str, m['poses'].shape))}")
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :] = np.moveaxis(poses, 2, 0)
+    out: dict[str, Any] = {"poses": T, "cls_indexes": cls}
+    center = m.get("center")
+    if center is not None:
+        center = _numeric(path, m, "center")
+        if center.size != 2 * n:
+            raise BadInputError(f"{path}: center", f"expected {n} x 2, got {m['center'].shape}")
+        center = center.reshape(-1, 2)
+        if center.shape[0] != n:
+            raise BadInputError(f"{path}: center", f"expected {n} x 2, got {m['center'].shape}")
+    out["center"] = center
+    factor = _numeric(path, m, "factor_depth").reshape(-1) if "factor_depth" in m else np.array([DEFAULT_FACTOR_DEPTH])
+    if factor.size != 1:
+        raise BadInputError(f"{path}: factor_depth", f"expected one number, got {factor.size}")
+    out["factor_depth"] = float(factor[0])
+    if "intrinsic_matrix" not in m:
+        raise BadInputError(path, "meta.mat has no 'intrinsic_matrix' field")
+    K = _numeric(path, m, "intrinsic_matrix")
+    if K.shape != (3, 3):
+        raise BadInputError(f"{path}: intrinsic_matrix", f"expected 3x3, got {K.shape}")
+    out["intrinsic_matrix"] = K
+    rt = m.get("rotation_translation_matrix")
+    if rt is not None:
+        rt = _numeric(path, m, "rotation_translation_matrix")
+        if rt.shape != (3, 4):
+            raise BadInputError(f"{path}: rotation_translation_matrix", f"expected 3x4, got {rt.shape}")
+        rt = np.vstack([rt, [0.0, 0.0, 0.0, 1.0]])
+    out["rotation_translation_matrix"] = rt
+    vm = m.get("vertmap") if vertmap else None
+    if vm is not None:
+        vm = _numeric(path, m, "vertmap").astype(np.float32)
+        if vm.ndim != 3 or vm.shape[2] != 3:
+            raise BadInputError(f"{path}: vertmap", f"expected H x W x 3, got {vm.shape}")
+    out["vertmap"] = vm
+    return out
+
+
+def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
+    """An in-memory copy of a MAT v5 file without the variables named in ``skip``.
+
+    scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
+    meta.mat; here only the first bytes of each compressed element are inflated, to read its name.
+    Files that are not plain MAT v5 element streams are passed through unchanged.
+    ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/test_ycbv_format.py
+    checks it on the dataset's files) but still inflates the first block of the vertmap to skip it:
+    read_meta(vertmap=False) took 8.98 ms that way against 0.67 ms with this filter (real 0000/000001
+    meta.mat, scipy 1.17.1, the shared 2-core machine), i.e. 26 s against 2 s for an eval of 2,949 keyframes.
+    """
+    import io
+    import struct
+    import zlib
+
+    data = path.read_bytes()
+    if len(data) < 128 or data[126:128] not in (b"IM", b"MI"):
+        return io.BytesIO(data)
+    endian = "<" if data[126:128] == b"IM" else ">"
+    out, pos = [data[:128]], 128
+    while pos + 8 <= len(data):
+        mtype, nbytes = struct.unpack(endian + "II", data[pos : pos + 8])
+        end = pos + 8 + nbytes + ((8 - nbytes % 8) % 8 if mtype != 15 else 0)
+        if mtype == 15:  # miCOMPRESSED: a zlib stream of one miMATRIX element
+            try:
+                head = zlib.decompressobj().decompress(data[pos + 8 : pos + 8 + min(nbytes, 512)], 256)
+            except zlib.error:
+                return io.BytesIO(data)  # let scipy report the corruption
+            name = _matrix_name(head, endian)
+            if name is None or name not in skip:
+                out.append(data[pos : pos + 8 + nbytes])
+        else:
+            out.append(data[pos:end])
+        pos = end
+    return io.BytesIO(b"".join(out))
+
+
+def _matrix_name(element: bytes, endian: str) -> str | None:
+    """The array name of a (decompressed) miMATRIX element's first bytes, or None where unreadable."""
+    import struct
+
+    try:
+        mtype, _ = struct.unpack(endian + "II", element[:8])
+        if mtype != 14:
+            return None
+        pos = 8 + 16 + 8  # array flags subelement (8 + 8), then the dimensions tag
+        _, dims_bytes = struct.unpack(endian + "II", element[24:32])
+        pos = 32 + dims_bytes + (8 - dims_bytes % 8) % 8
+        ntype_small = struct.unpack(endian + "I", element[pos : pos + 4])[0]
+        if ntype_small >> 16:  # small data element: size in the upper 2 bytes
+            n = ntype_small >> 16
+            return element[pos + 4 : pos + 4 + n].decode("ascii", "replace")
+        n = struct.unpack(endian + "I", element[pos + 4 : pos + 8])[0]
+        return element[pos + 8 : pos + 8 + n].decode("ascii", "replace")
+    except struct.error:
+        return None
+
+
+def meta_dict(frame: Frame) -> dict[str, np.ndarray]:
+    """The meta.mat fields of ``frame`` in the real videos' form (dtypes and shapes as the dataset)."""
+    n = len(frame.objects)
+    poses = np.zeros((3, 4, n), dtype=np.float64)
+    for i, o in enumerate(frame.objects):
+        poses[:, :, i] = o.T_cam_from_obj[:3, :]
+    centers = projected_centers(frame.K, [o.T_cam_from_obj for o in frame.objects])
+    for i, o in enumerate(frame.objects):
+        if o.center is not None:
+            centers[i] = o.center
+    meta: dict[str, np.ndarray] = {
+        "poses": poses[:, :, 0] if n == 1 else poses,
+        "cls_indexes": np.array([[o.class_id] for o in frame.objects], dtype=np.uint8).reshape(n, 1),
+        "center": centers.astype(np.float64).reshape(n, 2),
+        "factor_depth": np.array([[frame.factor_depth]], dtype=np.uint16),
+        "intrinsic_matrix": np.asarray(frame.K, dtype=np.float64),
+    }
+    if frame.T_cam_from_world is not None:
+        meta["rotation_translation_matrix"] = np.asarray(frame.T_cam_from_world, dtype=np.float64)[:3, :]
+    if frame.vertmap is not None:
+        meta["vertmap"] = np.asarray(frame.vertmap, dtype=np.float32)
+    return meta
+
+
+def write_meta(path: str | Path, frame: Frame) -> None:
+    """Write ``-meta.mat`` (compressed MAT v5, as the dataset's files) atomically."""
+    import scipy.io
+
+    meta = meta_dict(frame)
+    with atomic_path(path) as tmp:
+        scipy.io.savemat(tmp, meta, do_compression=True, oned_as="column")
+
+
+# ----------------------------------------------------------------------------- frames
+
+
+def read_frame(prefix: str | Path, vertmap: bool = True, key: str = "", objects: ObjectSet | None = None) -> Frame:
+    """Read the frame at ``prefix`` (e.g. ``root/data/0000/000001``), its ids those of ``objects``
+    (default: the YCB-Video set).
+
+    Colour and meta are required; depth, label, instance mask and box.txt are read where present. Boxes
+    come from box.txt where it exists, matched by class name (the k-th line of a name to its k-th instance).
+    """
+    prefix = Path(prefix)
+    objects = objects or default_objects()
+    meta = read_meta(frame_file(prefix, "meta.mat"), vertmap=vertmap, objects=objects)
+    rgb, bg = read_color(frame_file(prefix, "color.png"))
+    depth_path, label_path, box_path = (frame_file(prefix, s) for s in ("depth.png", "label.png", "box.txt"))
+    depth = read_depth(depth_path, meta["factor_depth"]) if depth_path.is_file() else None
+    label = read_label(label_path, objects) if label_path.is_file() else None
+    instance_path = frame_file(prefix, INSTANCE_SUFFIX)
+    instance = read_instance_label(instance_path, len(meta["cls_indexes"])) if instance_path.is_file() else None
+    for name, img in (("depth", depth), ("label", label), ("instance", instance), ("vertmap", meta["vertmap"])):
+        if img is not None and img.shape[:2] != rgb.shape[:2]:
+            raise BadInputError(frame_file(prefix, "meta.mat" if name == "vertmap" else f"{name}.png"),
+                                f"{name} is {img.shape[1]}x{img.shape[0]} but colour is {rgb.shape[1]}x{rgb.shape[0]}")
+    boxes: dict[str, list] = {}
+    for name, box in (read_boxes(box_path, objects) if box_path.is_file() else []):
+        boxes.setdefault(name, []).append(box)
+    annotations = []
+    for i, cid in enumerate(meta["cls_indexes"]):
+        name = objects.name_of(int(cid))
+        center = None if meta["center"] is None else (float(meta["center"][i, 0]), float(meta["center"][i, 1]))
+        queue = boxes.get(name, [])
+        annotations.append(ObjectAnnotation(name, meta["poses"][i], box=queue.pop(0) if queue else None, center=center,
+                                            class_id=int(cid)))
+    return Frame(rgb=rgb, depth=depth, label=label, K=meta["intrinsic_matrix"], objects=annotations,
+                 T_cam_from_world=meta["rotation_translation_matrix"], vertmap=meta["vertmap"],
+                 background_mask=bg, factor_depth=meta["factor_depth"], key=key, instance_label=instance)
+
+
+def write_frame(prefix: str | Path, frame: Frame) -> None:
+    """Write ``frame`` at ``prefix`` in the real videos' form: colour, depth, label, box.txt, meta.mat.
+
+    Depth and label are written where the frame has them; colour is RGBA when the frame has a
+    background mask (data_syn style). Each file is written to a temporary name and renamed, and the
+    meta last, so a frame whose meta.mat exists is complete.
+    """
+    prefix = Path(prefix)
+    # validate and convert everything first, so that bad input writes nothing
+    depth_png = None if frame.depth is None else depth_to_png_values(
+        frame.depth, frame.factor_depth, f"{frame_file(prefix, 'depth.png')} (depth)")
+    if frame.label is not None:
+        _check_label(frame.label, frame_file(prefix, "label.png"))
+    if frame.instance_label is not None and int(np.max(frame.instance_label, initial=0)) > len(frame.objects):
+        raise BadInputError(frame_file(prefix, INSTANCE_SUFFIX), f"instance index above the {len(frame.objects)} objects")
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    write_color(frame_file(prefix, "color.png"), frame.rgb, frame.background_mask)
+    if depth_png is not None:
+        _write_png(frame_file(prefix, "depth.png"), depth_png)
+    if frame.label is not None:
+        write_label(frame_file(prefix, "label.png"), frame.label)
+    if frame.instance_label is not None:
+        _write_png(frame_file(prefix, INSTANCE_SUFFIX), np.asarray(frame.instance_label, dtype=np.uint8))
+    write_boxes(frame_file(prefix, "box.txt"), frame.objects)
+    write_meta(frame_file(prefix, "meta.mat"), frame)
