@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.geometry.camera import Camera
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import make_pose, quat_to_matrix
+from ycbvideo.geometry.camera import Camera
 
 #: colour encodings: (channels, channel order); cv_bridge reads 8UC3 as bgr8 and 8UC1 as mono8
 COLOR_ENCODINGS = {"rgb8": (3, "rgb"), "bgr8": (3, "bgr"), "rgba8": (4, "rgb"), "bgra8": (4, "bgr"),

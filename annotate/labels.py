@@ -21,10 +21,10 @@ import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
+from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.maps import label_from_instances
-from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 
 from .support import SupportConfig, frame_support
 from .tracking import plane_in_camera

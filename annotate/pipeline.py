@@ -43,11 +43,11 @@ from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
 from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.geometry import inverse
+from ycbvideo.geometry.symmetry import hold_spin
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet, load_models_folder_set
-from ycbvideo.provenance import write_provenance
 from ycbvideo.models.sdf import model_sdf
-from ycbvideo.geometry.symmetry import hold_spin
+from ycbvideo.provenance import write_provenance
 
 from .correspondences import InitObject, InitPoses, check_init_in_view, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine

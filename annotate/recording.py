@@ -33,9 +33,9 @@ from typing import Any, Iterable
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.geometry.camera import Camera, load_camera
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, write_color, write_depth
+from ycbvideo.geometry.camera import Camera, load_camera
 
 from . import bag_messages as bm
 from .rgbd_sync import pair_by_time, read_extrinsic, register_depth

@@ -144,8 +144,8 @@ def write_report(
     import cv2
 
     from ycbvideo.atomic import write_text_atomic
-    from ycbvideo.formats.frame import parse_instance_key
     from ycbvideo.eval.overlay import annotation_overlay
+    from ycbvideo.formats.frame import parse_instance_key
     from ycbvideo.formats.native import frame_file, read_instance_label
 
     out = Path(out)

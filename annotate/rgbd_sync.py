@@ -9,9 +9,9 @@ from typing import Iterable
 
 import numpy as np
 
-from ycbvideo.geometry.camera import Camera
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import depth_to_points, is_rotation, project, transform_points
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.validate import read_json_file
 
 FOOTPRINT_CAP = 16  # a depth pixel covers at most 16 x 16 colour pixels (a 16 times finer colour camera)

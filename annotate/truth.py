@@ -22,11 +22,11 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.eval.metrics import add_distance
 from ycbvideo.formats.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import inverse
-from ycbvideo.eval.metrics import add_distance
-from ycbvideo.models.model_set import ModelSet
 from ycbvideo.geometry.raycast import triangle_scene
+from ycbvideo.models.model_set import ModelSet
 
 
 def read_truth(path: str | Path) -> dict:

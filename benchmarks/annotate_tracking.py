@@ -1,7 +1,7 @@
 """Benchmark: camera tracking at 640 x 480 (annotate.tracking) against open3d point-to-plane ICP tracking.
 
 The same synthetic video for both: the test proxies (three boxes and a cylinder on a table, from
-tests/annotate/annotate_scenes.py) ray-cast along a smooth orbit at 640 x 480 with 1 mm Gaussian depth
+tests/helpers/annotate_scenes.py) ray-cast along a smooth orbit at 640 x 480 with 1 mm Gaussian depth
 noise. Both trackers know the true object configuration (world = first camera frame) and start every
 frame from the previous pose at constant velocity.
 
@@ -35,8 +35,8 @@ sys.path.insert(0, str(REPO / "tests" / "annotate"))  # the test scenes (proxies
 from annotate_scenes import orbit, proxy_scene, render_depth  # noqa: E402
 
 from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_sequence  # noqa: E402
-from ycbvideo.geometry import inverse  # noqa: E402
 from ycbvideo.eval.metrics import add_distance  # noqa: E402
+from ycbvideo.geometry import inverse  # noqa: E402
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 SIZE = (480, 640)

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 from ycbvideo.eval.metrics import instance_errors
+from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO.parent / "shared" / "data" / "ycbv_sample"
@@ -125,8 +125,8 @@ def end_to_end(rng: np.random.Generator) -> None:
     import tempfile
 
     from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
-    from ycbvideo.formats.image_sets import read_frame_list
     from ycbvideo.eval.predictions import PredictedObject, write_predictions
+    from ycbvideo.formats.image_sets import read_frame_list
     from ycbvideo.formats.native import read_meta
 
     meta_path = SAMPLE / "data" / "0000" / "000001-meta.mat"

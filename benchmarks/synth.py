@@ -131,8 +131,8 @@ def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
     import numpy as np
 
     from synth.compose import SceneRenderer, frame_seed
-    from ycbvideo.models.model_set import ModelSet
     from ycbvideo.formats.native import write_frame
+    from ycbvideo.models.model_set import ModelSet
 
     os.environ.setdefault("LP_NUM_THREADS", "1")  # as each of run_synth's workers on a machine they fill
     sr = SceneRenderer(ModelSet.load(models_dir), _frame_config("phong"), cache_dir=cache)

@@ -23,8 +23,8 @@ def bop() -> None:
 def export_cmd(root: str, out: str, split: str, keys_file: str | None, models_dir: str | None, frame: str,
                delta_mm: float, no_models: bool) -> None:
     """Export frames of ROOT as the BOP split OUT/SPLIT (masks, gt info, OUT/models in mm, camera.json)."""
-    from ycbvideo.formats.bop.dataset import export_bop
     from ycbvideo.errors import BadInputError
+    from ycbvideo.formats.bop.dataset import export_bop
     from ycbvideo.models.model_set import ModelSet
 
     if not delta_mm > 0:

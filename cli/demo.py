@@ -93,11 +93,11 @@ def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path
     class the network can predict."""
     import cv2
 
-    from ycbvideo.formats.index import DatasetIndex
-    from ycbvideo.formats.frame import ObjectAnnotation
-    from ycbvideo.models.model_set import ModelSet
     from ycbvideo.eval.overlay import frame_overlay
     from ycbvideo.eval.predictions import read_predictions
+    from ycbvideo.formats.frame import ObjectAnnotation
+    from ycbvideo.formats.index import DatasetIndex
+    from ycbvideo.models.model_set import ModelSet
     from ycbvideo.render import Renderer
 
     index = DatasetIndex(dataset)

@@ -30,9 +30,9 @@ import cv2
 import numpy as np
 import torch
 
-from ycbvideo.formats.open import FrameIndex
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import Frame
+from ycbvideo.formats.open import FrameIndex
 from ycbvideo.geometry import matrix_to_quat, project
 from ycbvideo.models.model_set import ModelSet
 

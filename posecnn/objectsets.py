@@ -13,8 +13,8 @@ import dataclasses
 import logging
 from typing import Any
 
-from ycbvideo.formats.open import FrameIndex
 from ycbvideo.errors import BadInputError
+from ycbvideo.formats.open import FrameIndex
 from ycbvideo.models.objects import ObjectSet, check_convention
 
 LOG = logging.getLogger("posecnn")

@@ -21,13 +21,13 @@ from typing import Literal
 import numpy as np
 import torch
 
-from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.eval.predictions import PredictedObject, Predictions, write_predictions
 from ycbvideo.formats.frame import Frame
+from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.geometry import make_pose, quat_to_matrix
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
-from ycbvideo.eval.predictions import PredictedObject, Predictions, write_predictions
 
 from .dataset import network_image
 from .hough import HoughConfig, HoughDetections, hough_voting_batch, instance_masks

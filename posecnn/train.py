@@ -47,10 +47,10 @@ import torch
 import torch.distributed as dist
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.eval.matching import matched_poses
 from ycbvideo.eval.metrics import auc, instance_errors
+from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.provenance import versions

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ycbvideo.geometry.camera import Camera
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.render.renderer import Shading
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, ResourceError, YcbvError, format_bytes
-from ycbvideo.models.model_set import ModelSet
 from ycbvideo.formats.root import attach_object_set
+from ycbvideo.models.model_set import ModelSet
 from ycbvideo.provenance import to_jsonable, write_provenance
 
 from .compose import FrameConfig, SceneRenderer, distractor_models, frame_seed, warm_caches

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
-from ycbvideo.formats.root import attach_object_set
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.formats.root import attach_object_set
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.provenance import write_provenance
 from ycbvideo.render.lights import Light

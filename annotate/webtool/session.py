@@ -27,17 +27,17 @@ from annotate.correspondences import (
     write_init_json,
 )
 from annotate.refine import RefineConfig, refine_frame
-from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.errors import BadInputError
+from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
+from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import inverse, project, rotation_angle
-from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
 
 from .poses import NudgeMode, ViewCamera, model_view_cameras, nudge_pose
 
 if TYPE_CHECKING:
-    from ycbvideo.models.sdf import SdfGrid
     from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.models.sdf import SdfGrid
     from ycbvideo.render import Renderer, RenderResult
 
 ClickTarget = Literal["frame", "model"]

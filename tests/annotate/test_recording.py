@@ -20,10 +20,10 @@ from annotate.recording import RecordingConfig, import_recording  # noqa: E402
 from annotate.rgbd_sync import pair_by_time, register_depth  # noqa: E402
 from annotate.video import open_video  # noqa: E402
 from cli.main import main  # noqa: E402
-from ycbvideo.geometry.camera import Camera  # noqa: E402
 from ycbvideo.errors import BadInputError, MissingFileError  # noqa: E402
-from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose  # noqa: E402
 from ycbvideo.formats.native import read_color, read_depth  # noqa: E402
+from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose  # noqa: E402
+from ycbvideo.geometry.camera import Camera  # noqa: E402
 
 COLOR = Camera(80.0, 81.0, 39.5, 29.0, 80, 60, "color")
 DEPTH = Camera(50.0, 50.5, 31.0, 24.5, 64, 48, "depth")  # wider field of view, coarser pixels

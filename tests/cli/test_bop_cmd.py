@@ -4,14 +4,13 @@ poses back, and clear errors with their exit codes."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "ycbvideo"))
-import bop_scenes  # noqa: E402
 
-from ycbvideo.formats.index import DatasetIndex  # noqa: E402
+from ycbvideo.formats.index import DatasetIndex
+
+from tests.helpers import bop_scenes
 
 
 def ycbv(*args: str) -> subprocess.CompletedProcess:

@@ -4,7 +4,6 @@ import subprocess
 import sys
 
 import click
-import pytest
 
 from cli.main import _register, ycbv
 

@@ -180,8 +180,8 @@ def test_enospc_at_the_cli_boundary_is_exit_5(capsys, video, tmp_path, monkeypat
 def test_small_preflight_need_is_in_mb(tmp_path, monkeypatch):
     import shutil
 
-    from synth.run import SynthConfig, check_disk
     from synth.compose import FrameConfig
+    from synth.run import SynthConfig, check_disk
     from ycbvideo.geometry.camera import YCBV_CAMERA_UW
 
     monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**9, 10**9 - 1000, 1000))

@@ -8,35 +8,15 @@ import json
 import numpy as np
 import pytest
 import scipy.io
-from tiny_roots import make_root
 
-from cli.main import main
-from ycbvideo.formats.index import DatasetIndex
-from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
-from ycbvideo.formats.image_sets import write_frame_list
 from ycbvideo.eval.predictions import PredictedObject, write_bop_csv, write_predictions
+from ycbvideo.formats.image_sets import write_frame_list
+from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
+
+from tests.helpers.cli_runs import ground_truth_predictions, run
+from tests.helpers.tiny_roots import make_root
 
 TURN_Z = make_pose(axis_angle_to_matrix([0.0, 0.0, np.pi]), np.zeros(3))
-
-
-def run(argv, capsys):
-    """Run ``ycbv argv``; returns (exit code, stdout, stderr)."""
-    try:
-        main(argv)
-        code = 0
-    except SystemExit as e:
-        code = int(e.code or 0)
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def ground_truth_predictions(root, keys):
-    index = DatasetIndex(root)
-    preds = {}
-    for k in keys:
-        meta = index.read_meta(k)
-        preds[k] = [PredictedObject(int(c), 0.9, T) for c, T in zip(meta["cls_indexes"], meta["poses"])]
-    return preds
 
 
 def table(path):

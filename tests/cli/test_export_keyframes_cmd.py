@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 
-from test_eval_cmd import ground_truth_predictions, run
-from tiny_roots import make_root
 
-from ycbvideo.formats.image_sets import read_frame_list
 from ycbvideo.eval.predictions import write_predictions
+from ycbvideo.formats.image_sets import read_frame_list
+
+from tests.helpers.cli_runs import ground_truth_predictions, run
+from tests.helpers.tiny_roots import make_root
 
 
 def test_export_by_motion_then_evaluate(tmp_path, capsys):
@@ -32,7 +33,7 @@ def test_densefusion_lists_of_the_source_root(tmp_path, capsys):
     import shutil
 
     import numpy as np
-    from tiny_roots import camera, write_video
+    from tests.helpers.tiny_roots import camera, write_video
     from ycbvideo.geometry import make_pose
 
     src = tmp_path / "src"

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from ycbvideo.formats.open import open_dataset
 from ycbvideo.eval.metrics import add_and_adds
+from ycbvideo.formats.open import open_dataset
 from ycbvideo.models.model_set import ModelSet
 
 pytestmark = pytest.mark.timeout(1200)

@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from posecnn_tiny import OWN_SLOTS, TINY_NET, own_objects, write_tiny_root
+from tests.helpers.posecnn_tiny import OWN_SLOTS, TINY_NET, own_objects, write_tiny_root
 
 
 @pytest.fixture(autouse=True, scope="session")

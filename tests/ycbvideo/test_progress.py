@@ -107,8 +107,7 @@ def test_warnings_go_through_logging_one_line_each():
 
 def test_a_command_writing_into_a_pipe_logs_whole_lines(tmp_path):
     """`ycbv pack` of a tiny root (7 frames) with stderr a pipe (as in `ycbv ... 2> log`): a line per frame."""
-    sys.path.insert(0, str(REPO / "tests"))
-    from tiny_roots import make_root
+    from tests.helpers.tiny_roots import make_root
 
     make_root(tmp_path / "root")
     res = subprocess.run([sys.executable, "-m", "cli.main", "pack", str(tmp_path / "root"), str(tmp_path / "packed"),

@@ -19,14 +19,14 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.models.classes import SymmetryConvention, default_objects
-from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.matching import matched_poses
 from ycbvideo.eval.metrics import ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ClassScores, InstanceErrors, instance_errors, score_table
+from ycbvideo.eval.predictions import PredictedObject, read_predictions
+from ycbvideo.formats.open import FrameIndex, open_dataset
+from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet, check_convention
-from ycbvideo.eval.predictions import PredictedObject, read_predictions
 from ycbvideo.provenance import versions
 
 

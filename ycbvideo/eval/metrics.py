@@ -26,8 +26,8 @@ from typing import Mapping
 
 import numpy as np
 
-from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.errors import BadInputError
+from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.validate import check_array
 

@@ -14,14 +14,14 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from ycbvideo.errors import BadInputError, UnknownObjectError
 from ycbvideo.models.classes import NUM_CLASSES, default_objects
 from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
-from ycbvideo.errors import BadInputError, UnknownObjectError
 from ycbvideo.validate import check_array
 
 if TYPE_CHECKING:
-    from ycbvideo.formats.open import FrameIndex
     from ycbvideo.formats.frame import Frame
+    from ycbvideo.formats.open import FrameIndex
     from ycbvideo.render import Renderer
 
 OverlayStyle = Literal["silhouette", "edges"]

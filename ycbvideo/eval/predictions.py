@@ -47,10 +47,10 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.models.classes import default_objects
-from ycbvideo.models.objects import ObjectSet
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.geometry import make_pose, matrix_to_quat, quat_to_matrix
+from ycbvideo.models.classes import default_objects
+from ycbvideo.models.objects import ObjectSet
 
 CSV_COLUMNS = ("key", "class", "score", "qw", "qx", "qy", "qz", "tx", "ty", "tz", "x1", "y1", "x2", "y2")
 BOP_COLUMNS = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")

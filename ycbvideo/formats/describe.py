@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ycbvideo.formats.open import open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.formats.open import open_dataset
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import OBJECTS_FILE, MODELS_INFO_FILE, model_folder_names
 

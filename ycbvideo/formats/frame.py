@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ycbvideo.models.classes import default_objects
 from ycbvideo.errors import BadInputError
-from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 from ycbvideo.geometry import project, transform_points
+from ycbvideo.models.classes import default_objects
+from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 
 
 @dataclass

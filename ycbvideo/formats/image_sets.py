@@ -14,8 +14,8 @@ import re
 from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.models.classes import default_objects
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet, read_classes_txt
 
 KEY_PATTERN = re.compile(r"^(\d{4})/(\d{6})$")

@@ -13,8 +13,8 @@ from pathlib import Path
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.frame import Frame
 from ycbvideo.formats.image_sets import parse_key, read_frame_list
-from ycbvideo.models.objects import ObjectSet, load_root_set
 from ycbvideo.formats.native import read_frame, read_meta
+from ycbvideo.models.objects import ObjectSet, load_root_set
 
 SYN_PREFIX = "data_syn/"
 _META_SUFFIX = "-meta.mat"

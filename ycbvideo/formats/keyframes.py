@@ -32,13 +32,13 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
-from ycbvideo.formats.index import DatasetIndex
-from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.geometry import rotation_angle
 from ycbvideo.formats.image_sets import parse_key, read_frame_list, write_classes, write_frame_list
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.formats.native import frame_file, write_frame
+from ycbvideo.formats.open import FrameIndex, open_dataset
+from ycbvideo.geometry import rotation_angle
+from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
 from ycbvideo.validate import check_array
 
 META_SUFFIX = "-meta.mat"

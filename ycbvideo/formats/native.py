@@ -27,9 +27,9 @@ from typing import Any
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.models.classes import default_objects
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError, disk_full_error, free_bytes
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_centers
+from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 
 SUFFIXES = ("color.png", "depth.png", "label.png", "box.txt", "meta.mat")
@@ -328,7 +328,7 @@ def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
     scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
     meta.mat; here only the first bytes of each compressed element are inflated, to read its name.
     Files that are not plain MAT v5 element streams are passed through unchanged.
-    ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/test_ycbv_format.py
+    ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/formats/test_native.py
     checks it on the dataset's files) but still inflates the first block of the vertmap to skip it:
     read_meta(vertmap=False) took 8.98 ms that way against 0.67 ms with this filter (real 0000/000001
     meta.mat, scipy 1.17.1, the shared 2-core machine), i.e. 26 s against 2 s for an eval of 2,949 keyframes.

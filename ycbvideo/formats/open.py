@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ycbvideo.formats.index import DatasetIndex, FrameIndex
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.formats.index import DatasetIndex, FrameIndex
 from ycbvideo.formats.packed.layout import INDEX_NAME, SHARD_PATTERN
 from ycbvideo.formats.packed.reader import PackedIndex
 

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Iterable, Iterator
 
 import numpy as np
 
-from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_models_folder_set
 
 if TYPE_CHECKING:  # trimesh is imported lazily

@@ -12,14 +12,14 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Seq
 
 import numpy as np
 
-from ycbvideo.models.classes import default_objects
-from ycbvideo.models.objects import ObjectSet
 from ycbvideo.errors import BadInputError, ResourceError
 from ycbvideo.geometry import is_rotation
-from ycbvideo.validate import check_array
+from ycbvideo.models.classes import default_objects
+from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.gl_camera import opengl_camera
 from ycbvideo.render.lights import Light, PhongLights, default_lights
 from ycbvideo.render.maps import decode_instances, instance_colors, label_from_instances, masks_from_instances, vertmap_from_depth
+from ycbvideo.validate import check_array
 
 if TYPE_CHECKING:
     import trimesh

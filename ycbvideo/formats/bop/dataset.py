@@ -41,14 +41,14 @@ from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.formats.bop.info import BOP_DELTA, gt_infos
 from ycbvideo.formats.bop.models import (MM, bbox_centres, check_frame, model_files, model_set_geometry, offsets_for, pose_from_bop,
                          pose_to_bop, read_model_ply, shift_info)
-from ycbvideo.formats.bop.models import export_models as write_models_folder
-from ycbvideo.formats.index import SYN_PREFIX, DatasetIndex
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.formats.bop.models import export_models as write_models_folder
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.formats.image_sets import make_key, parse_key, write_classes, write_frame_list
+from ycbvideo.formats.index import SYN_PREFIX, DatasetIndex
+from ycbvideo.formats.native import read_color, read_depth, write_boxes, write_frame, write_meta
 from ycbvideo.models.model_set import ModelSet, write_points_xyz
 from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_object_set, object_info_from_points, read_models_info
-from ycbvideo.formats.native import read_color, read_depth, write_boxes, write_frame, write_meta
 from ycbvideo.validate import read_json_file
 
 SYN_IMAGES_PER_SCENE = 1000

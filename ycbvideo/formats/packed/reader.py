@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.models.objects import ObjectSet, load_models_folder_set, load_root_set
-from ycbvideo.formats.index import SYN_PREFIX, FrameIndex
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
+from ycbvideo.formats.index import SYN_PREFIX, FrameIndex
 from ycbvideo.formats.packed.layout import FLAGS, INDEX_NAME, PACK_FORMAT, PACK_VERSION
+from ycbvideo.models.objects import ObjectSet, load_models_folder_set, load_root_set
 
 
 def depth_metres(png_values: np.ndarray, factor_depth: float) -> np.ndarray:

@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.formats.root import place_models
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import Frame
+from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.formats.native import depth_to_png_values
+from ycbvideo.formats.root import place_models
 from ycbvideo.formats.packed.layout import (PACK_FORMAT, PACK_VERSION, INDEX_NAME, SHARD_PATTERN, COMPRESSIONS, MODELS_MODES, GZIP_LEVEL, FLAGS, shard_name)
 
 @dataclass(frozen=True)

@@ -1,0 +1,91 @@
+"""`ycbv synth` resume safety: one writer per root, changed inputs refused or redone (--force), the
+temporary files of a killed run removed at the next start."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from synth.compose import FrameConfig, frame_seed
+from synth.run import SynthConfig, done_indices, run_synth
+from synth.scene import SceneConfig
+from ycbvideo.errors import BadInputError
+from ycbvideo.formats.index import DatasetIndex
+from ycbvideo.geometry.camera import load_camera
+from ycbvideo.resume import LOCK_NAME, lock_holder
+
+
+def ycbv_synth(out: Path, models: Path, camera: Path, n: int, seed: int) -> list[str]:
+    return [sys.executable, "-m", "cli.main", "synth", "--n", str(n), "--out", str(out), "--models", str(models),
+            "--camera", str(camera), "--workers", "1", "--seed", str(seed), "--quiet"]
+
+
+def assert_complete_set(out: Path, n: int, seed: int) -> None:
+    index = DatasetIndex(out)
+    assert index.syn_frames() == [f"data_syn/{i:06d}" for i in range(n)]
+    for key in index.syn_frames():
+        f = index.read(key)  # every file decodes
+        assert f.depth is not None and f.label is not None and len(f.objects) >= 1
+    assert json.loads((out / "synth_config.json").read_text())["seed"] == seed
+    assert (out / "seeds.csv").read_text().splitlines()[1:] == [f"{i},{frame_seed(seed, i)}" for i in range(n)]
+    assert not list((out / "data_syn").glob(".*"))
+
+
+def test_a_second_synth_on_the_same_root_is_refused_at_once_naming_the_first(tmp_path, primitive_models, small_camera):
+    out, n = tmp_path / "set", 6
+    first = subprocess.Popen(ycbv_synth(out, primitive_models, small_camera, n, seed=1),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while lock_holder(out) != first.pid and time.time() < deadline and first.poll() is None:
+        time.sleep(0.02)
+    assert lock_holder(out) == first.pid and first.poll() is None
+    t0 = time.time()
+    second = subprocess.run(ycbv_synth(out, primitive_models, small_camera, n, seed=2), capture_output=True,
+                            text=True, timeout=120)
+    refused_after = time.time() - t0
+    still_running = first.poll() is None
+    stdout, stderr = first.communicate(timeout=300)
+    assert second.returncode == 5, second.stderr
+    assert second.stderr.strip().splitlines() == [
+        f"ycbv: error: {out}: process {first.pid} is writing this folder (ycbv synth); wait for it to end or use "
+        "another output folder"]
+    assert still_running, f"the first run ended before the second was refused ({refused_after:.1f} s)"
+    assert first.returncode == 0, stderr
+    assert f"made {n} frames" in stdout
+    assert_complete_set(out, n, seed=1)  # the first run's set, whole; nothing of the second's seed
+    assert (out / LOCK_NAME).is_file()  # left behind, holding nothing: a rerun takes it
+    rerun = subprocess.run(ycbv_synth(out, primitive_models, small_camera, n, seed=1), capture_output=True, text=True,
+                           timeout=120)
+    assert rerun.returncode == 0 and "made 0 frames" in rerun.stdout, rerun.stderr
+
+
+def test_changed_models_are_refused_naming_force_and_force_redoes_the_set(tmp_path, primitive_models, small_camera):
+    models = tmp_path / "models"
+    shutil.copytree(primitive_models, models)
+    frame = FrameConfig(load_camera(small_camera), SceneConfig(max_distractors=0), min_visible_pixels=1)
+    cfg = SynthConfig(n=2, out=str(tmp_path / "set"), frame=frame, models=str(models), seed=3, workers=1)
+    assert sorted(run_synth(cfg, progress=False)) == [0, 1]
+    meta = Path(cfg.out) / "data_syn" / "000001-meta.mat"
+    kept = meta.read_bytes()
+    # a killed run's leftovers: a 0-byte temporary meta and a temporary cache file
+    (Path(cfg.out) / "data_syn" / ".000002-meta.k3j_x9ab.tmp.mat").write_bytes(b"")
+    (Path(cfg.out) / ".cache" / ".stable-x.q1w2e3r4.tmp.npz").write_bytes(b"")
+    assert run_synth(cfg, progress=False) == []
+    assert not list(Path(cfg.out).rglob(".*.tmp*"))
+
+    points = models / "002_master_chef_can" / "points.xyz"
+    points.write_text(points.read_text())  # rewritten: the set's input changed
+    with pytest.raises(BadInputError) as e:
+        run_synth(cfg, progress=False)
+    assert str(e.value) == (f"{cfg.out}: was made from other inputs (models changed since); rerun with --force to "
+                            "redo every frame, or use a new output folder")
+    assert meta.read_bytes() == kept and done_indices(cfg.out) == {0, 1}  # nothing touched
+    assert sorted(run_synth(cfg, progress=False, force=True)) == [0, 1]
+    assert run_synth(cfg, progress=False) == []  # the new inputs are recorded
+    assert_complete_set(Path(cfg.out), 2, seed=3)

@@ -1,0 +1,282 @@
+"""The YCB-Video native format: the real sample frame, exact round trips, and clear errors for bad files."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import scipy.io
+
+from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, boxes_from_label, projected_box
+from ycbvideo.geometry import project, transform_points
+from ycbvideo.models.classes import class_id
+from ycbvideo.models.model_set import ModelSet, read_points_xyz
+from ycbvideo.formats.native import (
+    frame_file,
+    read_boxes,
+    read_depth,
+    read_frame,
+    read_label,
+    read_meta,
+    write_frame,
+)
+
+
+def test_real_frame_objects_poses_and_K_as_scipy_reads_them(real_frame_prefix):
+    frame = read_frame(real_frame_prefix)
+    m = scipy.io.loadmat(frame_file(real_frame_prefix, "meta.mat"))
+    assert [o.name for o in frame.objects] == ["009_gelatin_box", "025_mug", "061_foam_brick"]
+    np.testing.assert_array_equal(frame.K, m["intrinsic_matrix"])
+    for i, o in enumerate(frame.objects):
+        np.testing.assert_array_equal(o.T_cam_from_obj[:3, :], m["poses"][:, :, i])
+        np.testing.assert_array_equal(o.T_cam_from_obj[3], [0, 0, 0, 1])
+    np.testing.assert_array_equal(frame.T_cam_from_world[:3], m["rotation_translation_matrix"])
+    assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
+    # colour is RGB: cv2 reads BGR
+    np.testing.assert_array_equal(frame.rgb, cv2.imread(str(frame_file(real_frame_prefix, "color.png")))[:, :, ::-1])
+    raw = cv2.imread(str(frame_file(real_frame_prefix, "depth.png")), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_allclose(frame.depth, raw / 10000.0, atol=1e-7)
+    assert frame.depth.dtype == np.float32
+    assert frame.objects[1].box == pytest.approx((334.73, 105.36, 503.28, 297.91))
+
+
+def test_real_frame_centres_are_projected_pose_origins(real_frame_prefix):
+    frame = read_frame(real_frame_prefix, vertmap=False)
+    for o in frame.objects:
+        uv = project(frame.K, o.T_cam_from_obj[None, :3, 3])[0]
+        np.testing.assert_allclose(uv, o.center, atol=0.01)
+
+
+def test_real_frame_model_points_land_on_their_label(real_frame_prefix, sample_root):
+    frame = read_frame(real_frame_prefix, vertmap=False)
+    models = ModelSet.load(sample_root / "models")
+    for o in frame.objects:
+        pts = transform_points(o.T_cam_from_obj, models[o.name].points)
+        uv = np.rint(project(frame.K, pts)).astype(int)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480)
+        hits = frame.label[uv[inside, 1], uv[inside, 0]] == o.class_id
+        assert hits.sum() / len(pts) > 0.70, o.name
+
+
+def test_real_box_txt_is_the_projected_model_box(real_frame_prefix, sample_root):
+    frame = read_frame(real_frame_prefix, vertmap=False)
+    models = ModelSet.load(sample_root / "models")
+    for o in frame.objects:
+        np.testing.assert_allclose(projected_box(frame.K, o.T_cam_from_obj, models[o.name].points), o.box, atol=3.5)
+
+
+def test_data_syn_frame_reads(sample_root):
+    frame = read_frame(sample_root / "data_syn" / "000000")
+    assert len(frame.objects) == 6 and frame.T_cam_from_world is None
+    assert frame.background_mask is not None
+    # alpha marks the background: it agrees with label == 0 almost everywhere
+    assert ((frame.label == 0) == frame.background_mask).mean() > 0.99
+    for o in frame.objects:
+        np.testing.assert_allclose(project(frame.K, o.T_cam_from_obj[None, :3, 3])[0], o.center, atol=0.01)
+
+
+def _same_mat(a_path: Path, b_path: Path) -> None:
+    a, b = scipy.io.loadmat(a_path), scipy.io.loadmat(b_path)
+    assert {k for k in a if not k.startswith("__")} == {k for k in b if not k.startswith("__")}
+    for k in a:
+        if not k.startswith("__"):
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_written_real_frame_reads_back_through_scipy_and_cv2_as_the_original(real_frame_prefix, tmp_path):
+    out = tmp_path / "data" / "0000" / "000001"
+    write_frame(out, read_frame(real_frame_prefix))
+    _same_mat(frame_file(real_frame_prefix, "meta.mat"), frame_file(out, "meta.mat"))
+    for s in ("color.png", "depth.png", "label.png"):
+        a = cv2.imread(str(frame_file(real_frame_prefix, s)), cv2.IMREAD_UNCHANGED)
+        b = cv2.imread(str(frame_file(out, s)), cv2.IMREAD_UNCHANGED)
+        assert a.dtype == b.dtype and a.shape == b.shape, s
+        np.testing.assert_array_equal(a, b, err_msg=s)
+    assert frame_file(out, "box.txt").read_text() == frame_file(real_frame_prefix, "box.txt").read_text()
+    assert not list(out.parent.glob(".*"))  # no temporary files left
+
+
+def test_data_syn_is_written_in_the_real_video_form(sample_root, tmp_path):
+    frame = read_frame(sample_root / "data_syn" / "000000")
+    frame.T_cam_from_world = np.eye(4)
+    write_frame(tmp_path / "000000", frame)
+    m = scipy.io.loadmat(tmp_path / "000000-meta.mat")
+    assert m["cls_indexes"].shape == (6, 1) and m["cls_indexes"].dtype == np.uint8
+    assert m["poses"].dtype == np.float64 and m["factor_depth"].dtype == np.uint16
+    back = read_frame(tmp_path / "000000")
+    np.testing.assert_array_equal(back.background_mask, frame.background_mask)
+    np.testing.assert_array_equal(back.rgb, frame.rgb)
+    assert [o.name for o in back.objects] == [o.name for o in frame.objects]
+    for a, b in zip(back.objects, frame.objects):
+        np.testing.assert_allclose(a.T_cam_from_obj, b.T_cam_from_obj, atol=1e-7)  # float32 source
+
+
+def synthetic_frame(n_objects: int, rng: np.random.Generator) -> Frame:
+    h, w = 48, 64
+    depth = rng.uniform(0.3, 6.0, size=(h, w)).astype(np.float32)
+    depth[rng.random((h, w)) < 0.1] = 0
+    label = np.zeros((h, w), np.uint8)
+    objects = []
+    for i in range(n_objects):
+        cid = 3 * i + 2
+        label[5 * i : 5 * i + 4, 10:20] = cid
+        T = np.eye(4)
+        T[:3, 3] = rng.uniform([-0.1, -0.1, 0.5], [0.1, 0.1, 1.0])
+        objects.append(ObjectAnnotation.from_class_id(cid, T))
+    for o, box in zip(objects, boxes_from_label(label, [o.class_id for o in objects])):
+        o.box = box
+    K = np.array([[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
+    return Frame(rng.integers(0, 256, (h, w, 3), dtype=np.uint8), depth, label, K, objects,
+                 T_cam_from_world=np.eye(4), vertmap=rng.normal(size=(h, w, 3)).astype(np.float32))
+
+
+@pytest.mark.parametrize("n", [0, 1, 3])
+def test_write_read_round_trip_exact(tmp_path, n):
+    rng = np.random.default_rng(n)
+    frame = synthetic_frame(n, rng)
+    write_frame(tmp_path / "000007", frame)
+    back = read_frame(tmp_path / "000007")
+    np.testing.assert_array_equal(back.rgb, frame.rgb)
+    np.testing.assert_array_equal(back.label, frame.label)
+    np.testing.assert_array_equal(back.vertmap, frame.vertmap)
+    assert np.abs(back.depth - frame.depth).max() <= 0.5e-4 + 1e-6  # 0.1 mm steps, rounded
+    for a, b in zip(back.objects, frame.objects):
+        assert a.name == b.name and a.box == b.box
+        np.testing.assert_array_equal(a.T_cam_from_obj, b.T_cam_from_obj)
+    assert len(back.objects) == n
+    m = scipy.io.loadmat(tmp_path / "000007-meta.mat")
+    assert m["poses"].shape == ((3, 4) if n == 1 else (3, 4, n))  # the dataset's N = 1 form
+    # a depth already on the 0.1 mm grid comes back exactly
+    write_frame(tmp_path / "000008", back)
+    np.testing.assert_array_equal(read_frame(tmp_path / "000008").depth, back.depth)
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+def test_truncated_png_names_the_file(real_frame_prefix, tmp_path):
+    data = frame_file(real_frame_prefix, "depth.png").read_bytes()
+    bad = tmp_path / "000001-depth.png"
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(BadInputError, match="000001-depth.png.*truncated"):
+        read_depth(bad)
+
+
+def test_meta_without_poses(tmp_path):
+    path = tmp_path / "000001-meta.mat"
+    scipy.io.savemat(path, {"cls_indexes": np.array([[1]], np.uint8)})
+    with pytest.raises(BadInputError, match=r"000001-meta.mat.*no 'poses'"):
+        read_meta(path)
+
+
+def test_corrupt_meta(tmp_path):
+    path = tmp_path / "000001-meta.mat"
+    path.write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 20)
+    with pytest.raises(BadInputError, match="000001-meta.mat.*cannot read MAT"):
+        read_meta(path)
+
+
+def test_eight_bit_depth(tmp_path):
+    path = tmp_path / "000001-depth.png"
+    cv2.imwrite(str(path), np.full((4, 4), 100, np.uint8))
+    with pytest.raises(BadInputError, match="000001-depth.png.*16-bit"):
+        read_depth(path)
+
+
+def test_label_with_class_id_above_21(tmp_path):
+    path = tmp_path / "000001-label.png"
+    img = np.zeros((4, 4), np.uint8)
+    img[1, 1] = 22
+    cv2.imwrite(str(path), img)
+    with pytest.raises(BadInputError, match="000001-label.png.*22"):
+        read_label(path)
+
+
+def test_unknown_class_name_in_box_file(tmp_path):
+    path = tmp_path / "000001-box.txt"
+    path.write_text("003_cracker_box 1 2 3 4\n099_rubber_duck 1 2 3 4\n")
+    with pytest.raises(UnknownObjectError, match="099_rubber_duck"):
+        read_boxes(path)
+    with pytest.raises(UnknownObjectError):
+        class_id("099_rubber_duck")
+
+
+def test_missing_model_folder(tmp_path):
+    (tmp_path / "025_mug").mkdir()
+    (tmp_path / "025_mug" / "points.xyz").write_text("0 0 0\n0.1 0 0\n")
+    with pytest.raises(MissingFileError, match="003_cracker_box"):
+        ModelSet.load(tmp_path, names=["025_mug", "003_cracker_box"])
+    with pytest.raises(MissingFileError, match="models"):
+        ModelSet.load(tmp_path / "models")
+
+
+def test_points_in_millimetres_rejected(tmp_path):
+    path = tmp_path / "points.xyz"
+    path.write_text("10.0 20.0 30.0\n-15 2 3\n")
+    with pytest.raises(BadInputError, match="millimetres"):
+        read_points_xyz(path)
+
+
+def test_missing_colour_file(tmp_path, real_frame_prefix):
+    import shutil
+
+    shutil.copy(frame_file(real_frame_prefix, "meta.mat"), tmp_path / "000001-meta.mat")
+    with pytest.raises(MissingFileError, match="000001-color.png"):
+        read_frame(tmp_path / "000001")
+
+
+def test_depth_out_of_16_bit_range_is_refused_before_writing(tmp_path):
+    frame = synthetic_frame(1, np.random.default_rng(0))
+    frame.depth[0, 0] = 7.0  # 70000 at factor 10000
+    with pytest.raises(BadInputError, match="16 bits"):
+        write_frame(tmp_path / "000001", frame)
+    assert not list(tmp_path.iterdir())  # nothing written
+    assert not (tmp_path / "000001-meta.mat").exists()
+
+
+@pytest.mark.parametrize("compressed", [True, False])
+def test_meta_without_vertmap_reads_the_same_fields(real_frame_prefix, tmp_path, compressed):
+    full = scipy.io.loadmat(frame_file(real_frame_prefix, "meta.mat"))
+    path = tmp_path / "000001-meta.mat"
+    scipy.io.savemat(path, {k: v for k, v in full.items() if not k.startswith("__")}, do_compression=compressed)
+    fast, slow = read_meta(path, vertmap=False), read_meta(path, vertmap=True)
+    assert fast["vertmap"] is None and slow["vertmap"].shape == (480, 640, 3)
+    for k in ("poses", "cls_indexes", "center", "intrinsic_matrix", "rotation_translation_matrix"):
+        np.testing.assert_array_equal(fast[k], slow[k], err_msg=k)
+    assert fast["factor_depth"] == slow["factor_depth"] == 10000
+
+
+@pytest.mark.parametrize("rel", ["data/0000/000001-meta.mat", "data_syn/000000-meta.mat"])
+def test_skipping_the_vertmap_gives_what_scipy_gives_for_the_other_names(sample_root, rel):
+    """_mat_without (the vertmap's element dropped unread) against scipy's own selective reader,
+    loadmat(variable_names=...), on the dataset's real files: the same variables, values and dtypes.
+    (scipy's reader is not used: it inflates the first block of the compressed vertmap to skip it,
+    0.67 against 8.98 ms per read_meta here, 2 against 26 s for the 2,949 keyframes of an eval.)"""
+    from ycbvideo.formats.native import _mat_without
+
+    path = sample_root / rel
+    names = [n for n, _, _ in scipy.io.whosmat(path) if n != "vertmap"]
+    assert "vertmap" in [n for n, _, _ in scipy.io.whosmat(path)] and "poses" in names
+    ours = {k: v for k, v in scipy.io.loadmat(_mat_without(path, {"vertmap"})).items() if not k.startswith("__")}
+    theirs = {k: v for k, v in scipy.io.loadmat(path, variable_names=names).items() if not k.startswith("__")}
+    assert sorted(ours) == sorted(theirs) == sorted(names)
+    for k in names:
+        assert ours[k].dtype == theirs[k].dtype and ours[k].shape == theirs[k].shape, k
+        np.testing.assert_array_equal(ours[k], theirs[k], err_msg=k)
+
+
+def test_a_label_of_one_unknown_id_everywhere_is_refused(tmp_path):
+    """Every value of a label is checked against the object set, also when no pixel is background."""
+    import cv2
+
+    from ycbvideo.formats.native import read_label
+    from ycbvideo.models.objects import ObjectInfo, ObjectSet
+
+    objects = ObjectSet([ObjectInfo(1, "a"), ObjectInfo(3, "b")], "test")
+    cv2.imwrite(str(tmp_path / "full-label.png"), np.full((4, 5), 2, np.uint8))
+    with pytest.raises(BadInputError, match="class id 2"):
+        read_label(tmp_path / "full-label.png", objects)
+    cv2.imwrite(str(tmp_path / "ok-label.png"), np.array([[1, 3], [3, 1]], np.uint8))
+    assert read_label(tmp_path / "ok-label.png", objects).tolist() == [[1, 3], [3, 1]]
