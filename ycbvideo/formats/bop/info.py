@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError
+from ycbvideo.geometry import pixel_rays, project, transform_points
 
 if TYPE_CHECKING:
     from ycbvideo.render import Renderer
@@ -49,10 +50,8 @@ class GtInfo:
 def depth_to_distance(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """H x W distance from the camera centre of each pixel's surface point (same unit as ``depth``)."""
     h, w = depth.shape
-    u = (np.arange(w) - K[0, 2]) / K[0, 0]
-    v = (np.arange(h) - K[1, 2]) / K[1, 1]
-    scale = np.sqrt(u[None, :] ** 2 + v[:, None] ** 2 + 1.0)
-    return depth * scale
+    v, u = np.mgrid[0:h, 0:w]
+    return depth * np.linalg.norm(pixel_rays(K, np.stack([u, v], axis=-1)), axis=-1)
 
 
 def visible_mask(dist_img: np.ndarray, dist_obj: np.ndarray, delta: float = BOP_DELTA) -> np.ndarray:
@@ -73,11 +72,10 @@ def bbox_xywh(mask: np.ndarray, dx: int = 0, dy: int = 0) -> list[int]:
 def _inside_image(K: np.ndarray, T: np.ndarray, vertices: np.ndarray, width: int, height: int) -> bool:
     """Whether every vertex lies in front of the camera and projects inside the image (then the whole
     silhouette does too: it lies in the projections' convex hull)."""
-    p = vertices @ T[:3, :3].T + T[:3, 3]
+    p = transform_points(T, vertices)
     if np.any(p[:, 2] <= 0):
         return False
-    u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
-    v = K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
+    u, v = project(K, p).T
     return bool(u.min() >= -0.5 and v.min() >= -0.5 and u.max() <= width - 0.5 and v.max() <= height - 0.5)
 
 
