@@ -78,34 +78,42 @@ class Camera:
 # ----------------------------------------------------------------------------- projection
 
 
+def _last_axis(where: str, value: np.ndarray, n: int) -> np.ndarray:
+    """``value`` as float64 with a last axis of length ``n`` (any leading shape), else BadInputError."""
+    arr = np.asarray(value)
+    if arr.shape[-1:] != (n,) or arr.dtype.kind not in "fiu":
+        raise BadInputError(where, f"expected ... x {n} numbers, got shape {arr.shape} of {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
 def project(K: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
-    """Pixel coordinates (N x 2, (u, v)) of N x 3 camera-frame points (z > 0) under intrinsics K."""
+    """Pixel coordinates (... x 2, (u, v)) of camera-frame points (... x 3, z > 0) under intrinsics K, skew
+    included."""
     K = check_array("K", K, (3, 3), "fiu")
-    p = check_array("points_cam", points_cam, (None, 3), "fiu")
-    z = p[:, 2]
+    p = _last_axis("points_cam", points_cam, 3)
+    z = p[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * p[:, 0] / z + K[0, 1] * p[:, 1] / z + K[0, 2]
-        v = K[1, 1] * p[:, 1] / z + K[1, 2]
-    return np.stack([u, v], axis=1)
+        u = K[0, 0] * p[..., 0] / z + K[0, 1] * p[..., 1] / z + K[0, 2]
+        v = K[1, 1] * p[..., 1] / z + K[1, 2]
+    return np.stack([u, v], axis=-1)
 
 
 def pixel_rays(K: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Camera-frame ray directions with z = 1 (... x 3) of pixels ``uv`` (... x 2, (u, v) = (column, row)),
     skew included: ``backproject`` is these rays times the depth."""
     K = check_array("K", K, (3, 3), "fiu")
-    uv = np.asarray(uv, dtype=np.float64)
-    if uv.shape[-1:] != (2,):
-        raise BadInputError("uv", f"expected ... x 2 pixel coordinates, got shape {uv.shape}")
+    uv = _last_axis("uv", uv, 2)
     y = (uv[..., 1] - K[1, 2]) / K[1, 1]
     x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
     return np.stack([x, y, np.ones_like(x)], axis=-1)
 
 
 def backproject(K: np.ndarray, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """Camera-frame points (N x 3) of pixels ``uv`` (N x 2) at depths ``depth`` (N,), metres."""
-    uv = check_array("uv", uv, (None, 2), "fiu")
-    z = check_array("depth", depth, (uv.shape[0],), "fiu").astype(np.float64)
-    return pixel_rays(K, uv) * z[:, None]
+    """Camera-frame points (... x 3) of pixels ``uv`` (... x 2) at depths ``depth`` (the leading shape ...),
+    metres."""
+    uv = _last_axis("uv", uv, 2)
+    z = check_array("depth", depth, uv.shape[:-1], "fiu").astype(np.float64)
+    return pixel_rays(K, uv) * z[..., None]
 
 
 def depth_to_points(

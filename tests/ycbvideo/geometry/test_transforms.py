@@ -1,11 +1,10 @@
-"""Pins the geometry conventions: 4x4 T_a_from_b, quaternions (w, x, y, z), OpenCV pinhole projection."""
+"""Pins the transform conventions: 4x4 T_a_from_b, quaternions (w, x, y, z)."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from ycbvideo import geometry as g
-from ycbvideo.geometry.camera import YCBV_CAMERA_CMU, YCBV_CAMERA_UW, Camera, load_camera, ycbv_camera_for_video
 
 
 def random_pose(rng):
@@ -73,46 +72,6 @@ def test_inverse_and_compose_frames():
     np.testing.assert_allclose(g.inverse(stack)[1], np.linalg.inv(T_b_c), atol=1e-12)
 
 
-def test_projection_opencv_convention():
-    K = YCBV_CAMERA_UW.K
-    # the optical axis lands on the principal point; +x right -> larger u, +y down -> larger v
-    uv = g.project(K, np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 2.0]]))
-    np.testing.assert_allclose(uv[0], [K[0, 2], K[1, 2]])
-    np.testing.assert_allclose(uv[1], [K[0, 2] + 0.1 * K[0, 0], K[1, 2]])
-    np.testing.assert_allclose(uv[2], [K[0, 2], K[1, 2] + 0.05 * K[1, 1]])
-
-
-def test_backproject_inverts_project():
-    rng = np.random.default_rng(2)
-    K = YCBV_CAMERA_CMU.K
-    p = rng.uniform([-0.3, -0.3, 0.4], [0.3, 0.3, 1.5], size=(100, 3))
-    np.testing.assert_allclose(g.backproject(K, g.project(K, p), p[:, 2]), p, atol=1e-12)
-
-
-def test_depth_image_point_cloud_round_trip():
-    K = Camera(500.0, 500.0, 31.5, 23.5, 64, 48).K
-    depth = np.zeros((48, 64), np.float32)
-    depth[10:30, 5:50] = np.linspace(0.5, 1.2, 45, dtype=np.float32)[None, :]
-    pts, pix = g.depth_to_points(K, depth)
-    assert pts.shape == (20 * 45, 3)
-    # pixel (row 10, col 5) back-projects on the ray through its centre
-    i = np.flatnonzero((pix[:, 0] == 10) & (pix[:, 1] == 5))[0]
-    np.testing.assert_allclose(pts[i], [(5 - 31.5) / 500 * 0.5, (10 - 23.5) / 500 * 0.5, 0.5], atol=1e-7)
-    np.testing.assert_allclose(g.points_to_depth(K, pts, 48, 64), depth, atol=1e-7)
-
-
-def test_ycbv_cameras():
-    assert ycbv_camera_for_video(59) is YCBV_CAMERA_UW
-    assert ycbv_camera_for_video(60) is YCBV_CAMERA_CMU
-    assert (YCBV_CAMERA_UW.fx, YCBV_CAMERA_UW.cy) == (1066.778, 241.3109)
-    assert (YCBV_CAMERA_CMU.fy, YCBV_CAMERA_CMU.cx) == (1078.189, 323.7872)
-
-
-def test_camera_files_agree_with_constants(sample_root):
-    assert load_camera(sample_root / "cameras" / "asus-uw.json").K.tolist() == YCBV_CAMERA_UW.K.tolist()
-    assert load_camera(sample_root / "cameras" / "asus-cmu.json").K.tolist() == YCBV_CAMERA_CMU.K.tolist()
-
-
 def test_perturb_pose_bounds():
     rng = np.random.default_rng(3)
     T = random_pose(rng)
@@ -121,43 +80,3 @@ def test_perturb_pose_bounds():
         assert np.linalg.norm(P[:3, 3] - T[:3, 3]) <= 0.02 + 1e-12
         assert g.rotation_angle(T[:3, :3].T @ P[:3, :3]) <= np.deg2rad(10) + 1e-9
         assert g.is_rotation(P[:3, :3])
-
-
-def test_pixel_rays_of_any_shape_project_back_with_skew():
-    """One back-projection for every package: grid-shaped rays (tracking, the noise model) and point lists
-    (ICP) of a skewed camera project back onto their pixels."""
-    from ycbvideo.geometry import backproject, pixel_rays, project
-
-    K = np.array([[600.0, 3.0, 320.5], [0.0, 610.0, 240.25], [0.0, 0.0, 1.0]])
-    v, u = np.mgrid[0:4, 0:5].astype(float) * 37.0
-    grid = np.stack([u, v], axis=-1)
-    rays = pixel_rays(K, grid)
-    assert rays.shape == (4, 5, 3) and np.all(rays[..., 2] == 1.0)
-    pts = rays.reshape(-1, 3) * 0.8
-    np.testing.assert_allclose(project(K, pts), grid.reshape(-1, 2), atol=1e-9)
-    np.testing.assert_allclose(backproject(K, grid.reshape(-1, 2), np.full(20, 0.8)), pts, atol=1e-12)
-
-
-def test_hold_spin_keeps_the_surface_and_takes_the_reference_spin():
-    """A can's unobservable spin about its axis is set to the reference's; the surface does not move."""
-    from scipy.spatial import cKDTree
-
-    from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-    from ycbvideo.geometry.symmetry import hold_spin
-
-    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
-    h = np.linspace(-0.05, 0.07, 13)
-    can = np.stack([np.repeat(0.03 * np.cos(t)[None], 13, 0).ravel() + 0.01, np.repeat(0.03 * np.sin(t)[None], 13, 0).ravel(),
-                    np.repeat(h[:, None], 720, 1).ravel()], axis=1)  # axis z through (0.01, 0, *)
-    offset = np.array([0.01, 0.0, 0.0])
-    T_ref = make_pose(axis_angle_to_matrix(np.array([0.3, -0.2, 0.5])), [0.1, 0.0, 0.8])
-    spin = make_pose(axis_angle_to_matrix(np.array([0.0, 0.0, 0.7])), offset - axis_angle_to_matrix(np.array([0.0, 0.0, 0.7])) @ offset)
-    swing = make_pose(axis_angle_to_matrix(np.array([0.02, 0.01, 0.0])), [0.001, 0.0, 0.0])
-    T = T_ref @ swing @ spin  # the fit moved the pose a little and spun it 40 degrees
-    held = hold_spin(T, T_ref, np.array([0.0, 0.0, 1.0]), offset)
-    moved = can @ held[:3, :3].T + held[:3, 3]
-    fitted = can @ T[:3, :3].T + T[:3, 3]
-    assert cKDTree(fitted).query(moved)[0].max() < 3e-4  # the same surface (to the sampling)
-    R = T_ref[:3, :3].T @ held[:3, :3]
-    assert abs(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])) < 0.02  # no spin left about z
-    assert np.linalg.norm((held[:3, :3] @ offset + held[:3, 3]) - (T[:3, :3] @ offset + T[:3, 3])) < 1e-12
