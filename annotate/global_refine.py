@@ -188,17 +188,17 @@ def global_refine(
         data = _associate_all(pts, scene, cams, objs, config, use_plane)
         system = _normal_equations(data, scene, cams, objs, config)
         if config.prior > 0:
-            terms.weak = [weak_directions(H, config.weak_threshold, config.prior, config.prior_radius) for H in system[1]]
+            terms.weak = [weak_directions(H, config.weak_threshold, config.prior, config.prior_radius) for H in system.Hoo]
         cost = _cost(data, scene, cams, objs, config) + terms.cost(objs, plane, config)
         costs.append(cost)
         for inner in range(config.inner_iterations):
-            Hcc, Hoo, Hco, bc, bo = system if inner == 0 else _normal_equations(data, scene, cams, objs, config)
+            blocks = system if inner == 0 else _normal_equations(data, scene, cams, objs, config)
             for j in range(J):
                 H, b, _ = terms.rows(j, objs[j], plane, config)
-                Hoo[j] += H
-                bo[j] += b
+                blocks.Hoo[j] += H
+                blocks.bo[j] += b
             while True:
-                d_cam, d_obj = _solve_schur(Hcc, Hoo, Hco, bc, bo, lam, config.fixed_frame)
+                d_cam, d_obj = _solve_schur(blocks, lam, config.fixed_frame)
                 new_cams = np.stack([nearest_rigid(T @ increment_pose(d)) for T, d in zip(cams, d_cam)])
                 new_cams[config.fixed_frame] = cams[config.fixed_frame]  # the gauge stays exactly as given
                 new_objs = np.stack([nearest_rigid(increment_pose(d) @ T) for T, d in zip(objs, d_obj)])
@@ -255,9 +255,21 @@ def _cost(data, scene, cams, objs, config: GlobalConfig) -> float:
     return total
 
 
-def _normal_equations(data, scene, cams, objs, config: GlobalConfig):
-    """Blocks of J^T W J and J^T W r: camera (F,6,6), object (J,6,6), cross (F,J,6,6), and the two
-    right-hand sides (F,6), (J,6)."""
+@dataclass(frozen=True)
+class _NormalBlocks:
+    """The normal equations of the cameras and objects, by blocks: J^T W J of the cameras ``Hcc``
+    (F,6,6), of the objects ``Hoo`` (J,6,6) and between them ``Hco`` (F,J,6,6); J^T W r of the cameras
+    ``bc`` (F,6) and of the objects ``bo`` (J,6)."""
+
+    Hcc: np.ndarray
+    Hoo: np.ndarray
+    Hco: np.ndarray
+    bc: np.ndarray
+    bo: np.ndarray
+
+
+def _normal_equations(data, scene, cams, objs, config: GlobalConfig) -> _NormalBlocks:
+    """The blocks of J^T W J and J^T W r over the frames' claimed points (see :class:`_NormalBlocks`)."""
     F, J = len(cams), len(objs)
     Hcc, Hoo, Hco = np.zeros((F, 6, 6)), np.zeros((J, 6, 6)), np.zeros((F, J, 6, 6))
     bc, bo = np.zeros((F, 6)), np.zeros((J, 6))
@@ -279,12 +291,13 @@ def _normal_equations(data, scene, cams, objs, config: GlobalConfig):
             Hco[k, j] += Jcw.T @ Jo
             bc[k] += Jcw.T @ r
             bo[j] += Jow.T @ r
-    return Hcc, Hoo, Hco, bc, bo
+    return _NormalBlocks(Hcc, Hoo, Hco, bc, bo)
 
 
-def _solve_schur(Hcc, Hoo, Hco, bc, bo, lam: float, fixed: int) -> tuple[np.ndarray, np.ndarray]:
+def _solve_schur(blocks: _NormalBlocks, lam: float, fixed: int) -> tuple[np.ndarray, np.ndarray]:
     """Damped Gauss-Newton steps (cameras (F,6), objects (J,6)) by eliminating the camera blocks; the
     camera ``fixed`` gets no step."""
+    Hcc, Hoo, Hco, bc, bo = blocks.Hcc, blocks.Hoo, blocks.Hco, blocks.bc, blocks.bo
     F, J = Hcc.shape[0], Hoo.shape[0]
     eye = np.eye(6)
     S = np.zeros((6 * J, 6 * J))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -26,19 +27,37 @@ from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.maps import label_from_instances
 
-from .support import SupportConfig, frame_support
+from .support import Observed, SupportConfig, frame_support
 from .tracking import plane_in_camera
 from .video import VideoInput
 
 
-def frame_annotation(result, video: VideoInput, models: ModelSet, objects: ObjectSet, keys: Sequence[str],
+@dataclass(frozen=True)
+class FinalPoses:
+    """The poses a run ends with.
+
+    Attributes:
+        keys: the objects' instance keys, in meta order.
+        T_world_from_obj: (J, 4, 4) in that order.
+        T_cam_from_world: one 4x4 per frame.
+        plane_world: the support plane in the world frame (for the foreground cue), or None.
+    """
+
+    keys: tuple[str, ...]
+    T_world_from_obj: np.ndarray
+    T_cam_from_world: Sequence[np.ndarray]
+    plane_world: np.ndarray | None = None
+
+
+def frame_annotation(result, video: VideoInput, models: ModelSet, keys: Sequence[str],
                      T_cam_from_obj: Sequence[np.ndarray], T_cam_from_world: np.ndarray) -> Frame:
     """The annotation (label, instance label, vertmap, objects, camera pose) of one frame from its render
-    ``result`` (instance image and, where asked, vertmap); rgb/depth left empty."""
+    ``result`` (instance image and, where asked, vertmap); rgb/depth left empty. Class ids are those of
+    ``models.objects``."""
     cam = video.camera
     K = cam.K
     names = [parse_instance_key(k)[0] for k in keys]
-    ids = np.array([objects.id_of(n) for n in names], dtype=np.int64)
+    ids = np.array([models.objects.id_of(n) for n in names], dtype=np.int64)
     ann = [ObjectAnnotation(n, T, box=projected_box(K, T, models[n].points), class_id=int(c))
            for n, T, c in zip(names, T_cam_from_obj, ids)]
     label = label_from_instances(result.instance, ids).astype(np.uint8)
@@ -49,15 +68,12 @@ def frame_annotation(result, video: VideoInput, models: ModelSet, objects: Objec
 
 def write_annotated_video(
     video: VideoInput,
-    out_dir: str | Path,
+    poses: FinalPoses,
     models: ModelSet,
-    objects: ObjectSet,
-    keys: Sequence[str],
-    T_world_from_obj: np.ndarray,
-    T_cam_from_world: Sequence[np.ndarray],
     renderer,
+    out_dir: str | Path,
     support_dir: str | Path,
-    plane_world: np.ndarray | None,
+    *,
     support: SupportConfig = SupportConfig(),
     vertmap: bool = True,
     progress: bool = True,
@@ -66,34 +82,33 @@ def write_annotated_video(
     support record into ``support_dir``; returns each object's per-frame support records (frame order).
 
     Args:
-        keys: the objects' instance keys, in meta order; T_world_from_obj: (J, 4, 4) in that order.
-        T_cam_from_world: one 4x4 per frame.
+        poses: the final poses of the objects and cameras, and the support plane.
+        models: the objects' models; their object set (``models.objects``) gives the class ids.
         renderer: a ycbvideo.render.Renderer holding the models' meshes.
-        plane_world: the support plane in the world frame (for the foreground cue), or None.
     """
     from ycbvideo.progress import progress_bar
 
     out_dir, support_dir = Path(out_dir), Path(support_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     support_dir.mkdir(parents=True, exist_ok=True)
+    keys = poses.keys
     names = [parse_instance_key(k)[0] for k in keys]
     cam = video.camera
     todo = [(i, f) for i, f in enumerate(video.frame_ids)
             if not (frame_file(out_dir / f, "meta.mat").is_file() and (support_dir / f"{f}.json").is_file())]
     for i, f in progress_bar(todo, desc="labels", unit="frame", disable=not progress):
-        T_cw = np.asarray(T_cam_from_world[i])
-        poses = [T_cw @ T for T in T_world_from_obj]
-        res = renderer.render(cam.K, cam.width, cam.height, list(zip(names, poses)), depth=True, full_masks=True,
-                              vertmap=vertmap)
-        depth = video.depth(f)
-        plane = None if plane_world is None else np.append(*plane_in_camera(plane_world, np.linalg.inv(T_cw)))
-        sup = frame_support(depth, cam.K, res.instance, res.depth, res.full_masks, plane, video.rgb(f), support)
-        ann = frame_annotation(res, video, models, objects, keys, poses, T_cw)
+        T_cw = np.asarray(poses.T_cam_from_world[i])
+        T_cam_from_obj = [T_cw @ T for T in poses.T_world_from_obj]
+        res = renderer.render(cam.K, cam.width, cam.height, list(zip(names, T_cam_from_obj)), depth=True,
+                              full_masks=True, vertmap=vertmap)
+        plane = None if poses.plane_world is None else np.append(*plane_in_camera(poses.plane_world, np.linalg.inv(T_cw)))
+        sup = frame_support(Observed(video.depth(f), plane, video.rgb(f)), cam.K, res, support)
+        ann = frame_annotation(res, video, models, keys, T_cam_from_obj, T_cw)
         src, dst = video.prefix(f), out_dir / f
         for s in ("color.png", "depth.png"):
             if frame_file(src, s).resolve() != frame_file(dst, s).resolve():
                 shutil.copyfile(frame_file(src, s), frame_file(dst, s))
-        write_label(frame_file(dst, "label.png"), ann.label, objects)
+        write_label(frame_file(dst, "label.png"), ann.label, models.objects)
         write_instance_label(frame_file(dst, "instance.png"), ann.instance_label, len(keys))
         write_boxes(frame_file(dst, "box.txt"), ann.objects)
         write_text_atomic(support_dir / f"{f}.json", json.dumps({k: s.to_json() for k, s in zip(keys, sup)}))

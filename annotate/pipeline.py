@@ -36,6 +36,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ from .correspondences import InitObject, InitPoses, check_init_in_view, read_ini
 from .global_refine import GlobalConfig, global_refine
 from .plane import fit_support_plane
 from .refine import RefineConfig, frame_points, refine_frame
-from .support import SupportConfig, model_jump, render_support
+from .support import Observed, SupportConfig, model_jump, render_support
 from .tracking import SceneModel, TrackingConfig, pixel_rays, plane_in_camera, predict_pose, sampled_points, track_frame
 from .video import VideoInput, check_frames, open_video
 
@@ -198,12 +199,39 @@ def stage_sdf(cfg: AnnotateConfig, models: ModelSet, names: list[str]) -> dict:
     return {n: model_sdf(models[n], cache, voxel_size=cfg.sdf_voxel) for n in names}
 
 
-def _accept(key: str, before: np.ndarray, after: np.ndarray, inliers: int | None, support,
-            models: ModelSet, sym: bool, cfg: SupportConfig) -> tuple[bool, str, float]:
-    """Whether a stage may move object ``key`` from ``before`` to ``after`` (same frame): (accepted, the
+@dataclass(frozen=True)
+class RunContext:
+    """What the stages from the refinement on share within one run.
+
+    Attributes:
+        cfg: the run's settings.
+        video: the video.
+        i0: the init frame's index.
+        keys: the objects' instance keys, in meta order.
+        models: the objects' models (their object set: ``models.objects``).
+        symmetric: per instance key, whether a move is measured modulo the object's symmetry (BOP's convention).
+        renderer: the run's one ycbvideo.render.Renderer of the models.
+        progress: show progress bars.
+    """
+
+    cfg: AnnotateConfig
+    video: VideoInput
+    i0: int
+    keys: tuple[str, ...]
+    models: ModelSet
+    symmetric: dict[str, bool]
+    renderer: Any
+    progress: bool = True
+
+
+def _accept(run: RunContext, key: str, before: np.ndarray, after: np.ndarray, inliers: int | None,
+            support) -> tuple[bool, str, float]:
+    """Whether a stage may move object ``key`` from ``before`` to ``after`` (same frame), given the
+    refinement's inlier count (None: not a refinement) and the support at ``after``: (accepted, the
     reason where refused, the jump (m))."""
-    m = models[model_name(key)]
-    jump = model_jump(after, before, m.points, sym)
+    cfg = run.cfg.support
+    m = run.models[model_name(key)]
+    jump = model_jump(after, before, m.points, run.symmetric[key])
     if inliers is not None and inliers < cfg.min_inliers:
         return False, f"{inliers} inlier points (< {cfg.min_inliers})", jump
     if support.status == "unsupported":
@@ -225,31 +253,30 @@ def spin_of_manual_pose(T: np.ndarray, T_manual: np.ndarray, model) -> np.ndarra
     return T
 
 
-def stage_refine(cfg: AnnotateConfig, video: VideoInput, i0: int, grids: dict, init: dict[str, np.ndarray],
-                 models: ModelSet, symmetric: dict[str, bool], renderer) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
     """(T_cam0_from_obj per instance key: the refined pose where the depth supports it, else the manual
     one; the support plane (n, d) in the init camera frame; the per-object records of refine.json)."""
+    cfg, video = run.cfg, run.video
     path = stage_dir(cfg, "3_refine") / "refine.json"
     if path.is_file():
         data = json.loads(path.read_text())
         return ({k: np.array(o["T_cam_from_obj"]) for k, o in data["objects"].items()}, np.array(data["plane"]),
                 data["objects"])
-    f0 = video.frame_ids[i0]
+    f0 = video.frame_ids[run.i0]
     depth = video.depth(f0)
     cam = video.camera
     pts = frame_points(depth, cam.K, cfg.refine.pixel_stride)
     plane, _ = fit_support_plane(pts, np.random.default_rng(0), cfg.refine.plane_threshold)
     keys = list(init)
     results = refine_frame(depth, cam.K, {k: grids[model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
-    rgb = video.rgb(f0)
-    before, _ = render_support(renderer, cam.K, cam.width, cam.height, [(model_name(k), init[k]) for k in keys],
-                               depth, plane, rgb, cfg.support)
-    after, _ = render_support(renderer, cam.K, cam.width, cam.height,
-                              [(model_name(k), results[k].T_cam_from_obj) for k in keys], depth, plane, rgb, cfg.support)
+    observed = Observed(depth, plane, video.rgb(f0))
+    before, _ = render_support(run.renderer, cam, [(model_name(k), init[k]) for k in keys], observed, cfg.support)
+    after, _ = render_support(run.renderer, cam, [(model_name(k), results[k].T_cam_from_obj) for k in keys], observed,
+                              cfg.support)
     records, poses = {}, {}
     for j, k in enumerate(keys):
         r = results[k]
-        ok, reason, jump = _accept(k, init[k], r.T_cam_from_obj, r.inliers, after[j], models, symmetric[k], cfg.support)
+        ok, reason, jump = _accept(run, k, init[k], r.T_cam_from_obj, r.inliers, after[j])
         poses[k] = r.T_cam_from_obj if ok else init[k]
         records[k] = {"T_cam_from_obj": _pose_json(poses[k]), "T_refined": _pose_json(r.T_cam_from_obj),
                       "accepted": ok, "reason": reason, "jump_mm": jump * 1000, "inliers": int(r.inliers),
@@ -273,12 +300,13 @@ def track_order(n_frames: int, i0: int) -> list[int]:
     return list(range(i0, n_frames)) + list(range(i0 - 1, -1, -1))
 
 
-def _track_frames(cfg, video, scene, folder: Path, order: list[int], start_pose, progress: bool, desc: str) -> list[dict]:
+def _track_frames(run: RunContext, scene: SceneModel, folder: Path, order: list[int], start_pose, desc: str) -> list[dict]:
     """Track the frames in ``order`` into ``folder`` (one JSON each); ``start_pose(i, done)`` gives the
     starting camera pose of frame i from the records done so far ({index: record}). Resumes after the
     last frame written in that order. Returns the records in frame order."""
     from ycbvideo.progress import progress_bar
 
+    cfg, video = run.cfg, run.video
     done: dict[int, dict] = {}
     for i in order:
         p = folder / f"{video.frame_ids[i]}.json"
@@ -288,7 +316,8 @@ def _track_frames(cfg, video, scene, folder: Path, order: list[int], start_pose,
             break  # missing (or damaged, not possible with atomic writes): redone from here
     cam = video.camera
     rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
-    for i in progress_bar(order[len(done):], desc=desc, unit="frame", disable=not progress, initial=len(done), total=len(order)):
+    for i in progress_bar(order[len(done):], desc=desc, unit="frame", disable=not run.progress, initial=len(done),
+                           total=len(order)):
         f = video.frame_ids[i]
         fit = track_frame(sampled_points(video.depth(f), rays, sl), scene, start_pose(i, done), cfg.tracking)
         record = _fit_record(fit)
@@ -306,10 +335,11 @@ def _predicted(i: int, i0: int, done: dict[int, dict], constant_velocity: bool) 
     return predict_pose(previous, constant_velocity)
 
 
-def stage_track(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, i0: int, progress: bool) -> list[dict]:
+def stage_track(run: RunContext, scene: SceneModel) -> list[dict]:
     """Camera tracking with the objects fixed, forward and backward from the init frame (the world frame)."""
-    return _track_frames(cfg, video, scene, stage_dir(cfg, "4_track"), track_order(len(video.frame_ids), i0),
-                         lambda i, done: _predicted(i, i0, done, cfg.tracking.constant_velocity), progress, "track")
+    cfg, i0 = run.cfg, run.i0
+    return _track_frames(run, scene, stage_dir(cfg, "4_track"), track_order(len(run.video.frame_ids), i0),
+                         lambda i, done: _predicted(i, i0, done, cfg.tracking.constant_velocity), "track")
 
 
 def key_frames(n_frames: int, every: int, init_index: int = 0) -> list[int]:
@@ -318,11 +348,10 @@ def key_frames(n_frames: int, every: int, init_index: int = 0) -> list[int]:
     return sorted(keys)
 
 
-def stage_global(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, tracked: list[dict], i0: int,
-                 keys_obj: list[str], models: ModelSet, symmetric: dict[str, bool], renderer,
-                 ) -> tuple[np.ndarray, np.ndarray, list[int], dict]:
+def stage_global(run: RunContext, scene: SceneModel, tracked: list[dict]) -> tuple[np.ndarray, np.ndarray, list[int], dict]:
     """(refined T_world_from_cam of the key frames (K x 4 x 4), T_world_from_obj (J x 4 x 4) where the key
     frames support the move (else the refined init-frame pose), key indices, per-object records)."""
+    cfg, video, i0 = run.cfg, run.video, run.i0
     folder = stage_dir(cfg, "5_global")
     path, rec_path = folder / "global.npz", folder / "global.json"
     keys = key_frames(len(video.frame_ids), cfg.key_every, i0)
@@ -335,8 +364,8 @@ def stage_global(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, trac
     init = np.stack([np.array(tracked[k]["T_world_from_cam"]) for k in keys])
     res = global_refine(points, scene, init, replace(cfg.global_refine, fixed_frame=keys.index(i0)))
     objs = np.array(res.T_world_from_obj)
-    records = _check_global_moves(cfg, video, scene, keys, res.T_world_from_cam, objs, keys_obj, models, symmetric, renderer)
-    for j, k in enumerate(keys_obj):
+    records = _check_global_moves(run, scene, keys, res.T_world_from_cam, objs)
+    for j, k in enumerate(run.keys):
         if not records[k]["accepted"]:
             objs[j] = scene.T_world_from_obj[j]
     with atomic_path(path) as tmp:
@@ -346,30 +375,31 @@ def stage_global(cfg: AnnotateConfig, video: VideoInput, scene: SceneModel, trac
     return res.T_world_from_cam, objs, keys, records
 
 
-def _check_global_moves(cfg, video, scene: SceneModel, keys, cams, objs, keys_obj, models, symmetric, renderer) -> dict:
-    """Per object: its move from the init-frame pose, and whether the key frames support it. A move above
+def _check_global_moves(run: RunContext, scene: SceneModel, keys: list[int], cams: np.ndarray, objs: np.ndarray) -> dict:
+    """Per object: its move from its pose in ``scene`` to ``objs`` (J x 4 x 4), and whether the key frames
+    (indices ``keys``, refined camera poses ``cams``) support it. A move above
     ``support.max_jump`` x the diameter is checked on up to ``support.jump_check_frames`` key frames
     (the object at its old and new pose, the others at their new ones): accepted where it is strongly
     supported in most frames where it is seen, and agrees with the depth no worse than the old pose."""
-    sc = cfg.support
+    sc, video, models, keys_obj = run.cfg.support, run.video, run.models, run.keys
     cam = video.camera
     out = {}
     picks = np.unique(np.linspace(0, len(keys) - 1, min(sc.jump_check_frames, len(keys))).round().astype(int))
     for j, k in enumerate(keys_obj):
         m = models[model_name(k)]
-        jump = model_jump(objs[j], scene.T_world_from_obj[j], m.points, symmetric[k])
+        jump = model_jump(objs[j], scene.T_world_from_obj[j], m.points, run.symmetric[k])
         rec = {"jump_mm": jump * 1000, "accepted": True, "reason": "", "checked_frames": 0}
         if jump > sc.max_jump * m.diameter:
             new_strong, seen, new_agree, old_agree = 0, 0, [], []
             for p in picks:
                 f = video.frame_ids[keys[p]]
                 T_cw = inverse(cams[p])
-                depth = video.depth(f)
                 plane = None if scene.plane_world is None else np.append(*plane_in_camera(scene.plane_world, cams[p]))
+                observed = Observed(video.depth(f), plane)
                 placed = [(model_name(kk), T_cw @ objs[i]) for i, kk in enumerate(keys_obj)]
-                new, _ = render_support(renderer, cam.K, cam.width, cam.height, placed, depth, plane, None, sc)
+                new, _ = render_support(run.renderer, cam, placed, observed, sc)
                 placed[j] = (model_name(k), T_cw @ scene.T_world_from_obj[j])
-                old, _ = render_support(renderer, cam.K, cam.width, cam.height, placed, depth, plane, None, sc)
+                old, _ = render_support(run.renderer, cam, placed, observed, sc)
                 if new[j].status in ("hidden", "out_of_view"):
                     continue
                 seen += 1
@@ -386,8 +416,8 @@ def _check_global_moves(cfg, video, scene: SceneModel, keys, cams, objs, keys_ob
     return out
 
 
-def stage_final(cfg, video, scene_refined: SceneModel, tracked: list[dict], key_poses: np.ndarray, keys: list[int],
-                i0: int, progress: bool) -> list[dict]:
+def stage_final(run: RunContext, scene_refined: SceneModel, tracked: list[dict], key_poses: np.ndarray,
+                keys: list[int]) -> list[dict]:
     """Every frame's camera fitted to the refined objects, starting from its nearest key frame's refined
     pose carried over by the tracked relative motion (removing the drift global refinement found)."""
     tracked_T = [np.array(d["T_world_from_cam"]) for d in tracked]
@@ -398,8 +428,8 @@ def stage_final(cfg, video, scene_refined: SceneModel, tracked: list[dict], key_
         k = keys[j]
         return key_poses[j] @ inverse(tracked_T[k]) @ tracked_T[i]
 
-    return _track_frames(cfg, video, scene_refined, stage_dir(cfg, "6_final"), track_order(len(video.frame_ids), i0),
-                         start, progress, "final")
+    return _track_frames(run, scene_refined, stage_dir(run.cfg, "6_final"), track_order(len(run.video.frame_ids), run.i0),
+                         start, "final")
 
 
 # ----------------------------------------------------------------------------- what the stages are made from
@@ -483,10 +513,10 @@ def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, prog
     from ycbvideo.render import Renderer
     from ycbvideo.resume import remove_temporaries
 
-    from .labels import write_annotated_video, write_root_files
-    from .report import flag_objects, poor_fit_frames, write_report
+    from .labels import FinalPoses, write_annotated_video, write_root_files
+    from .report import RunFindings, flag_objects, poor_fit_frames, write_report
     from .truth import ground_truth_errors
-    from .units import check_depth_units
+    from .units import DepthReading, check_depth_units
 
     out = Path(cfg.out)
     remove_temporaries(out)
@@ -496,32 +526,33 @@ def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, prog
     init, i0 = stage_init(cfg, video, objects)
     keys = list(init)
     names = list(dict.fromkeys(model_name(k) for k in keys))
-    models = ModelSet.load(cfg.models, names=names)
+    models = ModelSet.load(cfg.models, names=names, objects=objects)
     write_provenance(out / "annotate_config.json", cfg, objects=objects.to_json(), instances=keys,
                      camera=video.camera.to_json(), factor_depth=video.factor_depth, factor_source=video.factor_source,
                      init_frame=video.frame_ids[i0])
     f0 = video.frame_ids[i0]
     units = {}
     if cfg.check_units:
-        units = check_depth_units(video.depth(f0), video.camera.K, init, {k: models[model_name(k)].points for k in keys},
-                                  video.factor_depth, video.factor_source, str(video.prefix(f0)) + "-depth.png")
+        reading = DepthReading(video.depth(f0), video.factor_depth, video.factor_source, str(video.prefix(f0)) + "-depth.png")
+        units = check_depth_units(reading, video.camera.K, init, {k: models[model_name(k)].points for k in keys})
     symmetric = {k: models[model_name(k)].is_symmetric("bop") for k in keys}  # ADD(-S) and jumps: BOP's convention
     grids = stage_sdf(cfg, models, names)
     cam = video.camera
     with Renderer(models, width=cam.width, height=cam.height) as renderer:
-        refined, plane, refine_records = stage_refine(cfg, video, i0, grids, init, models, symmetric, renderer)
+        run = RunContext(cfg, video, i0, tuple(keys), models, symmetric, renderer, progress)
+        refined, plane, refine_records = stage_refine(run, grids, init)
         refined = {k: spin_of_manual_pose(refined[k], init[k], models[model_name(k)]) for k in keys}
         scene = SceneModel([grids[model_name(k)] for k in keys], [refined[k] for k in keys], plane)
-        tracked = stage_track(cfg, video, scene, i0, progress)
-        key_poses, objs, key_idx, global_records = stage_global(cfg, video, scene, tracked, i0, keys, models, symmetric,
-                                                                renderer)
+        tracked = stage_track(run, scene)
+        key_poses, objs, key_idx, global_records = stage_global(run, scene, tracked)
         objs = np.stack([spin_of_manual_pose(objs[j], init[k], models[model_name(k)]) for j, k in enumerate(keys)])
         scene_refined = SceneModel(scene.grids, list(objs), plane)
-        final = stage_final(cfg, video, scene_refined, tracked, key_poses, key_idx, i0, progress)
+        final = stage_final(run, scene_refined, tracked, key_poses, key_idx)
         T_wc = np.stack([np.array(d["T_world_from_cam"]) for d in final])
         video_dir = Path(cfg.data_dir) if cfg.data_dir else out / "data" / video.video_id
-        support = write_annotated_video(video, video_dir, models, objects, keys, objs, [inverse(T) for T in T_wc],
-                                        renderer, stage_dir(cfg, "7_support"), plane, cfg.support, cfg.vertmap, progress)
+        support = write_annotated_video(video, FinalPoses(tuple(keys), objs, [inverse(T) for T in T_wc], plane), models,
+                                        renderer, video_dir, stage_dir(cfg, "7_support"), support=cfg.support,
+                                        vertmap=cfg.vertmap, progress=progress)
     write_root_files(video_dir, objects, cfg.models)
     stages = {
         "init": (np.eye(4)[None], np.stack([init[k] for k in keys]), [i0]),
@@ -534,8 +565,8 @@ def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, prog
     inliers = np.array([d["inliers"] for d in final])
     poor = poor_fit_frames(rms, inliers, cfg.poor_fit_rms)
     flags = flag_objects(keys, video.frame_ids, refine_records, global_records, support, cfg.support)
-    write_report(out / "report", video, video_dir, keys, objects, tracked, final, errors, poor,
-                 {"init_frame": f0, "units": units, "refine": refine_records, "global": global_records,
-                  "support": support, "flags": flags})
+    found = RunFindings(keys=keys, objects=objects, tracked=tracked, final=final, errors=errors, poor=poor, init_frame=f0,
+                        units=units, refine=refine_records, global_moves=global_records, flags=flags)
+    write_report(out / "report", video, video_dir, found)
     return AnnotateResult(video_dir, keys, objs, T_wc, rms, inliers, errors, [video.frame_ids[i] for i in poor],
                           {k: f["reasons"] for k, f in flags.items() if f["flagged"]}, f0)

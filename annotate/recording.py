@@ -333,6 +333,7 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
         frame_of_color = {i: n for n, (i, _) in enumerate(pairs, 1)}
         frame_of_depth = {j: n for n, (_, j) in enumerate(pairs, 1)}
         limit = 65535.0 / config.factor_depth
+        writer = _FrameWriter(camera, depth_cam, T, scan.depth_units_m, s, limit, where)
         pending: dict[int, dict[str, Any]] = {}
         counts = {"color": 0, "depth": 0, "written": 0, "beyond": 0}
         bar = progress_bar(total=len(pairs), desc="import", unit="frame", disable=not progress)
@@ -350,7 +351,7 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
             pending.setdefault(n, {})[kind] = msg
             if len(pending[n]) == 2:
                 got = pending.pop(n)
-                counts["beyond"] += _write_frame(prefix, got["color"], got["depth"], camera, depth_cam, T, scan, s, limit, where)
+                counts["beyond"] += writer.write(prefix, got["color"], got["depth"])
                 counts["written"] += 1
                 bar.update(1)
         bar.close()
@@ -378,24 +379,39 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
     return result
 
 
-def _write_frame(prefix: Path, color_msg: Any, depth_msg: Any, camera: Camera, depth_cam: Camera | None,
-                 T: np.ndarray | None, scan: _Scan, s: Streams, limit_m: float, where: str) -> int:
-    """Write one frame pair (depth aligned to colour); returns the depth pixels beyond ``limit_m`` set to 0."""
-    rgb = bm.color_image(color_msg, f"{where}: {s.color}")
-    depth = bm.depth_image(depth_msg, f"{where}: {s.depth}", scan.depth_units_m)
-    if rgb.shape[:2] != (camera.height, camera.width):
-        raise BadInputError(f"{where}: {s.color}", f"image is {rgb.shape[1]}x{rgb.shape[0]} but the colour camera is "
-                                                   f"{camera.width}x{camera.height}")
-    if depth_cam is not None:
-        if depth.shape != (depth_cam.height, depth_cam.width):
-            raise BadInputError(f"{where}: {s.depth}", f"image is {depth.shape[1]}x{depth.shape[0]} but its camera_info says "
-                                                       f"{depth_cam.width}x{depth_cam.height}")
-        depth = register_depth(depth, depth_cam, camera, T)
-    elif depth.shape != rgb.shape[:2]:
-        raise BadInputError(f"{where}: {s.depth}", f"depth is {depth.shape[1]}x{depth.shape[0]} but colour is "
-                                                   f"{rgb.shape[1]}x{rgb.shape[0]}: it is not aligned to colour")
-    beyond = depth > limit_m
-    depth = np.where(beyond, 0.0, depth)
-    write_color(frame_file(prefix, "color.png"), rgb)
-    write_depth(frame_file(prefix, "depth.png"), depth, camera.factor_depth)
-    return int(beyond.sum())
+@dataclass(frozen=True)
+class _FrameWriter:
+    """How each frame pair is written: into the colour camera (with the factor_depth written), depth
+    reprojected from ``depth_cam`` by ``T_color_from_depth`` (None: written as it is), read in the
+    recording's depth units, depth beyond ``limit_m`` set to 0; ``streams`` and ``where`` name the topics
+    and the recording in errors."""
+
+    camera: Camera
+    depth_cam: Camera | None
+    T_color_from_depth: np.ndarray | None
+    depth_units_m: float | None
+    streams: Streams
+    limit_m: float
+    where: str
+
+    def write(self, prefix: Path, color_msg: Any, depth_msg: Any) -> int:
+        """Write one frame pair (depth aligned to colour); returns the depth pixels beyond ``limit_m`` set to 0."""
+        camera, depth_cam, s, where = self.camera, self.depth_cam, self.streams, self.where
+        rgb = bm.color_image(color_msg, f"{where}: {s.color}")
+        depth = bm.depth_image(depth_msg, f"{where}: {s.depth}", self.depth_units_m)
+        if rgb.shape[:2] != (camera.height, camera.width):
+            raise BadInputError(f"{where}: {s.color}", f"image is {rgb.shape[1]}x{rgb.shape[0]} but the colour camera is "
+                                                       f"{camera.width}x{camera.height}")
+        if depth_cam is not None:
+            if depth.shape != (depth_cam.height, depth_cam.width):
+                raise BadInputError(f"{where}: {s.depth}", f"image is {depth.shape[1]}x{depth.shape[0]} but its camera_info "
+                                                           f"says {depth_cam.width}x{depth_cam.height}")
+            depth = register_depth(depth, depth_cam, camera, self.T_color_from_depth)
+        elif depth.shape != rgb.shape[:2]:
+            raise BadInputError(f"{where}: {s.depth}", f"depth is {depth.shape[1]}x{depth.shape[0]} but colour is "
+                                                       f"{rgb.shape[1]}x{rgb.shape[0]}: it is not aligned to colour")
+        beyond = depth > self.limit_m
+        depth = np.where(beyond, 0.0, depth)
+        write_color(frame_file(prefix, "color.png"), rgb)
+        write_depth(frame_file(prefix, "depth.png"), depth, camera.factor_depth)
+        return int(beyond.sum())

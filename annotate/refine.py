@@ -169,7 +169,7 @@ def refine_poses(
     grid_list = [grids[n] for n in names]
     space = [_Space.build(g, T, view, plane_cam, config) for g, T in zip(grid_list, T_obj)]
     candidates = [pts[associate(pts, [g], [T], config.candidate_distance)[0].index] for g, T in zip(grid_list, T_obj)]
-    T_init = list(T_obj)
+    targets = [_Target(g, c, T, sp) for g, c, T, sp in zip(grid_list, candidates, T_obj, space)]  # T_obj: the manual poses
     iterations = [0] * len(names)
     history: list[list[tuple[float, int, float]]] = [[] for _ in names]
     order = np.argsort([-len(c) for c in candidates], kind="stable")  # the best-seen objects first
@@ -180,10 +180,10 @@ def refine_poses(
             for off in offsets:
                 start = T_obj[j].copy()
                 start[:3, 3] -= start[:3, :3] @ np.asarray(off, dtype=np.float64)  # object moved by +off in the camera
-                others = T_obj if sweep > 0 or config.first_pass_competes else None
-                T, hist, its = _refine_one(candidates[j], grid_list[j], start, T_init[j], config, grid_list, others, j, space[j])
+                rivals = _Rivals(grid_list, T_obj, j) if sweep > 0 or config.first_pass_competes else None
+                T, hist, its = _refine_one(targets[j], start, config, rivals)
                 iterations[j] += its
-                score = hist[-1][1] - space[j].violations(T, config)
+                score = hist[-1][1] - targets[j].space.violations(T, config)
                 if best is None or score > best[0]:
                     best = (score, T, hist)
             T_obj[j], history[j] = best[1], best[2]
@@ -235,18 +235,43 @@ class _Space:
         return len(violations(self.samples, inverse(T_obj_from_cam), self.view, config.free_space_margin)[0])
 
 
-def _refine_one(
-    candidates: np.ndarray, grid: SdfGrid, start: np.ndarray, T_init: np.ndarray, config: RefineConfig,
-    grids: list[SdfGrid], others: list[np.ndarray] | None, j: int, space: _Space,
-) -> tuple[np.ndarray, list[tuple[float, int, float]], int]:
-    """Coarse-to-fine robust Gauss-Newton of one object's T_obj_from_cam from ``start``. With
-    ``others`` (all objects' poses; entry ``j`` is this one's) the points nearer to another object are
-    not claimed; without, the object is refined alone. ``space``: its free-space and support terms.
+@dataclass(frozen=True)
+class _Target:
+    """One object as the refinement sees it.
+
+    Attributes:
+        grid: its model's SDF grid.
+        candidates: N x 3 camera-frame points it may ever claim (near its surface at the manual pose).
+        T_init: its manual T_obj_from_cam, which the prior on the weak directions pulls towards.
+        space: its free-space and support terms.
+    """
+
+    grid: SdfGrid
+    candidates: np.ndarray
+    T_init: np.ndarray
+    space: _Space
+
+
+@dataclass(frozen=True)
+class _Rivals:
+    """The objects a point may go to instead: every object's grid and current T_obj_from_cam (entry
+    ``index`` is the refined object's own)."""
+
+    grids: list[SdfGrid]
+    poses: list[np.ndarray]
+    index: int
+
+
+def _refine_one(target: _Target, start: np.ndarray, config: RefineConfig, rivals: _Rivals | None = None,
+                ) -> tuple[np.ndarray, list[tuple[float, int, float]], int]:
+    """Coarse-to-fine robust Gauss-Newton of one object's T_obj_from_cam from ``start``. With ``rivals``
+    the points nearer to another object are not claimed; without, the object is refined alone.
     Returns (pose, per-level (distance, claimed, rms), iterations)."""
-    if others is None:
+    candidates, grid, space = target.candidates, target.grid, target.space
+    if rivals is None:
         grids, poses, j = [grid], [start.copy()], 0
     else:
-        poses = list(others)
+        grids, poses, j = rivals.grids, list(rivals.poses), rivals.index
         poses[j] = start.copy()
     origin = np.zeros(3)
     its = 0
@@ -265,7 +290,7 @@ def _refine_one(
                 H, b = normal_equations(sdf_jacobian(q, g), d, robust_weights(d, scale, config.loss))
                 weak = weak_directions(H, config.weak_threshold, config.prior, config.prior_radius)
                 Hc, bc = space.terms(poses[j], weak, scale, config)
-                H, b = weak.add_prior(H + Hc, b + bc, poses[j] @ inverse(T_init))
+                H, b = weak.add_prior(H + Hc, b + bc, poses[j] @ inverse(target.T_init))
                 xi = solve_damped(H, b, config.damping)
                 poses[j] = increment_pose(xi) @ poses[j]
                 if np.abs(xi).max() < config.step_tolerance:
@@ -339,6 +364,7 @@ def refine_frame(
     grids: Mapping[str, SdfGrid],
     poses: Mapping[str, np.ndarray],
     config: RefineConfig = RefineConfig(),
+    *,
     rng: np.random.Generator | None = None,
     plane_cam: np.ndarray | None = None,
 ) -> dict[str, RefineResult]:

@@ -6,6 +6,7 @@ Plots are drawn with matplotlib's Agg backend (no display needed) and written at
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -117,11 +118,37 @@ def flag_objects(keys: Sequence[str], frame_ids: Sequence[str], refine: Mapping[
     return out
 
 
-def write_report(
-    out: str | Path, video, annotated_dir: Path, keys: Sequence[str], objects, tracked: Sequence[dict],
-    final: Sequence[dict], errors: Mapping[str, dict], poor: Sequence[int], stages: Mapping[str, Any],
-    n_overlays: int = 6,
-) -> Path:
+@dataclass(frozen=True)
+class RunFindings:
+    """What an annotation run found, as its report shows it.
+
+    Attributes:
+        keys: the objects' instance keys, in meta order.
+        objects: the ObjectSet.
+        tracked, final: per-frame fit records of tracking and of the final fit ({"rms_m", "inliers", "lost",
+            "object_inliers", ...}).
+        errors: annotate.truth.ground_truth_errors output, or {}.
+        poor: indices of the frames that fit poorly.
+        init_frame: the init frame's id.
+        units: the depth-units check (annotate.units.check_depth_units).
+        refine, global_moves: per object, the records of its refinement and of its global move.
+        flags: per object, :func:`flag_objects` output.
+    """
+
+    keys: Sequence[str]
+    objects: Any
+    tracked: Sequence[dict]
+    final: Sequence[dict]
+    errors: Mapping[str, dict]
+    poor: Sequence[int]
+    init_frame: str
+    units: Mapping[str, Any]
+    refine: Mapping[str, dict]
+    global_moves: Mapping[str, dict]
+    flags: Mapping[str, dict]
+
+
+def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings, n_overlays: int = 6) -> Path:
     """The run's report folder: ``fit.png`` (per-frame RMS and inliers of tracking and the final fit, poor
     frames marked), ``errors.png`` (per-frame ADD against the truth, where known), ``poor_frames.txt``,
     ``unsupported_frames.txt`` (frame and object, one pair a line), ``overlays/FFFFFF.png`` (the
@@ -133,11 +160,7 @@ def write_report(
 
     Args:
         video: the annotate.video.VideoInput; annotated_dir: the written YCB-Video frames.
-        keys: instance keys in meta order; objects: the ObjectSet.
-        tracked, final: per-frame fit records ({"rms_m", "inliers", "lost", "object_inliers", ...}).
-        errors: annotate.truth.ground_truth_errors output, or {}.
-        poor: indices of the frames that fit poorly.
-        stages: {"init_frame", "units", "refine", "global", "support", "flags"} from the pipeline.
+        found: what the run found.
     """
     import json
 
@@ -148,6 +171,7 @@ def write_report(
     from ycbvideo.formats.frame import parse_instance_key
     from ycbvideo.formats.native import frame_file, read_instance_label
 
+    keys, objects, tracked, final, errors, poor = found.keys, found.objects, found.tracked, found.final, found.errors, found.poor
     out = Path(out)
     (out / "overlays").mkdir(parents=True, exist_ok=True)
     series = {name: (np.array([d["rms_m"] for d in recs]), np.array([d["inliers"] for d in recs]))
@@ -166,7 +190,7 @@ def write_report(
             cv2.imwrite(str(tmp), img[:, :, ::-1])
     poor_ids = [video.frame_ids[i] for i in poor]
     write_text_atomic(out / "poor_frames.txt", "".join(f"{f}\n" for f in poor_ids))
-    flags = stages["flags"]
+    flags = found.flags
     write_text_atomic(out / "unsupported_frames.txt",
                       "".join(f"{f} {k}\n" for k in keys for f in flags[k]["unsupported_frames"]))
     rms_final = series["final"][0] * 1000
@@ -174,17 +198,17 @@ def write_report(
     for j, k in enumerate(keys):
         n_track = np.array([d["object_inliers"][j] if len(d.get("object_inliers", [])) > j else 0 for d in tracked])
         per_object[k] = {
-            "refine": stages["refine"].get(k), "global": stages["global"].get(k),
+            "refine": found.refine.get(k), "global": found.global_moves.get(k),
             "tracking": {"median_inliers": float(np.median(n_track)), "min_inliers": int(n_track.min()),
                          "frames_without_points": [video.frame_ids[i] for i in np.flatnonzero(n_track == 0)]},
             "final": {m: v for m, v in flags[k].items() if m not in ("flagged", "reasons")},
             "flagged": flags[k]["flagged"], "reasons": flags[k]["reasons"],
         }
     summary = {
-        "frames": len(video.frame_ids), "objects": list(keys), "init_frame": stages["init_frame"],
+        "frames": len(video.frame_ids), "objects": list(keys), "init_frame": found.init_frame,
         "object_set": objects.to_json(),
         "camera": {**video.camera.to_json(), "factor_depth_used": video.factor_depth, "factor_source": video.factor_source},
-        "depth_units_check": stages["units"],
+        "depth_units_check": found.units,
         "final_rms_mm": {"mean": float(np.nanmean(rms_final)), "max": float(np.nanmax(rms_final))},
         "poor_frames": poor_ids,
         "lost_frames_tracking": [video.frame_ids[i] for i, d in enumerate(tracked) if d["lost"]],

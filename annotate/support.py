@@ -36,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError
+from ycbvideo.geometry.camera import Camera
 
 
 @dataclass(frozen=True)
@@ -181,25 +182,37 @@ def edge_map(depth: np.ndarray, rgb: np.ndarray | None, step: float) -> np.ndarr
     return edges
 
 
-def frame_support(
-    depth: np.ndarray, K: np.ndarray, instance: np.ndarray, rendered_depth: np.ndarray, full_masks: np.ndarray,
-    plane_cam: np.ndarray | None = None, rgb: np.ndarray | None = None, config: SupportConfig = SupportConfig(),
-) -> list[Support]:
+@dataclass(frozen=True)
+class Observed:
+    """What one frame shows, against which rendered poses are checked.
+
+    Attributes:
+        depth: H x W measured depth, metres (0 = none).
+        plane_cam: the support plane (n, d) in this camera frame, n towards the camera, or None.
+        rgb: the colour image (H x W x 3 uint8) for colour edges, or None.
+    """
+
+    depth: np.ndarray
+    plane_cam: np.ndarray | None = None
+    rgb: np.ndarray | None = None
+
+
+def frame_support(observed: Observed, K: np.ndarray, rendered, config: SupportConfig = SupportConfig()) -> list[Support]:
     """Support of every rendered object in one frame.
 
     Args:
-        depth: H x W measured depth, metres (0 = none).
+        observed: the frame's measured depth, support plane and colour.
         K: 3x3 intrinsics.
-        instance: H x W rendered instance ids (0 = background, i + 1 = object i).
-        rendered_depth: H x W rendered depth, metres.
-        full_masks: N x H x W each object's silhouette rendered alone.
-        plane_cam: the support plane (n, d) in this camera frame, n towards the camera, or None.
-        rgb: the colour image (H x W x 3 uint8) for colour edges, or None.
+        rendered: the render of the objects at their poses (a ycbvideo.render.RenderResult, or anything with
+            ``instance`` H x W ids (0 = background, i + 1 = object i), ``depth`` H x W metres and
+            ``full_masks`` N x H x W, each object's silhouette rendered alone).
     Returns:
         one classified Support per object.
     """
     import cv2
 
+    depth, plane_cam, rgb = observed.depth, observed.plane_cam, observed.rgb
+    instance, rendered_depth, full_masks = rendered.instance, rendered.depth, rendered.full_masks
     if instance.shape != depth.shape or rendered_depth.shape != depth.shape or full_masks.shape[1:] != depth.shape:
         raise BadInputError("frame_support", f"depth {depth.shape}, instance {instance.shape}, rendered depth "
                                              f"{rendered_depth.shape} and masks {full_masks.shape} differ in size")
@@ -239,13 +252,14 @@ def frame_support(
     return out
 
 
-def render_support(renderer, K: np.ndarray, width: int, height: int, objects: Sequence[tuple[str, np.ndarray]],
-                   depth: np.ndarray, plane_cam: np.ndarray | None = None, rgb: np.ndarray | None = None,
+def render_support(renderer, camera: Camera, objects: Sequence[tuple[str, np.ndarray]], observed: Observed,
                    config: SupportConfig = SupportConfig()) -> tuple[list[Support], object]:
-    """Render ``objects`` ((model name, T_cam_from_obj) pairs, names may repeat) and measure each one's
-    support by the measured ``depth``; returns (supports, the RenderResult with depth, instance, full masks)."""
-    res = renderer.render(K, width, height, objects, depth=True, full_masks=True)
-    return frame_support(depth, K, res.instance, res.depth, res.full_masks, plane_cam, rgb, config), res
+    """Render ``objects`` ((model name, T_cam_from_obj) pairs, names may repeat) with ``camera`` and measure
+    each one's support by the ``observed`` frame; returns (supports, the RenderResult with depth, instance,
+    full masks)."""
+    K = camera.K
+    res = renderer.render(K, camera.width, camera.height, objects, depth=True, full_masks=True)
+    return frame_support(observed, K, res, config), res
 
 
 def model_jump(T_a: np.ndarray, T_b: np.ndarray, points: np.ndarray, symmetric: bool = False) -> float:

@@ -16,6 +16,7 @@ Several copies of one object are told apart by their instance keys: the truth's 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -68,13 +69,23 @@ def truth_keys(names: Sequence[str]) -> list[str]:
     return out
 
 
-def stage_errors(truth: dict, keys: Sequence[str], models: ModelSet, T_world_from_cam: np.ndarray,
-                 T_world_from_obj: np.ndarray, scenes: Mapping[str, object],
+@dataclass(frozen=True)
+class Reference:
+    """What a stage's poses are scored against: the ground truth (:func:`read_truth`), the instance keys of
+    the estimated objects (in the estimate's order), their models and a :func:`surface_scene` per model name."""
+
+    truth: dict
+    keys: Sequence[str]
+    models: ModelSet
+    scenes: Mapping[str, object]
+
+
+def stage_errors(ref: Reference, T_world_from_cam: np.ndarray, T_world_from_obj: np.ndarray,
                  frames: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(ADD, ADD-S), each (F, J) metres, of each frame's and object's T_cam_from_obj =
     T_world_from_cam^-1 T_world_from_obj against the truth, for the frames ``frames`` (default: the
-    first F) (the annotation's world frame need not be the truth's); ``keys``: instance keys;
-    ``scenes``: :func:`surface_scene` per model name."""
+    first F) (the annotation's world frame need not be the truth's); the objects are ``ref.keys``."""
+    truth, keys, models, scenes = ref.truth, ref.keys, ref.models, ref.scenes
     F = len(T_world_from_cam)
     idx = list(range(F)) if frames is None else list(frames)
     T_cw_gt = truth["T_cam_from_world"][idx]
@@ -114,10 +125,11 @@ def ground_truth_errors(truth_path: str | Path, keys: Sequence[str], models: Mod
     names = [parse_instance_key(k)[0] for k in keys]
     sym = np.array([symmetric[k] if symmetric is not None else models[n].is_symmetric() for k, n in zip(keys, names)])
     scenes = {n: surface_scene(models[n].mesh) for n in dict.fromkeys(names)}  # once, for every stage
+    ref = Reference(truth, keys, models, scenes)
     out = {}
     for stage, spec in stages.items():
         T_wc, T_wo, frames = (*spec, None)[:3]
-        add, adds = stage_errors(truth, keys, models, np.asarray(T_wc), np.asarray(T_wo), scenes, frames)
+        add, adds = stage_errors(ref, np.asarray(T_wc), np.asarray(T_wo), frames)
         out[stage] = {**summarize(add), **summarize(adds, "adds"), **summarize(np.where(sym, adds, add), "addsym"),
                       "per_object": {k: {"add_mm": float(add[:, j].mean() * 1000), "adds_mm": float(adds[:, j].mean() * 1000),
                                          "max_adds_mm": float(adds[:, j].max() * 1000), "symmetric": bool(sym[j])}

@@ -10,6 +10,7 @@ the run stops with an error that names the factor used, where it came from, and 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -42,18 +43,36 @@ def depth_ratio(depth: np.ndarray, K: np.ndarray, T_cam_from_obj: np.ndarray, po
     return float(np.median(z_obs[valid]) / np.median(z_model[valid]))
 
 
-def check_depth_units(depth: np.ndarray, K: np.ndarray, poses: Mapping[str, np.ndarray],
-                      points: Mapping[str, np.ndarray], factor_depth: float, factor_source: str, where: str) -> dict:
-    """Raise BadInputError (naming ``where``, the factor and its source) when the observed depth at the
+@dataclass(frozen=True)
+class DepthReading:
+    """A depth image as read from its PNG.
+
+    Attributes:
+        depth: H x W float metres.
+        factor_depth: the PNG units per metre it was read with.
+        factor_source: where that factor came from (e.g. "--depth-scale", "cam.json: factor_depth").
+        path: the PNG, for messages.
+    """
+
+    depth: np.ndarray
+    factor_depth: float
+    factor_source: str
+    path: str
+
+
+def check_depth_units(reading: DepthReading, K: np.ndarray, poses: Mapping[str, np.ndarray],
+                      points: Mapping[str, np.ndarray]) -> dict:
+    """Raise BadInputError (naming the PNG, the factor and its source) when the observed depth at the
     objects is off their init poses' depth by more than :data:`MAX_RATIO` (a unit mismatch: 10x, 1000x);
     returns {"ratio": median ratio or None, "per_object": {key: ratio}} for the report.
 
     Args:
-        depth: H x W float metres as read with ``factor_depth``.
+        reading: the init frame's depth and the factor it was read with.
         K: 3x3 intrinsics.
         poses: T_cam_from_obj (4x4) per object key, the init poses of that frame.
         points: model points (P x 3, m) per object key.
     """
+    depth, factor_depth, factor_source, where = reading.depth, reading.factor_depth, reading.factor_source, reading.path
     per = {k: depth_ratio(depth, K, T, points[k]) for k, T in poses.items()}
     ratios = [r for r in per.values() if r is not None]
     if not ratios:

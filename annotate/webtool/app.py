@@ -18,6 +18,7 @@ def open_pose_tool(
     video: str | Path,
     models_dir: str | Path,
     objects: Sequence[str] = (),
+    *,
     init_path: str | Path | None = None,
     config: ToolConfig = ToolConfig(),
     frame: int = 1,

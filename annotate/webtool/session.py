@@ -146,7 +146,7 @@ class ToolSession:
     """
 
     def __init__(self, frame: Frame, models: "ModelSet", renderer: "Renderer", names: Sequence[str],
-                 init_path: str | Path, config: ToolConfig = ToolConfig(), init: InitPoses | None = None) -> None:
+                 init_path: str | Path, *, config: ToolConfig = ToolConfig(), init: InitPoses | None = None) -> None:
         if not names:
             raise BadInputError("objects", "no objects to annotate")
         if len(set(names)) != len(names):
@@ -186,7 +186,7 @@ class ToolSession:
         subset = ModelSet([models[m] for m in dict.fromkeys(_model(n) for n in names)], models.root, models.objects)
         renderer = Renderer(subset, width=frame.width, height=frame.height)
         try:
-            return cls(frame, subset, renderer, names, init_path, config, init)
+            return cls(frame, subset, renderer, names, init_path, config=config, init=init)
         except BaseException:
             renderer.close()
             raise

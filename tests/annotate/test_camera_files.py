@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from annotate.units import check_depth_units, depth_ratio
+from annotate.units import DepthReading, check_depth_units, depth_ratio
 from annotate.video import open_video, parse_depth_scale
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.native import write_color, write_depth
@@ -129,10 +129,10 @@ def test_depth_units_check_names_the_factor():
     points = {"a": cube, "b#1": cube}
     depth = np.full((480, 640), 0.72, np.float32)
     assert abs(depth_ratio(depth, K, poses["a"], cube) - 0.72 / 0.7) < 1e-6
-    assert check_depth_units(depth, K, poses, points, 10000, "x", "d.png")["ratio"] == pytest.approx(0.72 / 0.7, rel=0.05)
+    assert check_depth_units(DepthReading(depth, 10000, "x", "d.png"), K, poses, points)["ratio"] == pytest.approx(0.72 / 0.7, rel=0.05)
     with pytest.raises(BadInputError, match=r"d.png.*is 0\.\d+x.*factor_depth 10000.*from cam.json.*--depth-scale 1000"):
-        check_depth_units(depth / 10, K, poses, points, 10000, "cam.json", "d.png")  # millimetres read as 0.1 mm
+        check_depth_units(DepthReading(depth / 10, 10000, "cam.json", "d.png"), K, poses, points)  # millimetres read as 0.1 mm
     with pytest.raises(BadInputError, match=r"is 99\dx.*factor_depth 1 units.*millimetres.*--depth-scale 1000"):
-        check_depth_units(depth * 1000, K, poses, points, 1, "x", "d.png")
+        check_depth_units(DepthReading(depth * 1000, 1, "x", "d.png"), K, poses, points)
     # objects out of the image or without depth: nothing to check, no error
-    assert check_depth_units(np.zeros_like(depth), K, poses, points, 10000, "x", "d.png")["ratio"] is None
+    assert check_depth_units(DepthReading(np.zeros_like(depth), 10000, "x", "d.png"), K, poses, points)["ratio"] is None

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from annotate.gauss_newton import increment_pose
-from annotate.global_refine import GlobalConfig, _solve_schur, global_refine
+from annotate.global_refine import GlobalConfig, _NormalBlocks, _solve_schur, global_refine
 from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, sampled_points, track_sequence
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.metrics import add_distance
@@ -98,7 +98,7 @@ def test_schur_solve_matches_dense_solve():
         full[:, 6 * (F + j): 6 * (F + j) + 6] = Jo
         H += full.T @ full
         b += full.T @ r
-    d_cam, d_obj = _solve_schur(Hcc, Hoo, Hco, bc, bo, 0.0, fixed=0)
+    d_cam, d_obj = _solve_schur(_NormalBlocks(Hcc, Hoo, Hco, bc, bo), 0.0, fixed=0)
     keep = np.r_[6:n]  # camera 0 held
     dense = -np.linalg.solve(H[np.ix_(keep, keep)], b[keep])
     np.testing.assert_allclose(np.concatenate([d_cam[1:].ravel(), d_obj.ravel()]), dense, rtol=1e-8, atol=1e-10)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from annotate.report import flag_objects
-from annotate.support import Support, SupportConfig, classify, frame_support, model_jump
+from annotate.support import Observed, Support, SupportConfig, classify, frame_support, model_jump
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
+from ycbvideo.render import RenderResult
 
 K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
 H, W = 120, 160
@@ -16,10 +17,10 @@ PLANE = np.array([0.0, 0.0, -1.0, 1.0])  # the table: z = 1 m, facing the camera
 
 
 def _scene():
-    """Measured depth: the table at 1 m with a box (rows 40-80, cols 50-90) at 0.9 m."""
+    """Measured depth: the table at 1 m with a box (rows 40-80, cols 50-90) at 0.9 m, and the table's plane."""
     depth = np.full((H, W), 1.0, np.float32)
     depth[40:80, 50:90] = 0.9
-    return depth
+    return Observed(depth, PLANE)
 
 
 def _render(rows, cols, z):
@@ -30,35 +31,40 @@ def _render(rows, cols, z):
     return inst, rd, (inst == 1)[None]
 
 
+def _support(inst, rd, full):
+    """The support of the one object rendered as (instance, depth, full mask) in the scene."""
+    return frame_support(_scene(), K, RenderResult(np.array([1]), instance=inst, depth=rd, full_masks=full))
+
+
 def test_pose_on_its_object_is_supported():
-    s = frame_support(_scene(), K, *_render(slice(40, 80), slice(50, 90), 0.9), PLANE)[0]
+    s = _support(*_render(slice(40, 80), slice(50, 90), 0.9))[0]
     assert s.status == "supported" and s.agree_fraction == 1.0 and s.violation_fraction == 0.0
     assert s.silhouette_iou == pytest.approx(1.0) and s.visible_fraction == 1.0 and s.depth_rms_m == pytest.approx(0.0, abs=1e-6)
     assert s.edge_agreement == 1.0  # the box's outline is a depth step everywhere
 
 
 def test_pose_slid_onto_the_table_or_into_free_space_is_not():
-    slid = frame_support(_scene(), K, *_render(slice(40, 80), slice(95, 135), 0.99), PLANE)[0]  # beside it, on the table
+    slid = _support(*_render(slice(40, 80), slice(95, 135), 0.99))[0]  # beside it, on the table
     assert slid.status == "unsupported" and slid.silhouette_iou < 0.1
     assert any("IoU" in r for r in slid.reasons)
-    floating = frame_support(_scene(), K, *_render(slice(40, 80), slice(50, 90), 0.8), PLANE)[0]  # 10 cm in front
+    floating = _support(*_render(slice(40, 80), slice(50, 90), 0.8))[0]  # 10 cm in front
     assert floating.status == "unsupported" and floating.violation_fraction == 1.0 and floating.agree_pixels == 0
     assert floating.depth_rms_m == pytest.approx(0.05)  # clipped at 5 cm
-    off = frame_support(_scene(), K, *_render(slice(40, 80), slice(50, 90), 0.891), PLANE)[0]  # 9 mm in front
+    off = _support(*_render(slice(40, 80), slice(50, 90), 0.891))[0]  # 9 mm in front
     assert off.agree_fraction == 1.0 and off.status == "unsupported" and "depth RMS 9.0 mm over the best 90 %" in off.reasons[0]
-    half = frame_support(_scene(), K, *_render(slice(40, 80), slice(70, 110), 0.9), PLANE)[0]  # half on, half off
+    half = _support(*_render(slice(40, 80), slice(70, 110), 0.9))[0]  # half on, half off
     assert half.status == "unsupported" and 0.3 < half.silhouette_iou < 0.6
 
 
 def test_hidden_and_out_of_view():
     inst, rd, full = _render(slice(40, 80), slice(50, 90), 0.95)
     inst[:] = 0  # something annotated in front of it everywhere
-    s = frame_support(_scene(), K, inst, rd, full, PLANE)[0]
+    s = _support(inst, rd, full)[0]
     assert s.status == "hidden" and s.visible_fraction == 0.0
     inst, rd, full = _render(slice(0, 2), slice(0, 3), 0.9)
-    assert frame_support(_scene(), K, inst, rd, full, PLANE)[0].status == "out_of_view"
+    assert _support(inst, rd, full)[0].status == "out_of_view"
     with pytest.raises(Exception, match="differ in size"):
-        frame_support(_scene(), K, inst[:10], rd, full, PLANE)
+        _support(inst[:10], rd, full)
 
 
 def test_jump_measures_a_hidden_spin_as_no_move():
