@@ -49,6 +49,7 @@ from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, UnknownObjectError
 from ycbvideo.formats.frame import instance_key, parse_instance_key
 from ycbvideo.geometry import backproject, pose_from_quat_t, transform_points
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.validate import check_array, read_json_file
 
 INIT_FORMAT = "ycbv-init"
@@ -365,13 +366,12 @@ def write_init_json(path: str | Path, init: InitPoses) -> Path:
 VIEW_MARGIN = 0.5
 
 
-def check_init_in_view(init: InitPoses, K: np.ndarray, width: int, height: int, where: str,
-                       margin: float = VIEW_MARGIN) -> None:
+def check_init_in_view(init: InitPoses, camera: Camera, where: str, margin: float = VIEW_MARGIN) -> None:
     """BadInputError naming init.json's object where a given pose puts the model origin behind the camera
     (z <= 0, camera frame, metres) or projects it further than ``margin`` x the image size outside the
-    ``width`` x ``height`` image (``K`` 3x3, OpenCV convention), or where camera-frame correspondence
-    points lie behind the camera. Poses fitted from picked pixels are in the image by construction."""
-    K = check_array("K", K, (3, 3), "fiu", finite=True)
+    camera's image (OpenCV convention), or where camera-frame correspondence points lie behind the camera.
+    Poses fitted from picked pixels are in the image by construction."""
+    K, width, height = camera.K, camera.width, camera.height
     lo_u, hi_u = -margin * width, (1.0 + margin) * width - 1.0
     lo_v, hi_v = -margin * height, (1.0 + margin) * height - 1.0
     for i, o in enumerate(init.objects):

@@ -23,6 +23,7 @@ import numpy as np
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
 from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.maps import label_from_instances
@@ -49,12 +50,12 @@ class FinalPoses:
     plane_world: np.ndarray | None = None
 
 
-def frame_annotation(result, video: VideoInput, models: ModelSet, keys: Sequence[str],
+def frame_annotation(result, camera: Camera, models: ModelSet, keys: Sequence[str],
                      T_cam_from_obj: Sequence[np.ndarray], T_cam_from_world: np.ndarray) -> Frame:
-    """The annotation (label, instance label, vertmap, objects, camera pose) of one frame from its render
-    ``result`` (instance image and, where asked, vertmap); rgb/depth left empty. Class ids are those of
-    ``models.objects``."""
-    cam = video.camera
+    """The annotation (label, instance label, vertmap, objects, camera pose) of one frame of ``camera`` (its
+    K, size and factor_depth) from its render ``result`` (instance image and, where asked, vertmap);
+    rgb/depth left empty. Class ids are those of ``models.objects``."""
+    cam = camera
     K = cam.K
     names = [parse_instance_key(k)[0] for k in keys]
     ids = np.array([models.objects.id_of(n) for n in names], dtype=np.int64)
@@ -62,7 +63,7 @@ def frame_annotation(result, video: VideoInput, models: ModelSet, keys: Sequence
            for n, T, c in zip(names, T_cam_from_obj, ids)]
     label = label_from_instances(result.instance, ids).astype(np.uint8)
     return Frame(rgb=np.zeros((cam.height, cam.width, 3), np.uint8), depth=None, label=label, K=K, objects=ann,
-                 T_cam_from_world=T_cam_from_world, vertmap=result.vertmap, factor_depth=video.factor_depth,
+                 T_cam_from_world=T_cam_from_world, vertmap=result.vertmap, factor_depth=cam.factor_depth,
                  instance_label=result.instance.astype(np.uint8))
 
 
@@ -103,7 +104,7 @@ def write_annotated_video(
                               full_masks=True, vertmap=vertmap)
         plane = None if poses.plane_world is None else np.append(*plane_in_camera(poses.plane_world, np.linalg.inv(T_cw)))
         sup = frame_support(Observed(video.depth(f), plane, video.rgb(f)), cam.K, res, support)
-        ann = frame_annotation(res, video, models, keys, T_cam_from_obj, T_cw)
+        ann = frame_annotation(res, cam, models, keys, T_cam_from_obj, T_cw)
         src, dst = video.prefix(f), out_dir / f
         for s in ("color.png", "depth.png"):
             if frame_file(src, s).resolve() != frame_file(dst, s).resolve():

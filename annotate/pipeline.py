@@ -167,7 +167,7 @@ def check_inputs(cfg: AnnotateConfig) -> tuple[VideoInput, ObjectSet]:
     objects = load_models_folder_set(cfg.models)
     init = read_init_json(cfg.init, objects)
     init_frame_index(video, init, cfg.init)
-    check_init_in_view(init, video.camera.K, video.camera.width, video.camera.height, cfg.init)
+    check_init_in_view(init, video.camera, cfg.init)
     if cfg.key_every < 1:
         raise BadInputError("key_every", f"must be at least 1, got {cfg.key_every}")
     check_output_dir(cfg.out)
@@ -453,7 +453,7 @@ def stage_inputs(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> 
     models = Path(cfg.models)
     return {
         "frames": digest(frames),
-        "camera": digest({"camera": video.camera.to_json(), "factor_depth": video.factor_depth}),
+        "camera": digest({"camera": replace(video.camera, factor_depth=None).to_json(), "factor_depth": video.factor_depth}),
         "init": str(content_digest(cfg.init)),
         "models": tree_stamp([models / n for n in names] + [models / OBJECTS_FILE, models / MODELS_INFO_FILE]),
         "sdf": digest(cfg.sdf_voxel),
@@ -528,8 +528,7 @@ def _run_locked(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet, prog
     names = list(dict.fromkeys(model_name(k) for k in keys))
     models = ModelSet.load(cfg.models, names=names, objects=objects)
     write_provenance(out / "annotate_config.json", cfg, objects=objects.to_json(), instances=keys,
-                     camera=video.camera.to_json(), factor_depth=video.factor_depth, factor_source=video.factor_source,
-                     init_frame=video.frame_ids[i0])
+                     camera=video.camera.to_json(), factor_source=video.factor_source, init_frame=video.frame_ids[i0])
     f0 = video.frame_ids[i0]
     units = {}
     if cfg.check_units:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable
@@ -326,8 +326,7 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
         if not pairs:
             raise BadInputError(where, f"no colour frame ({len(c_ns)}) has a depth frame ({len(d_ns)}) within "
                                        f"{config.tolerance_s * 1000:g} ms ({stamp_source}); raise --tolerance-ms or try --stamp bag")
-        camera = Camera(color_cam.fx, color_cam.fy, color_cam.cx, color_cam.cy, color_cam.width, color_cam.height,
-                        color_cam.name, float(config.factor_depth), color_cam.distortion)
+        camera = replace(color_cam, factor_depth=float(config.factor_depth))  # the factor written
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(out / "camera.json", json.dumps(camera.to_json(), indent=1) + "\n")
         frame_of_color = {i: n for n, (i, _) in enumerate(pairs, 1)}

@@ -204,10 +204,13 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
             "final": {m: v for m, v in flags[k].items() if m not in ("flagged", "reasons")},
             "flagged": flags[k]["flagged"], "reasons": flags[k]["reasons"],
         }
+    camera = video.camera.to_json()
+    camera["factor_depth_used"] = camera.pop("factor_depth")  # the depth PNGs were read with it
+    camera["factor_source"] = video.factor_source
     summary = {
         "frames": len(video.frame_ids), "objects": list(keys), "init_frame": found.init_frame,
         "object_set": objects.to_json(),
-        "camera": {**video.camera.to_json(), "factor_depth_used": video.factor_depth, "factor_source": video.factor_source},
+        "camera": camera,
         "depth_units_check": found.units,
         "final_rms_mm": {"mean": float(np.nanmean(rms_final)), "max": float(np.nanmax(rms_final))},
         "poor_frames": poor_ids,

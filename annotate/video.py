@@ -1,18 +1,21 @@
 """The input of ``ycbv annotate``: a folder of RGB-D frames in YCB-Video naming.
 
-``FFFFFF-color.png`` and ``FFFFFF-depth.png`` per frame (16-bit depth, metres x factor_depth). The
-intrinsics come from, in order: an explicit camera file (any format :func:`ycbvideo.geometry.camera.load_camera`
-reads), ``camera.json`` in the folder, the first frame's ``-meta.mat``. The depth factor (PNG units per
-metre) from, in order: the explicit factor (``--depth-scale``), the explicit camera file's
-``factor_depth`` / ``depth_scale``, ``camera.json`` in the folder, the first meta, 10000 (YCB-Video's
-0.1 mm); where it came from is kept (``factor_source``) for reports and unit errors.
+``FFFFFF-color.png`` and ``FFFFFF-depth.png`` per frame (16-bit depth, metres x factor_depth). The camera
+is read once, here, into one :class:`~ycbvideo.geometry.camera.Camera` that every stage gets: its
+intrinsics and image size from, in order, an explicit camera file (any format
+:func:`ycbvideo.geometry.camera.load_camera` reads), ``camera.json`` in the folder, the first frame's
+``-meta.mat`` (with the first colour image's size); its ``factor_depth`` (PNG units per metre) from, in
+order, the explicit factor (``--depth-scale``), the explicit camera file's ``factor_depth`` /
+``depth_scale``, ``camera.json`` in the folder, the first meta, 10000 (YCB-Video's 0.1 mm). Where the
+factor came from is kept (``factor_source``) for reports and unit errors; a file is read only where an
+earlier one leaves something open.
 """
 
 from __future__ import annotations
 
 import re
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,18 +35,22 @@ class VideoInput:
     Attributes:
         folder: the frames' folder.
         frame_ids: ``"000001"``, ... in order (frames with both colour and depth).
-        camera: colour intrinsics and image size.
-        factor_depth: depth PNG value per metre.
+        camera: the colour camera: intrinsics, image size and the depth factor the depth PNGs are read with
+            (``camera.factor_depth``, always set; see :func:`video_camera`).
         video_id: the folder's name where it is a 4-digit video id, else "0000".
-        factor_source: where factor_depth came from (e.g. "--depth-scale", "cam.json: factor_depth").
+        factor_source: where the depth factor came from (e.g. "--depth-scale", "cam.json: factor_depth").
     """
 
     folder: Path
     frame_ids: tuple[str, ...]
     camera: Camera
-    factor_depth: float
     video_id: str
     factor_source: str = "default"
+
+    @property
+    def factor_depth(self) -> float:
+        """Depth PNG value per metre (the camera's)."""
+        return self.camera.factor_depth
 
     def prefix(self, frame_id: str) -> Path:
         return self.folder / frame_id
@@ -86,8 +93,45 @@ def parse_depth_scale(value: str | float) -> float:
     return f
 
 
+def video_camera(folder: Path, first_frame: str, camera: str | Path | None = None,
+                 factor_depth: float | None = None) -> tuple[Camera, str]:
+    """(the video's camera with its ``factor_depth`` set, where that factor came from), each file read at
+    most once and only where needed (the order is the module doc's). ``folder``: the video folder;
+    ``first_frame``: its first frame's id, whose meta.mat and colour size stand in for a camera file."""
+    first_meta = frame_file(folder / first_frame, "meta.mat")
+    cam_json = folder / "camera.json"
+    meta: dict | None = None
+    if camera is not None:
+        cam, source = load_camera(camera), f"{camera}: factor_depth/depth_scale"
+    elif cam_json.is_file():
+        cam, source = load_camera(cam_json), f"{cam_json}: factor_depth/depth_scale"
+    elif first_meta.is_file():
+        meta = read_meta(first_meta, vertmap=False)
+        w, h = png_header(frame_file(folder / first_frame, "color.png"))[:2]
+        cam, source = Camera.from_K(meta["intrinsic_matrix"], w, h, "meta"), ""
+    else:
+        raise BadInputError(folder, "no intrinsics: pass --camera FILE, or put camera.json or a -meta.mat beside the frames")
+    if factor_depth is not None:
+        factor, source = factor_depth, "--depth-scale"
+    elif cam.factor_depth is not None:
+        factor = cam.factor_depth  # the file the intrinsics came from states it
+    else:
+        factor = None
+        if camera is not None and cam_json.is_file():
+            factor, source = load_camera(cam_json).factor_depth, f"{cam_json}: factor_depth/depth_scale"
+        if factor is None and first_meta.is_file():
+            meta = meta if meta is not None else read_meta(first_meta, vertmap=False)
+            factor, source = float(meta["factor_depth"]), f"{first_meta}: factor_depth"
+        if factor is None:
+            factor, source = DEFAULT_FACTOR_DEPTH, "the default (YCB-Video's 10000 units per metre, 0.1 mm)"
+    if not np.isfinite(factor) or factor <= 0:
+        raise BadInputError(source, f"depth factor must be positive, got {factor}")
+    return replace(cam, factor_depth=float(factor)), source
+
+
 def open_video(folder: str | Path, camera: str | Path | None = None, factor_depth: float | None = None) -> VideoInput:
-    """Index a video folder; errors name the folder or the frame that is missing something.
+    """Index a video folder and read its camera (:func:`video_camera`); errors name the folder or the frame
+    that is missing something.
 
     ``factor_depth`` (depth PNG units per metre) overrides every file; ``camera`` is a camera file
     whose own depth factor, where it states one, overrides the folder's camera.json and meta."""
@@ -100,31 +144,9 @@ def open_video(folder: str | Path, camera: str | Path | None = None, factor_dept
     for f in ids:
         if not frame_file(folder / f, "depth.png").is_file():
             raise MissingFileError(frame_file(folder / f, "depth.png"), "frame has colour but no depth")
-    first_meta = frame_file(folder / ids[0], "meta.mat")
-    cam_json = folder / "camera.json"
-    meta = read_meta(first_meta, vertmap=False) if first_meta.is_file() else None
-    folder_cam = load_camera(cam_json) if cam_json.is_file() else None
-    if camera is not None:
-        cam = load_camera(camera)
-    elif folder_cam is not None:
-        cam = folder_cam
-    elif meta is not None:
-        h, w = read_color(frame_file(folder / ids[0], "color.png"))[0].shape[:2]
-        cam = Camera.from_K(meta["intrinsic_matrix"], w, h, "meta")
-    else:
-        raise BadInputError(folder, "no intrinsics: pass --camera FILE, or put camera.json or a -meta.mat beside the frames")
-    candidates = [
-        (factor_depth, "--depth-scale"),
-        (cam.factor_depth if camera is not None else None, f"{camera}: factor_depth/depth_scale"),
-        (folder_cam.factor_depth if folder_cam is not None else None, f"{cam_json}: factor_depth/depth_scale"),
-        (float(meta["factor_depth"]) if meta is not None else None, f"{first_meta}: factor_depth"),
-        (DEFAULT_FACTOR_DEPTH, "the default (YCB-Video's 10000 units per metre, 0.1 mm)"),
-    ]
-    factor, source = next((f, s) for f, s in candidates if f is not None)
-    if not np.isfinite(factor) or factor <= 0:
-        raise BadInputError(source, f"depth factor must be positive, got {factor}")
+    cam, source = video_camera(folder, ids[0], camera, factor_depth)
     video_id = folder.name if folder.name.isdigit() and len(folder.name) == 4 else "0000"
-    return VideoInput(folder, tuple(ids), cam, float(factor), video_id, source)
+    return VideoInput(folder, tuple(ids), cam, video_id, source)
 
 
 #: PNG colour types: 0 grey, 2 RGB, 6 RGBA (the PNG specification's IHDR field).

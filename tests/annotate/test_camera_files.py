@@ -114,6 +114,7 @@ def test_factor_precedence_when_opening_a_video(tmp_path):
     ext.write_text(json.dumps({**cam, "factor_depth": 1000}))
     opened = open_video(v, camera=ext)  # the --camera file's factor is honoured
     assert opened.factor_depth == 1000 and "cam_mm.json" in opened.factor_source
+    assert opened.camera.factor_depth == 1000 and opened.camera.name == "cam_mm"  # one record: intrinsics and factor
     np.testing.assert_allclose(opened.depth("000001").mean(), 0.8, atol=1e-6)
     assert open_video(v, camera=ext, factor_depth=10000).factor_depth == 10000  # --depth-scale wins
     v2 = _video(tmp_path / "v2", 1000, {**cam, "depth_scale": 1.0})  # BOP-style folder camera.json
@@ -121,6 +122,8 @@ def test_factor_precedence_when_opening_a_video(tmp_path):
     ros = tmp_path / "ros.yaml"
     ros.write_text(f"image_width: 640\nimage_height: 480\ncamera_matrix:\n  data: {K.ravel().tolist()}\n")
     assert open_video(v2, camera=ros).factor_depth == 1000  # no factor in the ROS file: the folder's
+    (v2 / "camera.json").write_text("{")  # not read where the --camera file and --depth-scale say everything
+    assert open_video(v2, camera=ros, factor_depth=4000).camera.factor_depth == 4000
 
 
 def test_depth_units_check_names_the_factor():
