@@ -9,17 +9,16 @@ import numpy as np
 import pytest
 import trimesh
 
-from annotate.pipeline import AnnotateConfig, run_annotate
-from annotate.simulated_init import write_perturbed_init
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry.camera import Camera
+
+from tests.helpers.annotate_videos import annotate_simulated, simulated_video
 
 OBJECTS = ("my_box", "my_can", "my_can", "my_block", "my_tube")
 
 
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):
-    from synth.video import VideoConfig, synth_video
     from ycbvideo.formats.model_import import ImportConfig, import_models
     from ycbvideo.models.model_set import ModelSet
 
@@ -34,13 +33,9 @@ def annotated(tmp_path_factory):
     import_models(ImportConfig(str(root / "meshes"), str(root / "models"), units="mm", preview=False, detect_symmetry=True),
                   log=lambda *a: None)
     cam = Camera(400.0, 400.0, 159.5, 119.5, 320, 240, "small")
-    synth_video(ModelSet.load(root / "models"), VideoConfig(frames=10, objects=OBJECTS, camera=cam, seed=5), root / "sim",
-                progress=False)
-    truth = root / "sim" / "ground_truth" / "0000.npz"
-    init = write_perturbed_init(root / "init.json", truth, 0.02, np.deg2rad(10), seed=1)
-    cfg = AnnotateConfig(video=str(root / "sim" / "data" / "0000"), models=str(root / "models"), out=str(root / "out"),
-                         init=str(init), truth=str(truth))
-    return root, init, run_annotate(cfg, progress=False)
+    sim = simulated_video(root, ModelSet.load(root / "models"), OBJECTS, cam, frames=10, seed=5, offsets=(0.02, 10.0),
+                          init_seed=1)
+    return root, sim.init, annotate_simulated(sim)[1]
 
 
 def test_init_json_names_the_instances(annotated):

@@ -17,33 +17,29 @@ from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry.camera import Camera
 
+from tests.helpers.annotate_videos import SimulatedVideo, annotate_simulated, simulated_video
+
 OBJECTS = ("003_cracker_box", "004_sugar_box", "008_pudding_box", "010_potted_meat_can")
+HALF_UW = Camera(533.4, 533.7, 156.5, 120.2, 320, 240, "half-uw")
 
 
 @pytest.fixture(scope="module")
-def sim_video(tmp_path_factory):
-    from synth.video import VideoConfig, synth_video
+def sim_video(tmp_path_factory) -> SimulatedVideo:
     from ycbvideo.models.proxies import make_proxies
 
     root = tmp_path_factory.mktemp("annot")
     models = make_proxies(root / "models", names=list(OBJECTS))
-    cam = Camera(533.4, 533.7, 156.5, 120.2, 320, 240, "half-uw")
-    synth_video(models, VideoConfig(frames=24, objects=OBJECTS, camera=cam, seed=3), root / "sim", progress=False)
-    return root
+    return simulated_video(root, models, OBJECTS, HALF_UW, frames=24, seed=3, offsets=(0.02, 10.0), init_seed=1)
 
 
 @pytest.fixture(scope="module")
 def annotated(sim_video):
-    truth = sim_video / "sim" / "ground_truth" / "0000.npz"
-    init = write_perturbed_init(sim_video / "init.json", truth, 0.02, np.deg2rad(10), seed=1)
-    cfg = AnnotateConfig(video=str(sim_video / "sim" / "data" / "0000"), models=str(sim_video / "models"),
-                         out=str(sim_video / "out"), init=str(init), truth=str(truth))
-    return cfg, run_annotate(cfg, progress=False)
+    return annotate_simulated(sim_video)
 
 
 def test_every_frame_annotated_in_the_ycbv_layout(annotated, sim_video):
     cfg, res = annotated
-    index = DatasetIndex(sim_video / "out")
+    index = DatasetIndex(sim_video.root / "out")
     assert index.frames("0000") == [f"0000/{i:06d}" for i in range(1, 25)]
     f = index.read("0000/000010")
     assert sorted(o.name for o in f.objects) == sorted(OBJECTS)
@@ -64,7 +60,7 @@ def test_accuracy_after_each_stage(annotated):
 
 
 def test_report_files(annotated, sim_video):
-    report = sim_video / "out" / "report"
+    report = sim_video.root / "out" / "report"
     data = json.loads((report / "report.json").read_text())
     assert data["frames"] == 24 and set(data["errors_vs_truth"]) == {"init", "refine", "tracking", "global"}
     for name in ("fit.png", "errors.png", "poor_frames.txt"):
@@ -78,7 +74,7 @@ def test_report_files(annotated, sim_video):
 
 def test_rerun_resumes_after_the_last_finished_frame(annotated, sim_video):
     cfg, res = annotated
-    track = sim_video / "out" / "stages" / "4_track"
+    track = sim_video.root / "out" / "stages" / "4_track"
     kept = {p.name: p.stat().st_mtime_ns for p in track.glob("*.json")}
     for f in ("000020", "000021", "000022", "000023", "000024"):
         (track / f"{f}.json").unlink()
@@ -91,7 +87,7 @@ def test_rerun_resumes_after_the_last_finished_frame(annotated, sim_video):
 
 
 def test_missing_init_and_bad_video(sim_video, tmp_path):
-    cfg = AnnotateConfig(video=str(sim_video / "sim" / "data" / "0000"), models=str(sim_video / "models"),
+    cfg = AnnotateConfig(video=str(sim_video.video), models=str(sim_video.models),
                          out=str(tmp_path / "o"), init=str(tmp_path / "none.json"))
     with pytest.raises(MissingFileError, match="none.json"):
         run_annotate(cfg, progress=False)
@@ -101,10 +97,10 @@ def test_missing_init_and_bad_video(sim_video, tmp_path):
 
 
 def test_cli_prints_the_errors_per_stage(sim_video, tmp_path):
-    truth = sim_video / "sim" / "ground_truth" / "0000.npz"
-    res = subprocess.run([sys.executable, "-m", "cli.main", "annotate", str(sim_video / "sim" / "data" / "0000"),
-                          "--models", str(sim_video / "models"), "--truth", str(truth), "--init-from-truth",
-                          "--seed", "1", "--out", str(sim_video / "out"), "--quiet"], capture_output=True, text=True, timeout=600)
+    truth = sim_video.truth
+    res = subprocess.run([sys.executable, "-m", "cli.main", "annotate", str(sim_video.video),
+                          "--models", str(sim_video.models), "--truth", str(truth), "--init-from-truth",
+                          "--seed", "1", "--out", str(sim_video.root / "out"), "--quiet"], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     assert "annotated 24 frames of 4 objects" in res.stdout
     for metric in ("ADD", "ADD-S", "ADD(-S)"):
@@ -120,11 +116,10 @@ def test_many_videos_locally_and_on_ray(sim_video, tmp_path):
     with pytest.raises(BadInputError):
         parse_videos("0003-0001")
     root = tmp_path / "root"
-    cam = Camera(533.4, 533.7, 156.5, 120.2, 320, 240, "half-uw")
     for vid in (0, 1):
-        synth_video(ModelSet.load(sim_video / "models"), VideoConfig(frames=8, objects=OBJECTS, camera=cam, seed=10 + vid,
+        synth_video(ModelSet.load(sim_video.models), VideoConfig(frames=8, objects=OBJECTS, camera=HALF_UW, seed=10 + vid,
                                                                      video_id=vid), root, progress=False)
-    cmd = [sys.executable, "-m", "cli.main", "annotate", str(root), "--videos", "0000-0001", "--models", str(sim_video / "models"),
+    cmd = [sys.executable, "-m", "cli.main", "annotate", str(root), "--videos", "0000-0001", "--models", str(sim_video.models),
            "--truth", str(root / "ground_truth"), "--init-from-truth", "--quiet"]
     res = subprocess.run(cmd + ["--out", str(tmp_path / "local"), "--workers", "2"], capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -141,7 +136,7 @@ def test_many_videos_locally_and_on_ray(sim_video, tmp_path):
 
 def test_report_has_support_per_object_and_stage_and_the_object_set(annotated, sim_video):
     cfg, res = annotated
-    data = json.loads((sim_video / "out" / "report" / "report.json").read_text())
+    data = json.loads((sim_video.root / "out" / "report" / "report.json").read_text())
     assert res.flagged == {} and data["flagged"] == [] and data["init_frame"] == "000001"
     for name in OBJECTS:
         o = data["per_object"][name]
@@ -150,9 +145,9 @@ def test_report_has_support_per_object_and_stage_and_the_object_set(annotated, s
         assert o["final"]["supported_frames"] == 24 and o["final"]["unsupported_frames"] == []
         assert o["final"]["median_silhouette_iou"] > 0.7 and o["final"]["median_depth_rms_mm"] < 4
     assert data["camera"]["factor_depth_used"] == 10000 and 0.9 < data["depth_units_check"]["ratio"] < 1.1
-    root = sim_video / "out"
+    root = sim_video.root / "out"
     assert (root / "image_sets" / "classes.txt").read_text().split()[0] == "002_master_chef_can"
-    assert (root / "models").resolve() == (sim_video / "models").resolve()
+    assert (root / "models").resolve() == sim_video.models.resolve()
     f = DatasetIndex(root).read("0000/000005")
     assert f.instance_label is not None and set(np.unique(f.instance_label)) <= set(range(len(OBJECTS) + 1))
     assert {o.class_id for o in f.objects} == {2, 3, 7, 9}  # YCB-Video ids (classes.txt order)
@@ -175,8 +170,8 @@ def _mm_copy(src, dst):
 
 def test_millimetre_depth_with_camera_factor_gives_the_same_poses(annotated, sim_video, tmp_path):
     cfg, res = annotated
-    mm = _mm_copy(sim_video / "sim" / "data" / "0000", tmp_path / "mm" / "0000")
-    cam = json.loads((sim_video / "sim" / "data" / "0000" / "camera.json").read_text())
+    mm = _mm_copy(sim_video.video, tmp_path / "mm" / "0000")
+    cam = json.loads((sim_video.video / "camera.json").read_text())
     (tmp_path / "cam_mm.json").write_text(json.dumps({**cam, "factor_depth": 1000}))
     with pytest.raises(BadInputError, match=r"depth units disagree.*factor_depth 10000.*--depth-scale 1000"):
         run_annotate(AnnotateConfig(video=str(mm), models=cfg.models, out=str(tmp_path / "wrong"), init=cfg.init), progress=False)
@@ -221,7 +216,7 @@ def test_unsupported_object_keeps_its_pose_is_flagged_and_strict_fails(annotated
 
 def test_any_init_frame_tracks_forward_and_backward(annotated, sim_video, tmp_path):
     cfg, _ = annotated
-    truth = sim_video / "sim" / "ground_truth" / "0000.npz"
+    truth = sim_video.truth
     init = write_perturbed_init(tmp_path / "init.json", truth, 0.02, np.deg2rad(10), seed=2, frame=13)
     assert json.loads(init.read_text())["frame"] == "000014"
     res = run_annotate(AnnotateConfig(video=cfg.video, models=cfg.models, out=str(tmp_path / "o"), init=str(init),

@@ -12,26 +12,22 @@ import pytest
 
 from annotate.correspondences import read_init_json, write_init_json
 from annotate.pipeline import AnnotateConfig, run_annotate
-from annotate.simulated_init import write_perturbed_init
 from ycbvideo.geometry.camera import Camera
+
+from tests.helpers.annotate_videos import annotate_simulated, simulated_video
 
 OBJECTS = ("003_cracker_box", "004_sugar_box")
 
 
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):
-    from synth.video import VideoConfig, synth_video
     from ycbvideo.models.proxies import make_proxies
 
     root = tmp_path_factory.mktemp("annot_resume")
     models = make_proxies(root / "models", names=list(OBJECTS))
     cam = Camera(266.7, 266.9, 78.1, 60.2, 160, 120, "quarter-uw")
-    synth_video(models, VideoConfig(frames=4, objects=OBJECTS, camera=cam, seed=3), root / "sim", progress=False)
-    truth = root / "sim" / "ground_truth" / "0000.npz"
-    init = write_perturbed_init(root / "init.json", truth, 0.01, np.deg2rad(5), seed=1)
-    cfg = AnnotateConfig(video=str(root / "sim" / "data" / "0000"), models=str(root / "models"), out=str(root / "out"),
-                         init=str(init), sdf_voxel=0.004, key_every=2)
-    run_annotate(cfg, progress=False)
+    sim = simulated_video(root, models, OBJECTS, cam, frames=4, seed=3, offsets=(0.01, 5.0), init_seed=1)
+    cfg, _ = annotate_simulated(sim, truth=False, sdf_voxel=0.004, key_every=2)
     return root, cfg
 
 

@@ -62,7 +62,7 @@ def test_page_clicks_nudges_saves_and_shows_the_overlay(tmp_path):
         for i, pair in enumerate(pick_pairs(tv, BOX, 4)):
             click_pixel(browser, "#frame", *pair.frame_uv, (320, 240))
             click_pixel(browser, f"#views canvas[data-view='{pair.view}']", *pair.view_uv, (VIEW_SIZE, VIEW_SIZE))
-            assert browser.evaluate(f"ycbvTool.state.objects[0].pairs") == i + 1
+            assert browser.evaluate("ycbvTool.state.objects[0].pairs") == i + 1
         assert browser.evaluate("ycbvTool.lastError") is None
         fitted = pose(browser, BOX)
         points = ModelSet.load(tv.models_dir)[BOX].points
