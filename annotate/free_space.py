@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ycbvideo.geometry import project
 from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
@@ -69,9 +70,7 @@ def violations(samples: SurfaceSamples, T_cam_from_obj: np.ndarray, view: DepthV
     ok = facing & (z > 1e-3)
     K = view.K
     h, w = view.depth.shape
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.rint(K[0, 0] * pc[:, 0] / z + K[0, 1] * pc[:, 1] / z + K[0, 2])
-        v = np.rint(K[1, 1] * pc[:, 1] / z + K[1, 2])
+    u, v = np.rint(project(K, pc)).T
     ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
     idx = np.flatnonzero(ok)
     z_obs = view.depth[v[idx].astype(np.int64), u[idx].astype(np.int64)].astype(np.float64)

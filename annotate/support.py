@@ -36,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError
+from ycbvideo.geometry import pixel_rays
 from ycbvideo.geometry.camera import Camera
 
 
@@ -154,8 +155,8 @@ def foreground_cue(depth: np.ndarray, K: np.ndarray, plane_cam: np.ndarray | Non
         return valid
     h, w = depth.shape
     v, u = np.mgrid[0:h, 0:w]
-    z = np.where(valid, depth, 0.0)
-    height = plane_cam[0] * (u - K[0, 2]) / K[0, 0] * z + plane_cam[1] * (v - K[1, 2]) / K[1, 1] * z + plane_cam[2] * z + plane_cam[3]
+    points = pixel_rays(K, np.stack([u, v], axis=-1)) * np.where(valid, depth, 0.0)[..., None]
+    height = points @ plane_cam[:3] + plane_cam[3]
     return valid & (height > margin)
 
 

@@ -16,6 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from ycbvideo.errors import BadInputError
+from ycbvideo.geometry import project
 
 #: Ratios of observed to expected depth outside [1 / MAX_RATIO, MAX_RATIO] stop the run.
 MAX_RATIO = 3.0
@@ -32,8 +33,7 @@ def depth_ratio(depth: np.ndarray, K: np.ndarray, T_cam_from_obj: np.ndarray, po
     if len(pc) == 0:
         return None
     h, w = depth.shape
-    u = np.rint(K[0, 0] * pc[:, 0] / pc[:, 2] + K[0, 2]).astype(np.int64)
-    v = np.rint(K[1, 1] * pc[:, 1] / pc[:, 2] + K[1, 2]).astype(np.int64)
+    u, v = np.rint(project(K, pc)).astype(np.int64).T
     ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     z_obs = depth[v[ok], u[ok]].astype(np.float64)
     z_model = pc[ok, 2]
