@@ -4,12 +4,19 @@ For each class, the pixels labelled with it vote along their predicted rays (uni
 object centre) into an accumulator over candidate centres (cells of ``cell`` pixels). Centres are the
 accumulator's maxima after non-maximum suppression, kept where their support passes three thresholds (the
 peak's votes, the number of inlier pixels, and the share of inliers among the class's pixels around
-them: rays that agree), taken one at a time so that each instance's own rays are spent, so a class that appears several times gives several centres and
-pixels whose directions point anywhere give none. A pixel is an inlier of a centre when its direction
-points at it within ``inlier_cos``; a pixel pointing at two centres belongs to the nearer. Each centre is
-then refined to sub-pixel precision as the least-squares intersection of its inliers' rays (an addition
-to the paper, which stops at the accumulator's resolution). Tz is the mean predicted depth of the inliers,
-the box bounds the inliers, and ``T = (Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)``.
+them: rays that agree), taken one at a time so that each instance's own rays are spent, so a class that
+appears several times gives several centres and pixels whose directions point anywhere give none. A pixel
+is an inlier of a centre when its direction points at it within ``inlier_cos``; a pixel pointing at two
+centres belongs to the nearer. Each centre is then refined to sub-pixel precision as the least-squares
+intersection of its inliers' rays (an addition to the paper, which stops at the accumulator's resolution).
+Tz is the mean predicted depth of the inliers, the box bounds the inliers, and
+``T = (Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)``.
+
+The classes of a frame are searched together: each round takes the next peak of every class still
+searching, and their refinement, inlier counts and neighbourhood shares are single array operations over
+all of them (window counts as box sums over the pixels' bounding boxes); the joint refinement after the
+search is batched the same way. The result is the one class after class would give, bit for bit
+(tests/posecnn/hough_reference.py is that computation).
 
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
 The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout).
@@ -144,60 +151,108 @@ def vote_accumulator(pixels: torch.Tensor, directions: torch.Tensor, height: int
     Returns:
         (Hc, Wc) float32 vote counts.
     """
+    group = torch.zeros(pixels.shape[0], dtype=torch.long, device=pixels.device)
+    return _vote_grids(pixels, directions, group, 1, height, width, cell, margin, max_ray_length)[0]
+
+
+def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Tensor, groups: int, height: int,
+                width: int, cell: int, margin: int = 0, max_ray_length: float | None = None) -> torch.Tensor:
+    """(groups, Hc, Wc) float32: ``vote_accumulator`` of each group's rays (``group``: (M,) int64 in
+    0..groups-1), all in one pass."""
     Hc = -(-(height + 2 * margin) // cell)
     Wc = -(-(width + 2 * margin) // cell)
     length = max_ray_length if max_ray_length is not None else float(np.hypot(Hc, Wc) * cell)
     # in cell units, the grid is [0, Wc) x [0, Hc)
     start = (pixels + 0.5 + margin) / cell
     t = torch.arange(0.5, length / cell, 1.0, device=pixels.device, dtype=pixels.dtype)
-    # each ray leaves the grid at t_exit (it starts inside): steps beyond it are dropped, so one
-    # comparison per step replaces four bound checks
+    # each ray leaves the grid at t_exit (it starts inside): one comparison per step replaces four bound
+    # checks. The rays go by their number of steps inside, in chunks, each walked as far as its longest.
     eps = 1e-4
-    with torch.no_grad():
-        hi = torch.tensor([Wc, Hc], device=pixels.device, dtype=pixels.dtype) - eps
-        to_hi = (hi - start) / directions.clamp_min(1e-12)
-        to_lo = (start - eps) / (-directions).clamp_min(1e-12)
-        t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
-    x = (start[:, 0:1] + t[None] * directions[:, 0:1]).long()  # (M, T); truncation = floor inside the grid
-    y = (start[:, 1:2] + t[None] * directions[:, 1:2]).long()
-    flat = (y * Wc + x)[t[None] < t_exit[:, None]]
-    return torch.bincount(flat, minlength=Hc * Wc).to(torch.float32).view(Hc, Wc)
+    hi = torch.tensor([Wc, Hc], device=pixels.device, dtype=pixels.dtype) - eps
+    to_hi = (hi - start) / directions.clamp_min(1e-12)
+    to_lo = (start - eps) / (-directions).clamp_min(1e-12)
+    t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
+    steps, order = torch.sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
+    sx, sy, nx, ny = start[order, 0], start[order, 1], directions[order, 0], directions[order, 1]
+    t_exit, base = t_exit[order], group[order] * (Hc * Wc)
+    outside = groups * Hc * Wc  # the steps past t_exit are counted here, then dropped
+    size = max(256, -(-pixels.shape[0] // 16))
+    flat = [torch.zeros(0, dtype=torch.long, device=pixels.device)]
+    for a in range(0, pixels.shape[0], size):
+        tt = t[: int(steps[min(a + size, pixels.shape[0]) - 1])][None]
+        x = (sx[a: a + size, None] + tt * nx[a: a + size, None]).long()  # truncation = floor inside the grid
+        y = (sy[a: a + size, None] + tt * ny[a: a + size, None]).long()
+        flat.append(torch.where(tt < t_exit[a: a + size, None], y * Wc + x + base[a: a + size, None], outside).view(-1))
+    counts = torch.bincount(torch.cat(flat), minlength=outside + 1)[:outside]
+    return counts.to(torch.float32).view(groups, Hc, Wc)
 
 
-def _peaks(acc: torch.Tensor, radius: int, min_score: float, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Up to k local maxima of ``acc`` (non-maximum suppression in a (2r+1)^2 window) scoring at least
-    ``min_score``: ((k', 2) long (i, j) cells, (k',) scores), best first."""
-    pooled = torch.nn.functional.max_pool2d(acc[None, None], 2 * radius + 1, stride=1, padding=radius)[0, 0]
-    is_peak = (acc >= pooled) & (acc >= min_score) & (acc > 0)
+def _best_of(acc: torch.Tensor, is_peak: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The k best of the (H, W) bool ``is_peak`` cells of ``acc``: ((k', 2) cells, (k',) scores)."""
     scores = acc[is_peak]
-    cells = torch.nonzero(is_peak)
     order = torch.argsort(scores, descending=True)[:k]
-    return cells[order], scores[order]
+    return torch.nonzero(is_peak)[order], scores[order]
 
 
-def _assign(centers: torch.Tensor, pixels: torch.Tensor, directions: torch.Tensor, inlier_cos: float) -> torch.Tensor:
-    """(N,) index of the centre each pixel is an inlier of (the nearest among those its direction points
-    at within ``inlier_cos``), -1 for none. centers (K, 2), pixels (N, 2), directions (N, 2) unit."""
-    d = centers[:, None, :] - pixels[None, :, :]  # (K, N, 2)
-    dist = d.norm(dim=2)
-    cos = (d * directions[None]).sum(dim=2) / dist.clamp_min(1e-6)
-    ok = (cos > inlier_cos) | (dist < 0.5)
-    dist = torch.where(ok, dist, torch.full_like(dist, float("inf")))
-    best = dist.argmin(dim=0)
-    return torch.where(torch.isfinite(dist.min(dim=0).values), best, torch.full_like(best, -1))
+@dataclass(frozen=True)
+class _Rays:
+    """N pixels with their unit directions, as contiguous (N,) float columns: (u, v) and (nx, ny)."""
+
+    u: torch.Tensor
+    v: torch.Tensor
+    nx: torch.Tensor
+    ny: torch.Tensor
+
+    @classmethod
+    def of(cls, pixels: torch.Tensor, directions: torch.Tensor) -> "_Rays":
+        """From (N, 2) (u, v) pixels and (N, 2) unit directions."""
+        return cls(*(x.contiguous() for x in (pixels[:, 0], pixels[:, 1], directions[:, 0], directions[:, 1])))
+
+    def take(self, idx: torch.Tensor) -> "_Rays":
+        """The rays ``idx`` ((M,) indices)."""
+        return _Rays(self.u[idx], self.v[idx], self.nx[idx], self.ny[idx])
+
+    def pixels(self) -> torch.Tensor:
+        """(N, 2) (u, v)."""
+        return torch.stack([self.u, self.v], dim=1)
+
+    def directions(self) -> torch.Tensor:
+        """(N, 2) (nx, ny)."""
+        return torch.stack([self.nx, self.ny], dim=1)
 
 
-def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, pixels: torch.Tensor,
-                      directions: torch.Tensor) -> torch.Tensor:
-    """(K, 2) least-squares intersection of each centre's inlier rays: the point minimising the summed
-    squared distances to the lines (p, n), i.e. sum (I - n n^T) c = sum (I - n n^T) p. A centre whose
-    rays are (near) parallel keeps its position."""
-    sel = owner >= 0
-    nx, ny = directions[sel, 0], directions[sel, 1]
-    px, py = pixels[sel, 0], pixels[sel, 1]
+def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, torch.Tensor]],
+            inlier_cos: float) -> torch.Tensor:
+    """(N,) the centre each ray's pixel is an inlier of, -1 for none: of the centres it may take, the
+    nearest that its direction points at within ``inlier_cos`` (or that lies within 0.5 px), the first
+    of equals. ``options``: per rank j, (n_j, cx, cy, id): the j-th centre the first n_j rays may take
+    (n_j non-increasing), its (n_j,) coordinates and ids (scalars broadcast)."""
+    best = near = None
+    for n, cx, cy, ids in options:
+        dx, dy = cx - rays.u[:n], cy - rays.v[:n]
+        dist = (dx * dx + dy * dy).sqrt_()
+        cos = (dx * rays.nx[:n] + dy * rays.ny[:n]).div_(dist.clamp_min(1e-6))
+        ok = (cos > inlier_cos).logical_or_(dist < 0.5)
+        if best is None:  # the first rank: every ray may take it
+            best = torch.where(ok, ids, -1).expand(rays.u.shape).clone()
+            near = torch.where(ok, dist, float("inf")).expand(rays.u.shape).clone()
+            continue
+        closer = ok.logical_and_(dist < near[:n])
+        best[:n] = torch.where(closer, ids, best[:n])
+        near[:n] = torch.where(closer, dist, near[:n])
+    return best
+
+
+def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -> torch.Tensor:
+    """(K, 2) least-squares intersection of each centre's inlier rays (``owner`` (N,): the centre of each
+    ray, -1 for none): the point minimising the summed squared distances to the lines (p, n), i.e.
+    sum (I - n n^T) c = sum (I - n n^T) p. A centre whose rays are (near) parallel, or that has none,
+    keeps its position."""
+    sel = torch.nonzero(owner >= 0)[:, 0]
+    nx, ny, px, py = rays.nx[sel], rays.ny[sel], rays.u[sel], rays.v[sel]
     a, b, d = 1.0 - nx * nx, -nx * ny, 1.0 - ny * ny  # I - n n^T = [[a, b], [b, d]]
     terms = torch.stack([a, b, d, a * px + b * py, b * px + d * py, torch.ones_like(a)], dim=1)
-    S = torch.zeros(centers.shape[0], 6, device=pixels.device, dtype=pixels.dtype).index_add_(0, owner[sel], terms)
+    S = torch.zeros(centers.shape[0], 6, device=px.device, dtype=px.dtype).index_add_(0, owner[sel], terms)
     det = S[:, 0] * S[:, 2] - S[:, 1] ** 2
     good = det > 1e-3 * S[:, 5].clamp_min(1) ** 2
     safe = torch.where(good, det, torch.ones_like(det))
@@ -206,121 +261,315 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, pixels: torch.
     return torch.where(good[:, None], torch.stack([u, v], dim=1), centers)
 
 
-def _local_share(inlier: torch.Tensor, pixels: torch.Tensor, window: int) -> torch.Tensor:
-    """(N,) for each pixel, the share of the pixels in its ``window`` x ``window`` neighbourhood that are
-    inliers: near 1 inside an object whose rays agree, near the chance rate among pixels pointing
-    anywhere. Computed on the pixels' bounding box only.
+@dataclass(frozen=True)
+class _Classes:
+    """The labelled pixels of the C classes searched in one image, class after class (P in all).
 
-    Args:
-        inlier: (N,) bool; pixels: (N, 2) integer-valued (u, v), N >= 1.
+    Attributes:
+        ids: (C,) their class ids; sizes: (C,) pixels of each; rays: the P pixels and unit directions;
+        cells: (P, 2) int64 the pixels (u, v); slot: (P,) int64 the class of each pixel, 0..C-1
+        (non-decreasing); depth: (P,) predicted Tz, m.
     """
-    r = window // 2
-    u, v = pixels[:, 0].long(), pixels[:, 1].long()
-    u, v = u - u.min(), v - v.min()
-    # integral images of the pixels and the inliers, with r + 1 zero rows/columns before and r after
-    grids = torch.zeros(2, int(v.max()) + 2 * r + 2, int(u.max()) + 2 * r + 2, device=pixels.device)
-    grids[0, v + r + 1, u + r + 1] = 1.0
-    grids[1, v[inlier] + r + 1, u[inlier] + r + 1] = 1.0
-    S = grids.cumsum(1).cumsum(2)
-    lo_v, lo_u, hi_v, hi_u = v, u, v + 2 * r + 1, u + 2 * r + 1
-    box = S[:, hi_v, hi_u] - S[:, lo_v, hi_u] - S[:, hi_v, lo_u] + S[:, lo_v, lo_u]  # (2, N) window sums
-    return box[1] / box[0].clamp_min(1e-9)
+
+    ids: list[int]
+    sizes: list[int]
+    rays: _Rays
+    cells: torch.Tensor
+    slot: torch.Tensor
+    depth: torch.Tensor
 
 
-def _agreement(inlier: torch.Tensor, pixels: torch.Tensor, window: int) -> float:
-    """Median of ``_local_share`` over the inliers (0 without inliers): high for an object, not lowered
-    by a few stray inliers far from it."""
-    if not bool(inlier.any()):
-        return 0.0
-    return float(_local_share(inlier, pixels, window)[inlier].median())
-
-
-def _drop_strays(owner: torch.Tensor, pixels: torch.Tensor, k: int, cfg: HoughConfig) -> torch.Tensor:
-    """``owner`` with the inliers whose neighbourhood disagrees (``_local_share`` < ``min_agreement``:
-    pixels elsewhere whose rays happen to cross the centre) set to -1."""
-    out = owner.clone()
-    for j in range(k):
-        mine = owner == j
-        if bool(mine.any()):
-            stray = mine & (_local_share(mine, pixels, cfg.agreement_window) < cfg.min_agreement)
-            out[stray] = -1
+def _window_counts(cells: torch.Tensor, tile: torch.Tensor, tiles: int, window: int) -> torch.Tensor:
+    """(N,) int64: for each of N pixels on a tile (``tile``: (N,) int64 in 0..tiles-1, -1 = on none), the
+    number of pixels of its tile in its ``window`` x ``window`` neighbourhood, itself included; 0 off
+    the tiles. ``cells``: (N, 2) int64 (u, v) pixels. Each tile is laid over its pixels' bounding box
+    and the boxes are stacked r = window // 2 zero rows apart in one grid: one separable box sum over
+    it and one gather."""
+    r, dev = window // 2, tile.device
+    out = torch.zeros(tile.shape[0], dtype=torch.int64, device=dev)
+    sel = torch.nonzero(tile >= 0)[:, 0]
+    if sel.numel() == 0:
+        return out
+    t, at = tile[sel], cells[sel]
+    lo = torch.full((tiles, 2), 1 << 40, device=dev).scatter_reduce(0, t[:, None].expand(-1, 2), at, "amin")
+    hi = torch.full((tiles, 2), -1, device=dev).scatter_reduce(0, t[:, None].expand(-1, 2), at, "amax")
+    h = (hi[:, 1] - lo[:, 1] + 1).clamp_min(0)  # 0 for a tile without pixels
+    first = torch.cumsum(h + r, 0) - h  # each tile's first row; r zero rows before each
+    rows, cols = first[t] + at[:, 1] - lo[t, 1], at[:, 0] - lo[t, 0]
+    width, height = int((hi[:, 0] - lo[:, 0] + 1).max()), int(first[-1] + h[-1]) + r
+    small = torch.uint8 if window * window < 2**8 else torch.int16 if window * window < 2**15 else torch.int32
+    grid = torch.zeros(height, width + 2 * r, device=dev, dtype=small)
+    grid.view(-1)[rows * (width + 2 * r) + cols + r] = 1
+    across = grid[:, :width].clone()  # across[i, j]: the window's row i, centred on column j
+    for k in range(1, 2 * r + 1):
+        across += grid[:, k: k + width]
+    box = across[: height - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j)
+    for k in range(1, 2 * r + 1):
+        box += across[k: k + box.shape[0]]
+    out[sel] = box.view(-1)[(rows - r) * width + cols].long()
     return out
 
 
-def _cell_centre(cell: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:
-    """(2,) pixel (u, v) at the centre of accumulator cell (i, j)."""
-    return (cell.flip(0).to(dtype) + 0.5) * cfg.cell - 0.5 - cfg.margin
+def _lower_medians(values: torch.Tensor, group: torch.Tensor, groups: int) -> list[float]:
+    """The lower median (``torch.median``'s) of the (n,) float32 ``values`` in [0, 1] of each group
+    (``group``: (n,) int64 0..groups-1, every group non-empty), in one sort."""
+    ordered = torch.sort(group.double() * 2 + values.double()).values
+    sizes = torch.bincount(group, minlength=groups)
+    at = torch.cumsum(sizes, 0) - sizes + (sizes - 1) // 2
+    return (ordered[at] - 2 * torch.arange(groups, device=values.device, dtype=torch.float64)).tolist()
 
 
-def _class_instances(pixels: torch.Tensor, directions: torch.Tensor, height: int, width: int,
-                     cfg: HoughConfig) -> tuple[torch.Tensor, ...] | None:
-    """Centres (K, 2), owner (N,), votes (K,) of one class's pixels, or None where none is found.
+@dataclass
+class _Search:
+    """Where the instance search of a frame's C classes stands (see ``_search``).
 
-    Instances are taken one at a time, best first: the accumulator's highest peak is refined with the
-    pixels not yet claimed; it is an instance where it has ``min_inliers`` inliers, its inliers' neighbours
-    agree with it (``_agreement`` >= ``min_agreement``), and it lies ``min_separation`` from the
-    instances before it. An instance's inliers are claimed and their votes taken out of the
-    accumulator (so its own rays make no second peak); a rejected peak's window is cleared. Then every
-    pixel goes to the nearest instance it points at, less the strays whose neighbours disagree
-    (``_drop_strays``), and the centres are refined together (more rounds where there are several:
-    rays of two instances in line with each other go to the first found until the second is placed).
+    Attributes:
+        classes: the frame's classes; cfg: the thresholds; height, width: the image's size, pixels.
+        acc: (C, Hc, Wc) float32 each class's accumulator, less its instances' votes and rejected peaks.
+        is_voter: (P,) bool the pixels that vote; min_score: (C,) the votes a peak needs.
+        free: (P,) bool the pixels no instance has claimed; free_counts: (P,) int64 the free pixels of its
+            class in each pixel's window (``all_counts`` at the start).
+        found: per class its (centre (2,), votes) in the order found; rejected: (C,) peaks rejected in a row.
+        live: the classes still searching.
     """
-    n = pixels.shape[0]
-    voters = torch.linspace(0, n - 1, min(n, cfg.max_voting_pixels), device=pixels.device).round().long()
-    is_voter = torch.zeros(n, dtype=torch.bool, device=pixels.device)
+
+    classes: _Classes
+    cfg: HoughConfig
+    height: int
+    width: int
+    acc: torch.Tensor
+    is_voter: torch.Tensor
+    min_score: list[float]
+    free: torch.Tensor
+    free_counts: torch.Tensor
+    found: list[list[tuple[torch.Tensor, torch.Tensor]]]
+    rejected: list[int]
+    live: list[int]
+
+    def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
+        """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
+        rays = self.classes.rays.take(sel)
+        return _vote_grids(rays.pixels(), rays.directions(), self.classes.slot[sel], len(self.classes.ids),
+                           self.height, self.width, self.cfg.cell, self.cfg.margin, self.cfg.max_ray_length)
+
+
+def _start_search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int, cfg: HoughConfig) -> _Search:
+    """The search before its first peak: at most ``max_voting_pixels`` voters per class, evenly spread."""
+    C, dev = len(classes.ids), classes.slot.device
+    m = [min(n, cfg.max_voting_pixels) for n in classes.sizes]
+    first = np.cumsum([0] + classes.sizes)
+    voters = torch.cat([torch.linspace(0, n - 1, k, device=dev).round().long() + int(s0)
+                        for n, k, s0 in zip(classes.sizes, m, first)])
+    is_voter = torch.zeros(classes.slot.shape[0], dtype=torch.bool, device=dev)
     is_voter[voters] = True
-
-    def votes_of(sel: torch.Tensor) -> torch.Tensor:
-        return vote_accumulator(pixels[sel], directions[sel], height, width, cfg.cell, cfg.margin, cfg.max_ray_length)
-
-    acc = votes_of(voters)
     # a peak is worth a look where its votes could come from min_inliers pixels (at the voting rate)
-    min_score = max(cfg.min_vote_fraction * voters.numel(), cfg.min_inliers * voters.numel() / n)
-    free = torch.ones(n, dtype=torch.bool, device=pixels.device)
-    centers: list[torch.Tensor] = []
-    votes: list[torch.Tensor] = []
-    r = cfg.nms_radius
-    rejected_in_a_row = 0
+    min_score = [max(cfg.min_vote_fraction * k, cfg.min_inliers * k / n) for n, k in zip(classes.sizes, m)]
+    st = _Search(classes, cfg, height, width, torch.zeros(0), is_voter, min_score, torch.ones_like(is_voter),
+                 all_counts.clone(), [[] for _ in range(C)], [0] * C, list(range(C)))
+    st.acc = st.votes_of(voters)
+    return st
+
+
+def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
+    """The best peak of each live class ((L, 2) cells, (L,) votes); the classes without one, or at
+    ``max_instances`` or ``max_rejections``, leave ``st.live``."""
+    cfg, r = st.cfg, st.cfg.nms_radius
+    live = [s for s in st.live if len(st.found[s]) < cfg.max_instances and st.rejected[s] < cfg.max_rejections]
+    if not live:
+        st.live = []
+        return torch.zeros(0, 2, dtype=torch.long), torch.zeros(0)
+    a = st.acc[live]
+    is_peak = (a >= torch.nn.functional.max_pool2d(a[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]) & (a > 0)
+    peaks = [(s, *_best_of(a[i], is_peak[i] & (a[i] >= st.min_score[s]), 1)) for i, s in enumerate(live)]
+    peaks = [peak for peak in peaks if peak[2].numel()]
+    st.live = [s for s, _, _ in peaks]
+    if not peaks:
+        return torch.zeros(0, 2, dtype=torch.long), torch.zeros(0)
+    return torch.cat([cell for _, cell, _ in peaks]), torch.cat([score for _, _, score in peaks])
+
+
+def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The live classes' candidate centres (one per class, at the accumulator ``cells`` (L, 2)), each
+    refined ``refine_iterations`` times with its class's free pixels: ((M,) those pixels, (M,) the
+    candidate each is an inlier of or -1, (L, 2) the centres). Once a round keeps the inliers, the rest
+    would repeat it (the intersection is a function of the inliers): they are skipped."""
+    cfg, classes = st.cfg, st.classes
+    cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
+    cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
+    idx = torch.nonzero(st.free & (cand_of[classes.slot] >= 0))[:, 0]
+    sub, mine = classes.rays.take(idx), cand_of[classes.slot[idx]]
+
+    def owners(c: torch.Tensor) -> torch.Tensor:
+        return _assign(sub, [(idx.numel(), c[mine, 0], c[mine, 1], mine)], cfg.inlier_cos)
+
+    c = _cell_centres(cells, cfg, sub.u.dtype)
+    owner = owners(c)
+    for _ in range(cfg.refine_iterations):
+        c = _ray_intersection(c, owner, sub)
+        before, owner = owner, owners(c)
+        if torch.equal(owner, before):
+            break
+    return idx, owner, c
+
+
+def _apart(st: _Search, c: torch.Tensor) -> list[bool]:
+    """Per live class: its candidate (of the (L, 2) ``c``) lies ``min_separation`` or more from the
+    class's instances found before."""
+    placed = [(s, o) for s in st.live for o, _ in st.found[s]]
+    if not placed:
+        return [True] * len(st.live)
+    dist = (c[:, None] - torch.stack([o for _, o in placed])[None]).norm(dim=2).tolist()
+    return [all(d >= st.cfg.min_separation for d, (s, _) in zip(dist[i], placed) if s == live)
+            for i, live in enumerate(st.live)]
+
+
+def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[int]) -> dict[int, float]:
+    """For the candidates ``ask`` (indices into the live classes), each with inliers: the median over
+    its inliers of the share of the free pixels in their windows that are its inliers too (high for an
+    object, not lowered by a few stray inliers far from it). ``idx``, ``owner``: ``_refine_candidates``'."""
+    dev = idx.device
+    tile_of = torch.full((len(st.live),), -1, dtype=torch.long, device=dev)
+    tile_of[ask] = torch.arange(len(ask), device=dev)
+    tile = torch.full_like(st.classes.slot, -1)
+    inl = owner >= 0
+    tile[idx[inl]] = tile_of[owner[inl]]
+    on = torch.nonzero(tile >= 0)[:, 0]
+    mine = _window_counts(st.classes.cells, tile, len(ask), st.cfg.agreement_window)[on]
+    return dict(zip(ask, _lower_medians(mine.float() / st.free_counts[on].float(), tile[on], len(ask))))
+
+
+def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
+    """The instances just found of the classes ``taken`` claim their inliers (``claimed``: (P,) bool):
+    they are no longer free, and their votes leave the accumulator (taken out, or the rest counted anew:
+    the cheaper); a class with too few free voters left for another peak stops searching."""
+    slot, C, dev = st.classes.slot, len(st.classes.ids), claimed.device
+    st.free &= ~claimed
+    left = torch.bincount(slot[st.free & st.is_voter], minlength=C).tolist()
+    n_claimed = torch.bincount(slot[claimed & st.is_voter], minlength=C).tolist()
+    done = [s for s in taken if left[s] < st.min_score[s]]
+    st.live = [s for s in st.live if s not in done]
+    taken = [s for s in taken if s not in done]
+    if not taken:
+        return
+    less = [s for s in taken if n_claimed[s] < left[s]]
+    anew = [s for s in taken if n_claimed[s] >= left[s]]
+    which = torch.zeros(C, dtype=torch.long, device=dev)
+    which[less], which[anew] = 1, 2
+    votes = st.votes_of(torch.nonzero(st.is_voter & ((which[slot] == 2) & st.free | (which[slot] == 1) & claimed))[:, 0])
+    st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
+    st.acc[anew] = votes[anew]
+    again = (which > 0)[slot]
+    st.free_counts[again] = _window_counts(st.classes.cells, torch.where(again & st.free, slot, -1), C,
+                                           st.cfg.agreement_window)[again]
+
+
+def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int,
+            cfg: HoughConfig) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
+    """The (centre (2,), votes) of each class's instances in the order found, all classes searched at once.
+
+    Per class, instances are taken one at a time, best first: the accumulator's highest peak is refined
+    with the class's pixels not yet claimed; it is an instance where it has ``min_inliers`` inliers, its
+    inliers' neighbours agree with it (``_agreements`` >= ``min_agreement``), and it lies
+    ``min_separation`` from the instances before it. An instance's inliers are claimed and their votes
+    taken out of the accumulator (so its own rays make no second peak); a rejected peak's window is
+    cleared. Each round takes the next peak of every class still searching, and refines, counts and
+    checks them all in single array operations.
+    """
+    st, r = _start_search(classes, all_counts, height, width, cfg), cfg.nms_radius
     for _ in range(3 * cfg.max_instances):  # accepted plus rejected peaks
-        if len(centers) == cfg.max_instances or rejected_in_a_row == cfg.max_rejections:
+        cells, scores = _next_peaks(st)
+        if not st.live:
             break
-        cells, score = _peaks(acc, r, min_score, 1)
-        if score.numel() == 0:
+        idx, owner, c = _refine_candidates(st, cells)
+        n_in = torch.bincount(owner[owner >= 0], minlength=len(st.live)).tolist()
+        far = _apart(st, c)
+        ask = [i for i in range(len(st.live)) if far[i] and n_in[i] >= cfg.min_inliers and n_in[i] > 0]
+        agree = _agreements(st, idx, owner, ask) if ask else {}  # 0 without inliers
+        good = [far[i] and n_in[i] >= cfg.min_inliers and agree.get(i, 0.0) >= cfg.min_agreement
+                for i in range(len(st.live))]
+        for i, s in enumerate(st.live):
+            if good[i]:
+                st.rejected[s] = 0
+                st.found[s].append((c[i], scores[i]))
+            else:
+                ci, cj = cells[i].tolist()
+                st.acc[s, max(ci - r, 0): ci + r + 1, max(cj - r, 0): cj + r + 1] = 0
+                st.rejected[s] += 1
+        if any(good):
+            claimed = torch.zeros_like(st.free)
+            claimed[idx[(owner >= 0) & torch.tensor(good, device=idx.device)[owner.clamp_min(0)]]] = True
+            _claim(st, [s for i, s in enumerate(st.live) if good[i]], claimed)
+    return st.found
+
+
+def _cell_centres(cells: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:
+    """(K, 2) pixel (u, v) at the centres of the (K, 2) accumulator cells (i, j)."""
+    return (cells.flip(1).to(dtype) + 0.5) * cfg.cell - 0.5 - cfg.margin
+
+
+def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.Tensor,
+                    center_slot: torch.Tensor, cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """(R, 2) centres and (P,) owner (the centre of each pixel, -1 for none) of the R centres found
+    (``center_slot``: (R,) their classes, in the order found), every class's refined together: every
+    pixel goes to the nearest centre of its class it points at, less the strays (inliers where less than
+    ``min_agreement`` of the class's pixels in their window are the centre's: pixels elsewhere whose rays
+    happen to cross it), then the centres move to their inliers' ray intersection; one round for a class
+    with one centre, 2 ``refine_iterations`` with several (rays of two instances in line with each other
+    go to the first found until the second is placed), fewer where a round keeps its inliers (a fixed
+    point). The classes still refining in each array operation."""
+    C, slot, rays, dev = len(classes.ids), classes.slot, classes.rays, classes.slot.device
+    k = torch.bincount(center_slot, minlength=C).tolist()
+    choices = [[] for _ in range(C)]  # the ids of each class's centres
+    for i, sl in enumerate(center_slot.tolist()):
+        choices[sl].append(i)
+    starts = np.cumsum([0] + classes.sizes)
+    rounds = [0 if n == 0 else min(cfg.refine_iterations, 1) if n == 1 else 2 * cfg.refine_iterations for n in k]
+
+    layouts: dict[tuple[int, ...], tuple] = {}
+
+    def layout(which: list[int]) -> tuple:
+        """The pixels of the classes ``which``, their rays, and per rank j the ids of the j-th centre
+        they may take. The classes go by their number of centres, most first, so that the pixels that
+        may take a j-th centre are a prefix."""
+        key = tuple(which)
+        if key not in layouts:
+            which = sorted(which, key=lambda sl: -k[sl])
+            pix = torch.cat([torch.arange(int(starts[sl]), int(starts[sl + 1]), device=dev) for sl in which])
+            ids = []
+            for j in range(k[which[0]]):
+                have = [sl for sl in which if k[sl] > j]
+                ids.append(torch.repeat_interleave(torch.tensor([choices[sl][j] for sl in have], device=dev),
+                                                   torch.tensor([classes.sizes[sl] for sl in have], device=dev)))
+            layouts[key] = pix, rays.take(pix), ids
+        return layouts[key]
+
+    def owners(which: list[int], c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
+        pix, sub, ids = layout(which)
+        owner = _assign(sub, [(i.numel(), c[i, 0], c[i, 1], i) for i in ids], cfg.inlier_cos)
+        mine = owner >= 0
+        tile = torch.full_like(slot, -1)
+        tile[pix[mine]] = owner[mine]
+        share = _window_counts(classes.cells, tile, c.shape[0], cfg.agreement_window)[pix].float() / all_counts[pix].float()
+        return pix, torch.where(mine & (share < cfg.min_agreement), -1, owner)
+
+    busy = [sl for sl in range(C) if k[sl] > 0]
+    owner = torch.full_like(slot, -1)
+    pix, first = owners(busy, centers)
+    owner[pix] = first
+    for step in range(max(rounds)):
+        busy = [sl for sl in busy if rounds[sl] > step]
+        if not busy:
             break
-        idx = torch.nonzero(free)[:, 0]
-        c = _cell_centre(cells[0], cfg, pixels.dtype)[None]
-        owner = _assign(c, pixels[idx], directions[idx], cfg.inlier_cos)
-        for _ in range(cfg.refine_iterations):
-            c = _ray_intersection(c, owner, pixels[idx], directions[idx])
-            owner = _assign(c, pixels[idx], directions[idx], cfg.inlier_cos)
-        far = all(float((c[0] - o).norm()) >= cfg.min_separation for o in centers)
-        good = (far and int((owner >= 0).sum()) >= cfg.min_inliers
-                and _agreement(owner >= 0, pixels[idx], cfg.agreement_window) >= cfg.min_agreement)
-        if not good:
-            i, j = cells[0].tolist()
-            acc[max(i - r, 0): i + r + 1, max(j - r, 0): j + r + 1] = 0
-            rejected_in_a_row += 1
-            continue
-        rejected_in_a_row = 0
-        mine = idx[owner >= 0]
-        centers.append(c[0])
-        votes.append(score[0])
-        free[mine] = False
-        left = torch.nonzero(free & is_voter)[:, 0]
-        if left.numel() < min_score:  # too few rays left for another peak
-            break
-        claimed = mine[is_voter[mine]]  # take the claimed votes out, or count the rest anew: the cheaper
-        acc = (acc - votes_of(claimed)).clamp_min(0) if claimed.numel() < left.numel() else votes_of(left)
-    if not centers:
-        return None
-    centers_t, votes_t = torch.stack(centers), torch.stack(votes)
-    k = centers_t.shape[0]
-    owner = _drop_strays(_assign(centers_t, pixels, directions, cfg.inlier_cos), pixels, k, cfg)
-    # jointly: a centre found first may hold rays of one found later (aligned instances), so iterate
-    for _ in range(min(cfg.refine_iterations, 1) if k == 1 else 2 * cfg.refine_iterations):
-        centers_t = _ray_intersection(centers_t, owner, pixels, directions)
-        owner = _drop_strays(_assign(centers_t, pixels, directions, cfg.inlier_cos), pixels, k, cfg)
-    return centers_t, owner, votes_t
+        on = torch.zeros(C, dtype=torch.bool, device=dev)
+        on[busy] = True
+        moved = _ray_intersection(centers, torch.where(on[slot], owner, -1), rays)  # the others keep theirs
+        centers = torch.where(on[center_slot][:, None], moved, centers)
+        pix, after = owners(busy, centers)
+        changed = torch.bincount(slot[pix[after != owner[pix]]], minlength=C).tolist()
+        owner[pix] = after
+        busy = [sl for sl in busy if changed[sl]]  # a fixed point stays one
+    return centers, owner
 
 
 def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np.ndarray,
@@ -334,7 +583,7 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         config: thresholds; HoughConfig() where None.
         classes: the class ids to look for; every non-zero id in ``label`` where None.
     Returns:
-        HoughDetections (batch_index all 0), sorted by class, then by votes.
+        HoughDetections (batch_index all 0), sorted by class, then in the order found (best peak first).
     """
     cfg = config or HoughConfig()
     if label.ndim != 2 or center.ndim != 3 or center.shape[1:] != label.shape or center.shape[0] % 3:
@@ -344,47 +593,62 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
     K = torch.as_tensor(np.asarray(K) if not torch.is_tensor(K) else K, dtype=torch.float32, device=device)
     H, W = label.shape
     with torch.no_grad():
-        center = center.float()
-        # the labelled pixels grouped by class with one sort (not one full-image comparison per class)
-        v_all, u_all = torch.nonzero(label > 0, as_tuple=True)
-        cls_all = label[v_all, u_all].long()
-        order = torch.argsort(cls_all, stable=True)
-        v_all, u_all, cls_all = v_all[order], u_all[order], cls_all[order]
-        ids, counts = torch.unique_consecutive(cls_all, return_counts=True)
-        starts = torch.cumsum(counts, 0) - counts
-        wanted = None if classes is None else {int(c) for c in classes}
-        parts = []
-        for c, s0, n_c in zip(ids.tolist(), starts.tolist(), counts.tolist()):
-            if (wanted is not None and c not in wanted) or 3 * c + 2 >= center.shape[0]:
-                continue
-            v, u = v_all[s0: s0 + n_c], u_all[s0: s0 + n_c]
-            dirs = center[3 * c: 3 * c + 2, v, u].T
-            norm = dirs.norm(dim=1)
-            ok = norm > 1e-3
-            if int(ok.sum()) < cfg.min_pixels:
-                continue
-            pixels = torch.stack([u[ok], v[ok]], dim=1).float()
-            dirs = dirs[ok] / norm[ok, None]
-            depth = center[3 * c + 2, v[ok], u[ok]]
-            found = _class_instances(pixels, dirs, H, W, cfg)
-            if found is None:
-                continue
-            centers, owner, votes = found
-            k = centers.shape[0]
-            sel = owner >= 0
-            n_in = torch.bincount(owner[sel], minlength=k)
-            depths = torch.zeros(k, device=device).index_add_(0, owner[sel], depth[sel]) / n_in.clamp_min(1)
-            big = torch.full((k, 2), float("inf"), device=device)
-            lo = big.scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amin")
-            hi = (-big).scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amax")
-            good = n_in > 0
-            parts.append(HoughDetections(
-                batch_index=torch.zeros(int(good.sum()), dtype=torch.long, device=device),
-                class_ids=torch.full((int(good.sum()),), c, dtype=torch.long, device=device),
-                centers=centers[good], depths=depths[good],
-                translations=translation_from_center(centers[good], depths[good], K),
-                boxes=torch.cat([lo, hi], dim=1)[good], inliers=n_in[good], votes=votes[good]))
-        return HoughDetections.cat(parts, device)
+        found = _labelled_classes(label, center.float(), classes, cfg)
+        if found is None:
+            return HoughDetections.empty(device)
+        all_counts = _window_counts(found.cells, found.slot, len(found.ids), cfg.agreement_window)
+        instances = _search(found, all_counts, H, W, cfg)
+        if not any(instances):
+            return HoughDetections.empty(device)
+        centers = torch.stack([c for part in instances for c, _ in part])
+        votes = torch.stack([v for part in instances for _, v in part])
+        center_slot = torch.tensor([s for s, part in enumerate(instances) for _ in part], device=device)
+        centers, owner = _refine_jointly(found, all_counts, centers, center_slot, cfg)
+        k, sel = centers.shape[0], owner >= 0
+        pixels = found.rays.pixels()
+        n_in = torch.bincount(owner[sel], minlength=k)
+        depths = torch.zeros(k, device=device).index_add_(0, owner[sel], found.depth[sel]) / n_in.clamp_min(1)
+        big = torch.full((k, 2), float("inf"), device=device)
+        lo = big.scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amin")
+        hi = (-big).scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amax")
+        good = n_in > 0
+        ids = torch.tensor(found.ids, dtype=torch.long, device=device)
+        return HoughDetections(
+            batch_index=torch.zeros(int(good.sum()), dtype=torch.long, device=device),
+            class_ids=ids[center_slot][good], centers=centers[good], depths=depths[good],
+            translations=translation_from_center(centers[good], depths[good], K),
+            boxes=torch.cat([lo, hi], dim=1)[good], inliers=n_in[good], votes=votes[good])
+
+
+def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[int] | None,
+                      cfg: HoughConfig) -> _Classes | None:
+    """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
+    ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
+    # the labelled pixels grouped by class with one sort (not one full-image comparison per class)
+    flat = torch.nonzero(label.reshape(-1) > 0)[:, 0]
+    cls = label.reshape(-1)[flat].long()
+    keep = 3 * cls + 2 < center.shape[0]
+    if classes is not None:
+        keep &= torch.isin(cls, torch.as_tensor(list(classes), dtype=torch.long, device=cls.device))
+    cls, order = torch.sort(torch.where(keep, cls, -1), stable=True)
+    flat, cls = flat[order], cls
+    maps = center.reshape(center.shape[0], -1)
+    nx, ny = maps[3 * cls.clamp_min(0), flat], maps[3 * cls.clamp_min(0) + 1, flat]
+    # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
+    # correctly rounded root (24x faster than that norm, and the same values)
+    norm = torch.sqrt((nx * nx + ny * ny).double()).float()
+    ok = (norm > 1e-3) & (cls >= 0)
+    ids, sizes = torch.unique_consecutive(cls[ok], return_counts=True)
+    enough = ids[sizes >= cfg.min_pixels]
+    if enough.numel() == 0:
+        return None
+    pick = torch.nonzero(ok & torch.isin(cls, enough))[:, 0]
+    flat, cls, nx, ny, norm = flat[pick], cls[pick], nx[pick], ny[pick], norm[pick]
+    slot = torch.searchsorted(enough, cls)
+    cells = torch.stack([flat % label.shape[1], flat // label.shape[1]], dim=1)
+    return _Classes(enough.tolist(), torch.bincount(slot, minlength=enough.numel()).tolist(),
+                    _Rays((flat % label.shape[1]).float(), (flat // label.shape[1]).float(), nx / norm, ny / norm),
+                    cells, slot, maps[3 * cls + 2, flat])
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
@@ -422,7 +686,9 @@ def instance_masks(label: torch.Tensor, center: torch.Tensor, det: HoughDetectio
             dirs = center[3 * c: 3 * c + 2, v, u].T.float()
             dirs = dirs / dirs.norm(dim=1, keepdim=True).clamp_min(1e-6)
             pixels = torch.stack([u, v], dim=1).float()
-            owner = _assign(det.centers[which].float(), pixels, dirs, min_cos)
+            c = det.centers[which].float()
+            options = [(v.numel(), c[j, 0], c[j, 1], torch.tensor(j, device=label.device)) for j in range(len(which))]
+            owner = _assign(_Rays.of(pixels, dirs), options, min_cos)
             ok = owner >= 0
             out[v[ok], u[ok]] = which[owner[ok]]
     return out

@@ -1,5 +1,7 @@
 """Hough voting on ideal inputs (directions and depths from ground-truth masks and centres): centres within
-1 px, Tz within 1 mm, every instance of a repeated class, occluded centres and centres off the mask."""
+1 px, Tz within 1 mm, every instance of a repeated class, occluded centres and centres off the mask; and its
+search, batched over a frame's classes, pinned bit for bit against the straightforward computation
+(hough_reference) on random frames with several instances per class."""
 
 from __future__ import annotations
 
@@ -7,9 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from posecnn.hough import HoughConfig, hough_voting, hough_voting_batch, translation_from_center, vote_accumulator
+from posecnn.hough import (HoughConfig, HoughDetections, hough_voting, hough_voting_batch, translation_from_center,
+                           vote_accumulator)
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import backproject, project
+
+from .hough_reference import straightforward_hough, walked_votes
 
 N_CLASSES = 22
 K = np.array([[260.0, 0.0, 80.4], [0.0, 262.0, 59.7], [0.0, 0.0, 1.0]])
@@ -196,3 +201,104 @@ def test_classes_restricts_the_classes_voted_for():
     assert hough_voting(label, center, K, classes=[6]).class_ids.tolist() == [6]
     both = hough_voting_batch(label[None], center[None], K, classes=[2, 6])
     assert both.class_ids.tolist() == [2, 6]
+
+
+def random_frame(seed: int, width: int = 160):
+    """label and centre map: 3-5 classes with 2-3 instances each (discs and boxes, centres up to 15 px
+    off the image, 2 degrees of direction noise), one noise patch, and one class whose directions are a
+    smooth random field."""
+    rng = np.random.default_rng(seed)
+    objects = []
+    for c in rng.choice(np.arange(1, N_CLASSES - 1), size=rng.integers(3, 6), replace=False):
+        for _ in range(rng.integers(2, 4)):
+            cu, cv = rng.uniform(-15, width + 15), rng.uniform(-15, H + 15)
+            size = rng.uniform(6, 22)
+            mask = (disc(cu, cv, size, width=width) if rng.random() < 0.5 else
+                    box(cu - size, cv - size * 0.7, cu + size, cv + size * 0.7, width=width))
+            if mask.sum() > 0:
+                objects.append((int(c), mask, T_at(cu, cv, rng.uniform(0.5, 1.5))))
+    label, center = ideal_maps(objects, width=width)
+    lab, cen = label.numpy().copy(), center.numpy().copy()
+    for c in np.unique(lab[lab > 0]):
+        m = lab == c
+        ang = np.arctan2(cen[3 * c + 1, m], cen[3 * c, m]) + np.radians(rng.normal(0, 2.0, m.sum()))
+        cen[3 * c, m], cen[3 * c + 1, m] = np.cos(ang), np.sin(ang)
+    u1, v1 = rng.integers(0, width - 40), rng.integers(0, H - 30)
+    patch = box(u1, v1, u1 + 40, v1 + 30, width=width)
+    c = int(rng.integers(1, N_CLASSES))
+    lab[patch] = c
+    ang = rng.uniform(-np.pi, np.pi, int(patch.sum()))
+    cen[3 * c, patch], cen[3 * c + 1, patch], cen[3 * c + 2, patch] = np.cos(ang), np.sin(ang), 1.0
+    # a smooth random field over a band of the image: rays of a random conv net's kind, with sinks
+    vv, uu = np.mgrid[0:H, 0:width]
+    c = int(rng.integers(1, N_CLASSES))
+    band = (vv > rng.integers(0, H // 2)) & (vv < rng.integers(H // 2, H)) & (rng.random((H, width)) < 0.8)
+    phase = rng.uniform(0, 2 * np.pi, 4)
+    fx = np.sin(uu / 17.0 + phase[0]) + np.cos(vv / 13.0 + phase[1])
+    fy = np.cos(uu / 11.0 + phase[2]) + np.sin(vv / 19.0 + phase[3])
+    lab[band] = c
+    cen[3 * c, band], cen[3 * c + 1, band], cen[3 * c + 2, band] = fx[band], fy[band], 0.9
+    return torch.from_numpy(lab), torch.from_numpy(cen)
+
+
+CONFIGS = {
+    "default": HoughConfig(),
+    "margin, one refinement, short rays": HoughConfig(margin=16, refine_iterations=1, max_ray_length=90.0),
+    "no agreement test, few instances": HoughConfig(min_agreement=0.0, max_instances=2, max_rejections=2),
+    "wide window, coarse cells": HoughConfig(agreement_window=7, cell=8, min_inliers=10, nms_radius=1),
+}
+
+
+def same_detections(a: HoughDetections, b: HoughDetections) -> None:
+    for f in HoughDetections.__dataclass_fields__:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.shape == y.shape and torch.equal(x.to(y.dtype), y), (f, x, y)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("seed", (4, 8, 17, 19))  # frames where the rarer branches change the result
+def test_batched_search_matches_the_straightforward_computation(seed, name):
+    label, center = random_frame(seed)
+    cfg = CONFIGS[name]
+    det = hough_voting(label, center, K, cfg)
+    same_detections(det, straightforward_hough(label, center, K, cfg))
+    # the frames make what the search must get right: classes with several instances, and rejected peaks
+    assert len(det) >= 3 and int(torch.unique_consecutive(det.class_ids, return_counts=True)[1].max()) >= 2
+
+
+def test_several_instances_and_one_off_the_image():
+    """An ideal frame whose search takes several rounds: three instances of one class (one centred off
+    the image) beside a class with one; found exactly as class after class does."""
+    objects = [(4, disc(30, 40, 12), T_at(30.0, 40.0, 0.8)), (4, box(0, 70, 20, 110), T_at(-9.0, 90.0, 0.9)),
+               (4, box(100, 20, 130, 50), T_at(115.0, 35.0, 1.1)), (9, disc(80, 90, 15), T_at(80.0, 90.0, 1.0))]
+    label, center = ideal_maps(objects)
+    det = hough_voting(label, center, K)
+    assert det.class_ids.tolist() == [4, 4, 4, 9]
+    assert float(det.centers[:, 0].min()) == pytest.approx(-9.0, abs=0.5)
+    same_detections(det, straightforward_hough(label, center, K, HoughConfig()))
+
+
+def test_vote_accumulator_walks_only_the_steps_inside():
+    """The accumulator walks each ray only as far as the grid (rays sorted by length, in chunks): the
+    same votes as walking every ray to the end, rays from the border and with a margin included."""
+    g = torch.Generator().manual_seed(5)
+    pixels = (torch.rand(3000, 2, generator=g) * torch.tensor([160.0, 120.0])).floor()
+    pixels[:50, 0] = 0.0  # on the border, some looking out
+    directions = torch.nn.functional.normalize(torch.randn(3000, 2, generator=g), dim=1)
+    for margin, length in ((0, None), (12, None), (0, 60.0)):
+        assert torch.equal(vote_accumulator(pixels, directions, 120, 160, 4, margin, length),
+                           walked_votes(pixels, directions, 120, 160, 4, margin, length))
+
+
+def test_lower_medians_are_torch_medians():
+    """The agreement's medians of many candidates in one sort: torch.median's value (the lower of the
+    two middle ones) of each group, groups of even and odd sizes, ties and shares of 0 and 1 included."""
+    from posecnn.hough import _lower_medians
+
+    g = torch.Generator().manual_seed(2)
+    group = torch.sort(torch.randint(0, 9, (400,), generator=g)).values
+    values = (torch.randint(0, 26, (400,), generator=g).float() / 25).float()
+    medians = _lower_medians(values, group, 9)
+    assert medians == [float(values[group == k].median()) for k in range(9)]
+    assert set(torch.bincount(group).remainder(2).tolist()) == {0, 1}  # groups of even and of odd sizes
+
