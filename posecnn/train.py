@@ -425,15 +425,25 @@ def lr_factor(step: int, cfg: TrainConfig) -> float:
     return warm * cfg.lr_gamma**passed
 
 
-def save_checkpoint(path: Path, model: PoseCNN, opt: torch.optim.Optimizer, sched, step: int, cfg: TrainConfig,
-                    rng_ranks: list[dict] | None = None, objects: ObjectSet | None = None) -> None:
-    """Write the full training state (atomically); ``model`` unwrapped (no DistributedDataParallel),
-    ``rng_ranks`` every rank's random state in a run of several processes, ``objects`` the object set the
-    network's outputs are indexed by (``objectsets.checkpoint_fields``)."""
+@dataclass(frozen=True)
+class TrainingParts:
+    """What a run optimises: the network (unwrapped, no DistributedDataParallel), its optimiser and
+    learning-rate schedule, and the object set its outputs are indexed by (None: not stored)."""
+
+    model: PoseCNN
+    opt: torch.optim.Optimizer
+    sched: torch.optim.lr_scheduler.LRScheduler
+    objects: ObjectSet | None = None
+
+
+def save_checkpoint(path: Path, parts: TrainingParts, step: int, cfg: TrainConfig,
+                    rng_ranks: list[dict] | None = None) -> None:
+    """Write the full training state after ``step`` steps (atomically); ``rng_ranks`` every rank's random
+    state in a run of several processes; the object set as ``objectsets.checkpoint_fields``."""
     state = {
-        "format": CHECKPOINT_FORMAT, "step": step, "config": cfg.to_dict(), "network": model.config.to_dict(),
-        **(checkpoint_fields(objects) if objects is not None else {}),
-        "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+        "format": CHECKPOINT_FORMAT, "step": step, "config": cfg.to_dict(), "network": parts.model.config.to_dict(),
+        **(checkpoint_fields(parts.objects) if parts.objects is not None else {}),
+        "model": parts.model.state_dict(), "optimizer": parts.opt.state_dict(), "scheduler": parts.sched.state_dict(),
         "torch_rng": torch.get_rng_state(), "versions": versions(),
     }
     if torch.cuda.is_available():
@@ -507,153 +517,268 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
             dist.destroy_process_group()
 
 
-def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path, stop_after: int | None,
-           progress: bool) -> TrainResult:
-    out = Path(cfg.out)
-    ckpt_dir = out / "checkpoints"
-    start = 0
-    state = None
-    if resume:
-        path = ckpt_dir / "latest.pt" if resume is True else Path(resume)
-        if not path.is_file():
-            raise MissingFileError(path, "no checkpoint to resume from")
-        state = read_checkpoint_state(path, device)
-        if state.get("format") != CHECKPOINT_FORMAT:
-            raise BadInputError(path, f"checkpoint format {state.get('format')} is not {CHECKPOINT_FORMAT}")
-        saved = TrainConfig.from_dict(state["config"])
-        cfg = TrainConfig.from_dict({**saved.to_dict(), "steps": cfg.steps, "out": str(out), "data": cfg.data,
-                                     "device": cfg.device, "num_workers": cfg.num_workers})
-        start = int(state["step"])
-        if cfg.batch_size % ddp.world:
-            raise BadInputError(path, f"the run's batch size {cfg.batch_size} does not split over {ddp.world} processes")
-    elif (ckpt_dir / "latest.pt").is_file():
-        raise BadInputError(ckpt_dir / "latest.pt", "the run folder already holds a run: resume it or choose another --out")
-    if ddp.active:
-        dist.barrier()  # every rank has looked at the run folder before rank 0 writes to it
+@dataclass(frozen=True)
+class _Start:
+    """Where a run starts: its configuration (a resumed run's is the checkpoint's, with this call's
+    ``steps``, ``out``, ``data``, ``device`` and ``num_workers``), the checkpoint resumed from (its path
+    and state; None for a fresh run) and the steps already done."""
 
-    torch.manual_seed(cfg.seed)
+    cfg: TrainConfig
+    checkpoint: Path | None = None
+    state: dict | None = None
+    step: int = 0
+
+
+def _resume_point(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path) -> _Start:
+    """What to resume from (``train``'s ``resume``): the checkpoint read and checked (format, and that its
+    batch splits over the processes); a fresh run's folder must hold no run."""
+    out = Path(cfg.out)
+    latest = out / "checkpoints" / "latest.pt"
+    if not resume:
+        if latest.is_file():
+            raise BadInputError(latest, "the run folder already holds a run: resume it or choose another --out")
+        return _Start(cfg)
+    path = latest if resume is True else Path(resume)
+    if not path.is_file():
+        raise MissingFileError(path, "no checkpoint to resume from")
+    state = read_checkpoint_state(path, device)
+    if state.get("format") != CHECKPOINT_FORMAT:
+        raise BadInputError(path, f"checkpoint format {state.get('format')} is not {CHECKPOINT_FORMAT}")
+    saved = TrainConfig.from_dict(state["config"])
+    cfg = TrainConfig.from_dict({**saved.to_dict(), "steps": cfg.steps, "out": str(out), "data": cfg.data,
+                                 "device": cfg.device, "num_workers": cfg.num_workers})
+    if cfg.batch_size % ddp.world:
+        raise BadInputError(path, f"the run's batch size {cfg.batch_size} does not split over {ddp.world} processes")
+    return _Start(cfg, path, state, int(state["step"]))
+
+
+@dataclass(frozen=True)
+class _Data:
+    """A run's data: the dataset, its object set, models, the training / validation split, and the
+    network configuration and SLoss classes (``losses.symmetric_classes``) the set gives."""
+
+    index: FrameIndex
+    objects: ObjectSet
+    models: ModelSet
+    split: Split
+    net: NetworkConfig
+    symmetric: torch.Tensor
+
+
+def _open_data(start: _Start) -> _Data:
+    """The dataset of ``start.cfg``, its object set checked against a resumed checkpoint's."""
+    cfg = start.cfg
     if not Path(cfg.data).exists():
         raise MissingFileError(cfg.data, "dataset root does not exist")
     index = open_dataset(cfg.data)
     objects = data_objects(index, cfg.loss.symmetry)
-    if state is not None:
-        require_same(checkpoint_objects(state, str(path)), str(path), objects, cfg.data)
+    if start.state is not None:
+        require_same(checkpoint_objects(start.state, str(start.checkpoint)), str(start.checkpoint), objects, cfg.data)
     if not index.models_dir.is_dir():
         raise MissingFileError(index.models_dir, "training needs the object models (models/<name>/points.xyz)")
     models = ModelSet.load(index.models_dir, objects=objects)
     split = split_keys(index, cfg.val_frames)
     net = cfg.network_config(objects)
-    symmetric = symmetric_classes(objects, net.num_classes)
-    model = PoseCNN(net)
-    if cfg.vgg_weights and state is None:
-        load_vgg16_weights(model, cfg.vgg_weights, fc=net.fc_width == 4096)
+    return _Data(index, objects, models, split, net, symmetric_classes(objects, net.num_classes))
+
+
+def _training_parts(start: _Start, data: _Data, ddp: Distributed, device: str) -> tuple[TrainingParts, torch.nn.Module]:
+    """(the network, optimiser and schedule, restored from the checkpoint where resuming, with every
+    rank's random state; what the steps run: the network, or its DistributedDataParallel wrapper)."""
+    cfg = start.cfg
+    model = PoseCNN(data.net)
+    if cfg.vgg_weights and start.state is None:
+        load_vgg16_weights(model, cfg.vgg_weights, fc=data.net.fc_width == 4096)
     model.to(device)
     opt = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, cfg))
-    if state is not None:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-    _restore_rng(state, ddp, cfg.seed)
-    net_of_step = model  # what the steps run: the model, or its DistributedDataParallel wrapper
+    if start.state is not None:
+        model.load_state_dict(start.state["model"])
+        opt.load_state_dict(start.state["optimizer"])
+        sched.load_state_dict(start.state["scheduler"])
+    _restore_rng(start.state, ddp, cfg.seed)
+    stepped = model
     if ddp.active:
         # the rotation head is unused on a rank whose slice has no RoIs: find_unused_parameters
-        net_of_step = torch.nn.parallel.DistributedDataParallel(
+        stepped = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[ddp.local_rank] if device.startswith("cuda") else None, find_unused_parameters=True)
+    return TrainingParts(model, opt, sched, data.objects), stepped
 
-    loss_log, val_log = out / "losses.jsonl", out / "val.jsonl"
-    if ddp.main:
-        out.mkdir(parents=True, exist_ok=True)
-        if state is None:
-            for p in (loss_log, val_log):
-                p.unlink(missing_ok=True)
+
+@dataclass(frozen=True)
+class _RunFolder:
+    """The files of a run folder: ``checkpoints/``, ``losses.jsonl``, ``val.jsonl`` (``config.json`` beside them)."""
+
+    out: Path
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.out / "checkpoints"
+
+    @property
+    def losses(self) -> Path:
+        return self.out / "losses.jsonl"
+
+    @property
+    def validations(self) -> Path:
+        return self.out / "val.jsonl"
+
+
+def _prepare_run_folder(start: _Start, data: _Data, ddp: Distributed) -> _RunFolder:
+    """The run folder, set up by rank 0: made, its logs emptied (fresh run) or cut at the resumed step,
+    and config.json written (resolved config, network, object set, seed, versions, split sizes)."""
+    cfg, folder = start.cfg, _RunFolder(Path(start.cfg.out))
+    if not ddp.main:
+        return folder
+    folder.out.mkdir(parents=True, exist_ok=True)
+    for log in (folder.losses, folder.validations):
+        if start.state is None:
+            log.unlink(missing_ok=True)
         else:
-            _truncate_log(loss_log, start)
-            _truncate_log(val_log, start)
-        write_text_atomic(out / "config.json", json.dumps({
-            "config": cfg.to_dict(), "network": net.to_dict(), "objects": objects.to_json(),
-            "objects_identity": objects.identity(), "seed": cfg.seed, "versions": versions(),
-            "split": {"train_real": len(split.train_real), "train_syn": len(split.train_syn), "val": len(split.val)},
-            "resumed_from_step": start, "world_size": ddp.world}, indent=2) + "\n")
+            _truncate_log(log, start.step)
+    split = data.split
+    write_text_atomic(folder.out / "config.json", json.dumps({
+        "config": cfg.to_dict(), "network": data.net.to_dict(), "objects": data.objects.to_json(),
+        "objects_identity": data.objects.identity(), "seed": cfg.seed, "versions": versions(),
+        "split": {"train_real": len(split.train_real), "train_syn": len(split.train_syn), "val": len(split.val)},
+        "resumed_from_step": start.step, "world_size": ddp.world}, indent=2) + "\n")
+    return folder
 
-    def barrier() -> None:
-        if ddp.active:
-            dist.barrier()
 
-    def run_validation(step: int) -> None:
-        if split.val and ddp.main:
-            _append(val_log, {"step": step, **validate(model, index, split.val, models, cfg, objects)})
-        barrier()
+def _barrier(ddp: Distributed) -> None:
+    if ddp.active:
+        dist.barrier()
 
-    if start == 0 and state is None:
-        run_validation(0)  # the untrained model's scores
-    stream = SampleStream(index, split, models, cfg, net)
-    end = cfg.steps if stop_after is None else min(cfg.steps, start + stop_after)
-    share = cfg.batch_size // ddp.world  # this rank's slice of every step's batch
+
+def _validate_into_log(step: int, cfg: TrainConfig, data: _Data, model: PoseCNN, folder: _RunFolder,
+                       ddp: Distributed) -> None:
+    """Rank 0 appends the validation after ``step`` steps to val.jsonl (where there are validation
+    frames); the other ranks wait for it."""
+    if data.split.val and ddp.main:
+        _append(folder.validations, {"step": step, **validate(model, data.index, data.split.val, data.models, cfg,
+                                                                data.objects)})
+    _barrier(ddp)
+
+
+def _loader(start: _Start, data: _Data, ddp: Distributed, end: int) -> torch.utils.data.DataLoader:
+    """This rank's samples of steps ``start.step`` .. ``end`` - 1, in order (its slice of each step's batch)."""
+    cfg = start.cfg
+    share = cfg.batch_size // ddp.world
     lo, hi = ddp.rank * share, (ddp.rank + 1) * share
-    sampler = [s * cfg.batch_size + i for s in range(start, end) for i in range(lo, hi)]
-    loader = torch.utils.data.DataLoader(stream, batch_size=share, sampler=sampler,
-                                         num_workers=cfg.num_workers, persistent_workers=False,
-                                         generator=torch.Generator().manual_seed(cfg.seed))  # not the global RNG
-    model.train()
-    step = start
+    sampler = [s * cfg.batch_size + i for s in range(start.step, end) for i in range(lo, hi)]
+    return torch.utils.data.DataLoader(SampleStream(data.index, data.split, data.models, cfg, data.net),
+                                       batch_size=share, sampler=sampler, num_workers=cfg.num_workers,
+                                       persistent_workers=False,
+                                       generator=torch.Generator().manual_seed(cfg.seed))  # not the global RNG
+
+
+def _rank_counts(batch: dict, targets: dict[str, torch.Tensor], ddp: Distributed, device: str) -> torch.Tensor:
+    """(world, 3) float64 every rank's label pixels, sum of centre weights and RoIs of this step (a
+    collective: all ranks call it)."""
+    mine = torch.tensor([targets["label"].numel(), float(targets["center_weight"].sum()),
+                         int((batch["visible"] & batch["has_model"]).sum())], dtype=torch.float64, device=device)
+    every = [torch.zeros_like(mine) for _ in range(ddp.world)]
+    dist.all_gather(every, mine)
+    return torch.stack(every).cpu()
+
+
+@dataclass(frozen=True)
+class _Stepped:
+    """One optimisation step's record: the global batch's losses, its RoIs and the learning rate used."""
+
+    losses: dict[str, float]
+    rois: int
+    lr: float
+
+
+def _train_step(batch: dict, step: int, cfg: TrainConfig, data: _Data, parts: TrainingParts,
+                stepped: torch.nn.Module, ddp: Distributed, device: str) -> _Stepped:
+    """Step ``step`` + 1 on this rank's ``batch``: RoIs (box jitter of step ``step``), forward, losses,
+    backward, SGD and schedule steps. With several ranks each takes its share of the global batch's loss
+    (``global_batch_losses``) and the losses logged are the global batch's. A loss that is not finite is
+    an error."""
+    rng = np.random.default_rng([cfg.seed, step, 17])
+    targets = {k: batch[k].to(device) for k in ("label", "center_target", "center_weight")}
+    first, total, counts = 0, None, None
+    if ddp.active:
+        counts = _rank_counts(batch, targets, ddp, device)
+        first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
+    b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
+    outputs = stepped(batch["image"].to(device), b.to(device), boxes.to(device), cls.to(device))
+    losses = posecnn_losses(outputs, targets, cls.to(device), quats.to(device), points.to(device), cfg.loss,
+                            data.symmetric)
+    rois = len(cls)
+    if ddp.active:
+        losses = global_batch_losses(losses, counts, ddp.rank, cfg.loss)
+        logged = torch.stack([losses[k].detach() for k in losses])
+        dist.all_reduce(logged)  # the shares sum to the global batch's losses
+        logged_losses = dict(zip(losses, logged.tolist()))
+        backward = losses["total"] * ddp.world  # DistributedDataParallel averages the ranks' gradients
+        rois = total
+    else:
+        logged_losses = {k: float(v.detach()) for k, v in losses.items()}
+        backward = losses["total"]
+    if not math.isfinite(logged_losses["total"]):
+        raise BadInputError(f"step {step + 1}", f"loss is not finite ({logged_losses['total']}); lower --lr")
+    parts.opt.zero_grad(set_to_none=True)
+    backward.backward()
+    lr = parts.opt.param_groups[0]["lr"]
+    parts.opt.step()
+    parts.sched.step()
+    return _Stepped(logged_losses, int(rois), lr)
+
+
+def _save_checkpoints(step: int, cfg: TrainConfig, parts: TrainingParts, folder: _RunFolder, ddp: Distributed) -> None:
+    """``checkpoints/step_NNNNNNN.pt`` and ``latest.pt`` after ``step`` steps (rank 0; every rank's random
+    state gathered first), the oldest step checkpoints beyond ``keep_checkpoints`` removed."""
+    rng_ranks = _gather_rng(ddp)
+    if not ddp.main:
+        return
+    save_checkpoint(folder.checkpoints / f"step_{step:07d}.pt", parts, step, cfg, rng_ranks)
+    save_checkpoint(folder.checkpoints / "latest.pt", parts, step, cfg, rng_ranks)
+    if cfg.keep_checkpoints > 0:
+        for old in sorted(folder.checkpoints.glob("step_*.pt"))[: -cfg.keep_checkpoints]:
+            old.unlink()
+
+
+def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path, stop_after: int | None,
+           progress: bool) -> TrainResult:
+    """``train`` on this rank, inside the run folder's lock: resume point, data, network, run folder, then
+    the steps, each logged, with checkpoints and validations on their schedules."""
+    start = _resume_point(cfg, ddp, device, resume)
+    cfg = start.cfg
+    _barrier(ddp)  # every rank has looked at the run folder before rank 0 writes to it
+    torch.manual_seed(cfg.seed)
+    data = _open_data(start)
+    parts, stepped = _training_parts(start, data, ddp, device)
+    folder = _prepare_run_folder(start, data, ddp)
+    if start.step == 0 and start.state is None:
+        _validate_into_log(0, cfg, data, parts.model, folder, ddp)  # the untrained model's scores
+    end = cfg.steps if stop_after is None else min(cfg.steps, start.step + stop_after)
+    loader = _loader(start, data, ddp, end)
+    parts.model.train()
+    step = start.step
     t0 = time.perf_counter()
     bar = None
     if progress and ddp.main:
         from ycbvideo.progress import progress_bar
 
-        bar = progress_bar(total=end - start, initial=0, unit="step")
+        bar = progress_bar(total=end - start.step, initial=0, unit="step")
     for batch in loader:
-        rng = np.random.default_rng([cfg.seed, step, 17])
-        dev = device
-        targets = {k: batch[k].to(dev) for k in ("label", "center_target", "center_weight")}
-        first, total, counts = 0, None, None
-        if ddp.active:  # per rank: label pixels, centre weight, RoIs
-            mine = torch.tensor([targets["label"].numel(), float(targets["center_weight"].sum()),
-                                 int((batch["visible"] & batch["has_model"]).sum())], dtype=torch.float64, device=dev)
-            every = [torch.zeros_like(mine) for _ in range(ddp.world)]
-            dist.all_gather(every, mine)
-            counts = torch.stack(every).cpu()
-            first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
-        b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
-        outputs = net_of_step(batch["image"].to(dev), b.to(dev), boxes.to(dev), cls.to(dev))
-        losses = posecnn_losses(outputs, targets, cls.to(dev), quats.to(dev), points.to(dev), cfg.loss, symmetric)
-        rois = len(cls)
-        if ddp.active:
-            losses = global_batch_losses(losses, counts, ddp.rank, cfg.loss)
-            logged = torch.stack([losses[k].detach() for k in losses])
-            dist.all_reduce(logged)  # the shares sum to the global batch's losses
-            logged_losses = dict(zip(losses, logged.tolist()))
-            backward = losses["total"] * ddp.world  # DistributedDataParallel averages the ranks' gradients
-            rois = total
-        else:
-            logged_losses = {k: float(v.detach()) for k, v in losses.items()}
-            backward = losses["total"]
-        if not math.isfinite(logged_losses["total"]):
-            raise BadInputError(f"step {step + 1}", f"loss is not finite ({logged_losses['total']}); lower --lr")
-        opt.zero_grad(set_to_none=True)
-        backward.backward()
-        lr = opt.param_groups[0]["lr"]
-        opt.step()
-        sched.step()
+        done = _train_step(batch, step, cfg, data, parts, stepped, ddp, device)
         step += 1
         if ddp.main:
-            _append(loss_log, {"step": step, "lr": lr, "rois": int(rois), **logged_losses,
-                               "time_s": round(time.perf_counter() - t0, 3)})
+            _append(folder.losses, {"step": step, "lr": done.lr, "rois": done.rois, **done.losses,
+                                    "time_s": round(time.perf_counter() - t0, 3)})
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(loss=f"{logged_losses['total']:.4f}")
+            bar.set_postfix(loss=f"{done.losses['total']:.4f}")
         if step % cfg.checkpoint_every == 0 or step == end:
-            rng_ranks = _gather_rng(ddp)
-            if ddp.main:
-                save_checkpoint(ckpt_dir / f"step_{step:07d}.pt", model, opt, sched, step, cfg, rng_ranks, objects)
-                save_checkpoint(ckpt_dir / "latest.pt", model, opt, sched, step, cfg, rng_ranks, objects)
-                if cfg.keep_checkpoints > 0:
-                    for old in sorted(ckpt_dir.glob("step_*.pt"))[: -cfg.keep_checkpoints]:
-                        old.unlink()
+            _save_checkpoints(step, cfg, parts, folder, ddp)
         if (cfg.val_every and step % cfg.val_every == 0) or step == cfg.steps:
-            run_validation(step)
+            _validate_into_log(step, cfg, data, parts.model, folder, ddp)
     if bar is not None:
         bar.close()
-    barrier()  # rank 0's logs and checkpoints are complete
-    return TrainResult(out, step, _read_jsonl(loss_log), _read_jsonl(val_log), ddp.rank, ddp.world, objects)
+    _barrier(ddp)  # rank 0's logs and checkpoints are complete
+    return TrainResult(folder.out, step, _read_jsonl(folder.losses), _read_jsonl(folder.validations), ddp.rank,
+                       ddp.world, data.objects)
