@@ -511,7 +511,7 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
     try:
         # one run per run folder: rank 0 holds its lock (a second `ycbv train` on it stops naming the PID)
         with output_lock(cfg.out, "ycbv train") if ddp.main else contextlib.nullcontext():
-            return _train(cfg, ddp, device, resume, stop_after, progress)
+            return _train(cfg, ddp, device, resume=resume, stop_after=stop_after, progress=progress)
     finally:
         if ddp.owns_group:
             dist.destroy_process_group()
@@ -645,19 +645,34 @@ def _prepare_run_folder(start: _Start, data: _Data, ddp: Distributed) -> _RunFol
     return folder
 
 
+@dataclass(frozen=True)
+class _Run:
+    """One rank's run once set up: its configuration, data, what it optimises and what the steps run (the
+    network or its DistributedDataParallel wrapper), the run folder, its place among the processes and
+    its device."""
+
+    cfg: TrainConfig
+    data: _Data
+    parts: TrainingParts
+    stepped: torch.nn.Module
+    folder: _RunFolder
+    ddp: Distributed
+    device: str
+
+
 def _barrier(ddp: Distributed) -> None:
     if ddp.active:
         dist.barrier()
 
 
-def _validate_into_log(step: int, cfg: TrainConfig, data: _Data, model: PoseCNN, folder: _RunFolder,
-                       ddp: Distributed) -> None:
+def _validate_into_log(run: _Run, step: int) -> None:
     """Rank 0 appends the validation after ``step`` steps to val.jsonl (where there are validation
     frames); the other ranks wait for it."""
-    if data.split.val and ddp.main:
-        _append(folder.validations, {"step": step, **validate(model, data.index, data.split.val, data.models, cfg,
-                                                                data.objects)})
-    _barrier(ddp)
+    data = run.data
+    if data.split.val and run.ddp.main:
+        _append(run.folder.validations, {"step": step, **validate(run.parts.model, data.index, data.split.val,
+                                                                    data.models, run.cfg, data.objects)})
+    _barrier(run.ddp)
 
 
 def _loader(start: _Start, data: _Data, ddp: Distributed, end: int) -> torch.utils.data.DataLoader:
@@ -691,12 +706,12 @@ class _Stepped:
     lr: float
 
 
-def _train_step(batch: dict, step: int, cfg: TrainConfig, data: _Data, parts: TrainingParts,
-                stepped: torch.nn.Module, ddp: Distributed, device: str) -> _Stepped:
+def _train_step(run: _Run, batch: dict, step: int) -> _Stepped:
     """Step ``step`` + 1 on this rank's ``batch``: RoIs (box jitter of step ``step``), forward, losses,
     backward, SGD and schedule steps. With several ranks each takes its share of the global batch's loss
     (``global_batch_losses``) and the losses logged are the global batch's. A loss that is not finite is
     an error."""
+    cfg, ddp, device, parts = run.cfg, run.ddp, run.device, run.parts
     rng = np.random.default_rng([cfg.seed, step, 17])
     targets = {k: batch[k].to(device) for k in ("label", "center_target", "center_weight")}
     first, total, counts = 0, None, None
@@ -704,9 +719,9 @@ def _train_step(batch: dict, step: int, cfg: TrainConfig, data: _Data, parts: Tr
         counts = _rank_counts(batch, targets, ddp, device)
         first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
     b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
-    outputs = stepped(batch["image"].to(device), b.to(device), boxes.to(device), cls.to(device))
+    outputs = run.stepped(batch["image"].to(device), b.to(device), boxes.to(device), cls.to(device))
     losses = posecnn_losses(outputs, targets, cls.to(device), quats.to(device), points.to(device), cfg.loss,
-                            data.symmetric)
+                            run.data.symmetric)
     rois = len(cls)
     if ddp.active:
         losses = global_batch_losses(losses, counts, ddp.rank, cfg.loss)
@@ -728,20 +743,21 @@ def _train_step(batch: dict, step: int, cfg: TrainConfig, data: _Data, parts: Tr
     return _Stepped(logged_losses, int(rois), lr)
 
 
-def _save_checkpoints(step: int, cfg: TrainConfig, parts: TrainingParts, folder: _RunFolder, ddp: Distributed) -> None:
+def _save_checkpoints(run: _Run, step: int) -> None:
     """``checkpoints/step_NNNNNNN.pt`` and ``latest.pt`` after ``step`` steps (rank 0; every rank's random
     state gathered first), the oldest step checkpoints beyond ``keep_checkpoints`` removed."""
-    rng_ranks = _gather_rng(ddp)
-    if not ddp.main:
+    rng_ranks = _gather_rng(run.ddp)
+    if not run.ddp.main:
         return
-    save_checkpoint(folder.checkpoints / f"step_{step:07d}.pt", parts, step, cfg, rng_ranks)
-    save_checkpoint(folder.checkpoints / "latest.pt", parts, step, cfg, rng_ranks)
-    if cfg.keep_checkpoints > 0:
-        for old in sorted(folder.checkpoints.glob("step_*.pt"))[: -cfg.keep_checkpoints]:
+    folder = run.folder.checkpoints
+    save_checkpoint(folder / f"step_{step:07d}.pt", run.parts, step, run.cfg, rng_ranks)
+    save_checkpoint(folder / "latest.pt", run.parts, step, run.cfg, rng_ranks)
+    if run.cfg.keep_checkpoints > 0:
+        for old in sorted(folder.glob("step_*.pt"))[: -run.cfg.keep_checkpoints]:
             old.unlink()
 
 
-def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path, stop_after: int | None,
+def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | str | Path, stop_after: int | None,
            progress: bool) -> TrainResult:
     """``train`` on this rank, inside the run folder's lock: resume point, data, network, run folder, then
     the steps, each logged, with checkpoints and validations on their schedules."""
@@ -751,9 +767,9 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
     torch.manual_seed(cfg.seed)
     data = _open_data(start)
     parts, stepped = _training_parts(start, data, ddp, device)
-    folder = _prepare_run_folder(start, data, ddp)
+    run = _Run(cfg, data, parts, stepped, _prepare_run_folder(start, data, ddp), ddp, device)
     if start.step == 0 and start.state is None:
-        _validate_into_log(0, cfg, data, parts.model, folder, ddp)  # the untrained model's scores
+        _validate_into_log(run, 0)  # the untrained model's scores
     end = cfg.steps if stop_after is None else min(cfg.steps, start.step + stop_after)
     loader = _loader(start, data, ddp, end)
     parts.model.train()
@@ -765,20 +781,20 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str |
 
         bar = progress_bar(total=end - start.step, initial=0, unit="step")
     for batch in loader:
-        done = _train_step(batch, step, cfg, data, parts, stepped, ddp, device)
+        done = _train_step(run, batch, step)
         step += 1
         if ddp.main:
-            _append(folder.losses, {"step": step, "lr": done.lr, "rois": done.rois, **done.losses,
+            _append(run.folder.losses, {"step": step, "lr": done.lr, "rois": done.rois, **done.losses,
                                     "time_s": round(time.perf_counter() - t0, 3)})
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{done.losses['total']:.4f}")
         if step % cfg.checkpoint_every == 0 or step == end:
-            _save_checkpoints(step, cfg, parts, folder, ddp)
+            _save_checkpoints(run, step)
         if (cfg.val_every and step % cfg.val_every == 0) or step == cfg.steps:
-            _validate_into_log(step, cfg, data, parts.model, folder, ddp)
+            _validate_into_log(run, step)
     if bar is not None:
         bar.close()
     _barrier(ddp)  # rank 0's logs and checkpoints are complete
-    return TrainResult(folder.out, step, _read_jsonl(folder.losses), _read_jsonl(folder.validations), ddp.rank,
-                       ddp.world, data.objects)
+    return TrainResult(run.folder.out, step, _read_jsonl(run.folder.losses), _read_jsonl(run.folder.validations),
+                       ddp.rank, ddp.world, data.objects)
