@@ -228,14 +228,16 @@ def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, to
     of equals. ``options``: per rank j, (n_j, cx, cy, id): the j-th centre the first n_j rays may take
     (n_j non-increasing), its (n_j,) coordinates and ids (scalars broadcast)."""
     best = near = None
-    for n, cx, cy, ids in options:
+    for j, (n, cx, cy, ids) in enumerate(options):
         dx, dy = cx - rays.u[:n], cy - rays.v[:n]
         dist = (dx * dx + dy * dy).sqrt_()
         cos = (dx * rays.nx[:n] + dy * rays.ny[:n]).div_(dist.clamp_min(1e-6))
         ok = (cos > inlier_cos).logical_or_(dist < 0.5)
-        if best is None:  # the first rank: every ray may take it
-            best = torch.where(ok, ids, -1).expand(rays.u.shape).clone()
-            near = torch.where(ok, dist, float("inf")).expand(rays.u.shape).clone()
+        if j == 0:  # every ray may take the first
+            best = torch.where(ok, ids, -1)
+            best = best if best.shape == rays.u.shape else best.expand(rays.u.shape).clone()
+            if len(options) > 1:
+                near = torch.where(ok, dist, float("inf")).expand(rays.u.shape).clone()
             continue
         closer = ok.logical_and_(dist < near[:n])
         best[:n] = torch.where(closer, ids, best[:n])
@@ -563,7 +565,8 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
             break
         on = torch.zeros(C, dtype=torch.bool, device=dev)
         on[busy] = True
-        moved = _ray_intersection(centers, torch.where(on[slot], owner, -1), rays)  # the others keep theirs
+        pix, sub, _ = layout(busy)
+        moved = _ray_intersection(centers, owner[pix], sub)  # the others' centres have no rays here: kept
         centers = torch.where(on[center_slot][:, None], moved, centers)
         pix, after = owners(busy, centers)
         changed = torch.bincount(slot[pix[after != owner[pix]]], minlength=C).tolist()
