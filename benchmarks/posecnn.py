@@ -7,8 +7,8 @@
   vectorised, chunked; its centres stay cell centres), and both methods' centre errors.
 - Training iterations/s (forward, losses, backward, SGD step; batch 2, ground-truth boxes) and inference
   frames/s (network + Hough voting + rotation, batch 1) of the CPU configuration and the paper's
-  configuration, on random images and targets at each configuration's input size. The ratio is CPU
-  configuration / paper configuration.
+  configuration, on random images and targets at each configuration's input size (the network's random
+  weights seeded: the same draw every run). The ratio is CPU configuration / paper configuration.
 
 Run: python benchmarks/posecnn.py [--repeats 5] [--iters 3] [--skip-paper] [--device cpu] [--threads N]
 """
@@ -133,6 +133,9 @@ def sync(device: str) -> None:
 
 def bench_network(name: str, net: NetworkConfig, iters: int, device: str) -> tuple[float, float]:
     rng = np.random.default_rng(1)
+    # the same random network and inputs every run: random weights label every class everywhere, and how
+    # many instances Hough voting then searches (so the inference rate) depends on the draw
+    torch.manual_seed(1)
     model = PoseCNN(net).to(device)
     opt = torch.optim.SGD(model.parameters(), lr=1e-4, momentum=0.9)
     images, targets, b, boxes, cls, q, pts = random_batch(net, 2, device, rng)
@@ -156,17 +159,19 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str) -> tup
     K_net = torch.tensor([[net.input_width * 1.67, 0, net.input_width / 2], [0, net.input_width * 1.67, net.input_height / 2],
                           [0, 0, 1]], device=device)
     one = images[:1]
-    run_network(model, one, K_net[None])
+    pred = run_network(model, one, K_net[None])
     sync(device)
     t = time.perf_counter()
     for _ in range(iters):
-        run_network(model, one, K_net[None])
+        pred = run_network(model, one, K_net[None])
     sync(device)
     fps = iters / (time.perf_counter() - t)
+    classes = len(torch.unique(pred.detections.class_ids))
     params = sum(p.numel() for p in model.parameters())
     print(f"{name} configuration ({net.input_width}x{net.input_height}, width x{net.width_multiplier}, "
           f"fc {net.fc_width}, {params / 1e6:.1f} M parameters): training {train_its:.3f} it/s (batch 2), "
-          f"inference {fps:.3f} frames/s (batch 1, random weights)")
+          f"inference {fps:.3f} frames/s (batch 1, random weights: {len(pred.detections)} detections of {classes} "
+          f"classes)")
     return train_its, fps
 
 
