@@ -113,7 +113,8 @@ def test_gradients_flow_and_descent_reaches_the_true_rotation():
             opt.zero_grad()
             loss = rotation_loss(q, q_true, pts, torch.tensor([symmetric]))
             loss.backward()
-            first = loss.item() if i == 0 else first
+            if i == 0:
+                first = loss.item()
             assert q.grad.abs().sum() > 0
             opt.step()
         assert loss.item() < 1e-4 * first
