@@ -1,14 +1,18 @@
 """Does the network learn as well from one-pass ("phong") frames as from two-pass ("pbr") ones?
 
   python benchmarks/synth_shading.py [--out DIR] [--train-frames 300] [--test-frames 40] [--steps 1000]
+                                     [--variants phong pbr [phong-aa3]] [--seeds 0 [1 2 ...]]
 
 The demo's setting (`ycbv demo`: five proxy objects, 320 x 240 synthetic frames, the CPU PoseCNN, batch 2):
-1. a training set and a held-out set in each shading, from the same seeds (so the same scenes, poses,
-   backgrounds and lights: only the shading differs), with the synthesis rate of each;
-2. the CPU PoseCNN trained for --steps steps on each training set (same seed, same configuration);
+1. a training set and a held-out set in each shading variant (phong, pbr, phong-aa3: phong with 3 x 3
+   supersampled colour), from the same seeds (so the same scenes, poses, backgrounds and lights: only the
+   shading differs), with the synthesis rate of each; held-out sets in phong and pbr only;
+2. the CPU PoseCNN trained for --steps steps on each training set, once per training seed in --seeds
+   (the seed of the network's initial weights, the frame order, augmentation and dropout; the frames stay);
 3. each network validated on both held-out sets (the same frames in the two shadings): segmentation IoU,
    ADD-S AUC and ADD(-S) AUC (percent, max 0.1 m), as posecnn.train.validate computes them.
-Prints a markdown table. Every step resumes from what --out already holds.
+Prints each run's figures as it ends, then a markdown table per run and the mean and range over the seeds.
+Every step resumes from what --out already holds, and results.json is rewritten after each training run.
 """
 
 from __future__ import annotations
@@ -24,43 +28,57 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-SHADINGS = ("phong", "pbr")
+VARIANTS = {"phong": ("phong", 1), "pbr": ("pbr", 1), "phong-aa3": ("phong", 3)}  # name -> (shading, antialias)
+HELD_OUT = ("phong", "pbr")
 
 
-def make_sets(out: Path, models: Path, n_train: int, n_test: int, workers: int) -> dict[str, float]:
-    """Training and held-out sets in each shading; returns the training sets' synthesis frames/s."""
+def make_sets(out: Path, models: Path, variants: list[str], n_train: int, n_test: int, workers: int) -> dict[str, float]:
+    """Training sets of each variant and the held-out sets; returns the training sets' synthesis frames/s."""
     from cli.demo import _small_camera
     from synth.compose import FrameConfig
     from synth.run import SynthConfig, run_synth
     from synth.scene import SceneConfig
     from ycbvideo.formats.image_sets import write_frame_list
 
+    def frame(variant: str) -> FrameConfig:
+        shading, antialias = VARIANTS[variant]
+        return FrameConfig(_small_camera(), SceneConfig(min_objects=3, max_objects=5, max_distractors=2),
+                           shading=shading, antialias=antialias)
+
     rates = {}
-    for shading in SHADINGS:
-        frame = FrameConfig(_small_camera(), SceneConfig(min_objects=3, max_objects=5, max_distractors=2), shading=shading)
+    for variant in variants:
         t0 = time.perf_counter()
-        made = run_synth(SynthConfig(n=n_train, out=str(out / f"train_{shading}"), frame=frame, models=str(models),
-                                     seed=0, workers=workers), progress=False)
+        made = run_synth(SynthConfig(n=n_train, out=str(out / f"train_{variant}"), frame=frame(variant),
+                                     models=str(models), seed=0, workers=workers), progress=False)
         if made:
-            rates[shading] = len(made) / (time.perf_counter() - t0)
-        test = out / f"test_{shading}"
-        run_synth(SynthConfig(n=n_test, out=str(test), frame=frame, models=str(models), seed=1000, workers=workers),
-                  progress=False)
+            rates[variant] = len(made) / (time.perf_counter() - t0)
+    for variant in HELD_OUT:
+        test = out / f"test_{variant}"
+        run_synth(SynthConfig(n=n_test, out=str(test), frame=frame(variant), models=str(models), seed=1000,
+                              workers=workers), progress=False)
         write_frame_list(test / "image_sets" / "keyframe.txt", [f"data_syn/{i:06d}" for i in range(n_test)])
     return rates
 
 
-def train_one(out: Path, shading: str, steps: int) -> tuple[Path, float]:
-    """The demo's training run on one shading's set; (latest checkpoint, seconds)."""
+def train_one(out: Path, variant: str, seed: int, steps: int) -> tuple[Path, float]:
+    """The demo's training run on one variant's set with one training seed; (latest checkpoint, seconds)."""
     from posecnn.train import TrainConfig, train
 
-    run = out / f"training_{shading}"
+    run = out / f"training_{variant}_seed{seed}"
     latest = run / "checkpoints" / "latest.pt"
     t0 = time.perf_counter()
-    cfg = TrainConfig(data=str(out / f"train_{shading}"), out=str(run), network="cpu", steps=steps, batch_size=2,
-                      lr=0.01, warmup_steps=50, checkpoint_every=100, val_every=0, val_frames=0, synthetic_ratio=1.0, seed=0)
-    train(cfg, resume=latest.is_file(), progress=False)
+    cfg = TrainConfig(data=str(out / f"train_{variant}"), out=str(run), network="cpu", steps=steps, batch_size=2,
+                      lr=0.01, warmup_steps=50, checkpoint_every=100, val_every=0, val_frames=0, synthetic_ratio=1.0,
+                      seed=seed)
+    if not (latest.is_file() and _checkpoint_step(latest) >= steps):
+        train(cfg, resume=latest.is_file(), progress=False)
     return latest, time.perf_counter() - t0
+
+
+def _checkpoint_step(path: Path) -> int:
+    import torch
+
+    return int(torch.load(path, map_location="cpu", weights_only=False).get("step", 0))
 
 
 def validate_on(checkpoint: Path, test_root: Path) -> dict:
@@ -75,6 +93,35 @@ def validate_on(checkpoint: Path, test_root: Path) -> dict:
     return validate(model, index, index.syn_frames(), ModelSet.load(index.models_dir), cfg)
 
 
+def _earlier_rows(path: Path) -> list[dict]:
+    """The rows of earlier invocations on the same --out (runs of other variants or seeds are kept)."""
+    if not path.is_file():
+        return []
+    return [r for r in json.loads(path.read_text()) if "seed" in r]
+
+
+def summary(rows: list[dict]) -> str:
+    """Markdown: one line per run, then the mean and the range over the seeds per (trained on, held out)."""
+    lines = ["| trained on | seed | held-out frames | seg. IoU | ADD-S AUC | ADD(-S) AUC | detected / instances |",
+             "|---|---:|---|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['trained on']} | {r['seed']} | {r['held out']} | {r['seg_iou']:.1f} | "
+                     f"{r.get('adds_auc', float('nan')):.1f} | {r.get('add_or_adds_auc', float('nan')):.1f} | "
+                     f"{r.get('detected', 0)} / {r['instances']} |")
+    lines += ["", "| trained on | held-out frames | seeds | seg. IoU mean (min-max) | ADD-S AUC mean (min-max) |"
+              " ADD(-S) AUC mean (min-max) |", "|---|---|---:|---:|---:|---:|"]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["trained on"], r["held out"]), []).append(r)
+    for (trained, tested), rs in groups.items():
+        cells = []
+        for key in ("seg_iou", "adds_auc", "add_or_adds_auc"):
+            v = [r.get(key, float("nan")) for r in rs]
+            cells.append(f"{sum(v) / len(v):.1f} ({min(v):.1f}-{max(v):.1f})")
+        lines.append(f"| {trained} | {tested} | {len(rs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="out/synth_shading")
@@ -82,6 +129,8 @@ def main() -> None:
     ap.add_argument("--test-frames", type=int, default=40)
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--variants", nargs="+", default=["phong", "pbr"], choices=sorted(VARIANTS))
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds, each a run per variant")
     args = ap.parse_args()
     from cli.demo import DEMO_OBJECTS, _subset_models
     from ycbvideo.models.proxies import ensure_proxies
@@ -90,27 +139,26 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     models = _subset_models(ensure_proxies(out / "models_all"), DEMO_OBJECTS, out / "models")
     print(f"load average at start {os.getloadavg()[0]:.1f}; {args.train_frames} training frames, {args.test_frames} held out, "
-          f"{args.steps} steps", flush=True)
-    rates = make_sets(out, models, args.train_frames, args.test_frames, args.workers)
+          f"{args.steps} steps, variants {' '.join(args.variants)}, training seeds {' '.join(map(str, args.seeds))}",
+          flush=True)
+    rates = make_sets(out, models, args.variants, args.train_frames, args.test_frames, args.workers)
     for d in out.glob("t*_*"):
         if not (d / "models").exists():
             shutil.copytree(models, d / "models")
     for shading, r in rates.items():
         print(f"synthesis of the {shading} training set: {r:.1f} frames/s (320 x 240, {args.workers} workers)", flush=True)
-    rows = []
-    for trained in SHADINGS:
-        ckpt, secs = train_one(out, trained, args.steps)
-        print(f"trained on {trained}: {secs:.0f} s", flush=True)
-        for tested in SHADINGS:
-            res = validate_on(ckpt, out / f"test_{tested}")
-            rows.append({"trained on": trained, "held out": tested, **res})
-            print(json.dumps(rows[-1]), flush=True)
-    (out / "results.json").write_text(json.dumps(rows, indent=1))
-    print("\n| trained on | held-out frames | seg. IoU | ADD-S AUC | ADD(-S) AUC | instances | detected |")
-    print("|---|---|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['trained on']} | {r['held out']} | {r['seg_iou']:.1f} | {r.get('adds_auc', float('nan')):.1f} | "
-              f"{r.get('add_or_adds_auc', float('nan')):.1f} | {r['instances']} | {r.get('detected', 0)} |")
+    rows = _earlier_rows(out / "results.json")
+    for seed in args.seeds:
+        for trained in args.variants:
+            ckpt, secs = train_one(out, trained, seed, args.steps)
+            print(f"trained on {trained}, seed {seed}: {secs:.0f} s (load {os.getloadavg()[0]:.1f})", flush=True)
+            for tested in HELD_OUT:
+                res = validate_on(ckpt, out / f"test_{tested}")
+                rows = [r for r in rows if (r["trained on"], r["seed"], r["held out"]) != (trained, seed, tested)]
+                rows.append({"trained on": trained, "seed": seed, "held out": tested, **res})
+                print(json.dumps(rows[-1]), flush=True)
+            (out / "results.json").write_text(json.dumps(rows, indent=1))
+    print("\n" + summary(rows))
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
