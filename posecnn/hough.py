@@ -9,8 +9,8 @@ appears several times gives several centres and pixels whose directions point an
 is an inlier of a centre when its direction points at it within ``inlier_cos``; a pixel pointing at two
 centres belongs to the nearer. Each centre is then refined to sub-pixel precision as the least-squares
 intersection of its inliers' rays (an addition to the paper, which stops at the accumulator's resolution).
-Tz is the mean predicted depth of the inliers, the box bounds the inliers, and
-``T = (Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)``.
+Tz is the mean predicted depth of the inliers, the box bounds the inliers, and ``T = Tz K^-1 (u, v, 1)``
+(``(Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)`` without skew).
 
 The classes of a frame are searched together: each round takes the next peak of every class still
 searching, and their refinement, inlier counts and neighbourhood shares are single array operations over
@@ -131,10 +131,11 @@ class HoughDetections:
 
 
 def translation_from_center(centers: torch.Tensor, depths: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """(R, 3) ``T = (Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)`` from (R, 2) centres, (R,) Tz and 3x3 K
-    (paper Eq. 1 inverted; zero skew)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    return torch.stack([depths * (centers[:, 0] - cx) / fx, depths * (centers[:, 1] - cy) / fy, depths], dim=1)
+    """(R, 3) ``T = Tz K^-1 (u, v, 1)`` from (R, 2) centres (pixels), (R,) Tz (m) and 3x3 K: the paper's
+    Eq. 1 inverted, ``(Tz (u - cx) / fx, Tz (v - cy) / fy, Tz)`` when K has no skew."""
+    homogeneous = torch.cat([centers, torch.ones_like(centers[:, :1])], dim=1)
+    rays = torch.linalg.solve(K.to(centers.dtype), homogeneous.T).T
+    return rays * depths[:, None]
 
 
 def vote_accumulator(pixels: torch.Tensor, directions: torch.Tensor, height: int, width: int,

@@ -141,11 +141,17 @@ def test_vote_accumulator_hand_worked():
     assert acc[2, 2] == 2 and acc.max() == 2
 
 
-def test_translation_from_center_matches_backprojection():
-    uv = np.array([[10.0, 20.0], [150.5, 3.25]])
-    z = np.array([0.5, 1.7])
-    T = translation_from_center(torch.tensor(uv, dtype=torch.float64), torch.tensor(z), torch.tensor(K))
-    assert np.allclose(T.numpy(), backproject(K, uv, z))
+@pytest.mark.parametrize("skew", [0.0, 2.5])
+def test_translation_from_center_matches_backprojection(skew):
+    """The voted centre and depth give the point that projects back onto the centre, skewed camera too."""
+    K_ = K.copy()
+    K_[0, 1] = skew
+    uv = np.array([[10.0, 20.0], [150.5, 3.25], [300.0, 230.0]])
+    z = np.array([0.5, 1.7, 0.9])
+    T = translation_from_center(torch.tensor(uv, dtype=torch.float64), torch.tensor(z), torch.tensor(K_))
+    assert np.allclose(T.numpy(), backproject(K_, uv, z), atol=1e-12)
+    assert np.allclose(project(K_, T.numpy()), uv, atol=1e-9)
+    assert np.allclose(T.numpy()[:, 2], z)
 
 
 def test_no_gradient_batch_and_bad_input():
