@@ -1,15 +1,17 @@
 """Does the network learn as well from one-pass ("phong") frames as from two-pass ("pbr") ones?
 
   python benchmarks/synth_shading.py [--out DIR] [--train-frames 300] [--test-frames 40] [--steps 1000]
-                                     [--variants phong pbr [phong-aa3]] [--seeds 0 [1 2 ...]]
+                                     [--variants phong pbr [phong-aa3 ...]] [--seeds 0 [1 2 ...]]
+                                     [--held-out phong pbr [phong-spec0.2 ...]]
 
 The demo's setting (`ycbv demo`: five proxy objects, 320 x 240 synthetic frames, the CPU PoseCNN, batch 2):
-1. a training set and a held-out set in each shading variant (phong, pbr, phong-aa3: phong with 3 x 3
-   supersampled colour), from the same seeds (so the same scenes, poses, backgrounds and lights: only the
-   shading differs), with the synthesis rate of each; held-out sets in phong and pbr only;
+1. a training set in each shading variant of --variants (phong: the default look; pbr; phong-aa3: phong
+   with 3 x 3 supersampled colour; phong-spec0.2 and phong-spec0.2-aa3: with the specular range the default
+   had until 2026-12-22, (0, 0.2)) and a held-out set in each of --held-out, from the same seeds (so the
+   same scenes, poses, backgrounds and lights: only the shading differs), with the synthesis rate of each;
 2. the CPU PoseCNN trained for --steps steps on each training set, once per training seed in --seeds
    (the seed of the network's initial weights, the frame order, augmentation and dropout; the frames stay);
-3. each network validated on both held-out sets (the same frames in the two shadings): segmentation IoU,
+3. each network validated on every held-out set (the same frames in each shading): segmentation IoU,
    ADD-S AUC and ADD(-S) AUC (percent, max 0.1 m), as posecnn.train.validate computes them.
 Prints each run's figures as it ends, then a markdown table per run and the mean and range over the seeds.
 Every step resumes from what --out already holds, and results.json is rewritten after each training run.
@@ -28,11 +30,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-VARIANTS = {"phong": ("phong", 1), "pbr": ("pbr", 1), "phong-aa3": ("phong", 3)}  # name -> (shading, antialias)
-HELD_OUT = ("phong", "pbr")
+# name -> FrameConfig options; "phong" is the default look. The specular ranges: the default (0, 0.08), and
+# (0, 0.2), the default until 2026-12-22 (the frames of the first runs of this benchmark).
+VARIANTS = {"phong": {}, "pbr": {"shading": "pbr"}, "phong-aa3": {"antialias": 3},
+            "phong-spec0.2": {"specular": (0.0, 0.2)}, "phong-spec0.2-aa3": {"specular": (0.0, 0.2), "antialias": 3}}
 
 
-def make_sets(out: Path, models: Path, variants: list[str], n_train: int, n_test: int, workers: int) -> dict[str, float]:
+def make_sets(out: Path, models: Path, variants: list[str], held_out: list[str], n_train: int, n_test: int,
+              workers: int) -> dict[str, float]:
     """Training sets of each variant and the held-out sets; returns the training sets' synthesis frames/s."""
     from cli.demo import _small_camera
     from synth.compose import FrameConfig
@@ -41,9 +46,8 @@ def make_sets(out: Path, models: Path, variants: list[str], n_train: int, n_test
     from ycbvideo.formats.image_sets import write_frame_list
 
     def frame(variant: str) -> FrameConfig:
-        shading, antialias = VARIANTS[variant]
         return FrameConfig(_small_camera(), SceneConfig(min_objects=3, max_objects=5, max_distractors=2),
-                           shading=shading, antialias=antialias)
+                           **VARIANTS[variant])
 
     rates = {}
     for variant in variants:
@@ -52,7 +56,7 @@ def make_sets(out: Path, models: Path, variants: list[str], n_train: int, n_test
                                      models=str(models), seed=0, workers=workers), progress=False)
         if made:
             rates[variant] = len(made) / (time.perf_counter() - t0)
-    for variant in HELD_OUT:
+    for variant in held_out:
         test = out / f"test_{variant}"
         run_synth(SynthConfig(n=n_test, out=str(test), frame=frame(variant), models=str(models), seed=1000,
                               workers=workers), progress=False)
@@ -130,6 +134,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--variants", nargs="+", default=["phong", "pbr"], choices=sorted(VARIANTS))
+    ap.add_argument("--held-out", nargs="+", default=["phong", "pbr"], choices=sorted(VARIANTS))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds, each a run per variant")
     args = ap.parse_args()
     from cli.demo import DEMO_OBJECTS, _subset_models
@@ -141,8 +146,8 @@ def main() -> None:
     print(f"load average at start {os.getloadavg()[0]:.1f}; {args.train_frames} training frames, {args.test_frames} held out, "
           f"{args.steps} steps, variants {' '.join(args.variants)}, training seeds {' '.join(map(str, args.seeds))}",
           flush=True)
-    rates = make_sets(out, models, args.variants, args.train_frames, args.test_frames, args.workers)
-    for d in out.glob("t*_*"):
+    rates = make_sets(out, models, args.variants, args.held_out, args.train_frames, args.test_frames, args.workers)
+    for d in [*out.glob("train_*"), *out.glob("test_*")]:
         if not (d / "models").exists():
             shutil.copytree(models, d / "models")
     for shading, r in rates.items():
@@ -152,7 +157,7 @@ def main() -> None:
         for trained in args.variants:
             ckpt, secs = train_one(out, trained, seed, args.steps)
             print(f"trained on {trained}, seed {seed}: {secs:.0f} s (load {os.getloadavg()[0]:.1f})", flush=True)
-            for tested in HELD_OUT:
+            for tested in args.held_out:
                 res = validate_on(ckpt, out / f"test_{tested}")
                 rows = [r for r in rows if (r["trained on"], r["seed"], r["held out"]) != (trained, seed, tested)]
                 rows.append({"trained on": trained, "seed": seed, "held out": tested, **res})

@@ -19,6 +19,9 @@ from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
                    "pbr: pyrender's physically based multisampled colour plus a second pass (slower).")
 @click.option("--antialias", type=click.IntRange(min=1), default=1, show_default=True,
               help="phong: supersample the colour NxN per pixel (odd N; labels, depth, vertex map unblended).")
+@click.option("--specular", type=(click.FloatRange(min=0.0), click.FloatRange(min=0.0)), default=(0.0, 0.08),
+              show_default=True, metavar="MIN MAX",
+              help="phong: each frame's specular strength drawn from [MIN, MAX] (0 0: matte; 0.04: plastics).")
 @click.option("--duplicates", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
               help="Chance that each object of a scene gets a second instance (repeated cls_indexes, -instance.png).")
 @click.option("--noise/--no-noise", default=False, show_default=True, help="Structured-light depth noise.")
@@ -33,7 +36,7 @@ from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
 @click.option("--force", is_flag=True, help="Where the options or input files changed since OUT's frames were made: "
                                             "discard them and make the set again (without it such a rerun is refused).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplicates, noise, vertmap, backgrounds,
+def synth(n, out, models, workers, seed, only, mode, shading, antialias, specular, duplicates, noise, vertmap, backgrounds,
           distractor_models, camera, bop_out, ray_address, force, quiet) -> None:
     """Render N random cluttered scenes of the object models as YCB-Video data_syn frames (resumable)."""
     from synth.compose import FrameConfig
@@ -43,7 +46,8 @@ def synth(n, out, models, workers, seed, only, mode, shading, antialias, duplica
 
     frame = FrameConfig(camera=load_camera(camera) if camera else YCBV_CAMERA_UW, scene=SceneConfig(mode=mode, duplicates=duplicates),
                         depth_noise=DepthNoise() if noise else None, vertmap=vertmap, backgrounds=backgrounds,
-                        shading=shading, antialias=antialias, distractor_models=distractor_models)
+                        shading=shading, antialias=antialias, specular=tuple(specular),
+                        distractor_models=distractor_models)
     cfg = SynthConfig(n=n, out=out, frame=frame, models=models, seed=seed, workers=workers)
     made = run_synth(cfg, only=only, progress=not quiet, ray_address=ray_address, force=force)
     click.echo(f"made {len(made)} frames; {out}/data_syn holds the set of {n}")

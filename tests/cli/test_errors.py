@@ -137,6 +137,15 @@ def test_output_path_that_is_a_file_is_one_line_and_code_2(capsys, video, tmp_pa
     assert out.read_text() == "keep me"
 
 
+@pytest.mark.parametrize("low, high, message", [("0.2", "0.1", "specular"), ("-0.1", "0.1", "--specular")])
+def test_synth_specular_range_is_checked(capsys, video, tmp_path, low, high, message):
+    """A reversed or negative --specular range is one error line, code 2, and nothing is made."""
+    out = tmp_path / "syn"
+    code, err = run_cli(capsys, "synth", "--models", video / "models", "--out", out, "--n", "1", "--specular", low, high)
+    assert code == 2 and message in err and "Traceback" not in err, err
+    assert not (out / "data_syn").exists()
+
+
 def test_os_errors_map_to_the_codes():
     assert error_from_os_error(FileNotFoundError(errno.ENOENT, "No such file", "/x/y")).exit_code == 3
     assert error_from_os_error(PermissionError(errno.EACCES, "Permission denied", "/ro")).exit_code == 2
