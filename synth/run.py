@@ -98,13 +98,33 @@ def check_disk(cfg: SynthConfig, n_frames: int) -> None:
             + (" (--vertmap adds about 0.9 MB a frame)" if cfg.frame.vertmap else ""))
 
 
+PHONG_ONLY = ("specular", "shininess", "antialias")  # FrameConfig options the pbr shading does not use
+
+
 def _config_record(cfg: SynthConfig) -> dict:
     """The parts of the config that define the frames (n and workers may change between runs)."""
-    rec = to_jsonable(cfg)
-    rec.pop("n")
-    rec.pop("workers")
-    rec.pop("out")
+    return _frames_record(to_jsonable(cfg))
+
+
+def _frames_record(rec: dict) -> dict:
+    """A config record (synth_config.json's "config") without what does not change the frames: n, workers,
+    out, and with pbr shading the phong-only options (so a new phong default leaves pbr sets valid)."""
+    rec = {k: v for k, v in rec.items() if k not in ("n", "workers", "out")}
+    frame = rec.get("frame")
+    if isinstance(frame, dict) and frame.get("shading") != "phong":
+        rec["frame"] = {k: v for k, v in frame.items() if k not in PHONG_ONLY}
     return rec
+
+
+def _stored_record(out: Path) -> dict | None:
+    """The frames record of OUT/synth_config.json, None where there is none."""
+    prov = out / "synth_config.json"
+    if not prov.is_file():
+        return None
+    try:
+        return _frames_record(json.loads(prov.read_text())["config"])
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise BadInputError(prov, "unreadable synth_config.json; use a new output folder") from None
 
 
 def prepare_output(cfg: SynthConfig) -> Path:
@@ -112,17 +132,10 @@ def prepare_output(cfg: SynthConfig) -> Path:
     root made with a different config."""
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    record = _config_record(cfg)
-    prov = out / "synth_config.json"
-    if prov.is_file():
-        try:
-            old = json.loads(prov.read_text())["config"]
-        except (json.JSONDecodeError, KeyError):
-            raise BadInputError(prov, "unreadable synth_config.json; use a new output folder") from None
-        old = {k: v for k, v in old.items() if k not in ("n", "workers", "out")}
-        if old != record:
-            raise BadInputError(out, "was made with a different synth config; resume with the same options, rerun with "
-                                     "--force to redo every frame, or use a new folder")
+    old = _stored_record(out)
+    if old is not None and old != _config_record(cfg):
+        raise BadInputError(out, "was made with a different synth config; resume with the same options, rerun with "
+                                 "--force to redo every frame, or use a new folder")
     if cfg.models is None:
         from ycbvideo.models.proxies import ensure_proxies
 
@@ -133,7 +146,7 @@ def prepare_output(cfg: SynthConfig) -> Path:
     distractor_models(cfg.frame.distractor_models, targets)  # and for distractors that are targets
     objects = targets.objects
     attach_object_set(out, models_dir, objects)  # classes.txt and models/ of the set; refuses another set's root
-    write_provenance(prov, cfg, seed=cfg.seed, seed_rule="frame_seed(seed, index) = SeedSequence([seed, index]).generate_state(1)[0]",
+    write_provenance(out / "synth_config.json", cfg, seed=cfg.seed, seed_rule="frame_seed(seed, index) = SeedSequence([seed, index]).generate_state(1)[0]",
                      object_set=objects.to_json())
     return models_dir
 
@@ -308,6 +321,8 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
         remove_temporaries(cfg.out)
         digests = input_digests(cfg)
         changed = changed_inputs(cfg.out, digests)
+        if "config" in changed and _stored_record(Path(cfg.out)) == _config_record(cfg):
+            changed.remove("config")  # digested by an older version with options that do not change the frames
         if changed and not force:
             raise refuse_changed(cfg.out, changed, "every frame")
         if changed or force:

@@ -89,3 +89,36 @@ def test_changed_models_are_refused_naming_force_and_force_redoes_the_set(tmp_pa
     assert sorted(run_synth(cfg, progress=False, force=True)) == [0, 1]
     assert run_synth(cfg, progress=False) == []  # the new inputs are recorded
     assert_complete_set(Path(cfg.out), 2, seed=3)
+
+
+def test_phong_options_change_phong_sets_only(tmp_path, primitive_models, small_camera):
+    """A pbr set does not depend on the phong-only options (specular, shininess, antialias): another value
+    resumes it, also where its manifest and synth_config.json were written with them (older versions);
+    a phong set made with another specular range is refused."""
+    from dataclasses import replace
+
+    from ycbvideo.resume import MANIFEST_NAME, digest, read_manifest
+    from ycbvideo.provenance import to_jsonable
+
+    frame = FrameConfig(load_camera(small_camera), SceneConfig(max_distractors=0), min_visible_pixels=1, shading="pbr")
+    cfg = SynthConfig(n=1, out=str(tmp_path / "pbr"), frame=frame, models=str(primitive_models), seed=4, workers=1)
+    assert run_synth(cfg, progress=False) == [0]
+    other = replace(cfg, n=2, frame=replace(frame, specular=(0.0, 0.2), shininess=(4.0, 8.0)))
+    assert run_synth(other, progress=False) == [1]
+    # as an older version left it: the full record, phong-only options included, digested and stored
+    full = {k: v for k, v in to_jsonable(cfg).items() if k not in ("n", "workers", "out")}
+    full["frame"]["specular"] = [0.0, 0.2]
+    out = Path(cfg.out)
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
+    manifest["inputs"]["config"] = digest(full)
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest))
+    prov = json.loads((out / "synth_config.json").read_text())
+    prov["config"]["frame"]["specular"] = [0.0, 0.2]
+    (out / "synth_config.json").write_text(json.dumps(prov))
+    assert run_synth(replace(cfg, n=3), progress=False) == [2]
+    assert read_manifest(out)["config"] != digest(full)  # recorded anew, without the phong-only options
+
+    phong = replace(cfg, out=str(tmp_path / "phong"), frame=replace(frame, shading="phong"))
+    assert run_synth(phong, progress=False) == [0]
+    with pytest.raises(BadInputError, match=r"config changed since"):
+        run_synth(replace(phong, frame=replace(phong.frame, specular=(0.0, 0.2))), progress=False)
