@@ -105,7 +105,10 @@ def _earlier_rows(path: Path) -> list[dict]:
 
 
 def summary(rows: list[dict]) -> str:
-    """Markdown: one line per run, then the mean and the range over the seeds per (trained on, held out)."""
+    """Markdown: one line per run, then the mean and the range over the seeds per (trained on, held out);
+    in the order of VARIANTS, then seeds."""
+    order = {name: i for i, name in enumerate(VARIANTS)}
+    rows = sorted(rows, key=lambda r: (order[r["trained on"]], r["seed"], order[r["held out"]]))
     lines = ["| trained on | seed | held-out frames | seg. IoU | ADD-S AUC | ADD(-S) AUC | detected / instances |",
              "|---|---:|---|---:|---:|---:|---:|"]
     for r in rows:
