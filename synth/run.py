@@ -321,7 +321,7 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
         remove_temporaries(cfg.out)
         digests = input_digests(cfg)
         changed = changed_inputs(cfg.out, digests)
-        if "config" in changed and _stored_record(Path(cfg.out)) == _config_record(cfg):
+        if "config" in changed and not force and _stored_record(Path(cfg.out)) == _config_record(cfg):
             changed.remove("config")  # digested by an older version with options that do not change the frames
         if changed and not force:
             raise refuse_changed(cfg.out, changed, "every frame")
