@@ -66,6 +66,7 @@ def make_sets(out: Path, models: Path, variants: list[str], held_out: list[str],
 
 def train_one(out: Path, variant: str, seed: int, steps: int) -> tuple[Path, float]:
     """The demo's training run on one variant's set with one training seed; (latest checkpoint, seconds)."""
+    from posecnn.predict import read_checkpoint_state
     from posecnn.train import TrainConfig, train
 
     run = out / f"training_{variant}_seed{seed}"
@@ -74,15 +75,9 @@ def train_one(out: Path, variant: str, seed: int, steps: int) -> tuple[Path, flo
     cfg = TrainConfig(data=str(out / f"train_{variant}"), out=str(run), network="cpu", steps=steps, batch_size=2,
                       lr=0.01, warmup_steps=50, checkpoint_every=100, val_every=0, val_frames=0, synthetic_ratio=1.0,
                       seed=seed)
-    if not (latest.is_file() and _checkpoint_step(latest) >= steps):
+    if not (latest.is_file() and int(read_checkpoint_state(latest)["step"]) >= steps):
         train(cfg, resume=latest.is_file(), progress=False)
     return latest, time.perf_counter() - t0
-
-
-def _checkpoint_step(path: Path) -> int:
-    import torch
-
-    return int(torch.load(path, map_location="cpu", weights_only=False).get("step", 0))
 
 
 def validate_on(checkpoint: Path, test_root: Path) -> dict:

@@ -8,6 +8,7 @@ config and the frame's seed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -63,6 +64,8 @@ class FrameConfig:
     shininess: tuple[float, float] = (8.0, 64.0)
     antialias: int = 1
     distractor_models: str | None = None
+
+    PHONG_ONLY: ClassVar[tuple[str, ...]] = ("specular", "shininess", "antialias")  # unused by "pbr"
 
     def __post_init__(self) -> None:
         from ycbvideo.errors import BadInputError

@@ -98,9 +98,6 @@ def check_disk(cfg: SynthConfig, n_frames: int) -> None:
             + (" (--vertmap adds about 0.9 MB a frame)" if cfg.frame.vertmap else ""))
 
 
-PHONG_ONLY = ("specular", "shininess", "antialias")  # FrameConfig options the pbr shading does not use
-
-
 def _config_record(cfg: SynthConfig) -> dict:
     """The parts of the config that define the frames (n and workers may change between runs)."""
     return _frames_record(to_jsonable(cfg))
@@ -112,7 +109,7 @@ def _frames_record(rec: dict) -> dict:
     rec = {k: v for k, v in rec.items() if k not in ("n", "workers", "out")}
     frame = rec.get("frame")
     if isinstance(frame, dict) and frame.get("shading") != "phong":
-        rec["frame"] = {k: v for k, v in frame.items() if k not in PHONG_ONLY}
+        rec["frame"] = {k: v for k, v in frame.items() if k not in FrameConfig.PHONG_ONLY}
     return rec
 
 
