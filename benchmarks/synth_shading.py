@@ -27,6 +27,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -121,6 +123,35 @@ def summary(rows: list[dict]) -> str:
             v = [r.get(key, float("nan")) for r in rs]
             cells.append(f"{sum(v) / len(v):.1f} ({min(v):.1f}-{max(v):.1f})")
         lines.append(f"| {trained} | {tested} | {len(rs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines + ["", paired_against(rows, "pbr")])
+
+
+def paired_against(rows: list[dict], reference: str) -> str:
+    """Markdown: each variant minus ``reference`` on the same held-out set, paired by training seed (the
+    seed fixes the initial weights and the frame order, so a pair differs only in the frames' look): the
+    mean difference, its standard deviation over the seeds, how many seeds the variant scored lower in, and
+    the two-sided p of a paired t-test (None below 3 pairs)."""
+    from scipy.stats import ttest_rel
+
+    by_key = {(r["trained on"], r["held out"], r["seed"]): r for r in rows}
+    lines = [f"| trained on, minus {reference} | held-out frames | seeds | seg. IoU diff mean (sd) | lower in |"
+             " p | ADD-S AUC diff mean (sd) | lower in | p |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    pairs: dict[tuple[str, str], list[tuple[dict, dict]]] = {}
+    for (trained, tested, seed), r in by_key.items():
+        ref = by_key.get((reference, tested, seed))
+        if trained != reference and ref is not None:
+            pairs.setdefault((trained, tested), []).append((r, ref))
+    order = {name: i for i, name in enumerate(VARIANTS)}
+    for (trained, tested), ps in sorted(pairs.items(), key=lambda kv: (order[kv[0][0]], order[kv[0][1]])):
+        cells = []
+        for key in ("seg_iou", "adds_auc"):
+            a = np.array([r[key] for r, _ in ps])
+            b = np.array([ref[key] for _, ref in ps])
+            d = a - b
+            p = f"{ttest_rel(a, b).pvalue:.3f}" if len(d) >= 3 else "None"
+            sd = f"{d.std(ddof=1):.1f}" if len(d) >= 2 else "-"
+            cells += [f"{d.mean():+.1f} ({sd})", f"{int((d < 0).sum())} / {len(d)}", p]
+        lines.append(f"| {trained} | {tested} | {len(ps)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

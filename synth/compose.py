@@ -37,14 +37,15 @@ class FrameConfig:
         backgrounds: a folder of the user's images for the background, or None (procedural).
         min_visible_pixels: objects with fewer visible pixels are left out of the annotation.
         library_seed: seed of the distractor and table libraries.
-        shading: "phong": every output of a frame from one render pass (Blinn-Phong colour; see
-            ycbvideo.render); "pbr": pyrender's physically based, multisampled colour and a second pass
-            for the rest (the look of earlier versions, several times slower on a CPU).
-        specular: "phong": each frame's specular strength (the white Blinn-Phong lobe's share of the
-            light, normalised) is drawn uniformly from this (min, max); (0, 0) is matte. The default
-            (0, 0.08) is centred on 0.04, the normal-incidence reflectance of plastics, paper and glass
-            (the F0 of pyrender's PBR dielectrics); up to 0.2 washes the textures out (benchmarks/RESULTS.md,
-            "Training on each shading").
+        shading: "phong": every output of a frame from one render pass (pyrender's matte look without
+            multisampling, plus the optional Blinn-Phong lobe; see ycbvideo.render); "pbr": pyrender's
+            physically based, multisampled colour and a second pass for the rest (several times slower on a
+            CPU).
+        specular: "phong": each frame's strength of the optional white Blinn-Phong lobe (its share of the
+            light, normalised), drawn uniformly from this (min, max), for randomised highlights. The default
+            (0, 0) leaves it out: the frames then look like "pbr" frames (the matte dielectric's own GGX
+            highlight), which is what the training comparison in benchmarks/RESULTS.md ("Training on each
+            shading") measures; 0.2 washes the textures out.
         shininess: "phong": each frame's Blinn-Phong exponent, drawn log-uniformly from this (min, max).
         antialias: "phong": colour supersampled antialias x antialias per pixel (odd; 1 = off, the
             default); labels, depth and vertex map are never blended.
@@ -60,7 +61,7 @@ class FrameConfig:
     min_visible_pixels: int = 50
     library_seed: int = 0
     shading: Shading = "phong"
-    specular: tuple[float, float] = (0.0, 0.08)
+    specular: tuple[float, float] = (0.0, 0.0)
     shininess: tuple[float, float] = (8.0, 64.0)
     antialias: int = 1
     distractor_models: str | None = None

@@ -64,45 +64,55 @@ def test_both_shadings_give_the_same_annotation_at_640x480(scene_renderer):
 
 
 def test_phong_frames_vary_their_specular_per_scene_and_keep_their_seed(scene_renderer):
+    from dataclasses import replace
+
     sr = scene_renderer
-    looks = [sr.shading_of(sr.scene(frame_seed(11, i))) for i in range(6)]
+    assert sr.cfg.specular == (0.0, 0.0)  # the default: no Blinn-Phong lobe, the look of "pbr"
+    default = sr.cfg
+    sr.cfg = replace(default, specular=(0.0, 0.1))
+    try:
+        looks = [sr.shading_of(sr.scene(frame_seed(11, i))) for i in range(6)]
+        again = sr.make_frame(frame_seed(11, 0))
+        np.testing.assert_array_equal(again.rgb, sr.make_frame(frame_seed(11, 0)).rgb)  # one seed, one frame
+    finally:
+        sr.cfg = default
     assert all(look["shading"] == "phong" for look in looks)
     specular = [look["specular"] for look in looks]
-    assert sr.cfg.specular == (0.0, 0.08)  # the default: about a dielectric's reflectance of 0.04
-    assert len(set(specular)) == 6 and all(0.0 <= s <= 0.08 for s in specular)
+    assert len(set(specular)) == 6 and all(0.0 <= s <= 0.1 for s in specular)
     assert all(8.0 <= look["shininess"] <= 64.0 for look in looks)
-    again = sr.make_frame(frame_seed(11, 0))
-    np.testing.assert_array_equal(again.rgb, sr.make_frame(frame_seed(11, 0)).rgb)  # one seed, one frame
 
 
-def _washed_out(sr: SceneRenderer, seeds: range) -> tuple[float, float]:
-    """Over the frames of ``seeds``: (phong minus pbr mean grey level, phong minus pbr share of pixels with a
-    clipped channel) on the objects, away from their silhouettes."""
+def _colour_against_pbr(sr: SceneRenderer, seeds: range) -> tuple[float, float, float]:
+    """Over the frames of ``seeds``, on the objects away from their silhouettes: phong minus pbr mean grey
+    level, their mean absolute difference (grey levels, per channel) and phong minus pbr share of pixels
+    with a clipped channel."""
     from scipy.ndimage import binary_erosion
 
-    grey, clipped = [], []
+    grey, absolute, clipped = [], [], []
     for i in seeds:
         two, one = render_both(sr, frame_seed(23, i))
         on = binary_erosion((one.label > 0) & (two.label > 0), iterations=2)
         a, b = two.rgb[on].astype(float), one.rgb[on].astype(float)
         grey.append(b.mean() - a.mean())
+        absolute.append(np.abs(b - a).mean())
         clipped.append((b >= 254).any(axis=1).mean() - (a >= 254).any(axis=1).mean())
-    return float(np.mean(grey)), float(np.mean(clipped))
+    return float(np.mean(grey)), float(np.mean(absolute)), float(np.mean(clipped))
 
 
-def test_default_specular_keeps_phong_frames_as_bright_as_pbr(scene_renderer):
-    """The default specular range keeps phong frames within a few grey levels of pbr's; strong specular (the
-    old range reached 0.2) washes the objects out: brighter, with more clipped pixels (on the 300-frame
-    training sets of benchmarks/synth_shading.py the old range gave +9 grey levels, +9 % clipped pixels)."""
+def test_default_phong_colour_matches_pbr_and_strong_specular_washes_it_out(scene_renderer):
+    """By default the one-pass colour is pyrender's matte dielectric without multisampling: within a few
+    grey levels of "pbr" pixel by pixel (away from silhouettes, where only multisampling differs), as bright,
+    as often clipped. The optional Blinn-Phong lobe at 0.2 (the default until 2026-12-22 reached it) washes
+    the objects out: brighter, more clipped pixels."""
     from dataclasses import replace
 
     sr = scene_renderer
-    grey, clipped = _washed_out(sr, range(6))
-    assert abs(grey) < 8, (grey, clipped)
+    grey, absolute, clipped = _colour_against_pbr(sr, range(6))
+    assert abs(grey) < 1.5 and absolute < 3.0 and abs(clipped) < 0.01, (grey, absolute, clipped)
     default = sr.cfg
     sr.cfg = replace(default, specular=(0.15, 0.2))
     try:
-        strong_grey, strong_clipped = _washed_out(sr, range(6))
+        strong_grey, _, strong_clipped = _colour_against_pbr(sr, range(6))
     finally:
         sr.cfg = default
     assert strong_grey > grey + 6 and strong_clipped > clipped + 0.03, (strong_grey, strong_clipped)

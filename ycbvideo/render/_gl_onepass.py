@@ -7,7 +7,7 @@ fixed the platform, and use it inside the OpenGL context of the Renderer's pyren
 One framebuffer with four colour attachments, all written by one fragment shader run per pixel:
 
 ====  ============  ==========================================================================
-0     RGBA8         shaded colour (Blinn-Phong, textures, ambient + lights), gamma 2
+0     RGBA8         shaded colour (textures, ambient + lights, see Shading), gamma 2.2
 1     R32I          instance id (the id the caller gives each draw; 0 = nothing drawn)
 2     R32F          depth (m) along the OpenCV optical axis, 0 = nothing drawn
 3     RGBA32F       object-frame coordinates (m) of the surface (the vertex map), rgb
@@ -22,15 +22,21 @@ Rows: the projection is flipped vertically (``ROWS_TOP_FIRST``), so that ``glRea
 row 0 (the top, v = 0) first and no copy is needed to flip the images; the flip reverses the winding of
 every triangle on screen, hence ``glFrontFace(GL_CW)`` when back faces are culled.
 
-Shading (the look of ``shading="phong"``), in linear RGB: ``albedo * (ambient + sum_lights radiance *
-max(n.l, 0) / pi) + sum_lights specular * (s + 8) / (8 pi) * (n.h)^s * radiance * max(n.l, 0)``, with
-albedo = material base colour x vertex colour x decoded texture, normals facing the camera (two-sided).
-pyrender's PBR shader uses the same units for light intensities, so the two looks are about as bright.
-Chosen for llvmpipe, where every instruction of a fragment costs CPU time (measured on a 640 x 480 synth
-frame: 38 -> 25 ms of CPU a frame): textures and output use gamma 2 (``c * c`` after filtering, ``sqrt``
-before writing) instead of sRGB formats; ``(n.h)^s`` is Schlick's rational ``t / (s - s t + t)`` (no pow);
-mipmaps are sampled bilinearly from the nearest level; the light loops are unrolled (one program per number
-of directional and point lights and specular on/off, compiled on first use).
+Shading (the look of ``shading="phong"``), in linear RGB, per pixel: ``v_color * (albedo * ambient + sum_lights
+radiance * max(n.l, 0) * matte(n, v, l)) + sum_lights radiance * max(n.l, 0) * specular * (s + 8) / (8 pi) *
+(n.h)^s``, with albedo = material base colour x decoded texture and normals facing the camera (two-sided).
+``matte`` is the BRDF pyrender's PBR shader gives the material every Renderer mesh has (``pyrender_mesh``: a
+dielectric, metallic 0, roughness 0.8): Lambert diffuse ``(1 - F) (1 - 0.04) albedo / pi`` plus a GGX lobe
+``F G D / (4 n.l n.v)``, Schlick's Fresnel ``F`` with F0 = 0.04, Smith-Schlick ``G`` with k = (0.8 + 1)^2 / 8,
+GGX ``D`` with alpha = 0.8^2. So the one-pass colour is the "pbr" colour without its multisampling (measured
+on 24 synth frames at 320 x 240: 1.6 grey levels mean absolute difference on object pixels, the same share of
+clipped pixels); the Blinn-Phong lobe on top is optional (``specular`` = 0 leaves it out of the program), for
+randomising highlights. Textures are sampled trilinearly from their mipmaps, like pyrender's.
+Chosen for llvmpipe, where every instruction of a fragment costs CPU time: no ``pow``. Texture decoding is a
+cubic fitted to the sRGB curve (at most 1.4 grey levels off after encoding), output encoding ``c^(1/2.2)``
+(pyrender's) is fitted with two square roots (at most 0.0021 off), ``(n.h)^s`` is Schlick's rational
+``t / (s - s t + t)``, ``(1 - v.h)^5`` is multiplied out, and the light loops are unrolled (one program per
+number of directional and point lights and specular on/off, compiled on first use).
 """
 
 from __future__ import annotations
@@ -101,15 +107,39 @@ uniform float u_specular_norm;  // specular strength x (s + 8) / (8 pi)
 uniform float u_shininess;
 #endif
 const float INV_PI = 0.3183098861837907;
+const float F0 = 0.04;  // a dielectric's reflectance at normal incidence
+const float SMITH_K = 0.405;  // Smith-Schlick k of roughness 0.8: (0.8 + 1)^2 / 8
+const float ALPHA2 = 0.4096;  // GGX alpha^2, alpha = roughness^2 = 0.64
 
-vec3 shade(vec3 n, vec3 v, vec3 l, vec3 radiance, vec3 albedo) {
+// BRDF x max(n.l, 0) of the matte dielectric (module docstring); n.v >= 0.001
+vec3 matte(vec3 n, vec3 v, vec3 l, float nv, vec3 albedo) {
     float nl = max(dot(n, l), 0.0);
-    vec3 c = albedo * INV_PI;
+    vec3 h = normalize(l + v);
+    float nh = max(dot(n, h), 0.0);
+    float m = 1.0 - max(dot(v, h), 0.0);
+    float m2 = m * m;
+    float F = F0 + (1.0 - F0) * (m2 * m2 * m);
+    float G = nl / (nl * (1.0 - SMITH_K) + SMITH_K) * nv / (nv * (1.0 - SMITH_K) + SMITH_K);
+    float d = nh * nh * (ALPHA2 - 1.0) + 1.0;
+    float D = ALPHA2 * INV_PI / (d * d);
+    return nl * ((1.0 - F) * (1.0 - F0) * INV_PI * albedo + vec3(F * G * D / (4.0 * nl * nv + 0.001)));
+}
+
 #ifdef SPECULAR
+// the white Blinn-Phong lobe x max(n.l, 0)
+float blinn(vec3 n, vec3 v, vec3 l) {
     float t = max(dot(n, normalize(l + v)), 0.0);
-    c += vec3(u_specular_norm * t / (u_shininess - u_shininess * t + t));  // Schlick's (n.h)^s, no pow
+    return max(dot(n, l), 0.0) * u_specular_norm * t / (u_shininess - u_shininess * t + t);  // Schlick's (n.h)^s
+}
 #endif
-    return radiance * (nl * c);
+
+vec3 srgb_to_linear(vec3 t) {  // cubic fit, exact at 0 and 1
+    return t * (0.05030006 + t * (0.53891728 + t * 0.41078266));
+}
+
+vec3 linear_to_display(vec3 c) {  // c^(1/2.2) from two square roots, exact at 0 and 1
+    vec3 s = sqrt(c);
+    return 0.99957240 * s + 0.07248830 * sqrt(s) - 0.07206070 * c;
 }
 #endif
 
@@ -118,23 +148,34 @@ void main() {
     o_depth = v_cam.z;
     o_vertmap = vec4(v_obj, 1.0);
 #ifdef SHADED
-    vec3 tex = texture(u_texture, v_uv).rgb;
-    vec3 albedo = u_base_color.rgb * v_color.rgb * (tex * tex);  // gamma-2 decode
+    vec3 albedo = u_base_color.rgb * srgb_to_linear(texture(u_texture, v_uv).rgb);
     vec3 v = normalize(-v_cam);
     vec3 n = normalize(v_normal);
     n = dot(n, v) < 0.0 ? -n : n;
+    float nv = max(dot(n, v), 0.001);
     vec3 c = albedo * u_ambient;
+    vec3 s = vec3(0.0);  // the white lobe, not tinted by vertex colours
 #if N_DIRECTIONAL > 0
-    for (int i = 0; i < N_DIRECTIONAL; ++i) c += shade(n, v, u_dir_towards[i], u_dir_radiance[i], albedo);
+    for (int i = 0; i < N_DIRECTIONAL; ++i) {
+        c += u_dir_radiance[i] * matte(n, v, u_dir_towards[i], nv, albedo);
+#ifdef SPECULAR
+        s += blinn(n, v, u_dir_towards[i]) * u_dir_radiance[i];
+#endif
+    }
 #endif
 #if N_POINT > 0
     for (int i = 0; i < N_POINT; ++i) {
         vec3 d = u_point_position[i] - v_cam;
         float inv_d2 = 1.0 / max(dot(d, d), 1e-8);
-        c += shade(n, v, d * sqrt(inv_d2), u_point_radiance[i] * inv_d2, albedo);
+        vec3 l = d * sqrt(inv_d2);
+        vec3 radiance = u_point_radiance[i] * inv_d2;
+        c += radiance * matte(n, v, l, nv, albedo);
+#ifdef SPECULAR
+        s += blinn(n, v, l) * radiance;
+#endif
     }
 #endif
-    o_color = vec4(sqrt(clamp(c, 0.0, 1.0)), 1.0);  // gamma-2 encode
+    o_color = vec4(linear_to_display(clamp(c * v_color.rgb + s, 0.0, 1.0)), 1.0);
 #else
     o_color = vec4(0.0);
 #endif
@@ -211,7 +252,7 @@ def _texture(image: np.ndarray, wrap_s: int, wrap_t: int) -> int:
     gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGBA8, data.shape[1], data.shape[0], 0, gl.GL_RGBA,
                     gl.GL_UNSIGNED_BYTE, data)
     gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_NEAREST)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_S, wrap_s)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_WRAP_T, wrap_t)
