@@ -15,13 +15,13 @@ from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
 @click.option("--mode", type=click.Choice(["clutter", "flying"]), default="clutter", show_default=True,
               help="clutter: objects resting on a table, touching; flying: PoseCNN's random poses in front of the camera.")
 @click.option("--shading", type=click.Choice(["phong", "pbr"]), default="phong", show_default=True,
-              help="phong: every output of a frame from one render pass (Blinn-Phong, random specular); "
+              help="phong: every output of a frame from one render pass (pbr's matte look, not multisampled); "
                    "pbr: pyrender's physically based multisampled colour plus a second pass (slower).")
 @click.option("--antialias", type=click.IntRange(min=1), default=1, show_default=True,
               help="phong: supersample the colour NxN per pixel (odd N; labels, depth, vertex map unblended).")
-@click.option("--specular", type=(click.FloatRange(min=0.0), click.FloatRange(min=0.0)), default=(0.0, 0.08),
+@click.option("--specular", type=(click.FloatRange(min=0.0), click.FloatRange(min=0.0)), default=(0.0, 0.0),
               show_default=True, metavar="MIN MAX",
-              help="phong: each frame's specular strength drawn from [MIN, MAX] (0 0: matte; 0.04: plastics).")
+              help="phong: each frame's extra Blinn-Phong highlight drawn from [MIN, MAX] (0 0: none, the look of pbr).")
 @click.option("--duplicates", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
               help="Chance that each object of a scene gets a second instance (repeated cls_indexes, -instance.png).")
 @click.option("--noise/--no-noise", default=False, show_default=True, help="Structured-light depth noise.")

@@ -131,7 +131,8 @@ class Renderer:
     - "pbr" (two passes, pyrender): geometric outputs (depth, label, masks, vertex map) from one flat,
       non-multisampled pass that samples every pixel at its centre; colour from a separate physically
       based, 4x multisampled pass, run only when asked for.
-    - "phong" (one pass, ``_gl_onepass``): colour (Blinn-Phong with the textures), instance ids, depth and
+    - "phong" (one pass, ``_gl_onepass``): colour (pyrender's matte PBR look with the textures, not
+      multisampled, plus an optional Blinn-Phong highlight), instance ids, depth and
       the vertex map from one draw into four render targets, every pixel sampled once at its centre, read
       back once. The geometric outputs agree with "pbr"'s (same pixel-centre sampling; depth and vertex
       map are interpolated exactly instead of read from the 24-bit depth buffer). Colour is not
@@ -268,7 +269,8 @@ class Renderer:
             scenery: (key, T_cam_from_mesh) pairs of scenery meshes given at construction.
             shading: "pbr" (two passes) or "phong" (one pass), see the class docstring; the renderer's
                 ``shading`` where None.
-            specular, shininess: "phong" only: Blinn-Phong specular strength (0 = matte) and exponent.
+            specular, shininess: "phong" only: strength of the extra white Blinn-Phong lobe (0 = none, the
+                look of "pbr") and its exponent.
             antialias: "phong" only: colour supersampled antialias x antialias times per pixel (an odd
                 number; 1 = off). The geometric outputs are the centre samples, i.e. exactly those of
                 antialias = 1: labels are never blended.
