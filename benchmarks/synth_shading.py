@@ -32,8 +32,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-# name -> FrameConfig options; "phong" is the default look. The specular ranges: the default (0, 0.08), and
-# (0, 0.2), the default until 2026-12-22 (the frames of the first runs of this benchmark).
+# name -> FrameConfig options; "phong" is the default look (since 2026-12-22 pyrender's matte BRDF in one pass, no
+# extra highlight). The extra Blinn-Phong highlight: (0, 0.2) was the default range before, with another shader
+# (the frames of the runs archived in out/synth_shading/archive_2026-12-22_blinn-phong).
 VARIANTS = {"phong": {}, "pbr": {"shading": "pbr"}, "phong-aa3": {"antialias": 3},
             "phong-spec0.2": {"specular": (0.0, 0.2)}, "phong-spec0.2-aa3": {"specular": (0.0, 0.2), "antialias": 3}}
 
