@@ -427,6 +427,7 @@ def test_open_pose_tool_needs_objects(tv, tmp_path):
 
 def test_cli_serves_until_interrupted(tv, tmp_path):
     """`ycbv annotate-tool` prints the URL and the ssh -L hint, answers the API, and stops on Ctrl-C."""
+    wait_s = 300  # bounds on waits only: the first request opens the session, slow on a loaded 2-core machine
     (tv.video / "objects.txt").write_text(f"{BOX}\n")
     try:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYOPENGL_PLATFORM": "egl"}
@@ -440,17 +441,17 @@ def test_cli_serves_until_interrupted(tv, tmp_path):
             assert first.startswith("pose tool: http://localhost:"), (first, proc.stderr.read() if proc.poll() else "")
             port = int(first.split(":")[-1].strip(" /\n"))
             assert f"ssh -L {port}:localhost:{port} " in second
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=60) as r:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=wait_s) as r:
                 assert [o["name"] for o in json.loads(r.read())["objects"]] == [BOX]
             # the printed token lets a script POST
             third = proc.stdout.readline()
             token = third.rsplit("X-Ycbv-Token: ", 1)[1].strip(" '\n")
             req = urllib.request.Request(f"http://127.0.0.1:{port}/api/clear", data=json.dumps({"object": BOX}).encode(),
                                          headers={"Content-Type": "application/json", "X-Ycbv-Token": token})
-            with urllib.request.urlopen(req, timeout=60) as r:
+            with urllib.request.urlopen(req, timeout=wait_s) as r:
                 assert r.status == 200
             proc.send_signal(signal.SIGINT)
-            out, err = proc.communicate(timeout=60)
+            out, err = proc.communicate(timeout=wait_s)
         finally:
             if proc.poll() is None:
                 proc.kill()
