@@ -29,7 +29,7 @@ radiance * max(n.l, 0) * matte(n, v, l)) + sum_lights radiance * max(n.l, 0) * s
 dielectric, metallic 0, roughness 0.8): Lambert diffuse ``(1 - F) (1 - 0.04) albedo / pi`` plus a GGX lobe
 ``F G D / (4 n.l n.v)``, Schlick's Fresnel ``F`` with F0 = 0.04, Smith-Schlick ``G`` with k = (0.8 + 1)^2 / 8,
 GGX ``D`` with alpha = 0.8^2. So the one-pass colour is the "pbr" colour without its multisampling (measured
-on 24 synth frames at 320 x 240: 1.6 grey levels mean absolute difference on object pixels, the same share of
+on 24 synth frames at 320 x 240: 1.4 grey levels mean absolute difference on object pixels, the same share of
 clipped pixels); the Blinn-Phong lobe on top is optional (``specular`` = 0 leaves it out of the program), for
 randomising highlights. Textures are sampled trilinearly from their mipmaps, like pyrender's.
 Chosen for llvmpipe, where every instruction of a fragment costs CPU time: no ``pow``. Texture decoding is a
