@@ -102,11 +102,15 @@ def _earlier_rows(path: Path) -> list[dict]:
     return [r for r in json.loads(path.read_text()) if "seed" in r]
 
 
+def _rank(variant: str) -> int:
+    """A variant's place in VARIANTS (the order of the tables)."""
+    return list(VARIANTS).index(variant)
+
+
 def summary(rows: list[dict]) -> str:
     """Markdown: one line per run, then the mean and the range over the seeds per (trained on, held out);
     in the order of VARIANTS, then seeds."""
-    order = {name: i for i, name in enumerate(VARIANTS)}
-    rows = sorted(rows, key=lambda r: (order[r["trained on"]], r["seed"], order[r["held out"]]))
+    rows = sorted(rows, key=lambda r: (_rank(r["trained on"]), r["seed"], _rank(r["held out"])))
     lines = ["| trained on | seed | held-out frames | seg. IoU | ADD-S AUC | ADD(-S) AUC | detected / instances |",
              "|---|---:|---|---:|---:|---:|---:|"]
     for r in rows:
@@ -142,8 +146,7 @@ def paired_against(rows: list[dict], reference: str) -> str:
         ref = by_key.get((reference, tested, seed))
         if trained != reference and ref is not None:
             pairs.setdefault((trained, tested), []).append((r, ref))
-    order = {name: i for i, name in enumerate(VARIANTS)}
-    for (trained, tested), ps in sorted(pairs.items(), key=lambda kv: (order[kv[0][0]], order[kv[0][1]])):
+    for (trained, tested), ps in sorted(pairs.items(), key=lambda kv: (_rank(kv[0][0]), _rank(kv[0][1]))):
         cells = []
         for key in ("seg_iou", "adds_auc"):
             a = np.array([r[key] for r, _ in ps])

@@ -44,8 +44,8 @@ class FrameConfig:
         specular: "phong": each frame's strength of the optional white Blinn-Phong lobe (its share of the
             light, normalised), drawn uniformly from this (min, max), for randomised highlights. The default
             (0, 0) leaves it out: the frames then look like "pbr" frames (the matte dielectric's own GGX
-            highlight), which is what the training comparison in benchmarks/RESULTS.md ("Training on each
-            shading") measures; 0.2 washes the textures out.
+            highlight), which is what the training comparison in benchmarks/RESULTS.md ("Training on the
+            matched look") measures; 0.2 washes the textures out.
         shininess: "phong": each frame's Blinn-Phong exponent, drawn log-uniformly from this (min, max).
         antialias: "phong": colour supersampled antialias x antialias per pixel (odd; 1 = off, the
             default); labels, depth and vertex map are never blended.

@@ -3,6 +3,10 @@ labels, depth and vertex maps at 640 x 480, the same scene and background; only 
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from dataclasses import replace
+from typing import Iterator
+
 import numpy as np
 import pytest
 
@@ -21,17 +25,24 @@ def scene_renderer(primitive_models, tmp_path_factory):
     sr.close()
 
 
+@contextmanager
+def configured(sr: SceneRenderer, **changes) -> Iterator[None]:
+    """``sr`` with these FrameConfig options changed (the renderer has both pipelines), restored after."""
+    before = sr.cfg
+    sr.cfg = replace(before, **changes)
+    try:
+        yield
+    finally:
+        sr.cfg = before
+
+
 def render_both(sr: SceneRenderer, seed: int):
     """The frame of ``seed`` made with each shading (same scene, same render stream)."""
-    from dataclasses import replace
-
     scene = sr.scene(seed)
     frames = {}
-    phong = sr.cfg
     for shading in ("pbr", "phong"):
-        sr.cfg = replace(phong, shading=shading)  # the renderer has both pipelines
-        frames[shading] = sr.render_scene(scene, np.random.default_rng([seed, 1]))
-    sr.cfg = phong
+        with configured(sr, shading=shading):
+            frames[shading] = sr.render_scene(scene, np.random.default_rng([seed, 1]))
     return frames["pbr"], frames["phong"]
 
 
@@ -64,18 +75,12 @@ def test_both_shadings_give_the_same_annotation_at_640x480(scene_renderer):
 
 
 def test_phong_frames_vary_their_specular_per_scene_and_keep_their_seed(scene_renderer):
-    from dataclasses import replace
-
     sr = scene_renderer
     assert sr.cfg.specular == (0.0, 0.0)  # the default: no Blinn-Phong lobe, the look of "pbr"
-    default = sr.cfg
-    sr.cfg = replace(default, specular=(0.0, 0.1))
-    try:
+    with configured(sr, specular=(0.0, 0.1)):
         looks = [sr.shading_of(sr.scene(frame_seed(11, i))) for i in range(6)]
         again = sr.make_frame(frame_seed(11, 0))
         np.testing.assert_array_equal(again.rgb, sr.make_frame(frame_seed(11, 0)).rgb)  # one seed, one frame
-    finally:
-        sr.cfg = default
     assert all(look["shading"] == "phong" for look in looks)
     specular = [look["specular"] for look in looks]
     assert len(set(specular)) == 6 and all(0.0 <= s <= 0.1 for s in specular)
@@ -104,17 +109,11 @@ def test_default_phong_colour_matches_pbr_and_strong_specular_washes_it_out(scen
     grey levels of "pbr" pixel by pixel (away from silhouettes, where only multisampling differs), as bright,
     as often clipped. The optional Blinn-Phong lobe at 0.2 (the default until 2026-12-22 reached it) washes
     the objects out: brighter, more clipped pixels."""
-    from dataclasses import replace
-
     sr = scene_renderer
     grey, absolute, clipped = _colour_against_pbr(sr, range(6))
     assert abs(grey) < 1.5 and absolute < 3.0 and abs(clipped) < 0.01, (grey, absolute, clipped)
-    default = sr.cfg
-    sr.cfg = replace(default, specular=(0.15, 0.2))
-    try:
+    with configured(sr, specular=(0.15, 0.2)):
         strong_grey, _, strong_clipped = _colour_against_pbr(sr, range(6))
-    finally:
-        sr.cfg = default
     assert strong_grey > grey + 6 and strong_clipped > clipped + 0.03, (strong_grey, strong_clipped)
 
 
