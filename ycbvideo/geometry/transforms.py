@@ -62,6 +62,36 @@ def is_rotation(R: np.ndarray, atol: float = 1e-6) -> bool:
     return bool(np.allclose(R @ R.T, np.eye(3), atol=atol) and abs(np.linalg.det(R) - 1.0) < atol)
 
 
+#: Largest max |R R^T - I| that rounding of a released rotation explains (BOP's LM-O ground truth misses
+#: orthonormality by up to 1e-2): such a matrix is projected to the nearest rotation; beyond, it is refused.
+ROUNDED_ROTATION_TOLERANCE = 0.05
+
+
+def nearest_rotation(R: np.ndarray, where: str = "rotation matrix",
+                     tolerance: float = ROUNDED_ROTATION_TOLERANCE) -> tuple[np.ndarray, float]:
+    """(the rotation nearest to ``R`` (3x3 or ...x3x3) in the Frobenius norm (SVD, determinant +1), the
+    largest correction max |R_nearest - R| over all entries) for a matrix within rounding of a rotation.
+
+    Raises:
+        BadInputError naming ``where``: not finite numbers, not ...x3x3, a determinant <= 0, or
+        max |R R^T - I| above ``tolerance`` (more than rounding explains).
+    """
+    R = check_array(where, R, None, "fiu", finite=True).astype(np.float64)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise BadInputError(where, f"a rotation matrix is 3x3 (or ...x3x3), got shape {R.shape or 'scalar'}")
+    det = np.linalg.det(R)
+    off = np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max(axis=(-2, -1)) if R.size else np.zeros(R.shape[:-2])
+    if np.any(det <= 0):
+        raise BadInputError(where, f"not a rotation: determinant {float(np.min(det)):.3g} (a reflection or degenerate)")
+    if np.any(off > tolerance):
+        raise BadInputError(where, f"not a rotation: max |R R^T - I| = {float(np.max(off)):.3g} "
+                                   f"(> {tolerance:g}, more than rounding explains)")
+    U, _, Vt = np.linalg.svd(R)
+    nearest = U @ Vt
+    correction = float(np.abs(nearest - R).max()) if R.size else 0.0
+    return nearest, correction
+
+
 # ----------------------------------------------------------------------------- quaternions
 
 

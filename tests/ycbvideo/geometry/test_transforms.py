@@ -5,6 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ycbvideo import geometry as g
+from ycbvideo.errors import BadInputError
 
 
 def random_pose(rng):
@@ -80,3 +81,20 @@ def test_perturb_pose_bounds():
         assert np.linalg.norm(P[:3, 3] - T[:3, 3]) <= 0.02 + 1e-12
         assert g.rotation_angle(T[:3, :3].T @ P[:3, :3]) <= np.deg2rad(10) + 1e-9
         assert g.is_rotation(P[:3, :3])
+
+
+def test_nearest_rotation_projects_rounded_matrices_and_refuses_the_rest():
+    R = Rotation.from_rotvec([0.3, -0.2, 1.1]).as_matrix()
+    rounded = np.round(R, 2)  # as a released file rounds it: |R R^T - I| ~ 1e-2
+    nearest, correction = g.nearest_rotation(rounded, "scene_gt.json: gt 0")
+    assert g.is_rotation(nearest, atol=1e-12)
+    assert np.abs(nearest - R).max() < 0.01
+    assert correction == pytest.approx(np.abs(nearest - rounded).max())
+    same, zero = g.nearest_rotation(R)
+    assert np.allclose(same, R, atol=1e-12) and zero < 1e-12
+    stack, _ = g.nearest_rotation(np.stack([rounded, R]))
+    assert stack.shape == (2, 3, 3)
+    with pytest.raises(BadInputError, match="scene_gt.json: gt 0.*more than rounding"):
+        g.nearest_rotation(R * 1.2, "scene_gt.json: gt 0")
+    with pytest.raises(BadInputError, match="determinant"):
+        g.nearest_rotation(R @ np.diag([1.0, 1.0, -1.0]))
