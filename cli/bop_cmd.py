@@ -58,3 +58,5 @@ def import_cmd(split_dir: str, out: str, models_dir: str | None, objects_path: s
     gt_only = f", {res.gt_only} of them ground truth only" if res.gt_only else ""
     click.echo(f"wrote {len(res.keys)} frames to {out}/data{gt_only}; {len(res.objects)} objects, "
                f"{len(res.models)} models; model frame of the poses: {res.frame}")
+    if res.rotations.summary():
+        click.echo(res.rotations.summary())

@@ -39,3 +39,15 @@ def test_errors_name_the_problem(tmp_path):
     assert res.returncode == 3 and "BOP split folder does not exist" in res.stderr
     res = ycbv("bop", "export", str(tmp_path), str(tmp_path / "bop"), "--frame", "opengl")
     assert res.returncode == 2
+
+
+def test_import_of_rounded_ground_truth_says_so_once(tmp_path):
+    bop_scenes.write_plain_bop(tmp_path / "ds", decimals=2)
+    res = ycbv("bop", "import", str(tmp_path / "ds" / "test"), str(tmp_path / "root"))
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((tmp_path / "root" / "bop_import.json").read_text())["rotations"]
+    assert rec["read"] == 6 and rec["projected"] >= 5
+    assert (res.stdout + res.stderr).count("rotations projected onto the nearest rotation") == 1
+    assert f"{rec['projected']} of 6 rotations projected" in res.stdout
+    assert (tmp_path / "root" / "image_sets" / "classes.txt").read_text().split() == [
+        "obj_000001", "obj_000002", "obj_000003", "obj_000004", "obj_000005"]

@@ -3,6 +3,7 @@ rendered by the project renderer, and an independent ray caster (open3d) for ref
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +102,60 @@ def write_root(root: Path) -> tuple[ObjectSet, list[str]]:
             keys.append(key)
     write_frame_list(root / "image_sets" / "keyframe.txt", keys)
     return objects, keys
+
+
+PLAIN_IDS = {"tall_box": 1, "tin_can": 2, "l_bracket": 5}  # BOP obj_ids with a gap, as LM-O's
+
+
+def write_plain_bop(ds: Path, decimals: int | None = None) -> list[list[tuple[str, np.ndarray]]]:
+    """A BOP dataset as BOP's tools write one: trimesh PLYs in mm, a hand-written models_info.json (mm),
+    test/000003 with rgb, depth (depth_scale 1: mm) and mask_visib from open3d ray casting.
+
+    ``decimals``: cam_R_m2c rounded to so many decimals as BOP's releases store them (2: off orthonormal by
+    up to ~1e-2, as LM-O's); None: full precision. Returns the exact poses."""
+    import cv2
+
+    by_name = meshes()
+    (ds / "models").mkdir(parents=True)
+    info = {}
+    for name, mesh in by_name.items():
+        mm = mesh.copy()
+        mm.apply_scale(1000.0)
+        mm.export(ds / "models" / f"obj_{PLAIN_IDS[name]:06d}.ply")
+        lo, size = mm.vertices.min(0), mm.vertices.max(0) - mm.vertices.min(0)
+        info[str(PLAIN_IDS[name])] = {"diameter": float(np.linalg.norm(size)), **{f"min_{a}": float(v) for a, v in zip("xyz", lo)},
+                                **{f"size_{a}": float(v) for a, v in zip("xyz", size)}}
+    c = [10.0, -5.0, 20.0]  # the box turns half about each axis through its centre (mm)
+    info["1"]["symmetries_discrete"] = [[1, 0, 0, 0, 0, -1, 0, 2 * c[1], 0, 0, -1, 2 * c[2], 0, 0, 0, 1],
+                                        [-1, 0, 0, 2 * c[0], 0, 1, 0, 0, 0, 0, -1, 2 * c[2], 0, 0, 0, 1]]
+    info["2"]["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
+    (ds / "models" / "models_info.json").write_text(json.dumps(info))
+    sdir = ds / "test" / "000003"
+    for sub in ("rgb", "depth", "mask_visib"):
+        (sdir / sub).mkdir(parents=True)
+    poses = scene_poses()
+    cams, gts = {}, {}
+    rng = np.random.default_rng(0)
+    for im, placed in enumerate(poses):
+        dist, nearest = ray_cast(by_name, placed)
+        u, v = np.meshgrid(np.arange(W), np.arange(H))
+        ray_z = 1.0 / np.sqrt(((u - K[0, 2]) / 200) ** 2 + ((v - K[1, 2]) / 200) ** 2 + 1)
+        depth_mm = np.where(nearest > 0, np.min(dist, axis=0) * ray_z * 1000, 0)
+        cv2.imwrite(str(sdir / "depth" / f"{im:06d}.png"), np.round(depth_mm).astype(np.uint16))
+        cv2.imwrite(str(sdir / "rgb" / f"{im:06d}.png"), rng.integers(0, 255, (H, W, 3), dtype=np.uint8))
+        for gt_id in range(len(placed)):
+            cv2.imwrite(str(sdir / "mask_visib" / f"{im:06d}_{gt_id:06d}.png"), (nearest == gt_id + 1).astype(np.uint8) * 255)
+        cams[str(im)] = {"cam_K": K.reshape(-1).tolist(), "depth_scale": 1.0}
+        gts[str(im)] = [{"cam_R_m2c": rounded(T[:3, :3], decimals).reshape(-1).tolist(), "cam_t_m2c": (T[:3, 3] * 1000).tolist(),
+                         "obj_id": PLAIN_IDS[n]} for n, T in placed]
+    (sdir / "scene_camera.json").write_text(json.dumps(cams))
+    (sdir / "scene_gt.json").write_text(json.dumps(gts))
+    return poses
+
+
+def rounded(R: np.ndarray, decimals: int | None) -> np.ndarray:
+    """``R`` with its entries rounded to ``decimals`` (None: as it is)."""
+    return np.asarray(R, dtype=np.float64) if decimals is None else np.round(R, decimals)
 
 
 def ray_cast(mesh_by_name: dict, placed: list[tuple[str, np.ndarray]], K: np.ndarray = K, width: int = W,

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Seq
 import numpy as np
 
 from ycbvideo.errors import BadInputError, ResourceError
-from ycbvideo.geometry import is_rotation
+from ycbvideo.geometry import nearest_rotation
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.gl_camera import opengl_camera
@@ -260,7 +260,9 @@ class Renderer:
             K: 3x3 intrinsics (pixels).
             width, height: image size in pixels.
             objects: each a (class name or 1-based id, T_cam_from_obj 4x4) pair, or an object with
-                ``.name`` and ``.T_cam_from_obj`` (a frame's ObjectAnnotation). A class may repeat.
+                ``.name`` and ``.T_cam_from_obj`` (a frame's ObjectAnnotation). A class may repeat. A
+                rotation block within rounding of a rotation (max |R R^T - I| <= 0.05, as released data
+                such as BOP's) is drawn as the nearest rotation (ycbvideo.geometry.nearest_rotation).
             depth, label, visible_masks, full_masks, vertmap, color: which outputs to produce (see
                 RenderResult); at least one.
             lights: for ``color``: the lights (camera frame); ``default_lights()`` where None.
@@ -412,7 +414,9 @@ class Renderer:
             if name not in self.names:
                 raise BadInputError(where, f"class {name} has no model in this renderer (models: {', '.join(self.names)})")
             T = check_array(f"{where} T_cam_from_obj", T, (4, 4), "fiu", finite=True).astype(np.float64)
-            if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not is_rotation(T[:3, :3], atol=1e-4):
-                raise BadInputError(f"{where} T_cam_from_obj", "not a rigid pose (rotation block not orthonormal with det +1, or last row not 0 0 0 1)")
+            if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
+                raise BadInputError(f"{where} T_cam_from_obj", "not a rigid pose (last row not 0 0 0 1)")
+            # a released (rounded) rotation is drawn as its nearest rotation; more than rounding is refused
+            T[:3, :3] = nearest_rotation(T[:3, :3], f"{where} T_cam_from_obj")[0]
             out.append((name, T))
         return out

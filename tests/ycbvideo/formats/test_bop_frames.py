@@ -113,48 +113,8 @@ def test_export_in_the_bop_frame_and_back(sample_root, real_models, tmp_path):
 # ----------------------------------------------------------------------------- a plain BOP dataset
 
 
-IDS = {"tall_box": 1, "tin_can": 2, "l_bracket": 5}
-
-
-def write_plain_bop(ds: Path) -> list[list[tuple[str, np.ndarray]]]:
-    """A BOP dataset as BOP's tools write one: trimesh PLYs in mm, a hand-written models_info.json (mm),
-    test/000003 with rgb, depth (depth_scale 1: mm) and mask_visib from open3d ray casting."""
-    meshes = bop_scenes.meshes()
-    (ds / "models").mkdir(parents=True)
-    info = {}
-    for name, mesh in meshes.items():
-        mm = mesh.copy()
-        mm.apply_scale(1000.0)
-        mm.export(ds / "models" / f"obj_{IDS[name]:06d}.ply")
-        lo, size = mm.vertices.min(0), mm.vertices.max(0) - mm.vertices.min(0)
-        info[str(IDS[name])] = {"diameter": float(np.linalg.norm(size)), **{f"min_{a}": float(v) for a, v in zip("xyz", lo)},
-                                **{f"size_{a}": float(v) for a, v in zip("xyz", size)}}
-    c = [10.0, -5.0, 20.0]  # the box turns half about each axis through its centre (mm)
-    info["1"]["symmetries_discrete"] = [[1, 0, 0, 0, 0, -1, 0, 2 * c[1], 0, 0, -1, 2 * c[2], 0, 0, 0, 1],
-                                        [-1, 0, 0, 2 * c[0], 0, 1, 0, 0, 0, 0, -1, 2 * c[2], 0, 0, 0, 1]]
-    info["2"]["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
-    (ds / "models" / "models_info.json").write_text(json.dumps(info))
-    sdir = ds / "test" / "000003"
-    for sub in ("rgb", "depth", "mask_visib"):
-        (sdir / sub).mkdir(parents=True)
-    poses = bop_scenes.scene_poses()
-    cams, gts = {}, {}
-    rng = np.random.default_rng(0)
-    for im, placed in enumerate(poses):
-        dist, nearest = bop_scenes.ray_cast(meshes, placed)
-        u, v = np.meshgrid(np.arange(bop_scenes.W), np.arange(bop_scenes.H))
-        ray_z = 1.0 / np.sqrt(((u - bop_scenes.K[0, 2]) / 200) ** 2 + ((v - bop_scenes.K[1, 2]) / 200) ** 2 + 1)
-        depth_mm = np.where(nearest > 0, np.min(dist, axis=0) * ray_z * 1000, 0)
-        cv2.imwrite(str(sdir / "depth" / f"{im:06d}.png"), np.round(depth_mm).astype(np.uint16))
-        cv2.imwrite(str(sdir / "rgb" / f"{im:06d}.png"), rng.integers(0, 255, (bop_scenes.H, bop_scenes.W, 3), dtype=np.uint8))
-        for gt_id in range(len(placed)):
-            cv2.imwrite(str(sdir / "mask_visib" / f"{im:06d}_{gt_id:06d}.png"), (nearest == gt_id + 1).astype(np.uint8) * 255)
-        cams[str(im)] = {"cam_K": bop_scenes.K.reshape(-1).tolist(), "depth_scale": 1.0}
-        gts[str(im)] = [{"cam_R_m2c": T[:3, :3].reshape(-1).tolist(), "cam_t_m2c": (T[:3, 3] * 1000).tolist(),
-                         "obj_id": IDS[n]} for n, T in placed]
-    (sdir / "scene_camera.json").write_text(json.dumps(cams))
-    (sdir / "scene_gt.json").write_text(json.dumps(gts))
-    return poses
+IDS = bop_scenes.PLAIN_IDS
+write_plain_bop = bop_scenes.write_plain_bop
 
 
 def test_plain_bop_dataset_imports_renders_and_evaluates(tmp_path):
@@ -198,3 +158,4 @@ def test_plain_bop_dataset_imports_renders_and_evaluates(tmp_path):
     (tmp_path / "bad.csv").write_text("scene_id,im_id,obj_id,score,R,t,time\n3,0,4,1,1 0 0 0 1 0 0 0 1,0 0 500,-1\n")
     with pytest.raises(UnknownObjectError, match="bad.csv:2"):
         read_predictions(tmp_path / "bad.csv", objects=objects)
+

@@ -70,6 +70,58 @@ class BopExportResult:
 
 
 @dataclass
+class RotationRounding:
+    """What projecting BOP's rounded rotations onto the nearest rotation changed (bop_import.json).
+
+    Attributes:
+        read: rotations read (cam_R_m2c and cam_R_w2c).
+        projected: those moved, by more than ``PROJECTED_MIN`` (a rotation exact to float32 precision is
+            kept as written, and not counted).
+        largest: the largest correction max |R_nearest - R| over all entries (dimensionless).
+        where: the field of the largest correction.
+    """
+
+    read: int = 0
+    projected: int = 0
+    largest: float = 0.0
+    where: str = ""
+
+    PROJECTED_MIN = 1e-6
+
+    def rotation(self, values: object, where: str) -> np.ndarray:
+        """The 3x3 rotation nearest to 9 row-major numbers within rounding (ycbvideo.geometry.nearest_rotation),
+        counted here; BadInputError naming ``where`` for anything no rounding explains."""
+        from ycbvideo.geometry import nearest_rotation
+
+        try:
+            matrix = np.asarray(values, dtype=np.float64).reshape(3, 3)
+        except (TypeError, ValueError):
+            raise BadInputError(where, f"expected 9 numbers (a row-major 3x3 rotation), got {values!r}") from None
+        R, correction = nearest_rotation(matrix, where)
+        self.read += 1
+        if correction <= self.PROJECTED_MIN:
+            return matrix  # a rotation to float32 precision is kept as written (round trips stay exact)
+        self.projected += 1
+        if correction > self.largest:
+            self.largest, self.where = correction, where
+        return R
+
+    def to_json(self) -> dict:
+        """The bop_import.json record."""
+        return {"read": self.read, "projected": self.projected, "largest_correction": self.largest,
+                "largest_at": self.where or None,
+                "about": "rotations within rounding of orthonormal (max |R R^T - I| <= 0.05) projected to the "
+                         f"nearest rotation (SVD); 'projected' counts corrections above {self.PROJECTED_MIN:g}"}
+
+    def summary(self) -> str:
+        """One sentence for the command's report, or "" where nothing was moved."""
+        if not self.projected:
+            return ""
+        return (f"{self.projected} of {self.read} rotations projected onto the nearest rotation (released values are "
+                f"rounded; largest correction {self.largest:.2g}, at {self.where})")
+
+
+@dataclass
 class BopImportResult:
     """What import_bop wrote: the keys, the frame the poses are in, the object set, counts."""
 
@@ -78,6 +130,7 @@ class BopImportResult:
     objects: ObjectSet
     gt_only: int = 0
     models: list[str] = field(default_factory=list)
+    rotations: RotationRounding = field(default_factory=RotationRounding)
 
 
 def _json_dump(path: Path, data: object) -> None:
@@ -327,24 +380,32 @@ def bop_object_set(models_dir: Path | None, gt_ids: Iterable[int], objects: Obje
     return ObjectSet([ObjectInfo(i, f"obj_{i:06d}") for i in ids], source="BOP ground truth obj_ids")
 
 
+def classes_set(objects: ObjectSet) -> ObjectSet:
+    """The set classes.txt lists: ``objects`` with every id missing from 1..max_id filled by a placeholder
+    named ``obj_NNNNNN`` (BOP's form), since classes.txt numbers objects by line (LM-O's obj_ids 1, 5, 6, ...
+    keep their numbers; the placeholders have no model)."""
+    present = set(objects.ids)
+    fill = [ObjectInfo(i, f"obj_{i:06d}") for i in range(1, objects.max_id + 1) if i not in present]
+    return ObjectSet([*objects, *fill], objects.source) if fill else objects
+
+
 def _scene_dirs(split_dir: Path, scenes: Iterable[int] | None) -> list[Path]:
     wanted = None if scenes is None else {int(s) for s in scenes}
     return [p for p in sorted(split_dir.iterdir())
             if p.is_dir() and p.name.isdigit() and (wanted is None or int(p.name) in wanted)]
 
 
-def _pose(g: dict, where: str) -> np.ndarray:
-    from ycbvideo.geometry import is_rotation
-
+def _pose(g: dict, where: str, rounding: RotationRounding) -> np.ndarray:
+    """4x4 T_cam_from_obj (metres) of a scene_gt.json entry (cam_R_m2c row-major, cam_t_m2c in mm)."""
     try:
         R = np.asarray(g["cam_R_m2c"], dtype=np.float64).reshape(3, 3)
         t = np.asarray(g["cam_t_m2c"], dtype=np.float64).reshape(3)
     except (KeyError, TypeError, ValueError):
         raise BadInputError(where, "expected cam_R_m2c (9 numbers), cam_t_m2c (3 numbers, mm)") from None
-    if not is_rotation(R, atol=1e-4):
-        raise BadInputError(where, "cam_R_m2c is not a rotation")
+    if not np.all(np.isfinite(t)):
+        raise BadInputError(f"{where}: cam_t_m2c", f"expected finite numbers, got {t.tolist()}")
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, t / MM
+    T[:3, :3], T[:3, 3] = rounding.rotation(R, f"{where}: cam_R_m2c"), t / MM
     return T
 
 
@@ -385,8 +446,9 @@ def _read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray | None:
 
 
 def _import_image(sdir: Path, im_id: int, cam: dict, gt: list, info: list | None, objects: ObjectSet,
-                  offsets: Mapping[int, np.ndarray] | None, default_scale: float) -> tuple[Frame, bool]:
-    """One BOP image as a Frame; (frame, whether it has an image)."""
+                  offsets: Mapping[int, np.ndarray] | None, default_scale: float,
+                  rounding: RotationRounding) -> tuple[Frame, bool]:
+    """One BOP image as a Frame; (frame, whether it has an image). Rotations go through ``rounding``."""
     where = sdir / "scene_camera.json"
     if cam is None or "cam_K" not in cam:
         raise BadInputError(where, f"no cam_K for image {im_id}")
@@ -398,7 +460,7 @@ def _import_image(sdir: Path, im_id: int, cam: dict, gt: list, info: list | None
         oid = int(g.get("obj_id", -1))
         if oid not in objects:
             raise UnknownObjectError(w, f"obj_id {oid} is not in the object set ({len(objects)} objects, ids {objects.ids[:6]}...)")
-        T = _pose(g, w)
+        T = _pose(g, w, rounding)
         if offsets is not None:
             T = pose_from_bop(T, offsets[oid])
         box = None
@@ -410,7 +472,7 @@ def _import_image(sdir: Path, im_id: int, cam: dict, gt: list, info: list | None
     T_cw = None
     if "cam_R_w2c" in cam and "cam_t_w2c" in cam:
         T_cw = np.eye(4)
-        T_cw[:3, :3] = np.asarray(cam["cam_R_w2c"], dtype=np.float64).reshape(3, 3)
+        T_cw[:3, :3] = rounding.rotation(cam["cam_R_w2c"], f"{where}: image {im_id}: cam_R_w2c")
         T_cw[:3, 3] = np.asarray(cam["cam_t_w2c"], dtype=np.float64).reshape(3) / MM
     factor = _factor_depth(depth_scale)
     rgb = _read_image(sdir, im_id)
@@ -498,6 +560,12 @@ def import_bop(
     with the image's depth_scale. An image without rgb/ or gray/ still imports its ground truth
     (meta.mat and box.txt only), for evaluation.
 
+    Rotations (cam_R_m2c, cam_R_w2c) are taken as released: BOP rounds them (LM-O's miss orthonormality by
+    up to 1e-2), so one within rounding (max |R R^T - I| <= 0.05) is projected onto the nearest rotation
+    and the count and the largest correction are recorded (``BopImportResult.rotations``, bop_import.json);
+    anything beyond is a BadInputError naming the file, image and gt. ``image_sets/classes.txt`` lists the
+    objects by id (gaps filled by placeholders: :func:`classes_set`).
+
     Args:
         split_dir: the split folder (``<dataset>/test``) holding ``<scene:06d>/``.
         out_root: the YCB-Video root to write.
@@ -528,7 +596,7 @@ def import_bop(
     frame, offsets = _source_offsets(meta, objects, ycbv_models)
     if offsets is not None:
         offsets_for(sorted(set(int(i) for i in gt_ids)), offsets, objects, str(split_dir))
-    written, gt_only = [], 0
+    written, gt_only, rounding = [], 0, RotationRounding()
     for sdir in sdirs:
         scene = int(sdir.name)
         cams = read_json_file(sdir / "scene_camera.json")
@@ -536,7 +604,7 @@ def import_bop(
         infos = read_json_file(info_path) if info_path.is_file() else {}
         for im_key in sorted(scene_gts[scene], key=int):
             fr, has_image = _import_image(sdir, int(im_key), cams.get(im_key), scene_gts[scene][im_key],
-                                          infos.get(im_key), objects, offsets, default_scale)
+                                          infos.get(im_key), objects, offsets, default_scale, rounding)
             key = make_key(scene, int(im_key))
             prefix = out_root / "data" / key
             if has_image:
@@ -553,8 +621,7 @@ def import_bop(
         model_names = [objects.name_of(i) for i in model_files(models_dir)]
     else:
         objects.save(out_root / "models" / "objects.json")
-    if objects.ids == list(range(1, len(objects) + 1)):
-        write_classes(out_root / "image_sets" / "classes.txt", objects)
+    write_classes(out_root / "image_sets" / "classes.txt", classes_set(objects))
     write_frame_list(out_root / "image_sets" / f"{split_dir.name}.txt", written)
     targets_file = split_dir.parent / TARGETS_FILE
     if targets_file.is_file():
@@ -562,7 +629,7 @@ def import_bop(
         write_frame_list(out_root / "image_sets" / "keyframe.txt", [k for k in written if k in wanted])
     _json_dump(out_root / "bop_import.json", {
         "source": str(split_dir.resolve()), "model_frame": frame, "frames": len(written), "ground_truth_only": gt_only,
-        "models": str(models_dir) if models_dir else None,
+        "models": str(models_dir) if models_dir else None, "rotations": rounding.to_json(),
         "about": "model_frame 'ycbv': poses in the frame of YCB-Video's model files; 'bop': as the BOP data "
                  "(each model re-centred on its bounding box), consistent with models/ written here"})
-    return BopImportResult(written, frame, objects, gt_only, model_names)
+    return BopImportResult(written, frame, objects, gt_only, model_names, rounding)
