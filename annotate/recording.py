@@ -5,10 +5,13 @@ metres x factor_depth, in the colour camera), ``camera.json`` (the colour camera
 
 The steps:
 
-1. topics: the colour and depth image topics (given, or found: one colour-encoded and one depth-encoded
-   image topic; RealSense's ``/device_0/sensor_S/Color_0/image/data`` layout is recognised), each with
-   its ``camera_info`` (``.../camera_info`` beside a ROS image topic, ``.../info/camera_info`` in a
-   RealSense file);
+1. topics: the colour and depth image topics (given, or found: one colour and one depth image stream,
+   each raw or through image_transport's ``compressed`` / ``compressedDepth`` transport, known by the
+   message type and its encoding or format (bag_messages.image_kind), not by the name; where one stream
+   is recorded in several transports the raw one is read and a note says so; RealSense's
+   ``/device_0/sensor_S/Color_0/image/data`` layout is recognised), each with its ``camera_info``
+   (``X/camera_info`` beside a ROS image topic ``X/image_raw`` and its transports
+   ``X/image_raw/<transport>``, ``.../info/camera_info`` in a RealSense file);
 2. pairing: each colour frame with the depth frame nearest in time, one to one, within a tolerance
    (``pair_by_time``); frames without a partner are dropped and counted;
 3. alignment: where depth and colour come from different cameras, depth is reprojected into the colour
@@ -17,8 +20,9 @@ The steps:
    without an extrinsic the depth must be declared already aligned (``--depth-aligned``). Lens
    distortion is not undone: the frames are taken as rectified, as the annotation does.
 
-Frames are numbered from 000001 in colour-time order and written atomically; a rerun skips the frames
-already written. Reading uses ``rosbags`` (pure Python; ``pip install 'ycbv[recording]'``).
+Nothing is written (camera.json included) before these steps pass and the first frame pair decodes
+into the colour camera. Frames are numbered from 000001 in colour-time order and written atomically; a
+rerun skips the frames already written. Reading uses ``rosbags`` (pure Python; ``pip install 'ycbv[recording]'``).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
 from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, write_color, write_depth
 from ycbvideo.geometry.camera import Camera, load_camera
 
@@ -87,13 +91,18 @@ class RecordingConfig:
 
 @dataclass(frozen=True)
 class Streams:
-    """The topics read: the two image topics, their camera_info topics (None: absent), the layout."""
+    """The topics read: the two image topics, their camera_info topics (None: absent), the layout, each
+    image topic's image_transport transport ("raw", "compressed", "compressedDepth"), and a line for
+    each stream recorded in several transports saying which one was read."""
 
     color: str
     depth: str
     color_info: str | None
     depth_info: str | None
     layout: str  # "ros" or "realsense"
+    color_transport: str = "raw"
+    depth_transport: str = "raw"
+    chosen: tuple[str, ...] = ()
 
 
 @dataclass
@@ -148,53 +157,114 @@ def _first(reader: Any, topic: str) -> Any:
     return next((m for _, _, m in _messages(reader, [topic])), None)
 
 
-def _info_topic(image_topic: str, topics: dict[str, str]) -> str | None:
-    """The camera_info topic beside an image topic (``/cam/color/image_raw[/compressed]`` ->
-    ``/cam/color/camera_info``; RealSense ``.../image/data`` -> ``.../info/camera_info``)."""
+def _messages_at(reader: Any, s: Streams, color_index: int, depth_index: int) -> tuple[Any, Any]:
+    """The colour message number ``color_index`` and the depth message number ``depth_index`` (0-based,
+    in bag-time order, as the scan counted them)."""
+    wanted, seen, got = {s.color: color_index, s.depth: depth_index}, {s.color: 0, s.depth: 0}, {}
+    for topic, _, msg in _messages(reader, wanted):
+        if seen[topic] == wanted[topic]:
+            got[topic] = msg
+            if len(got) == 2:
+                break
+        seen[topic] += 1
+    return got[s.color], got[s.depth]
+
+
+def stream_base(topic: str, transport: str) -> str:
+    """The raw image topic a transport's topic carries (``/cam/color/image_raw/compressed`` ->
+    ``/cam/color/image_raw``, as image_transport names them); a raw topic is its own."""
+    head, _, last = topic.rpartition("/")
+    return head if transport != "raw" and head and last in bm.TRANSPORT_RANK else topic
+
+
+def _info_topic(image_topic: str, transport: str, topics: dict[str, str]) -> str | None:
+    """The camera_info topic beside an image topic (``/cam/color/image_raw`` and its transports
+    ``/cam/color/image_raw/<transport>`` -> ``/cam/color/camera_info``; RealSense ``.../image/data`` ->
+    ``.../info/camera_info``)."""
     if REALSENSE_IMAGE.match(image_topic):
-        cand = image_topic[: -len("/image/data")] + "/info/camera_info"
+        cands = [image_topic[: -len("/image/data")] + "/info/camera_info"]
     else:
-        base = image_topic[: -len("/compressed")] if image_topic.endswith("/compressed") else image_topic
-        cand = base.rsplit("/", 1)[0] + "/camera_info"
-    return cand if topics.get(cand) == INFO_TYPE else None
+        cands = [t.rsplit("/", 1)[0] + "/camera_info" for t in dict.fromkeys((stream_base(image_topic, transport), image_topic))]
+    return next((c for c in cands if topics.get(c) == INFO_TYPE), None)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """An image topic of the recording: what its first message holds and how it was sent."""
+
+    topic: str
+    kind: str | None  # "color", "depth", None: neither (or unreadable)
+    transport: str  # "raw", "compressed", "compressedDepth"
+    detail: str  # the encoding or the format, for messages
+
+
+def _candidates(reader: Any, topics: dict[str, str]) -> dict[str, _Candidate]:
+    """Each image topic's candidate (by its first message's encoding or format, bag_messages.image_kind)."""
+    found = {}
+    for t, ty in topics.items():
+        if ty not in IMAGE_TYPES:
+            continue
+        msg = _first(reader, t)
+        kind, transport = bm.image_kind(msg) if msg is not None else (None, "raw")
+        detail = str(getattr(msg, "encoding", getattr(msg, "format", "")))
+        found[t] = _Candidate(t, kind, transport, detail)
+    return found
+
+
+def _one_per_stream(cands: list[_Candidate], what: str, option: str) -> dict[str, tuple[_Candidate, str]]:
+    """Topic -> (candidate, note) of one candidate per raw stream: the best transport of
+    bm.TRANSPORT_RANK, its note saying what else the stream was recorded as ('' where nothing)."""
+    streams: dict[str, list[_Candidate]] = {}
+    for c in cands:
+        streams.setdefault(stream_base(c.topic, c.transport), []).append(c)
+    chosen = {}
+    for same in streams.values():
+        same.sort(key=lambda c: (bm.TRANSPORT_RANK.index(c.transport), c.topic))
+        note = "" if len(same) == 1 else (
+            f"{what}: {same[0].topic} ({same[0].transport}) read; the same stream's "
+            f"{', '.join(f'{c.topic} ({c.transport})' for c in same[1:])} not "
+            f"(transports ranked {', '.join(bm.TRANSPORT_RANK)}; name another with {option})")
+        chosen[same[0].topic] = (same[0], note)
+    return chosen
 
 
 def find_streams(reader: Any, config: RecordingConfig, where: str) -> Streams:
-    """The colour and depth topics: the given ones, else the one colour- and one depth-encoded image
-    topic of the recording (a depth topic aligned to colour, by its name, is preferred; colour topics
-    named color/rgb are preferred over others such as infrared)."""
+    """The colour and depth topics: the given ones, else the one colour and one depth image stream of
+    the recording in any transport (an image topic is known by its type and encoding or format, not by
+    its name). Where one stream is recorded in several transports, raw is read (Streams.chosen says
+    so); among several streams, a depth stream aligned to colour, by its name, is preferred, and colour
+    streams named color/rgb are preferred over others such as infrared."""
     topics = {c.topic: c.msgtype for c in reader.connections}
-    images = [t for t, ty in topics.items() if ty in IMAGE_TYPES]
-    for given, what in ((config.color_topic, "--color-topic"), (config.depth_topic, "--depth-topic")):
-        if given is not None and given not in images:
+    found = _candidates(reader, topics)
+    images = list(found)
+    for given, what, kind in ((config.color_topic, "--color-topic", "color"), (config.depth_topic, "--depth-topic", "depth")):
+        if given is not None and given not in found:
             raise BadInputError(what, f"{given!r} is not an image topic of {where} (image topics: {', '.join(images) or 'none'})")
-    color_c, depth_c = [], []
-    for t in images:
-        if t in (config.color_topic, config.depth_topic):
-            continue
-        if topics[t] == IMAGE_TYPES[1]:
-            color_c.append(t)
-            continue
-        msg = _first(reader, t)
-        enc = str(getattr(msg, "encoding", "")).lower()
-        if enc in bm.DEPTH_ENCODINGS:
-            depth_c.append(t)
-        elif enc in bm.COLOR_ENCODINGS:
-            color_c.append(t)
+        if given is not None and found[given].kind not in (kind, None):
+            names = {"color": "colour", "depth": "depth"}
+            raise BadInputError(what, f"{given!r} of {where} holds {names[found[given].kind]} images "
+                                      f"({found[given].detail}), not {names[kind]}")
+    chosen: list[str] = []
 
-    def choose(given: str | None, cands: list[str], prefer: re.Pattern, what: str, option: str) -> str:
+    def choose(given: str | None, kind: str, prefer: re.Pattern, what: str, option: str) -> _Candidate:
         if given is not None:
-            return given
+            return found[given]
+        taken = (config.color_topic, config.depth_topic)
+        per_stream = _one_per_stream([c for c in found.values() if c.kind == kind and c.topic not in taken], what, option)
+        cands = sorted(per_stream)
         best = [t for t in cands if prefer.search(t)] if len(cands) > 1 else cands
         if len(best) != 1:
             raise BadInputError(where, f"{'no' if not cands else 'several'} {what} topics"
-                                       f"{(': ' + ', '.join(sorted(cands))) if cands else ''}; name one with {option}")
-        return best[0]
+                                       f"{(': ' + ', '.join(cands)) if cands else ''}; name one with {option}")
+        candidate, note = per_stream[best[0]]
+        chosen.extend([note] if note else [])
+        return candidate
 
-    color = choose(config.color_topic, color_c, re.compile(r"colou?r|rgb", re.I), "colour image", "--color-topic")
-    depth = choose(config.depth_topic, depth_c, re.compile(r"aligned|registered", re.I), "depth image", "--depth-topic")
-    layout = "realsense" if REALSENSE_IMAGE.match(color) and REALSENSE_IMAGE.match(depth) else "ros"
-    return Streams(color, depth, _info_topic(color, topics), _info_topic(depth, topics), layout)
+    color = choose(config.color_topic, "color", re.compile(r"colou?r|rgb", re.I), "colour image", "--color-topic")
+    depth = choose(config.depth_topic, "depth", re.compile(r"aligned|registered", re.I), "depth image", "--depth-topic")
+    layout = "realsense" if REALSENSE_IMAGE.match(color.topic) and REALSENSE_IMAGE.match(depth.topic) else "ros"
+    return Streams(color.topic, depth.topic, _info_topic(color.topic, color.transport, topics),
+                   _info_topic(depth.topic, depth.transport, topics), layout, color.transport, depth.transport, tuple(chosen))
 
 
 @dataclass
@@ -327,12 +397,15 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
             raise BadInputError(where, f"no colour frame ({len(c_ns)}) has a depth frame ({len(d_ns)}) within "
                                        f"{config.tolerance_s * 1000:g} ms ({stamp_source}); raise --tolerance-ms or try --stamp bag")
         camera = replace(color_cam, factor_depth=float(config.factor_depth))  # the factor written
+        limit = 65535.0 / config.factor_depth
+        writer = _FrameWriter(camera, depth_cam, T, scan.depth_units_m, s, limit, where)
+        # nothing is written before the first pair decodes into the colour camera (issue 16's rule)
+        writer.frame(*_messages_at(reader, s, *pairs[0]))
+        check_output_dir(out, "video folder")
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(out / "camera.json", json.dumps(camera.to_json(), indent=1) + "\n")
         frame_of_color = {i: n for n, (i, _) in enumerate(pairs, 1)}
         frame_of_depth = {j: n for n, (_, j) in enumerate(pairs, 1)}
-        limit = 65535.0 / config.factor_depth
-        writer = _FrameWriter(camera, depth_cam, T, scan.depth_units_m, s, limit, where)
         pending: dict[int, dict[str, Any]] = {}
         counts = {"color": 0, "depth": 0, "written": 0, "beyond": 0}
         bar = progress_bar(total=len(pairs), desc="import", unit="frame", disable=not progress)
@@ -362,6 +435,7 @@ def import_recording(recording: str | Path, out: str | Path, config: RecordingCo
         unpaired_color=len(c_ns) - len(pairs), unpaired_depth=len(d_ns) - len(pairs), max_dt_ms=max(dts),
         alignment=alignment, camera=camera, streams=s, stamp_source=stamp_source,
         pixels_beyond_range=counts["beyond"], T_color_from_depth=None if T is None else T.tolist())
+    result.notes.extend(s.chosen)
     if counts["beyond"]:
         result.notes.append(f"{counts['beyond']} depth pixels beyond {limit:g} m (16 bits at factor_depth "
                             f"{config.factor_depth:g}) written as 0; --factor-depth 1000 keeps up to 65.5 m")
@@ -393,8 +467,10 @@ class _FrameWriter:
     limit_m: float
     where: str
 
-    def write(self, prefix: Path, color_msg: Any, depth_msg: Any) -> int:
-        """Write one frame pair (depth aligned to colour); returns the depth pixels beyond ``limit_m`` set to 0."""
+    def frame(self, color_msg: Any, depth_msg: Any) -> tuple[np.ndarray, np.ndarray, int]:
+        """One frame pair decoded and checked: (H x W x 3 uint8 RGB, H x W float32 depth in metres in
+        the colour camera with the pixels beyond ``limit_m`` set to 0, how many those were);
+        BadInputError naming the topic where a message cannot be decoded or has the wrong size."""
         camera, depth_cam, s, where = self.camera, self.depth_cam, self.streams, self.where
         rgb = bm.color_image(color_msg, f"{where}: {s.color}")
         depth = bm.depth_image(depth_msg, f"{where}: {s.depth}", self.depth_units_m)
@@ -410,7 +486,11 @@ class _FrameWriter:
             raise BadInputError(f"{where}: {s.depth}", f"depth is {depth.shape[1]}x{depth.shape[0]} but colour is "
                                                        f"{rgb.shape[1]}x{rgb.shape[0]}: it is not aligned to colour")
         beyond = depth > self.limit_m
-        depth = np.where(beyond, 0.0, depth)
+        return rgb, np.where(beyond, 0.0, depth).astype(np.float32), int(beyond.sum())
+
+    def write(self, prefix: Path, color_msg: Any, depth_msg: Any) -> int:
+        """Write one frame pair (depth aligned to colour); returns the depth pixels beyond ``limit_m`` set to 0."""
+        rgb, depth, beyond = self.frame(color_msg, depth_msg)
         write_color(frame_file(prefix, "color.png"), rgb)
-        write_depth(frame_file(prefix, "depth.png"), depth, camera.factor_depth)
-        return int(beyond.sum())
+        write_depth(frame_file(prefix, "depth.png"), depth, self.camera.factor_depth)
+        return beyond

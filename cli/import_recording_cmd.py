@@ -8,11 +8,15 @@ def _n(count: int, word: str) -> str:
     return f"{count} {word}{'' if count == 1 else 's'}"
 
 
+def _transport(name: str) -> str:
+    return "" if name == "raw" else f" ({name})"
+
+
 @click.command("import-recording")
 @click.argument("recording", type=click.Path(path_type=str))
 @click.argument("out", type=click.Path(path_type=str))
 @click.option("--color-topic", default=None, help="Colour image topic [default: the recording's one colour topic].")
-@click.option("--depth-topic", default=None, help="Depth image topic (16UC1 mm, 32FC1 m, RealSense mono16) "
+@click.option("--depth-topic", default=None, help="Depth image topic (16UC1 mm, 32FC1 m, RealSense mono16; raw or compressedDepth) "
               "[default: the recording's one depth topic].")
 @click.option("--tolerance-ms", type=click.FloatRange(min=0), default=15.0, show_default=True,
               help="Largest colour-depth time difference of a pair; frames without a partner are dropped.")
@@ -37,7 +41,9 @@ def import_recording_cmd(recording, out, color_topic, depth_topic, tolerance_ms,
                           factor_depth=factor_depth, camera=camera, extrinsic=extrinsic, depth_aligned=depth_aligned)
     r = import_recording(recording, out, cfg, progress=not quiet)
     click.echo(f"imported {_n(r.frames, 'frame')} ({r.written} written now) -> {r.out}")
-    click.echo(f"  {r.streams.color}: {_n(r.color_messages, 'message')}; {r.streams.depth}: {_n(r.depth_messages, 'message')}; "
+    st = r.streams
+    click.echo(f"  {st.color}{_transport(st.color_transport)}: {_n(r.color_messages, 'message')}; "
+               f"{st.depth}{_transport(st.depth_transport)}: {_n(r.depth_messages, 'message')}; "
                f"paired by {r.stamp_source}, largest difference {r.max_dt_ms:.1f} ms")
     click.echo(f"  dropped: {_n(r.unpaired_color, 'colour frame')} without a depth frame within {tolerance_ms:g} ms, "
                f"{_n(r.unpaired_depth, 'depth frame')} without a colour frame")
