@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -211,7 +211,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         ecfg = EvalConfig(dataset=str(out / "test_set"), predictions=str(path), keyframes=str(keyframes),
                           out=str(out / "eval" / name))
         res = run_evaluation(ecfg)
-        tables[name] = [asdict(r) for r in res.table]
+        tables[name] = [r.to_json() for r in res.table]
         markdown[name] = res.table_markdown(ecfg)
         pictures += [Path(p) for p in (res.files or {}).values() if str(p).endswith(".png")]
         pictures += _write_overlays(out / "test_set", path, test_keys[:4], out / "eval" / name / "overlays", all_models)

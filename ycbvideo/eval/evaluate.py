@@ -21,7 +21,8 @@ import numpy as np
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.matching import matched_poses
-from ycbvideo.eval.metrics import ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ClassScores, InstanceErrors, instance_errors, score_table
+from ycbvideo.eval.metrics import (ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ERRORS, OBJECT_MEAN, SCORES, ClassScores, InstanceErrors,
+                                   ScoreColumn, instance_errors, score_table)
 from ycbvideo.eval.predictions import PredictedObject, read_predictions
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.models.classes import SymmetryConvention, default_objects
@@ -157,62 +158,86 @@ def evaluate(
 
 # ----------------------------------------------------------------------------- report files
 
-TABLE_COLUMNS = ("object", "ADD", "ADD-S", "ADD(-S)", "ADD-S<2cm", "ADD(-S)<2cm", "ADD(-S)<0.1d", "instances", "misses")
+def table_columns(rows: Sequence[ClassScores]) -> list[ScoreColumn]:
+    """The score columns of a table: the entries of ``SCORES`` its rows hold, in ``SCORES`` order."""
+    held = rows[0].scores if rows else {}
+    return [c for c in SCORES if c.key in held]
 
 
-def _row_values(r: ClassScores) -> list:
-    return [r.name, r.auc_add, r.auc_adds, r.auc_add_or_adds, r.adds_under, r.add_or_adds_under,
-            r.add_or_adds_under_diameter, r.instances, r.misses]
+def _header(rows: Sequence[ClassScores]) -> list[str]:
+    return ["object", *(c.column for c in table_columns(rows)), "instances", "misses"]
+
+
+def _row_values(r: ClassScores, columns: Sequence[ScoreColumn]) -> list:
+    return [r.name, *(r.scores[c.key] for c in columns), r.instances, r.misses]
 
 
 def table_csv(rows: Sequence[ClassScores]) -> str:
-    """The table as CSV (percent, 4 decimals)."""
+    """The table as CSV (percent, 4 decimals; ``nan`` where a score is not defined), columns as ``SCORES``."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(TABLE_COLUMNS)
+    w.writerow(_header(rows))
+    columns = table_columns(rows)
     for r in rows:
-        w.writerow([f"{v:.4f}" if isinstance(v, float) else v for v in _row_values(r)])
+        w.writerow([f"{v:.4f}" if isinstance(v, float) else v for v in _row_values(r, columns)])
     return buf.getvalue()
 
 
-def table_markdown(rows: Sequence[ClassScores], convention: SymmetryConvention | ObjectSet = "ycbv", threshold: float = 0.02) -> str:
-    """The table as Markdown (percent, 1 decimal as PoseCNN's Table 1); symmetric objects (of the object
-    set, or of the YCB-Video convention) marked with *."""
+def _markdown_notes(rows: Sequence[ClassScores], columns: Sequence[ScoreColumn], label: str, notes: Sequence[str]) -> str:
+    """table.md's legend: what the columns and rows are, then ``notes``."""
+    text = (f"AUC of the accuracy-threshold curve up to the maximum threshold, percent; * symmetric ({label}): "
+            "ADD(-S) uses ADD-S for them. ADD(-S)<0.1d: percent of instances with ADD(-S) below 10% of the "
+            "object's diameter (the LINEMOD / LM-O figure).")
+    if any(c.key == "ar" for c in columns):
+        text += (" AR_VSD, AR_MSSD, AR_MSPD: BOP'19 average recalls, percent (VSD: delta 15 mm, taus and "
+                 "thresholds 0.05..0.5; MSSD: 0.05..0.5 of the diameter; MSPD: 5..50 px x width/640); AR: their mean.")
+    if any(r.name == OBJECT_MEAN for r in rows):
+        text += f" {OBJECT_MEAN}: each object weighs the same; ALL pools the instances."
+    return " ".join([text, *notes])
+
+
+def table_markdown(rows: Sequence[ClassScores], convention: SymmetryConvention | ObjectSet = "ycbv", threshold: float = 0.02,
+                   notes: Sequence[str] = ()) -> str:
+    """The table as Markdown (percent, 1 decimal as PoseCNN's Table 1; ``n/a`` where a score is not
+    defined); symmetric objects (of the object set, or of the YCB-Video convention) marked with *;
+    ``notes`` (e.g. why VSD was not computed) follow the legend."""
     objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
     label = f"{convention} convention" if isinstance(convention, str) else "the object set's symmetries"
     cm = f"{threshold * 100:g}cm"
-    head = [c.replace("2cm", cm) for c in TABLE_COLUMNS]
+    columns = table_columns(rows)
+    head = [c.replace("2cm", cm) for c in _header(rows)]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for r in rows:
-        vals = _row_values(r)
+        vals = _row_values(r, columns)
         name = f"{r.name} *" if r.name in objects and objects.is_symmetric(r.name) else r.name
-        cells = [name] + [f"{v:.1f}" if isinstance(v, float) else str(v) for v in vals[1:]]
+        cells = [name] + [("n/a" if np.isnan(v) else f"{v:.1f}") if isinstance(v, float) else str(v) for v in vals[1:]]
         if r.name == "ALL":
             cells = [f"**{c}**" for c in cells]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"AUC of the accuracy-threshold curve up to the maximum threshold, percent; * symmetric "
-                 f"({label}): ADD(-S) uses ADD-S for them. ADD(-S)<0.1d: percent of instances with ADD(-S) "
-                 "below 10% of the object's diameter (the LINEMOD / LM-O figure).")
+    lines.append(_markdown_notes(rows, columns, label, notes))
     return "\n".join(lines) + "\n"
 
 
 def errors_csv(gt: GroundTruth, errors: InstanceErrors, objects: ObjectSet | None = None) -> str:
-    """Every instance's errors (metres, degrees; inf for a miss), objects named by ``objects``."""
+    """Every instance's errors (the entries of ``ERRORS`` that were computed: metres, degrees, pixels; inf
+    for a miss), objects named by ``objects``."""
     objects = objects or default_objects()
+    present = [e for e in ERRORS if e.key in errors]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["key", "object_index", "class", "add_m", "adds_m", "add_or_adds_m", "rotation_deg", "translation_m"])
+    w.writerow(["key", "object_index", "class", *(c for e in present for c in e.csv_columns())])
+    arrays = [np.asarray(errors.errors[e.key], dtype=np.float64).reshape(len(errors), -1) for e in present]
     for i in range(len(errors)):
         w.writerow([gt.keys[i], int(gt.object_index[i]), objects.name_of(int(errors.class_ids[i])),
-                    *(f"{float(a[i]):.6g}" for a in (errors.add, errors.adds, errors.add_or_adds,
-                                                     errors.rotation_deg, errors.translation_m))])
+                    *(f"{float(v):.6g}" for a in arrays for v in a[i])])
     return buf.getvalue()
 
 
 def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = AUC_MAX_DISTANCE,
                 objects: ObjectSet | None = None) -> Path:
-    """Accuracy-threshold curves (ADD, ADD-S, ADD(-S)): one thin line per class, ALL in black; PNG."""
+    """Accuracy-threshold curves of the entries of ``ERRORS`` marked ``curve`` (ADD, ADD-S, ADD(-S)): one
+    thin line per class, ALL in black; PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -221,11 +246,13 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
     from ycbvideo.eval.metrics import auc
 
     objects = objects or default_objects()
+    curves = [e for e in ERRORS if e.curve and e.key in errors]
     t = np.linspace(0.0, max_distance, 201)
-    fig, axes = plt.subplots(1, 3, figsize=(18, 6), sharey=True)
+    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 6), sharey=True, squeeze=False)
     classes = np.unique(errors.class_ids)
     cmap = plt.get_cmap("tab20", max(len(classes), 1))
-    for ax, title, d_all in zip(axes, ("ADD", "ADD-S", "ADD(-S)"), (errors.add, errors.adds, errors.add_or_adds)):
+    for ax, spec in zip(axes[0], curves):
+        title, d_all = spec.label, errors.errors[spec.key]
         for j, c in enumerate(classes):
             d = d_all[errors.class_ids == c]
             ax.plot(t, (d[None, :] <= t[:, None]).mean(axis=1), lw=1, color=cmap(j),
@@ -239,7 +266,7 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
-    axes[0].set_ylabel("accuracy")
+    axes[0][0].set_ylabel("accuracy")
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -305,7 +332,7 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
     gt = load_ground_truth(index, keys)
     points = load_model_points(index.models_dir, gt.class_ids, objects)
     errors, table = evaluate(gt, preds, points, objects, config.max_distance, config.threshold)
-    counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(~np.isfinite(errors.translation_m))),
+    counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(errors.missed)),
               "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
               "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list))}
     result = EvalResult(gt, errors, table, counts, objects=objects)

@@ -22,7 +22,7 @@ Poses are 4x4 ``T_cam_from_obj`` (metres).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -215,38 +215,52 @@ def auc(distances: np.ndarray, max_distance: float = AUC_MAX_DISTANCE) -> float:
 
 @dataclass(frozen=True)
 class InstanceErrors:
-    """Errors of n evaluated ground-truth instances (parallel arrays; inf marks a miss).
+    """Errors of n evaluated ground-truth instances, by metric name (parallel arrays; inf marks a miss).
 
     Attributes:
         class_ids: (n,) int 1-based class ids.
-        add: (n,) ADD, metres.
-        adds: (n,) ADD-S, metres.
-        add_or_adds: (n,) ADD-S for the symmetric objects of the set, ADD otherwise, metres.
-        rotation_deg: (n,) rotation errors, degrees.
-        translation_m: (n,) translation errors, metres.
+        errors: metric name -> (n,) or (n, k) array, one row per instance. The names and units are those of
+            ``ERRORS`` ("add", "adds", "add_or_adds", "translation_m": metres; "rotation_deg": degrees;
+            "mssd": metres, "mspd": pixels, "vsd": (n, taus) fraction) and, for the BOP'19 recalls, "<name>_correct":
+            (n, thresholds) bool, whether the instance is matched correctly at each threshold (see
+            ycbvideo.eval.bop). Read one as ``errors.errors["add"]`` or ``errors.add``.
         convention: which symmetries chose ``add_or_adds`` (the convention, or the object set's source).
         diameter: (n,) the instance's object diameter, metres (LINEMOD's 10 % criterion); NaN where unknown.
     """
 
     class_ids: np.ndarray
-    add: np.ndarray
-    adds: np.ndarray
-    add_or_adds: np.ndarray
-    rotation_deg: np.ndarray
-    translation_m: np.ndarray
+    errors: Mapping[str, np.ndarray]
     convention: str = "ycbv"
     diameter: np.ndarray | None = None
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        errors = self.__dict__.get("errors")
+        if errors is not None and name in errors:
+            return errors[name]
+        raise AttributeError(f"InstanceErrors has no {name!r} (errors held: {sorted(errors or {})})")
 
     def __len__(self) -> int:
         return int(self.class_ids.size)
 
+    def __contains__(self, name: object) -> bool:
+        return name in self.errors
+
+    @property
+    def missed(self) -> np.ndarray:
+        """(n,) bool: instances without a matched prediction."""
+        return ~np.isfinite(self.errors["translation_m"])
+
     def select(self, mask: np.ndarray) -> "InstanceErrors":
         """The instances where ``mask`` (bool (n,) or index array) selects."""
-        return InstanceErrors(
-            self.class_ids[mask], self.add[mask], self.adds[mask], self.add_or_adds[mask],
-            self.rotation_deg[mask], self.translation_m[mask], self.convention,
-            None if self.diameter is None else self.diameter[mask],
-        )
+        return InstanceErrors(self.class_ids[mask], {k: v[mask] for k, v in self.errors.items()}, self.convention,
+                              None if self.diameter is None else self.diameter[mask])
+
+    def with_errors(self, more: Mapping[str, np.ndarray]) -> "InstanceErrors":
+        """A copy holding ``more`` (name -> array with n rows) beside the errors it has."""
+        for k, v in more.items():
+            if np.shape(v)[:1] != (len(self),):
+                raise BadInputError(f"errors[{k!r}]", f"expected {len(self)} rows, got shape {np.shape(v)}")
+        return InstanceErrors(self.class_ids, {**self.errors, **more}, self.convention, self.diameter)
 
 
 def instance_errors(
@@ -272,7 +286,7 @@ def instance_errors(
     cls = check_array("class_ids", np.asarray(class_ids, dtype=np.int64).reshape(-1), shape=(None,))
     if cls.size == 0:
         empty = np.zeros(0)
-        return InstanceErrors(cls, empty, empty, empty, empty, empty, label, empty)
+        return InstanceErrors(cls, {k: empty for k in POSE_ERRORS}, label, empty)
     est, gt = _pose_pair(T_est, T_gt)
     if est.shape[0] != cls.size:
         raise BadInputError("class_ids", f"{cls.size} ids but {est.shape[0]} poses")
@@ -294,55 +308,73 @@ def instance_errors(
             from ycbvideo.models.model_set import points_diameter
 
             diameter[idx] = points_diameter(np.asarray(pts, dtype=np.float64))
-    return InstanceErrors(
-        cls, add, adds, chosen, rotation_error_deg(est, gt), translation_error(est, gt), label, diameter
-    )
+    return InstanceErrors(cls, {"add": add, "adds": adds, "add_or_adds": chosen, "rotation_deg": rotation_error_deg(est, gt),
+                                "translation_m": translation_error(est, gt)}, label, diameter)
 
 
 @dataclass(frozen=True)
-class ClassScores:
-    """One row of the per-class table (PoseCNN Table 1 plus the DenseFusion columns), percent.
+class ErrorColumn:
+    """One per-instance error of ``InstanceErrors.errors``: where errors.csv and curves.png show it.
 
     Attributes:
-        name: class name, or ``"ALL"`` for every instance pooled.
-        instances: number of ground-truth instances.
-        misses: instances without a prediction.
-        auc_add, auc_adds, auc_add_or_adds: AUC (0..max_distance) of ADD, ADD-S, ADD(-S).
-        adds_under: percentage with ADD-S below the accuracy threshold (2 cm).
-        add_or_adds_under: percentage with ADD(-S) below the accuracy threshold.
-        add_or_adds_under_diameter: percentage with ADD(-S) below 10 % of the object's diameter (the
-            LINEMOD / LM-O figure; misses count as failures); NaN where the diameters are unknown.
+        key: its name in ``InstanceErrors.errors``.
+        csv: its errors.csv column (with the unit); a 2-D error (VSD: one value per tau) gives one column
+            per entry of ``sub``.
+        label: its name in plots and tables.
+        curve: whether curves.png draws its accuracy-threshold curve (metres, 0..max_distance).
+        sub: names of the columns of a 2-D error (``csv`` + "_" + each), empty for a 1-D one.
     """
 
-    name: str
-    instances: int
-    misses: int
-    auc_add: float
-    auc_adds: float
-    auc_add_or_adds: float
-    adds_under: float
-    add_or_adds_under: float
-    add_or_adds_under_diameter: float = float("nan")
+    key: str
+    csv: str
+    label: str
+    curve: bool = False
+    sub: tuple[str, ...] = ()
+
+    def csv_columns(self) -> list[str]:
+        """errors.csv header cells of this error."""
+        return [f"{self.csv}_{s}" for s in self.sub] if self.sub else [self.csv]
 
 
-def class_scores(
-    errors: InstanceErrors,
-    name: str,
-    max_distance: float = AUC_MAX_DISTANCE,
-    threshold: float = ACCURACY_THRESHOLD,
-) -> ClassScores:
-    """Scores of the instances in ``errors`` (all of them) as one table row named ``name``."""
-    return ClassScores(
-        name=name,
-        instances=len(errors),
-        misses=int(np.sum(~np.isfinite(errors.translation_m))),
-        auc_add=auc(errors.add, max_distance),
-        auc_adds=auc(errors.adds, max_distance),
-        auc_add_or_adds=auc(errors.add_or_adds, max_distance),
-        adds_under=accuracy_under(errors.adds, threshold),
-        add_or_adds_under=accuracy_under(errors.add_or_adds, threshold),
-        add_or_adds_under_diameter=under_diameter_share(errors),
-    )
+#: The per-instance errors, in errors.csv order. An error is reported where an evaluation computed it.
+ERRORS: tuple[ErrorColumn, ...] = (
+    ErrorColumn("add", "add_m", "ADD", curve=True),
+    ErrorColumn("adds", "adds_m", "ADD-S", curve=True),
+    ErrorColumn("add_or_adds", "add_or_adds_m", "ADD(-S)", curve=True),
+    ErrorColumn("rotation_deg", "rotation_deg", "rotation error"),
+    ErrorColumn("translation_m", "translation_m", "translation error"),
+    ErrorColumn("mssd", "mssd_m", "MSSD"),
+    ErrorColumn("mspd", "mspd_px", "MSPD"),
+    ErrorColumn("vsd", "vsd", "VSD", sub=tuple(f"tau{t:.2f}" for t in np.arange(0.05, 0.51, 0.05))),
+)
+#: The errors instance_errors computes for every instance (the ADD family and the rotation/translation errors).
+POSE_ERRORS = ("add", "adds", "add_or_adds", "rotation_deg", "translation_m")
+
+
+@dataclass(frozen=True)
+class ScoreParams:
+    """The thresholds the scores are computed with: ``max_distance`` (AUC upper limit, m), ``threshold``
+    (the accuracy threshold, m)."""
+
+    max_distance: float = AUC_MAX_DISTANCE
+    threshold: float = ACCURACY_THRESHOLD
+
+
+@dataclass(frozen=True)
+class ScoreColumn:
+    """One column of the per-class table.
+
+    Attributes:
+        key: its name in ``ClassScores.scores`` (and the attribute ``row.<key>``).
+        column: its table.csv / table.md header (``{cm}`` is replaced by the accuracy threshold in cm in table.md).
+        needs: the ``InstanceErrors.errors`` entry whose presence puts the column in a table.
+        compute: (the instances' errors, the thresholds) -> the score in percent (NaN where not defined).
+    """
+
+    key: str
+    column: str
+    needs: str
+    compute: Callable[[InstanceErrors, ScoreParams], float]
 
 
 def under_diameter_share(errors: InstanceErrors, share: float = DIAMETER_SHARE) -> float:
@@ -353,18 +385,112 @@ def under_diameter_share(errors: InstanceErrors, share: float = DIAMETER_SHARE) 
     return float(np.mean(errors.add_or_adds < share * errors.diameter) * 100.0)
 
 
+def average_recall(correct: np.ndarray | None) -> float:
+    """BOP'19 average recall, percent, of (n, T) booleans (instance i correctly matched at threshold j):
+    the recall at each threshold is (correct instances) / (targets), averaged over the thresholds, i.e.
+    ``100 * mean(correct)``. NaN for no instance or where the error was not computed (None)."""
+    if correct is None or correct.size == 0:
+        return float("nan")
+    return float(np.mean(correct) * 100.0)
+
+
+def _bop_ar(errors: InstanceErrors, _: ScoreParams) -> float:
+    """BOP'19 AR: the mean of AR_VSD, AR_MSSD and AR_MSPD (NaN where one of them is)."""
+    return float(np.mean([average_recall(errors.errors.get(f"{m}_correct")) for m in ("vsd", "mssd", "mspd")]))
+
+
+#: The table's score columns, in order: each is one entry here, and table.csv, table.md and ClassScores follow.
+SCORES: tuple[ScoreColumn, ...] = (
+    ScoreColumn("auc_add", "ADD", "add", lambda e, p: auc(e.add, p.max_distance)),
+    ScoreColumn("auc_adds", "ADD-S", "adds", lambda e, p: auc(e.adds, p.max_distance)),
+    ScoreColumn("auc_add_or_adds", "ADD(-S)", "add_or_adds", lambda e, p: auc(e.add_or_adds, p.max_distance)),
+    ScoreColumn("adds_under", "ADD-S<2cm", "adds", lambda e, p: accuracy_under(e.adds, p.threshold)),
+    ScoreColumn("add_or_adds_under", "ADD(-S)<2cm", "add_or_adds", lambda e, p: accuracy_under(e.add_or_adds, p.threshold)),
+    ScoreColumn("add_or_adds_under_diameter", "ADD(-S)<0.1d", "add_or_adds", lambda e, p: under_diameter_share(e)),
+    ScoreColumn("ar_vsd", "AR_VSD", "mssd_correct", lambda e, p: average_recall(e.errors.get("vsd_correct"))),
+    ScoreColumn("ar_mssd", "AR_MSSD", "mssd_correct", lambda e, p: average_recall(e.errors.get("mssd_correct"))),
+    ScoreColumn("ar_mspd", "AR_MSPD", "mspd_correct", lambda e, p: average_recall(e.errors.get("mspd_correct"))),
+    ScoreColumn("ar", "AR", "mssd_correct", _bop_ar),
+)
+
+
+@dataclass(frozen=True)
+class ClassScores:
+    """One row of the per-class table, percent.
+
+    Attributes:
+        name: class name, ``"ALL"`` for every instance pooled, or ``OBJECT_MEAN`` for the mean of the
+            per-class rows.
+        instances: number of ground-truth instances.
+        misses: instances without a prediction.
+        scores: ``ScoreColumn.key`` -> percent, for the columns of ``SCORES`` whose errors were computed:
+            auc_add, auc_adds, auc_add_or_adds (AUC of ADD, ADD-S, ADD(-S) up to max_distance),
+            adds_under / add_or_adds_under (percent below the accuracy threshold, 2 cm),
+            add_or_adds_under_diameter (percent with ADD(-S) below 10 % of the diameter, LINEMOD / LM-O),
+            ar_vsd, ar_mssd, ar_mspd, ar (BOP'19 average recalls). Read one as ``row.scores["auc_add"]`` or
+            ``row.auc_add``.
+    """
+
+    name: str
+    instances: int
+    misses: int
+    scores: Mapping[str, float]
+
+    def __getattr__(self, name: str) -> float:
+        scores = self.__dict__.get("scores")
+        if scores is not None and name in scores:
+            return scores[name]
+        raise AttributeError(f"ClassScores has no {name!r} (scores held: {sorted(scores or {})})")
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"name", "instances", "misses", <score key>: percent, ...}`` (JSON-ready)."""
+        return {"name": self.name, "instances": self.instances, "misses": self.misses,
+                **{k: float(v) for k, v in self.scores.items()}}
+
+
+#: Name of the row holding the mean of the per-class rows (the table's "ALL" pools the instances).
+OBJECT_MEAN = "ALL (mean over objects)"
+
+
+def score_columns(errors: InstanceErrors) -> list[ScoreColumn]:
+    """The entries of ``SCORES`` that ``errors`` can fill, in table order."""
+    return [c for c in SCORES if c.needs in errors.errors]
+
+
+def class_scores(
+    errors: InstanceErrors,
+    name: str,
+    max_distance: float = AUC_MAX_DISTANCE,
+    threshold: float = ACCURACY_THRESHOLD,
+) -> ClassScores:
+    """Scores of the instances in ``errors`` (all of them) as one table row named ``name``."""
+    params = ScoreParams(max_distance, threshold)
+    return ClassScores(name, len(errors), int(np.sum(errors.missed)),
+                       {c.key: float(c.compute(errors, params)) for c in score_columns(errors)})
+
+
+def object_mean(rows: Sequence[ClassScores]) -> ClassScores:
+    """The mean of per-class rows, score by score (each object weighs the same), as one row named
+    ``OBJECT_MEAN``; instances and misses are the totals."""
+    keys = rows[0].scores.keys()
+    return ClassScores(OBJECT_MEAN, sum(r.instances for r in rows), sum(r.misses for r in rows),
+                       {k: float(np.mean([r.scores[k] for r in rows])) for k in keys})
+
+
 def score_table(
     errors: InstanceErrors,
     max_distance: float = AUC_MAX_DISTANCE,
     threshold: float = ACCURACY_THRESHOLD,
     objects: ObjectSet | None = None,
+    mean_row: bool = False,
 ) -> list[ClassScores]:
     """Per-class rows in class-id order (classes present in ``errors`` only, named by ``objects``, default
-    the YCB-Video set), then ``"ALL"`` pooled."""
+    the YCB-Video set), then with ``mean_row`` and two classes or more ``OBJECT_MEAN`` (their mean, as BOP
+    users report beside the pooled figure), then ``"ALL"`` (every instance pooled; last)."""
     objects = objects or default_objects()
     rows = [
         class_scores(errors.select(errors.class_ids == c), objects.name_of(int(c)), max_distance, threshold)
         for c in np.unique(errors.class_ids)
     ]
-    rows.append(class_scores(errors, "ALL", max_distance, threshold))
-    return rows
+    mean = [object_mean(rows)] if mean_row and len(rows) > 1 else []
+    return rows + mean + [class_scores(errors, "ALL", max_distance, threshold)]

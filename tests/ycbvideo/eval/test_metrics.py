@@ -237,10 +237,17 @@ def test_score_table_per_class_then_all_pooled():
     est = perturbed(rng, gt, 0.1, 0.01)
     est[3] = np.nan
     errors = M.instance_errors(ids, est, gt, {2: pts, 14: pts, 21: pts})
-    table = M.score_table(errors)
-    assert [r.name for r in table] == ["003_cracker_box", "025_mug", "061_foam_brick", "ALL"]
-    assert [r.instances for r in table] == [3, 2, 1, 6]
+    assert [r.name for r in M.score_table(errors)] == ["003_cracker_box", "025_mug", "061_foam_brick", "ALL"]
+    table = M.score_table(errors, mean_row=True)
+    assert [r.name for r in table] == ["003_cracker_box", "025_mug", "061_foam_brick", M.OBJECT_MEAN, "ALL"]
+    assert [r.instances for r in table] == [3, 2, 1, 6, 6]
     assert table[-1].auc_add == pytest.approx(M.auc(errors.add))
+    # the object mean weighs each class once: (AUC of 3 instances + of 2 + of 1) / 3
+    assert table[3].auc_add == pytest.approx(np.mean([M.auc(errors.add[ids == c]) for c in (2, 14, 21)]))
+    assert table[3].auc_add != pytest.approx(table[-1].auc_add)
+    # the table's columns come from one list; rows carry the scores by name
+    assert [c.column for c in M.score_columns(errors)] == ["ADD", "ADD-S", "ADD(-S)", "ADD-S<2cm", "ADD(-S)<2cm", "ADD(-S)<0.1d"]
+    assert table[0].scores["auc_adds"] == table[0].auc_adds and table[0].to_json()["auc_adds"] == table[0].auc_adds
     assert table[0].auc_adds == pytest.approx(M.auc(errors.adds[ids == 2]))
     assert table[0].misses == 1 and table[-1].misses == 1
     # ycbv convention: only the foam brick uses ADD-S in ADD(-S)
