@@ -1,12 +1,11 @@
-"""``ycbv import-recording``: bags written here with rosbags (ROS 2 MCAP, ROS 1, a RealSense-layout ROS 1
-file) become video folders that annotate's reader takes as they are. The scene is analytic (a tilted
+"""``ycbv import-recording``: bags written here with rosbags (tests/helpers/ros_bags.py: ROS 2 MCAP, ROS 1,
+a RealSense-layout ROS 1 file) become video folders that annotate's reader takes as they are. The scene is analytic (a tilted
 table plane and a box face nearer the camera), so the depth reprojected from a second camera is checked
 against the depth the colour camera itself would measure."""
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +13,11 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-
 from annotate.recording import RecordingConfig, import_recording  # noqa: E402
 from annotate.rgbd_sync import pair_by_time, register_depth  # noqa: E402
 from annotate.video import open_video  # noqa: E402
 from cli.main import main  # noqa: E402
+from tests.helpers.ros_bags import Msgs, write_bag  # noqa: E402
 from ycbvideo.errors import BadInputError, MissingFileError  # noqa: E402
 from ycbvideo.formats.native import read_color, read_depth  # noqa: E402
 from ycbvideo.geometry import axis_angle_to_matrix, inverse, make_pose  # noqa: E402
@@ -61,74 +59,10 @@ def colour_frame(i: int) -> np.ndarray:
 # ----------------------------------------------------------------------------- writing bags
 
 
-@dataclass
-class Msgs:
-    """Message builders for one typestore (ROS 1 or ROS 2 field names)."""
-
-    ts: object
-    ros1: bool
-
-    def t(self, name):
-        return self.ts.types[name]
-
-    def header(self, ns: int, frame: str):
-        Time, Header = self.t("builtin_interfaces/msg/Time"), self.t("std_msgs/msg/Header")
-        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        return Header(seq=0, stamp=stamp, frame_id=frame) if self.ros1 else Header(stamp=stamp, frame_id=frame)
-
-    def image(self, ns: int, frame: str, arr: np.ndarray, encoding: str):
-        arr = np.ascontiguousarray(arr)
-        h, w = arr.shape[:2]
-        return self.t("sensor_msgs/msg/Image")(header=self.header(ns, frame), height=h, width=w, encoding=encoding,
-                                               is_bigendian=0, step=arr.nbytes // h,
-                                               data=np.frombuffer(arr.tobytes(), np.uint8).copy())
-
-    def info(self, cam: Camera, frame: str):
-        CameraInfo, Roi = self.t("sensor_msgs/msg/CameraInfo"), self.t("sensor_msgs/msg/RegionOfInterest")
-        K = cam.K.ravel()
-        P = np.hstack([cam.K, np.zeros((3, 1))]).ravel()
-        fields = {"D" if self.ros1 else "d": np.zeros(5), "K" if self.ros1 else "k": K,
-                  "R" if self.ros1 else "r": np.eye(3).ravel(), "P" if self.ros1 else "p": P}
-        return CameraInfo(header=self.header(0, frame), height=cam.height, width=cam.width, distortion_model="plumb_bob",
-                          binning_x=0, binning_y=0, roi=Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
-                          **fields)
-
-    def transform(self, T: np.ndarray):
-        from scipy.spatial.transform import Rotation
-
-        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
-        return self.t("geometry_msgs/msg/Transform")(
-            translation=self.t("geometry_msgs/msg/Vector3")(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-            rotation=self.t("geometry_msgs/msg/Quaternion")(x=x, y=y, z=z, w=w))
-
-    def serialize(self, msg):
-        return self.ts.serialize_ros1(msg, msg.__msgtype__) if self.ros1 else self.ts.serialize_cdr(msg, msg.__msgtype__)
-
-
-def write_bag(path: Path, ros1: bool, messages: list[tuple[str, int, object]]) -> Path:
-    """A ROS 1 bag or a ROS 2 MCAP bag of (topic, bag time ns, message), in time order."""
-    m = Msgs(get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE), ros1)
-    if ros1:
-        from rosbags.rosbag1 import Writer
-
-        writer = Writer(path)
-    else:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    with writer:
-        conns = {}
-        for topic, t, msg in sorted(messages, key=lambda x: x[1]):
-            if topic not in conns:
-                conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=m.ts)
-            writer.write(conns[topic], t, m.serialize(msg))
-    return path
-
-
 def ros2_bag(path: Path, with_tf: bool = True, second_depth: bool = False) -> Path:
     """6 colour frames at 30 fps; depth (16UC1, mm) 3 ms after each, except: none for frame 3, and
     frame 5's 25 ms late. tf_static: camera_link -> both optical frames. An infrared topic as a decoy."""
-    m = Msgs(get_typestore(Stores.ROS2_HUMBLE), False)
+    m = Msgs.of(False)
     depth_mm = np.rint(scene_depth(DEPTH, T_COLOR_FROM_DEPTH) * 1000).astype(np.uint16)
     depth_mm[0, :5] = 0  # a hole
     msgs = [("/camera/color/camera_info", T0_NS, m.info(COLOR, "camera_color_optical_frame")),
@@ -283,7 +217,7 @@ def test_without_an_extrinsic_the_user_must_give_one_or_declare_depth_aligned(tm
 
 def test_ros1_bag_with_metric_float_depth_already_aligned(tmp_path):
     """bgr8 colour and 32FC1 depth (metres, NaN holes, one far pixel) sharing the colour camera_info."""
-    m = Msgs(get_typestore(Stores.ROS1_NOETIC), True)
+    m = Msgs.of(True)
     depth = scene_depth(COLOR, np.eye(4))
     depth[5, 5], depth[6, 6], depth[7, 7] = np.nan, 7.2, -1.0
     msgs = [("/kinect/rgb/camera_info", T0_NS, m.info(COLOR, "rgb_optical")),
@@ -318,7 +252,7 @@ def test_realsense_bag_layout(tmp_path):
     """A file in RealSense's layout: /device_0/sensor_S/<Stream>_0/image/data, info/camera_info, tf/0
     (the stream's extrinsics to the depth stream, the reference), Z16 depth ('mono16') in the sensor's
     "Depth Units" (here 0.1 mm)."""
-    m = Msgs(get_typestore(Stores.ROS1_NOETIC), True)
+    m = Msgs.of(True)
     Float32 = m.t("std_msgs/msg/Float32")
     units = 0.0001
     z16 = np.rint(scene_depth(DEPTH, T_COLOR_FROM_DEPTH) / units).astype(np.uint16)
