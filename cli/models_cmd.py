@@ -33,10 +33,14 @@ def make_proxies_cmd(out: str, names: tuple[str, ...]) -> None:
 def import_cmd(meshes: str, out: str, units: str | None, n_points: int, detect_symmetry: bool, symmetry_tolerance: float,
                no_preview: bool) -> None:
     """Turn a folder of meshes (OBJ, PLY, GLB/GLTF, STL; one file or sub-folder per object) into a models folder
-    OUT: <name>/textured.obj (or .ply with vertex colours), points.xyz, preview.png; objects.json; models_info.json."""
+    OUT: <name>/textured.obj (or .ply with vertex colours), points.xyz, preview.png; objects.json; models_info.json.
+    A BOP models folder (obj_NNNNNN.ply, models_info.json) keeps its obj_ids, symmetries and diameters."""
     from ycbvideo.formats.model_import import ImportConfig, import_models
+    from ycbvideo.models.objects import bop_name_id
 
     cfg = ImportConfig(meshes, out, units=units, n_points=n_points, detect_symmetry=detect_symmetry,  # type: ignore[arg-type]
                        symmetry_tolerance=symmetry_tolerance, preview=not no_preview)
     imported = import_models(cfg, log=click.echo)
-    click.echo(f"wrote {len(imported)} models to {out} (ids 1..{len(imported)} in name order: objects.json)")
+    bop = all(bop_name_id(o.info.name) is not None for o in imported)
+    how = f"BOP's obj_ids {', '.join(str(o.info.id) for o in imported)}" if bop else f"ids 1..{len(imported)} in name order"
+    click.echo(f"wrote {len(imported)} models to {out} ({how}: objects.json)")

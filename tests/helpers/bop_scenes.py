@@ -11,7 +11,7 @@ import numpy as np
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.formats.image_sets import write_frame_list
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.models.model_set import write_points_xyz
+from ycbvideo.models.model_set import points_diameter, write_points_xyz
 from ycbvideo.models.objects import ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, object_info_from_points
 
 W, H = 160, 120
@@ -123,7 +123,7 @@ def write_plain_bop(ds: Path, decimals: int | None = None) -> list[list[tuple[st
         mm.apply_scale(1000.0)
         mm.export(ds / "models" / f"obj_{PLAIN_IDS[name]:06d}.ply")
         lo, size = mm.vertices.min(0), mm.vertices.max(0) - mm.vertices.min(0)
-        info[str(PLAIN_IDS[name])] = {"diameter": float(np.linalg.norm(size)), **{f"min_{a}": float(v) for a, v in zip("xyz", lo)},
+        info[str(PLAIN_IDS[name])] = {"diameter": float(points_diameter(mm.vertices)), **{f"min_{a}": float(v) for a, v in zip("xyz", lo)},
                                 **{f"size_{a}": float(v) for a, v in zip("xyz", size)}}
     c = [10.0, -5.0, 20.0]  # the box turns half about each axis through its centre (mm)
     info["1"]["symmetries_discrete"] = [[1, 0, 0, 0, 0, -1, 0, 2 * c[1], 0, 0, -1, 2 * c[2], 0, 0, 0, 1],

@@ -6,6 +6,11 @@ Input: mesh files (OBJ, PLY, GLB/GLTF, STL, OFF; textured, vertex-coloured or pl
 ``points.xyz`` (a fixed-seed area-uniform surface sample, metres), a ``preview.png``; and for the set
 ``OUT/objects.json`` (ours, metres) and ``OUT/models_info.json`` (BOP's form, millimetres).
 
+Ids: a BOP models folder (``obj_NNNNNN.ply``) keeps BOP's obj_ids (NNNNNN) and takes the symmetries
+(``symmetries_discrete``, ``symmetries_continuous`` with axis and offset) and diameters of its
+``models_info.json`` (millimetres) for every mesh it lists; symmetry detection is the fallback for meshes it
+does not list. Other folders number their objects 1..N in name order.
+
 Units: meshes are converted to metres. With ``units`` None, a mesh whose largest extent is only plausible in
 one unit (0.01-2 as metres, 10-2000 as millimetres) is read in that unit and the report says so; any other
 size is refused, naming the mesh and its extent. Never a silent guess.
@@ -22,7 +27,8 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.models.model_set import POINTS_FILE, load_mesh, points_diameter, write_points_xyz
-from ycbvideo.models.objects import ObjectInfo, ObjectSet, Symmetry, write_models_info
+from ycbvideo.models.objects import (MODELS_INFO_FILE, ObjectInfo, ObjectSet, Symmetry, bop_name_id, read_models_info,
+                                     write_models_info)
 
 if TYPE_CHECKING:
     import trimesh
@@ -34,6 +40,7 @@ METRE_RANGE = (0.01, 2.0)
 MILLIMETRE_RANGE = (10.0, 2000.0)
 DEFAULT_POINTS = 2620  # as the YCB-Video models' points.xyz (2,620 points)
 SYMMETRY_REFERENCE_POINTS = 20000  # the dense sample symmetry candidates are measured against
+DIAMETER_AGREEMENT = 0.02  # models_info.json's diameter and the mesh's agree to this share (BOP's: 0.1 %)
 
 
 @dataclass(frozen=True)
@@ -198,8 +205,65 @@ def _load_any(path: Path) -> "trimesh.Trimesh":
     return load_mesh(path)
 
 
+def object_ids(sources: list[tuple[str, Path]], folder: str | Path) -> list[int]:
+    """The id of each (name, mesh) of :func:`find_meshes`: a BOP models folder's ``obj_NNNNNN`` keeps its
+    obj_id NNNNNN; any other names get 1..N in name order. BadInputError for a folder that mixes the two,
+    and for a ``models_info.json`` (keyed by obj_id) beside meshes not named by obj_id."""
+    ids = [bop_name_id(name) for name, _ in sources]
+    if all(i is not None for i in ids):
+        return ids  # type: ignore[return-value]
+    bop = [name for (name, _), i in zip(sources, ids) if i is not None]
+    if bop:
+        other = next(name for (name, _), i in zip(sources, ids) if i is None)
+        raise BadInputError(folder, f"mixes BOP model names ({bop[0]}: obj_id {int(bop[0][4:])}) with other names "
+                                    f"({other}): their ids would collide; import them as two folders")
+    if (Path(folder) / MODELS_INFO_FILE).is_file():
+        raise BadInputError(f"{Path(folder) / MODELS_INFO_FILE} vs {sources[0][1]}",
+                            "models_info.json is keyed by obj_id, but the meshes are not named obj_NNNNNN")
+    return list(range(1, len(sources) + 1))
+
+
+def bop_records(folder: str | Path) -> ObjectSet | None:
+    """A BOP models folder's ``models_info.json`` (symmetries, diameters; mm -> m), or None without one."""
+    path = Path(folder) / MODELS_INFO_FILE
+    return read_models_info(path) if path.is_file() else None
+
+
+def _diameter(mesh: "trimesh.Trimesh", points: np.ndarray) -> float:
+    """Largest distance between two points of the mesh (its hull's vertices), metres."""
+    return points_diameter(np.asarray(mesh.convex_hull.vertices) if len(mesh.vertices) > 3 else points)
+
+
+def check_record(cfg: ImportConfig, name: str, path: Path, mesh: "trimesh.Trimesh", record: ObjectInfo | None) -> None:
+    """BadInputError naming models_info.json and the mesh where the record's diameter and the mesh's (metres)
+    differ by more than ``DIAMETER_AGREEMENT``: not the same model, or not the same units."""
+    if record is None or record.diameter is None:
+        return
+    diameter = _diameter(mesh, np.asarray(mesh.vertices))
+    if abs(record.diameter - diameter) > DIAMETER_AGREEMENT * record.diameter:
+        raise BadInputError(f"{Path(cfg.meshes) / MODELS_INFO_FILE} vs {path}",
+                            f"{name}: diameter {record.diameter * 1000:.1f} mm in models_info.json, "
+                            f"{diameter * 1000:.1f} mm from the mesh: not the same model (or not the same units)")
+
+
+def _symmetry_and_diameter(cfg: ImportConfig, name: str, mesh: "trimesh.Trimesh", points: np.ndarray,
+                           record: ObjectInfo | None, log) -> tuple[Symmetry, float]:
+    """(symmetry, diameter (m)) of one mesh: models_info.json's where it has an entry for the mesh (BOP
+    defines them: an entry without symmetries is an asymmetric object), else the mesh's diameter and, with
+    ``detect_symmetry``, the proposed symmetries."""
+    diameter = _diameter(mesh, points)
+    if record is None:
+        return (detect_symmetry(mesh, points, diameter, cfg.symmetry_tolerance) if cfg.detect_symmetry else Symmetry()), diameter
+    diameter = record.diameter or diameter
+    log(f"{name}: obj_id {record.id}; symmetries ({describe_symmetry(record.symmetry)}) and diameter "
+        f"({diameter * 1000:.1f} mm) from models_info.json")
+    return record.symmetry, diameter
+
+
 def import_models(cfg: ImportConfig, log=print) -> list[ImportedObject]:
-    """Import every mesh of ``cfg.meshes`` into ``cfg.out`` (see the module docstring); ids 1..N by name.
+    """Import every mesh of ``cfg.meshes`` into ``cfg.out`` (see the module docstring); ids by
+    :func:`object_ids`, symmetries and diameters from a BOP ``models_info.json`` where it has the mesh's
+    obj_id (detection, where asked, only for meshes without an entry).
 
     Everything is read and checked before the first file is written, so a bad mesh writes nothing.
     """
@@ -207,30 +271,32 @@ def import_models(cfg: ImportConfig, log=print) -> list[ImportedObject]:
     out = Path(cfg.out)
     if out.exists() and not out.is_dir():
         raise BadInputError(out, "output exists and is not a folder")
+    records = bop_records(cfg.meshes)
     loaded = []
-    for obj_id, (name, path) in enumerate(sources, start=1):
+    for obj_id, (name, path) in zip(object_ids(sources, cfg.meshes), sources):
         mesh = _load_any(path)
         extent = float(np.max(mesh.extents))
         units, note = decide_units(name, path, extent, cfg.units)
         if units == "mm":
             mesh.apply_scale(0.001)
-        loaded.append((obj_id, name, path, mesh, units, note))
+        record = records.info(obj_id) if records is not None and obj_id in records else None
+        check_record(cfg, name, path, mesh, record)
+        loaded.append((obj_id, name, path, mesh, units, note, record))
     ObjectSet([ObjectInfo(i, n) for i, n, *_ in loaded], str(cfg.meshes))  # names valid as folder names, unique
     out.mkdir(parents=True, exist_ok=True)
     imported = []
-    for obj_id, name, path, mesh, units, note in loaded:
+    for obj_id, name, path, mesh, units, note, record in loaded:
         log(note)
         folder = out / name
         folder.mkdir(exist_ok=True)
         mesh_file = _write_mesh(mesh, folder)
         points = sample_surface(mesh, cfg.n_points, cfg.seed)
         write_points_xyz(folder / POINTS_FILE, points)
-        diameter = points_diameter(np.asarray(mesh.convex_hull.vertices) if len(mesh.vertices) > 3 else points)
-        symmetry = detect_symmetry(mesh, points, diameter, cfg.symmetry_tolerance) if cfg.detect_symmetry else Symmetry()
+        symmetry, diameter = _symmetry_and_diameter(cfg, name, mesh, points, record, log)
         lo, hi = mesh.bounds
         info = ObjectInfo(obj_id, name, symmetry, bool(symmetry), diameter,
                           tuple(float(v) for v in hi - lo), tuple(float(v) for v in lo))  # type: ignore[arg-type]
-        if symmetry:
+        if symmetry and record is None:
             log(f"{name}: proposed symmetries: {describe_symmetry(symmetry)} (kept in objects.json and "
                 "models_info.json: edit or delete them there to override)")
         imported.append(ImportedObject(info, path, units, note, [mesh_file, POINTS_FILE]))

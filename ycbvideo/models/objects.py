@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Literal, Sequence
@@ -33,6 +34,7 @@ SYMMETRY_CONVENTIONS: tuple[str, ...] = ("ycbv", "bop")
 OBJECTS_FILE = "objects.json"
 MODELS_INFO_FILE = "models_info.json"
 MAX_OBJECT_ID = 255  # label PNGs are 8-bit
+BOP_NAME = re.compile(r"obj_(\d{6})")  # BOP's model file stems: the number is the obj_id
 
 # The YCB-Video classes in image_sets/classes.txt order (the dataset's own file; ids are line numbers).
 YCBV_NAMES: tuple[str, ...] = (
@@ -342,6 +344,16 @@ class ObjectSet:
             f"{' ...' if len(diffs) > 6 else ''}); never renumbered silently",
         )
 
+    def require_agreement(self, other: "ObjectSet", mine: str, theirs: str) -> None:
+        """BadInputError naming both sides where the two sets give an id they share different names, or a
+        name they share different ids (sets may cover different objects); never a silent renaming."""
+        b_ids = {o.name: o.id for o in other}
+        diffs = [f"id {o.id}: {o.name} vs {other.name_of(o.id)}" for o in self if o.id in other and other.name_of(o.id) != o.name]
+        diffs += [f"{o.name}: id {o.id} vs {b_ids[o.name]}" for o in self if o.name in b_ids and b_ids[o.name] != o.id]
+        if diffs:
+            raise BadInputError(f"{mine} vs {theirs}", f"the object records disagree ({'; '.join(diffs[:6])}"
+                                                       f"{' ...' if len(diffs) > 6 else ''}); never renamed silently")
+
     def to_json(self) -> dict[str, Any]:
         """Our objects.json (metres)."""
         return {"units": "m", "objects": [o.to_json() for o in self._objects]}
@@ -397,6 +409,23 @@ def _info_from_entry(obj_id: int, name: str, e: dict[str, Any], where: str, unit
 
 
 # ----------------------------------------------------------------------------- reading from data
+
+
+def bop_name_id(name: str) -> int | None:
+    """The obj_id a BOP-style name ``obj_NNNNNN`` carries, or None for any other name."""
+    m = BOP_NAME.fullmatch(name)
+    return int(m.group(1)) if m else None
+
+
+def check_bop_names(objects: ObjectSet, where: str, data: str) -> None:
+    """BadInputError naming ``where`` (the set's file) and ``data`` (the BOP files) where an object named
+    ``obj_NNNNNN`` has an id other than NNNNNN: BOP's names carry their obj_id, so such a set would rename
+    BOP's objects silently (an import that numbered obj_000005 as id 2)."""
+    wrong = [f"{o.name} has id {o.id}" for o in objects if bop_name_id(o.name) not in (None, o.id)]
+    if wrong:
+        raise BadInputError(f"{where} vs {data}", f"{'; '.join(wrong[:4])}{' ...' if len(wrong) > 4 else ''}: a BOP "
+                                                  "name obj_NNNNNN is obj_id NNNNNN; re-import the models (ycbv models "
+                                                  "import keeps BOP's obj_ids) or name the objects otherwise")
 
 
 def read_classes_txt(path: str | Path) -> list[str]:
@@ -478,10 +507,16 @@ def load_models_folder_set(folder: str | Path, symmetric: str = "ycbv") -> Objec
     folder = Path(folder)
     if not folder.is_dir():
         raise MissingFileError(folder, "models folder does not exist")
+    names = model_folder_names(folder)
     if (folder / OBJECTS_FILE).is_file():
         objects = ObjectSet.from_json(read_json_file(folder / OBJECTS_FILE), str(folder / OBJECTS_FILE))
+        check_bop_names(objects, str(folder / OBJECTS_FILE), f"{folder}/obj_NNNNNN")
+        if (folder / MODELS_INFO_FILE).is_file():  # keyed by id only: its ids must be the set's
+            unknown = [o.id for o in read_models_info(folder / MODELS_INFO_FILE) if o.id not in objects]
+            if unknown:
+                raise BadInputError(f"{folder / MODELS_INFO_FILE} vs {folder / OBJECTS_FILE}",
+                                    f"obj_ids {unknown[:6]} of models_info.json are not in objects.json")
         return _with_ycbv_convention(objects, symmetric)
-    names = model_folder_names(folder)
     if (folder / MODELS_INFO_FILE).is_file():
         info = read_models_info(folder / MODELS_INFO_FILE)
         bop_names = {o.id: o.name for o in info}

@@ -155,7 +155,8 @@ def test_plain_bop_dataset_imports_renders_and_evaluates(tmp_path):
         assert errors.add[i] == pytest.approx(add, abs=1e-6) and errors.adds[i] == pytest.approx(adds, abs=1e-6)
         assert errors.add_or_adds[i] == (errors.adds[i] if c in (1, 2) else errors.add[i])
     assert [r.name for r in table] == ["obj_000001", "obj_000002", "obj_000005", "ALL"]
-    (tmp_path / "bad.csv").write_text("scene_id,im_id,obj_id,score,R,t,time\n3,0,4,1,1 0 0 0 1 0 0 0 1,0 0 500,-1\n")
+    # obj_ids 3 and 4 are BOP's (classes.txt keeps their lines: obj_000003, obj_000004); 9 is no object of it
+    (tmp_path / "bad.csv").write_text("scene_id,im_id,obj_id,score,R,t,time\n3,0,9,1,1 0 0 0 1 0 0 0 1,0 0 500,-1\n")
     with pytest.raises(UnknownObjectError, match="bad.csv:2"):
         read_predictions(tmp_path / "bad.csv", objects=objects)
 

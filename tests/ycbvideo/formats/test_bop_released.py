@@ -69,3 +69,68 @@ def test_rounded_ground_truth_imports_as_released(tmp_path):
     (tmp_path / "ds" / "test" / "000003" / "scene_gt.json").write_text(json.dumps(stored))
     with pytest.raises(BadInputError, match=r"scene_gt.json: image 1, gt 2: cam_R_m2c.*not a rotation.*more than rounding"):
         import_bop(tmp_path / "ds" / "test", tmp_path / "root2")
+
+
+def test_bop_models_folder_keeps_obj_ids_symmetries_and_diameters(tmp_path):
+    from ycbvideo.formats.model_import import ImportConfig, import_models
+    from ycbvideo.models.objects import load_object_set
+
+    write_plain_bop(tmp_path / "ds")
+    info = json.loads((tmp_path / "ds" / "models" / "models_info.json").read_text())
+    info["5"]["diameter"] *= 1.005  # BOP's diameter is the one kept (the mesh's agrees to 0.5 %)
+    (tmp_path / "ds" / "models" / "models_info.json").write_text(json.dumps(info))
+    notes = []
+    imported = import_models(ImportConfig(str(tmp_path / "ds" / "models"), str(tmp_path / "models"), detect_symmetry=True,
+                                          preview=False), log=notes.append)
+    assert [(o.info.id, o.info.name) for o in imported] == [(1, "obj_000001"), (2, "obj_000002"), (5, "obj_000005")]
+    objects = load_object_set(tmp_path / "models")
+    assert objects.ids == [1, 2, 5] and objects.name_of(5) == "obj_000005"
+    box, can, bracket = (objects.info(i) for i in (1, 2, 5))
+    assert bracket.diameter == pytest.approx(info["5"]["diameter"] / 1000, rel=1e-12)
+    assert can.diameter == pytest.approx(info["2"]["diameter"] / 1000, rel=1e-12)
+    # symmetries as models_info.json has them (mm -> m), not as detection would find them (the box has 3 half turns)
+    np.testing.assert_allclose(box.symmetry.discrete_matrices()[:, :3, 3] * 1000,
+                               np.reshape(info["1"]["symmetries_discrete"], (-1, 4, 4))[:, :3, 3], atol=1e-9)
+    assert len(box.symmetry.discrete) == 2 and box.symmetric
+    assert can.symmetry.continuous[0].axis == (0.0, 0.0, 1.0) and can.symmetry.continuous[0].offset == (0.0, 0.0, 0.0)
+    assert not bracket.symmetry and not bracket.symmetric  # listed without symmetries: asymmetric, as BOP defines it
+    assert any("obj_000005: obj_id 5" in n and "from models_info.json" in n for n in notes)
+    written = json.loads((tmp_path / "models" / "models_info.json").read_text())
+    assert sorted(written, key=int) == ["1", "2", "5"] and written["1"]["symmetries_discrete"] == info["1"]["symmetries_discrete"]
+    # a mesh models_info.json does not list falls back on detection
+    del info["2"]
+    (tmp_path / "ds" / "models" / "models_info.json").write_text(json.dumps(info))
+    again = import_models(ImportConfig(str(tmp_path / "ds" / "models"), str(tmp_path / "again"), detect_symmetry=True,
+                                       preview=False), log=lambda s: None)
+    assert again[1].info.id == 2 and again[1].info.symmetry.continuous  # the can, detected
+    # a diameter that does not agree (another model, or other units) names both files
+    info["5"]["diameter"] *= 1.5
+    (tmp_path / "ds" / "models" / "models_info.json").write_text(json.dumps(info))
+    with pytest.raises(BadInputError, match=r"models_info.json vs .*obj_000005.ply.*diameter"):
+        import_models(ImportConfig(str(tmp_path / "ds" / "models"), str(tmp_path / "bad"), preview=False), log=lambda s: None)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_object_records_that_disagree_are_errors_naming_both_files(tmp_path):
+    from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_object_set
+
+    write_plain_bop(tmp_path / "ds")
+    # what the earlier `models import` made of a BOP folder: obj_000005 numbered 3 in name order
+    old = ObjectSet([ObjectInfo(1, "obj_000001"), ObjectInfo(2, "obj_000002"), ObjectInfo(3, "obj_000005")], "old")
+    (tmp_path / "old").mkdir()
+    old.save(tmp_path / "old" / "objects.json")
+    with pytest.raises(BadInputError, match=r"old/objects.json vs .*obj_000005 has id 3"):
+        load_object_set(tmp_path / "old")
+    given = load_object_set(tmp_path / "old" / "objects.json")
+    with pytest.raises(BadInputError, match=r"old/objects.json vs .*ds/models/models_info.json: obj_000005 has id 3"):
+        import_bop(tmp_path / "ds" / "test", tmp_path / "root", objects=given)
+    assert not (tmp_path / "root").exists()
+    # names for the ids that agree with the dataset's own objects.json are taken; a swap is refused
+    mine = ObjectSet([ObjectInfo(1, "box"), ObjectInfo(2, "can"), ObjectInfo(5, "bracket")], str(tmp_path / "mine.json"))
+    mine.save(tmp_path / "ds" / "models" / "objects.json")
+    swapped = ObjectSet([ObjectInfo(1, "box"), ObjectInfo(2, "bracket"), ObjectInfo(5, "can")], str(tmp_path / "swapped.json"))
+    with pytest.raises(BadInputError, match=r"swapped.json vs .*ds/models/objects.json.*id 2: bracket vs can"):
+        import_bop(tmp_path / "ds" / "test", tmp_path / "root", objects=swapped)
+    res = import_bop(tmp_path / "ds" / "test", tmp_path / "root", objects=mine.subset(["box", "can"]))
+    assert res.objects.names == ["box", "can", "bracket"] and res.objects.ids == [1, 2, 5]
+    assert DatasetIndex(tmp_path / "root").read(res.keys[0], vertmap=False).objects[1].name == "can"

@@ -48,7 +48,8 @@ from ycbvideo.formats.image_sets import make_key, parse_key, write_classes, writ
 from ycbvideo.formats.index import SYN_PREFIX, DatasetIndex
 from ycbvideo.formats.native import read_color, read_depth, write_boxes, write_frame, write_meta
 from ycbvideo.models.model_set import ModelSet, write_points_xyz
-from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_object_set, object_info_from_points, read_models_info
+from ycbvideo.models.objects import (ObjectInfo, ObjectSet, check_bop_names, load_object_set, object_info_from_points,
+                                     read_models_info)
 from ycbvideo.validate import read_json_file
 
 SYN_IMAGES_PER_SCENE = 1000
@@ -357,9 +358,20 @@ def bop_object_set(models_dir: Path | None, gt_ids: Iterable[int], objects: Obje
     """The object set of a BOP dataset: our ``objects.json`` beside models_info.json where present; else
     ``objects`` (names by id, e.g. the YCB-Video set for BOP's YCB-V), with the geometry of
     models_info.json; else models_info.json's ids named ``obj_000001``...; else the obj_ids of the ground
-    truth, named so."""
+    truth, named so.
+
+    Raises BadInputError naming both files where ``objects`` and the dataset's objects.json name an id
+    differently, or where a set names an object ``obj_NNNNNN`` with an id other than NNNNNN (never a
+    silent renaming); UnknownObjectError where models_info.json has an id ``objects`` lacks."""
+    data = str(models_dir / "models_info.json") if models_dir is not None else "the BOP ground truth's obj_ids"
+    if objects is not None:
+        check_bop_names(objects, objects.source or "the object set given", data)
     if models_dir is not None and (models_dir / "objects.json").is_file():
-        return load_object_set(models_dir / "objects.json")
+        own = load_object_set(models_dir / "objects.json")
+        check_bop_names(own, str(models_dir / "objects.json"), data)
+        if objects is not None:
+            objects.require_agreement(own, objects.source or "the object set given", str(models_dir / "objects.json"))
+        return own
     info = read_models_info(models_dir / "models_info.json") if models_dir is not None and (
         models_dir / "models_info.json").is_file() else None
     if objects is not None:
