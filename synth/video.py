@@ -44,7 +44,9 @@ class VideoConfig:
         frames: number of frames (numbered from 1).
         objects: object names in the scene (a name given twice places two instances); empty draws 4-6 at random.
         video_id: the NNNN of data/NNNN.
-        camera: intrinsics and image size.
+        camera: intrinsics, image size and the depth PNG factor: the depth is written at the camera's
+            ``factor_depth`` where it states one (a BOP camera.json with depth_scale 1.0: 1000, millimetres),
+            else at YCB-Video's 10000; camera.json and meta.mat record the factor written (:func:`written_camera`).
         fps: frame rate (the jitter's frequencies are in Hz).
         radius: (min, max) orbit radius (m).
         elevation_deg: (min, max) mean camera elevation above the table.
@@ -146,6 +148,15 @@ def video_input_digests(models: ModelSet, cfg: VideoConfig) -> dict[str, str]:
     return out
 
 
+def written_camera(cfg: VideoConfig) -> Camera:
+    """The video's camera with the depth factor its PNGs are written at: the camera's own, else 10000."""
+    from dataclasses import replace
+
+    from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH
+
+    return replace(cfg.camera, factor_depth=float(cfg.camera.factor_depth or DEFAULT_FACTOR_DEPTH))
+
+
 def _discard_video(out: Path, vdir: Path, video_id: int) -> None:
     """Remove what synth-video wrote of a video (``force``): its frames, camera.json, objects.txt and ground
     truth; other files (an init.json placed there) stay."""
@@ -198,7 +209,7 @@ def _render_video(models: ModelSet, cfg: VideoConfig, out: Path, vdir: Path, pro
         lights_world = sample_lights(rng, (2, 3))
         table = int(rng.integers(sr.n_tables))
         _write_truth(out, cfg, path, world_objects)
-        write_text_atomic(vdir / "camera.json", __import__("json").dumps(cfg.camera.to_json(), indent=1))
+        write_text_atomic(vdir / "camera.json", __import__("json").dumps(written_camera(cfg).to_json(), indent=1))
         write_text_atomic(vdir / "objects.txt", "".join(f"{n}\n" for n, _ in world_objects))
         write_provenance(out / f"synth_video_{cfg.video_id:04d}.json", cfg, objects=[n for n, _ in world_objects],
                          object_set=models.objects.to_json())
@@ -230,7 +241,7 @@ def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarr
     annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points), class_id=sr.models.objects.id_of(n))
                    for n, T in objects]
     return Frame(rgb=res.color, depth=depth, label=res.label, K=K, objects=annotations,
-                 T_cam_from_world=scene.T_cam_from_world, vertmap=res.vertmap,
+                 T_cam_from_world=scene.T_cam_from_world, vertmap=res.vertmap, factor_depth=written_camera(cfg).factor_depth,
                  instance_label=res.instance.astype(np.uint8))
 
 

@@ -86,3 +86,24 @@ def test_a_rerun_with_other_inputs_is_refused_or_redone_with_force(tmp_path, pri
         np.testing.assert_allclose(DatasetIndex(tmp_path).read(key).T_cam_from_world, truth["T_cam_from_world"][f_idx],
                                    atol=1e-12)
     assert {p.name: p.read_bytes() for p in vdir.glob("0*-meta.mat")} != {k: v for k, v in kept.items() if "meta" in k}
+
+
+def test_depth_is_written_at_the_factor_camera_json_records(tmp_path, primitive_models, small_camera, video):
+    """A BOP camera.json (depth_scale 1.0: millimetres) gives depth PNGs in mm, and camera.json and meta.mat
+    say 1000; a camera without a factor gives YCB-Video's 10000, recorded too."""
+    import json
+
+    import cv2
+
+    bop_cam = tmp_path / "bop_camera.json"
+    bop_cam.write_text(json.dumps({**json.loads(small_camera.read_text()), "depth_scale": 1.0}))
+    cfg = VideoConfig(frames=2, objects=OBJECTS[:2], camera=load_camera(bop_cam), depth_noise=None, seed=1)
+    vdir = synth_video(ModelSet.load(primitive_models), cfg, tmp_path / "out", progress=False)
+    for folder, factor in ((vdir, 1000.0), (video[0] / "data" / "0003", 10000.0)):
+        assert json.loads((folder / "camera.json").read_text())["factor_depth"] == factor
+        meta = DatasetIndex(folder.parent.parent).read_meta(f"{folder.name}/000001")
+        assert float(np.ravel(meta["factor_depth"])[0]) == factor
+    raw = cv2.imread(str(vdir / "000001-depth.png"), cv2.IMREAD_UNCHANGED)
+    depth = DatasetIndex(tmp_path / "out").read("0000/000001").depth  # metres, read with meta's factor
+    assert raw.max() > 300 and 0.3 < depth[raw > 0].min() < 2.0  # a table scene 0.3-2 m away, in mm
+    np.testing.assert_allclose(depth, raw / 1000.0, atol=1e-9)

@@ -538,8 +538,8 @@ def import_bop_models(models_dir: str | Path, out: str | Path, objects: ObjectSe
         if offsets is not None:
             sym = shift_info(info, offsets[oid]).symmetry
         geo = object_info_from_points(oid, info.name, np.asarray(geom.vertices), sym)
-        infos[info.name] = ObjectInfo(oid, info.name, sym, info.symmetric or bool(sym), geo.diameter, geo.extents,
-                                      geo.bbox_min)
+        infos[info.name] = ObjectInfo(oid, info.name, sym, info.symmetric or bool(sym), info.diameter or geo.diameter,
+                                      geo.extents, geo.bbox_min)  # models_info.json's diameter where it has one
     written = objects.with_info(infos)
     written.save(out / "objects.json")
     return written
