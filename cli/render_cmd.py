@@ -15,8 +15,11 @@ import click
               help="Draw every K-th frame only.")
 def render(folder: str, out: str | None, models: str | None, style: str, every: int) -> None:
     """Render the annotated models of DIR (ROOT/data/NNNN, ROOT/data_syn or a pack) at their poses over DIR's
-    images, in each class's colour with the class names: OUT/<frame>-overlay.png, one per frame."""
+    images, in each class's colour with the class names: OUT/<frame>-overlay.png, one per frame. Frames without a
+    colour image (ground truth only) are skipped and counted."""
     from ycbvideo.eval.overlay import write_folder_overlays
 
-    written = write_folder_overlays(folder, out=out, models=models, style=style, every=every)  # type: ignore[arg-type]
-    click.echo(f"wrote {len(written)} overlays to {written[0].parent}")
+    res = write_folder_overlays(folder, out=out, models=models, style=style, every=every)  # type: ignore[arg-type]
+    skipped = (f"; skipped {len(res.skipped)} ground-truth-only frames without a colour image (first: {res.skipped[0]})"
+               if res.skipped else "")
+    click.echo(f"wrote {len(res.written)} overlays to {res.written[0].parent}{skipped}")

@@ -151,3 +151,24 @@ def test_render_of_a_pack_equals_the_png_root(real_root, tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "packed").iterdir()) == ["000001-overlay.png", "000002-overlay.png"]
     for name in ("000001-overlay.png", "000002-overlay.png"):
         np.testing.assert_array_equal(read_png(tmp_path / "packed" / name), read_png(tmp_path / "png" / name))
+
+
+def test_ground_truth_only_frames_are_skipped_and_counted(real_root, tmp_path, capsys):
+    """A video with frames of ground truth only (a BOP split imported without images): the frames with colour
+    are drawn, the others skipped and counted; a video of ground truth only is one clear error."""
+    root = tmp_path / "root"
+    shutil.copytree(real_root, root)
+    video = root / "data" / "0000"
+    for suffix in ("meta.mat", "box.txt"):  # frame 3: ground truth only
+        shutil.copy(video / f"000001-{suffix}", video / f"000003-{suffix}")
+    main(["render", str(video), "--out", str(tmp_path / "out")])
+    said = capsys.readouterr().out
+    assert "wrote 2 overlays" in said and "skipped 1 ground-truth-only frames without a colour image (first: 0000/000003)" in said
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["000001-overlay.png", "000002-overlay.png"]
+    for frame in ("000001", "000002"):
+        (video / f"{frame}-color.png").unlink()
+    with pytest.raises(SystemExit) as e:
+        main(["render", str(video), "--out", str(tmp_path / "none")])
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("ycbv: error")]
+    assert e.value.code == 2 and len(errors) == 1 and "none of its 3 frames has a colour image" in errors[0]

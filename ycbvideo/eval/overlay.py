@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import colorsys
 import contextlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError, UnknownObjectError
+from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.models.classes import NUM_CLASSES, default_objects
 from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 from ycbvideo.validate import check_array
@@ -156,8 +157,9 @@ def write_folder_overlays(
     style: OverlayStyle = "silhouette",
     every: int = 1,
     progress: bool = True,
-) -> list[Path]:
-    """Draw the annotations of every ``every``-th frame of a folder over its images, as PNGs.
+) -> "FolderOverlays":
+    """Draw the annotations of every ``every``-th frame of a folder over its images, as PNGs; a frame
+    without colour (ground truth only, as a BOP import of a split without images) is skipped and listed.
 
     Args:
         folder: a video folder ``ROOT/data/NNNN`` or ``ROOT/data_syn``.
@@ -168,10 +170,10 @@ def write_folder_overlays(
         every: keep frames 0, every, 2 every, ... of the sorted list.
         progress: show a progress bar (on stderr; whole lines when it is not a terminal).
     Returns:
-        The written PNG paths, in frame order.
+        FolderOverlays: the written PNG paths in frame order, the keys skipped for want of colour.
     Raises:
-        BadInputError for a folder of the wrong kind or with no frames, MissingFileError for a missing
-        model, UnknownObjectError for an unknown class.
+        BadInputError for a folder of the wrong kind, with no frames or with no frame that has colour,
+        MissingFileError for a missing model, UnknownObjectError for an unknown class.
     """
     from PIL import Image
     from ycbvideo.progress import progress_bar
@@ -194,13 +196,29 @@ def write_folder_overlays(
     one_folder = len({k.rsplit("/", 1)[0] for k in keys}) == 1  # else the video goes into the file name
     objects = index.objects
     used = sorted({objects.name_of(int(c)) for k in keys for c in index.read_meta(k)["cls_indexes"]})
-    written = []
+    written, skipped = [], []
     # frames without objects need no renderer (and a renderer needs at least one model)
     with Renderer(ModelSet.load(models_dir, names=used, objects=objects)) if used else contextlib.nullcontext() as renderer:
         for key in progress_bar(keys, desc=f"render {folder.name}", unit="frame", disable=not progress):
-            frame = index.read(key, vertmap=False)
+            try:
+                frame = index.read(key, vertmap=False)
+            except MissingFileError as e:
+                if not e.where.endswith("color.png"):
+                    raise
+                skipped.append(key)  # ground truth only: nothing to draw over
+                continue
             image = frame_overlay(frame, renderer, style) if frame.objects else frame.rgb
             path = out / f"{key.split('/')[-1] if one_folder else key.replace('/', '-')}-overlay.png"
             write_atomic(path, lambda p: Image.fromarray(image).save(p))
             written.append(path)
-    return written
+    if not written:
+        raise BadInputError(folder, f"none of its {len(keys)} frames has a colour image (ground truth only): nothing to draw over")
+    return FolderOverlays(written, skipped)
+
+
+@dataclass(frozen=True)
+class FolderOverlays:
+    """What write_folder_overlays did: the PNGs written (frame order), the frame keys skipped (no colour)."""
+
+    written: list[Path]
+    skipped: list[str]
