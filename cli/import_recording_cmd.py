@@ -15,9 +15,9 @@ def _transport(name: str) -> str:
 @click.command("import-recording")
 @click.argument("recording", type=click.Path(path_type=str))
 @click.argument("out", type=click.Path(path_type=str))
-@click.option("--color-topic", default=None, help="Colour image topic [default: the recording's one colour topic].")
+@click.option("--color-topic", default=None, help="Colour image topic, raw or compressed [default: the recording's one colour stream].")
 @click.option("--depth-topic", default=None, help="Depth image topic (16UC1 mm, 32FC1 m, RealSense mono16; raw or compressedDepth) "
-              "[default: the recording's one depth topic].")
+              "[default: the recording's one depth stream].")
 @click.option("--tolerance-ms", type=click.FloatRange(min=0), default=15.0, show_default=True,
               help="Largest colour-depth time difference of a pair; frames without a partner are dropped.")
 @click.option("--stamp", type=click.Choice(["header", "bag"]), default="header", show_default=True,

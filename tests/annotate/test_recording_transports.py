@@ -107,6 +107,11 @@ def test_ros1_realsense_wrapper_compressed_topics(tmp_path, chunks, depth_format
     res = import_recording(bag, tmp_path / "video", progress=False)
     assert res.streams.depth == "/camera/aligned_depth_to_color/image_raw/compressedDepth"
     assert_every_frame_imported(res, tmp_path / "video", "/camera")
+    # the last try: both topics named and --depth-aligned
+    named = RecordingConfig(color_topic="/camera/color/image_raw/compressed", depth_topic=res.streams.depth, depth_aligned=True)
+    again = import_recording(bag, tmp_path / "named", named, progress=False)
+    assert again.frames == FRAMES and again.alignment.startswith("as recorded (--depth-aligned")
+    np.testing.assert_array_equal(read_depth(tmp_path / "named" / "000005-depth.png", 1.0), depth_mm(4).astype(np.float64) * 10)
 
 
 @pytest.mark.parametrize("storage, chunks, codec", [("sqlite3", None, "png"), ("mcap", "zstd", "rvl"), ("mcap", None, "png")])

@@ -30,6 +30,7 @@ Poses are 4x4 ``T_cam_from_obj`` in metres; depths H x W float32 metres with 0 f
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -212,3 +213,75 @@ class DepthCaster:
         hit = self._scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(u.shape)
         out[v0:v1 + 1, u0:u1 + 1] = np.where(np.isfinite(hit), hit, 0.0)
         return out
+
+
+# ----------------------------------------------------------------------------- a whole evaluation
+
+
+@dataclass(frozen=True)
+class BopObject:
+    """What the BOP errors need of one object: ``points`` M x 3 (m, model frame), ``diameter`` (m),
+    ``syms`` k x 4 x 4 (``symmetry_transformations``), ``caster`` its DepthCaster (None: no mesh, no VSD)."""
+
+    points: np.ndarray
+    diameter: float
+    syms: np.ndarray
+    caster: DepthCaster | None = None
+
+
+@dataclass(frozen=True)
+class BopView:
+    """What the BOP errors need of one frame: ``K`` 3x3, ``width``, ``height`` (px), ``depth`` H x W metres
+    (0 = no measurement) or None where the frame has none."""
+
+    K: np.ndarray
+    width: int
+    height: int
+    depth: np.ndarray | None
+
+
+def _pair_errors(est: np.ndarray, gt: np.ndarray, obj: BopObject, view: BopView, with_vsd: bool) -> tuple[float, float, np.ndarray]:
+    """(MSSD m, MSPD px x 640 / width, VSD per tau) of one estimate against one instance; as bop_toolkit,
+    MSSD is inf where the centres are a diameter apart and VSD 1 where the bounding spheres' projections
+    do not overlap (both beyond every threshold)."""
+    scale = MSPD_REFERENCE_WIDTH / view.width
+    e_mssd = mssd(est, gt, obj.points, obj.syms) if np.linalg.norm(est[:3, 3] - gt[:3, 3]) < obj.diameter else np.inf
+    e_mspd = mspd(est, gt, view.K, obj.points, obj.syms) * scale
+    e_vsd = np.ones(len(VSD_TAUS))
+    if with_vsd and obj.caster is not None and view.depth is not None and _sphere_projections_overlap(0.5 * obj.diameter, est, gt):
+        render = (obj.caster.depth(T, view.K, view.width, view.height) for T in (est, gt))
+        e_vsd = vsd(view.depth, next(render), next(render), view.K, obj.diameter)
+    return e_mssd, e_mspd, e_vsd
+
+
+def _sphere_projections_overlap(radius: float, T_a: np.ndarray, T_b: np.ndarray) -> bool:
+    """bop_toolkit's approximate test whether the projections of two spheres of ``radius`` at the poses'
+    centres overlap (the distance of the centres' normalised projections against r (1/z_a + 1/z_b))."""
+    pa, pb = T_a[:3, 3], T_b[:3, 3]
+    if pa[2] == 0 or pb[2] == 0:
+        return False
+    return bool(np.linalg.norm(pa[:2] / pa[2] - pb[:2] / pb[2]) < radius * (1.0 / pa[2] + 1.0 / pb[2]))
+
+
+def frame_object_errors(scores: Sequence[float], est_poses: Sequence[np.ndarray], gt_poses: np.ndarray, obj: BopObject,
+                        view: BopView, with_vsd: bool) -> dict[str, np.ndarray]:
+    """The BOP errors and correctness of one object's estimates in one frame.
+
+    Args:
+        scores, est_poses: the estimates already cut to the n_top best (``top_estimates``).
+        gt_poses: (n_gt, 4, 4) the object's ground-truth instances (the targets) in the frame.
+        with_vsd: compute VSD (needs ``obj.caster`` and ``view.depth``).
+    Returns:
+        "mssd", "mspd": (n_est, n_gt) errors (m, px at width 640); "vsd": (n_est, n_gt, taus);
+        "mssd_correct", "mspd_correct": (n_gt, 10) and "vsd_correct": (n_gt, 100) (tau-major) booleans.
+    """
+    n_gt = len(gt_poses)
+    err = [[_pair_errors(np.asarray(e), g, obj, view, with_vsd) for g in gt_poses] for e in est_poses]
+    e_mssd = np.array([[p[0] for p in row] for row in err]).reshape(len(est_poses), n_gt)
+    e_mspd = np.array([[p[1] for p in row] for row in err]).reshape(len(est_poses), n_gt)
+    e_vsd = np.array([[p[2] for p in row] for row in err]).reshape(len(est_poses), n_gt, len(VSD_TAUS))
+    s = np.asarray(scores, dtype=np.float64)
+    return {"mssd": e_mssd, "mspd": e_mspd, "vsd": e_vsd,
+            "mssd_correct": greedy_correct(s, e_mssd, MSSD_THRESHOLDS * obj.diameter),
+            "mspd_correct": greedy_correct(s, e_mspd, MSPD_THRESHOLDS),
+            "vsd_correct": np.concatenate([greedy_correct(s, e_vsd[:, :, k], VSD_THRESHOLDS) for k in range(len(VSD_TAUS))], axis=1)}

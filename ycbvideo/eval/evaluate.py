@@ -14,7 +14,7 @@ import json
 from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
@@ -24,11 +24,15 @@ from ycbvideo.eval.matching import matched_poses
 from ycbvideo.eval.metrics import (ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ERRORS, OBJECT_MEAN, SCORES, ClassScores, InstanceErrors,
                                    ScoreColumn, instance_errors, score_table)
 from ycbvideo.eval.predictions import PredictedObject, read_predictions
+from ycbvideo.eval.targets import read_targets, target_mask
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet, check_convention
 from ycbvideo.provenance import versions
+
+if TYPE_CHECKING:
+    from ycbvideo.eval.bop import BopObject
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,12 @@ class EvalConfig:
         bop_frame: the model frame of a BOP results CSV: "ycbv" (the models' own frame, as ycbv writes) or
             "bop" (BOP's YCB-V release: each model re-centred on its bounding box), converted with the
             models' boxes.
+        bop_scores: the BOP'19 scores (VSD, MSSD, MSPD and their average recalls, ycbvideo.eval.bop):
+            True, False, or None: computed where ``targets`` is given or the dataset is a BOP import
+            (``bop_import.json`` at its root). VSD needs the frames' depth and the models' meshes.
+        targets: a BOP targets file (test_targets_bop19.json): only its frames and, in each, the first
+            ``inst_count`` instances of its objects are scored (the keyframe list is not read); None: every
+            instance of the keyframe list.
     """
 
     dataset: str
@@ -62,6 +72,8 @@ class EvalConfig:
     rois_folder: str | None = None
     poses_field: str = "poses"
     bop_frame: str = "ycbv"
+    bop_scores: bool | None = None
+    targets: str | None = None
 
     def __post_init__(self) -> None:
         check_convention(self.symmetric)
@@ -95,14 +107,16 @@ class EvalResult:
     ground_truth: GroundTruth
     errors: InstanceErrors
     table: list[ClassScores]
-    counts: dict[str, int] = field(default_factory=dict)
+    counts: dict[str, float] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
     objects: ObjectSet | None = None
+    notes: list[str] = field(default_factory=list)
 
     def table_markdown(self, config: "EvalConfig") -> str:
-        """The table as Markdown, symmetric objects marked as the evaluation chose them."""
+        """The table as Markdown, symmetric objects marked as the evaluation chose them, with the notes
+        (e.g. why VSD was not computed)."""
         objects = self.objects or default_objects(config.symmetric)
-        return table_markdown(self.table, config.symmetric if objects.is_ycbv else objects, config.threshold)
+        return table_markdown(self.table, config.symmetric if objects.is_ycbv else objects, config.threshold, self.notes)
 
 
 def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
@@ -154,6 +168,84 @@ def evaluate(
     objects = convention if isinstance(convention, ObjectSet) else default_objects(convention)
     errors = instance_errors(gt.class_ids, estimated_poses(gt, predictions), gt.poses, model_points, objects)
     return errors, score_table(errors, max_distance, threshold, objects)
+
+
+def _bop_objects(models_dir: Path, class_ids: Sequence[int], objects: ObjectSet, points: Mapping[int, np.ndarray],
+                 with_meshes: bool) -> tuple[dict[int, "BopObject"], list[str]]:
+    """class id -> what the BOP errors need (points, diameter, symmetry transformations, a depth caster
+    where the model has a mesh and ``with_meshes``), and the names of the objects without a mesh."""
+    from ycbvideo.eval.bop import BopObject, DepthCaster, symmetry_transformations
+    from ycbvideo.models.model_set import points_diameter
+
+    ids = sorted({int(c) for c in class_ids})
+    models = ModelSet.load(models_dir, names=[objects.name_of(c) for c in ids], objects=objects) if ids else None
+    out, no_mesh = {}, []
+    for c in ids:
+        info = objects.info(c)
+        pts = np.asarray(points[c], dtype=np.float64)
+        caster = None
+        model = models[info.name] if models is not None else None
+        if with_meshes and model is not None and model.mesh_path is not None and Path(model.mesh_path).is_file():
+            mesh = model.mesh
+            caster = DepthCaster(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.asarray(mesh.vertices))
+        elif with_meshes:
+            no_mesh.append(info.name)
+        diameter = info.diameter if info.diameter is not None else points_diameter(pts)
+        out[c] = BopObject(pts, float(diameter), symmetry_transformations(info.symmetry), caster)
+    return out, no_mesh
+
+
+def bop_errors(index: FrameIndex, gt: GroundTruth, predictions: Mapping[str, Sequence[PredictedObject]],
+               objects: ObjectSet, points: Mapping[int, np.ndarray]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """BOP'19 errors of every ground-truth instance (each one target) and the notes for table.md.
+
+    Per frame and object, the n_top = (its instances) best-scoring estimates are compared with each instance
+    and matched per threshold (ycbvideo.eval.bop). Returns name -> array with one row per instance:
+    "mssd" (m), "mspd" (px at width 640), "vsd" (n, 10 taus) errors of the estimate the ADD matching gave
+    the instance (inf for a miss), and "mssd_correct", "mspd_correct" (n, 10), "vsd_correct" (n, 100)
+    booleans for the recalls. VSD is left out, with a note, where a frame has no depth or a model no mesh.
+    """
+    from ycbvideo.eval.bop import VSD_TAUS, BopView, frame_object_errors, top_estimates
+    from ycbvideo.eval.matching import match_frame
+
+    n = len(gt.keys)
+    out = {"mssd": np.full(n, np.inf), "mspd": np.full(n, np.inf), "vsd": np.full((n, len(VSD_TAUS)), np.inf),
+           "mssd_correct": np.zeros((n, 10), bool), "mspd_correct": np.zeros((n, 10), bool),
+           "vsd_correct": np.zeros((n, 10 * len(VSD_TAUS)), bool)}
+    bop_objects, no_mesh = _bop_objects(index.models_dir, gt.class_ids, objects, points, with_meshes=True)
+    no_depth = 0
+    starts = np.flatnonzero(np.r_[True, gt.keys[1:] != gt.keys[:-1]]) if n else np.zeros(0, int)
+    for s, e in zip(starts, np.r_[starts[1:], n]):
+        key = str(gt.keys[s])
+        frame = index.read(key, vertmap=False)
+        depth = frame.depth if frame.depth is not None and np.any(frame.depth > 0) else None
+        no_depth += depth is None
+        view = BopView(frame.K, frame.width, frame.height, depth)
+        preds = list(predictions.get(key, []))
+        matched = match_frame(gt.class_ids[s:e], gt.poses[s:e], preds)
+        for c in np.unique(gt.class_ids[s:e]):
+            idx = s + np.flatnonzero(gt.class_ids[s:e] == c)
+            cands = [p for p in preds if p.class_id == int(c)]
+            top = [cands[i] for i in top_estimates([p.score for p in cands], len(idx))]
+            if not top:
+                continue
+            res = frame_object_errors([p.score for p in top], [p.T_cam_from_obj for p in top], gt.poses[idx],
+                                      bop_objects[int(c)], view, with_vsd=not no_depth and not no_mesh)
+            for name in ("mssd_correct", "mspd_correct", "vsd_correct"):
+                out[name][idx] = res[name]
+            for j, i in enumerate(idx):
+                pos = next((k for k, p in enumerate(top) if p is matched[i - s]), None)
+                if pos is not None:
+                    for name in ("mssd", "mspd", "vsd"):
+                        out[name][i] = res[name][pos, j]
+    notes = []
+    if no_depth or no_mesh:
+        why = (f"{no_depth} of {len(starts)} frames have no depth" if no_depth else
+               f"no mesh for {', '.join(no_mesh)}")
+        notes.append(f"VSD not computed ({why}): AR_VSD and AR are n/a.")
+        del out["vsd"]
+        del out["vsd_correct"]
+    return out, notes
 
 
 # ----------------------------------------------------------------------------- report files
@@ -301,7 +393,8 @@ def resolve_config(config: EvalConfig) -> EvalConfig:
 
     keyframes = config.keyframes or str(Path(config.dataset) / "image_sets" / "keyframe.txt")
     return replace(config, dataset=absolute(config.dataset), predictions=absolute(config.predictions),
-                   keyframes=absolute(keyframes), out=absolute(config.out), rois_folder=absolute(config.rois_folder))
+                   keyframes=absolute(keyframes), out=absolute(config.out), rois_folder=absolute(config.rois_folder),
+                   targets=absolute(config.targets))
 
 
 def run_evaluation(config: EvalConfig) -> EvalResult:
@@ -313,7 +406,10 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
     objects = _dataset_objects(index, config.symmetric)
     default_list = config.keyframes is None
     config = resolve_config(config)
-    if default_list and not Path(config.keyframes).is_file() and "keyframe" in index.image_sets:
+    targets = read_targets(config.targets) if config.targets is not None else None
+    if targets is not None:
+        keys = sorted(targets)
+    elif default_list and not Path(config.keyframes).is_file() and "keyframe" in index.image_sets:
         keys = index.image_set("keyframe")  # a pack keeps its frame lists inside
     else:
         keys = read_frame_list(config.keyframes)  # type: ignore[arg-type]
@@ -321,8 +417,9 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
         from ycbvideo.formats.bop.models import model_set_geometry
 
         objects = objects.with_info({o.name: o for o in model_set_geometry(ModelSet.load(index.models_dir, objects=objects))})
-    preds = read_predictions(config.predictions, keys=keys, rois_folder=config.rois_folder,
-                             poses_field=config.poses_field, objects=objects, bop_frame=config.bop_frame)
+    read_stats: dict[str, float] = {}
+    preds = read_predictions(config.predictions, keys=keys, rois_folder=config.rois_folder, poses_field=config.poses_field,
+                             objects=objects, bop_frame=config.bop_frame, stats=read_stats)
     in_list = set(keys)
     used = [k for k in preds if k in in_list]
     if preds and not used:
@@ -330,12 +427,24 @@ def run_evaluation(config: EvalConfig) -> EvalResult:
         raise BadInputError(config.predictions, f"none of its {len(preds)} frames (e.g. {example!r}) is in the "
                                                 f"keyframe list (e.g. {keys[0]!r})" if keys else "the keyframe list is empty")
     gt = load_ground_truth(index, keys)
+    counts: dict[str, float] = {}
+    if targets is not None:
+        keep = target_mask(gt.keys, gt.class_ids, targets)
+        counts.update(targets=sum(sum(t.values()) for t in targets.values()), targets_with_ground_truth=int(keep.sum()))
+        gt = GroundTruth(gt.keys[keep], gt.object_index[keep], gt.class_ids[keep], gt.poses[keep])
     points = load_model_points(index.models_dir, gt.class_ids, objects)
-    errors, table = evaluate(gt, preds, points, objects, config.max_distance, config.threshold)
-    counts = {"frames": len(keys), "instances": len(errors), "misses": int(np.sum(errors.missed)),
-              "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
-              "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list))}
-    result = EvalResult(gt, errors, table, counts, objects=objects)
+    errors = instance_errors(gt.class_ids, estimated_poses(gt, preds), gt.poses, points, objects)
+    notes: list[str] = []
+    with_bop = config.bop_scores if config.bop_scores is not None else (
+        targets is not None or (Path(config.dataset) / "bop_import.json").is_file())
+    if with_bop:
+        more, notes = bop_errors(index, gt, preds, objects, points)
+        errors = errors.with_errors(more)
+    table = score_table(errors, config.max_distance, config.threshold, objects, mean_row=with_bop)
+    counts.update({"frames": len(keys), "instances": len(errors), "misses": int(np.sum(errors.missed)),
+                   "predicted_frames": len(preds), "predicted_frames_in_list": len(used),
+                   "predicted_objects": int(sum(len(v) for k, v in preds.items() if k in in_list)), **read_stats})
+    result = EvalResult(gt, errors, table, counts, objects=objects, notes=notes)
     if config.out is not None:
         result.files = write_report(config.out, result, config)
     return result

@@ -48,7 +48,8 @@ import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
-from ycbvideo.geometry import make_pose, matrix_to_quat, quat_to_matrix
+from ycbvideo.geometry import make_pose, matrix_to_quat, nearest_rotation, quat_to_matrix
+from ycbvideo.geometry.transforms import ROUNDED_ROTATION_TOLERANCE
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet
 
@@ -325,13 +326,18 @@ def write_bop_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject
     return write_text_atomic(path, "".join(lines))
 
 
-def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSet | None = None,
-                 frame: str = "ycbv", offsets: Mapping[int, np.ndarray] | None = None) -> Predictions:
+def read_bop_csv(path: str | Path, rotation_tol: float = ROUNDED_ROTATION_TOLERANCE, objects: ObjectSet | None = None,
+                 frame: str = "ycbv", offsets: Mapping[int, np.ndarray] | None = None,
+                 stats: dict[str, float] | None = None) -> Predictions:
     """Read a BOP results CSV (header optional); t is converted from mm to m.
 
-    ``R`` must be a rotation within ``rotation_tol`` (max |R R^T - I|); it is then orthonormalised.
+    ``R`` is read as released, rounded: within ``rotation_tol`` (max |R R^T - I|, default 0.05) it is
+    projected to the nearest rotation (ycbvideo.geometry.nearest_rotation); beyond, or a reflection, a
+    BadInputError names the line.
 
     Args:
+        stats: filled with "rotations_projected" (rows whose R moved by more than 1e-9) and
+            "max_rotation_correction" (the largest change of an entry of R) where given.
         objects: the set whose ids the ``obj_id`` column holds (default: the YCB-Video classes).
         frame: the file's model frame: "ycbv" (the model files' frame, kept) or "bop" (each model
             re-centred on its bounding box, as BOP's YCB-V), converted to the model files' frame with
@@ -342,6 +348,7 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSe
 
     path = _existing(path)
     rows: list[tuple[str, PredictedObject, str]] = []
+    projected, largest = 0, 0.0
     for lineno, line in enumerate(_read_text(path).splitlines(), 1):
         cells = [c.strip() for c in line.split(",")]
         if not line.strip() or (lineno == 1 and cells[0] == "scene_id"):
@@ -357,12 +364,14 @@ def read_bop_csv(path: str | Path, rotation_tol: float = 1e-3, objects: ObjectSe
         score = _floats([cells[3]], 1, where, "score")[0]
         R = _floats(cells[4].split(), 9, where, "R (9 values, row-major)").reshape(3, 3)
         t_mm = _floats(cells[5].split(), 3, where, "t (3 values, mm)")
-        if np.abs(R @ R.T - np.eye(3)).max() > rotation_tol or np.linalg.det(R) < 0:
-            raise BadInputError(where, "R is not a rotation matrix")
-        U, _, Vt = np.linalg.svd(R)
-        T = make_pose(U @ Vt, t_mm / 1000.0)
+        R, correction = nearest_rotation(R, f"{where}: R", rotation_tol)
+        projected += correction > 1e-9
+        largest = max(largest, correction)
+        T = make_pose(R, t_mm / 1000.0)
         rows.append((f"{scene:04d}/{im:06d}",
                      PredictedObject(cid, float(score), T, None, None if objects is None else objects.name_of(cid)), where))
+    if stats is not None:
+        stats.update(rotations_projected=projected, max_rotation_correction=largest)
     centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for _, o, _ in rows}), str(path))
     by_key: dict[str, list[tuple[PredictedObject, str]]] = {}
     for key, o, where in rows:
@@ -489,11 +498,12 @@ def _existing(path: str | Path) -> Path:
 
 
 def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_folder: str | Path | None = None,
-                     poses_field: str = "poses", objects: ObjectSet | None = None, bop_frame: str = "ycbv") -> Predictions:
+                     poses_field: str = "poses", objects: ObjectSet | None = None, bop_frame: str = "ycbv",
+                     stats: dict[str, float] | None = None) -> Predictions:
     """Read predictions by type: a folder is toolbox/DenseFusion results (needs ``keys``), ``.jsonl``/``.json``
     JSON lines, ``.csv`` our CSV or, when its first cell is ``scene_id``, a BOP results CSV (keyed by obj_id,
     in the model frame ``bop_frame``: see read_bop_csv). Classes are names or ids of ``objects`` (default:
-    the YCB-Video set)."""
+    the YCB-Video set). ``stats``: see read_bop_csv (filled for a BOP results CSV only)."""
     path = Path(path)
     if path.is_dir():
         if keys is None:
@@ -507,7 +517,7 @@ def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_f
         with path.open(encoding="utf-8", errors="replace") as f:
             first = f.readline()
         if first.split(",")[0].strip() == "scene_id":
-            return read_bop_csv(path, objects=objects, frame=bop_frame)
+            return read_bop_csv(path, objects=objects, frame=bop_frame, stats=stats)
         return read_csv(path, objects)
     raise BadInputError(path, "unknown predictions type: expected .jsonl, .csv (ours or BOP) or a folder of .mat files")
 
