@@ -137,3 +137,54 @@ def test_real_frame_ground_truth_scores_100_and_a_miss_counts(sample_root, tmp_p
     assert float(rows["061_foam_brick"]["ADD-S"]) == 0.0
     # ALL: [0, 0, inf] -> mrec [0, 0, 0, .1], mpre [0, 1/3, 2/3, 2/3] -> 66.67
     assert float(rows["ALL"]["ADD"]) == pytest.approx(200.0 / 3.0, abs=1e-3)
+
+
+def test_bop19_scores_worked_by_hand(tiny, tmp_path, capsys):
+    """The hand-worked predictions scored as BOP'19 does (cube of side 0.1: diameter sqrt(3) * 0.1 from its
+    points; MSSD thresholds k * 0.00866 m): the turned mug's MSSD is 0.141 (no correct threshold), the brick
+    shifted 3 cm is correct at k = 4..10 (7 of 10), the missing cracker box at none, the 7 exact poses at all.
+    MSPD: the 8 x 8 frames scale pixel errors by 640 / 8, so only the 7 exact poses count. The models have no
+    meshes: VSD is not computed and the table says so."""
+    root, made = tiny
+    write_predictions(tmp_path / "p.jsonl", hand_worked_predictions(root, made["keyframe"]))
+    code, out, err = run(["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl"), "--bop",
+                          "--out", str(tmp_path / "rep")], capsys)
+    assert code == 0, err
+    rows = table(tmp_path / "rep" / "table.csv")
+    assert list(rows) == ["003_cracker_box", "025_mug", "061_foam_brick", "ALL (mean over objects)", "ALL"]
+    assert list(rows["ALL"])[7:11] == ["AR_VSD", "AR_MSSD", "AR_MSPD", "AR"]
+    expect = {"ALL": (77.0, 70.0), "025_mug": (75.0, 75.0), "061_foam_brick": (92.5, 75.0), "003_cracker_box": (50.0, 50.0),
+              "ALL (mean over objects)": ((75.0 + 92.5 + 50.0) / 3, (75.0 + 75.0 + 50.0) / 3)}
+    for name, (mssd, mspd) in expect.items():
+        assert float(rows[name]["AR_MSSD"]) == pytest.approx(mssd, abs=1e-4), name
+        assert float(rows[name]["AR_MSPD"]) == pytest.approx(mspd, abs=1e-4), name
+        assert rows[name]["AR_VSD"] == "nan" and rows[name]["AR"] == "nan"
+    assert "VSD not computed (no mesh for" in out and "| n/a |" in out
+    with open(tmp_path / "rep" / "errors.csv") as f:
+        errs = list(csv.DictReader(f))
+    brick = next(r for r in errs if r["key"] == "0049/000001" and r["class"] == "061_foam_brick")
+    assert float(brick["mssd_m"]) == pytest.approx(0.03, abs=1e-6) and float(brick["add_m"]) == pytest.approx(0.03, abs=1e-6)
+    assert "vsd_tau0.05" not in errs[0]
+    # without --bop (a plain YCB-Video root) the table is the toolbox's, as before
+    code, out, _ = run(["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl")], capsys)
+    assert code == 0 and "AR_MSSD" not in out and "mean over objects" not in out
+
+
+def test_targets_file_scores_only_its_instances(tiny, tmp_path, capsys):
+    root, made = tiny
+    write_predictions(tmp_path / "p.jsonl", hand_worked_predictions(root, made["keyframe"]))
+    targets = [{"scene_id": 48, "im_id": 1, "obj_id": 14, "inst_count": 1},
+               {"scene_id": 49, "im_id": 3, "obj_id": 2, "inst_count": 1},
+               {"scene_id": 49, "im_id": 3, "obj_id": 21, "inst_count": 1}]
+    (tmp_path / "test_targets_bop19.json").write_text(json.dumps(targets))
+    code, out, err = run(["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl"),
+                          "--targets", str(tmp_path / "test_targets_bop19.json"), "--out", str(tmp_path / "rep")], capsys)
+    assert code == 0, err
+    assert "2 frames, 3 objects, 1 without a prediction" in out and "targets: 3 instances listed, 3 found" in out
+    rows = table(tmp_path / "rep" / "table.csv")
+    assert [rows[n]["instances"] for n in ("003_cracker_box", "025_mug", "061_foam_brick", "ALL")] == ["1", "1", "1", "3"]
+    assert float(rows["ALL"]["AR_MSSD"]) == pytest.approx(200.0 / 3.0, abs=1e-4)
+    (tmp_path / "bad.json").write_text(json.dumps([{"scene_id": 48, "im_id": 1, "obj_id": 14}]))
+    code, _, err = run(["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl"),
+                        "--targets", str(tmp_path / "bad.json")], capsys)
+    assert code != 0 and "bad.json: entry 0" in err and "inst_count" in err

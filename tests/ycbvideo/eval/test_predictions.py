@@ -221,3 +221,25 @@ def test_bop_csv_round_trip_and_errors(tmp_path):
     bad.write_text("48,1,0,0.75,1 0 0 0 1 0 0 0 1,0 0 1,-1\n")
     with pytest.raises(UnknownObjectError):
         P.read_bop_csv(bad)
+
+
+def test_bop_csv_rotations_rounded_as_released_are_projected_and_counted(tmp_path):
+    """BOP files round R (LM-O's ground truth: |R R^T - I| up to 0.0096): R rounded to 3 decimals is read as
+    the nearest rotation and counted; a matrix 0.1 off orthonormal is refused naming the line and field."""
+    R = axis_angle_to_matrix([0.3, -0.2, 0.5])
+    rounded = np.round(R, 3)
+    path = tmp_path / "r.csv"
+    path.write_text("scene_id,im_id,obj_id,score,R,t,time\n"
+                    f"48,1,14,0.9,{' '.join(f'{v:.3f}' for v in rounded.reshape(-1))},0 0 600,-1\n"
+                    "48,1,21,0.8,1 0 0 0 1 0 0 0 1,10 0 600,-1\n")
+    stats: dict = {}
+    got = P.read_bop_csv(path, stats=stats)["0048/000001"][0].T_cam_from_obj[:3, :3]
+    np.testing.assert_allclose(got @ got.T, np.eye(3), atol=1e-12)
+    assert np.abs(got - R).max() < 1e-3 and np.linalg.det(got) == pytest.approx(1.0)
+    assert stats["rotations_projected"] == 1 and 0 < stats["max_rotation_correction"] < 1e-3
+    off = rounded.copy()
+    off[0, 0] += 0.1
+    path.write_text(f"48,1,14,0.9,{' '.join(str(v) for v in off.reshape(-1))},0 0 600,-1\n")
+    with pytest.raises(BadInputError, match="more than rounding") as e:
+        P.read_bop_csv(path)
+    assert f"{path}:1: R" in str(e.value)
