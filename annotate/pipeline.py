@@ -50,6 +50,7 @@ from ycbvideo.models.objects import ObjectSet, load_models_folder_set
 from ycbvideo.models.sdf import model_sdf
 from ycbvideo.provenance import write_provenance
 
+from .capture import CaptureConfig, CaptureScene, capture
 from .correspondences import InitObject, InitPoses, check_init_in_view, read_init_json, resolve_poses, write_init_json
 from .global_refine import GlobalConfig, global_refine
 from .plane import fit_support_plane
@@ -80,6 +81,8 @@ class AnnotateConfig:
         data_dir: where the annotated frames go; default ``out/data/<video id>``.
         check_units: stop when the depth units disagree with the models (annotate.units).
         refine, tracking, global_refine, support: the stages' settings.
+        capture: the global search of the refinement stage (:mod:`annotate.capture`) for the objects whose
+            local fit the init frame does not support.
     """
 
     video: str
@@ -99,6 +102,7 @@ class AnnotateConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     global_refine: GlobalConfig = field(default_factory=GlobalConfig)
     support: SupportConfig = field(default_factory=SupportConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
 
 
 @dataclass
@@ -280,10 +284,53 @@ def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> t
         poses[k] = r.T_cam_from_obj if ok else init[k]
         records[k] = {"T_cam_from_obj": _pose_json(poses[k]), "T_refined": _pose_json(r.T_cam_from_obj),
                       "accepted": ok, "reason": reason, "jump_mm": jump * 1000, "inliers": int(r.inliers),
-                      "rms_m": float(r.rms), "support": after[j].to_json(), "support_manual": before[j].to_json()}
+                      "rms_m": float(r.rms), "support": after[j].to_json(), "support_manual": before[j].to_json(),
+                      "how": "local" if ok else "manual"}
+    if cfg.capture.enabled:
+        weak = [k for j, k in enumerate(keys) if not records[k]["accepted"] or not after[j].strong(cfg.support)]
+        _capture_objects(run, grids, init, poses, records, observed, weak)
     data = {"frame": f0, "objects": records, "plane": np.asarray(plane, dtype=np.float64).tolist()}
     write_text_atomic(path, json.dumps(data, indent=1))
     return poses, np.asarray(plane, dtype=np.float64), records
+
+
+def _capture_objects(run: RunContext, grids: dict, init: dict[str, np.ndarray], poses: dict[str, np.ndarray],
+                     records: dict, observed: Observed, weak: list[str]) -> None:
+    """The global stage, in place on ``poses`` and ``records``: each object of ``weak`` (its local fit
+    refused, or not strongly supported) is captured from its manual pose (:func:`annotate.capture.capture`)
+    with the objects whose poses the frame supports owning their pixels, best seen first, in
+    ``capture.rounds`` passes (a later pass for those a pass did not capture). A refused object takes a
+    supported capture that :func:`_accept` allows; a supported one only a capture that scores higher by
+    ``capture.replace_margin``. Each record gets ``search`` (what the search found) and ``how``
+    ("local", "search" or "manual")."""
+    cfg = run.cfg
+    order = sorted(weak, key=lambda k: -records[k]["support_manual"]["visible_fraction"])
+    for _ in range(max(cfg.capture.rounds, 1)):
+        pending = [k for k in order if not records[k]["accepted"] or "search" not in records[k]]
+        for k in pending:
+            name = model_name(k)
+            others = tuple((model_name(o), poses[o]) for o in run.keys if o != k and records[o]["accepted"])
+            scene = CaptureScene(observed, run.video.camera, run.renderer, others)
+            incumbent = poses[k] if records[k]["accepted"] else None
+            found = capture(scene, name, grids[name], run.models[name].diameter, start=init[k], incumbent=incumbent,
+                            support=cfg.support, cfg=cfg.capture)
+            rec = records[k]
+            rec["search"] = found.to_json()
+            best = found.best
+            if best is None:
+                continue
+            if rec["accepted"]:
+                if not best.score > found.incumbent_score + cfg.capture.replace_margin:
+                    continue
+            else:
+                ok, reason, jump = _accept(run, k, init[k], best.T_cam_from_obj, None, best.support)
+                if not ok:
+                    rec["search"]["refused"] = reason
+                    continue
+            poses[k] = best.T_cam_from_obj
+            rec.update({"T_cam_from_obj": _pose_json(best.T_cam_from_obj), "accepted": True, "how": "search",
+                        "local_reason": rec["reason"], "reason": "", "support": best.support.to_json(),
+                        "jump_mm": model_jump(best.T_cam_from_obj, init[k], run.models[name].points, run.symmetric[k]) * 1000})
 
 
 # ----------------------------------------------------------------------------- stages 4-6
@@ -457,7 +504,7 @@ def stage_inputs(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> 
         "init": str(content_digest(cfg.init)),
         "models": tree_stamp([models / n for n in names] + [models / OBJECTS_FILE, models / MODELS_INFO_FILE]),
         "sdf": digest(cfg.sdf_voxel),
-        "refine": digest({"refine": cfg.refine, "support": cfg.support}),
+        "refine": digest({"refine": cfg.refine, "support": cfg.support, "capture": cfg.capture}),
         "tracking": digest(cfg.tracking),
         "global": digest({"global": cfg.global_refine, "key_every": cfg.key_every, "support": cfg.support}),
         "labels": digest({"vertmap": cfg.vertmap, "support": cfg.support,

@@ -52,8 +52,8 @@ def run_scene(models, names, out: Path, frames: int, seed: int, starts) -> list[
     t_sim = time.perf_counter() - t0
     truth = sim / "ground_truth" / "0000.npz"
     rows = []
-    for label, (cm, deg) in starts.items():
-        init = write_perturbed_init(out / f"init_{label}.json", truth, cm / 100, np.deg2rad(deg), seed=seed)
+    for label, (cm, deg, exact) in starts.items():
+        init = write_perturbed_init(out / f"init_{label}.json", truth, cm / 100, np.deg2rad(deg), seed=seed, exact=exact)
         t0 = time.perf_counter()
         res = run_annotate(AnnotateConfig(video=str(sim / "data" / "0000"), models=str(models.root), out=str(out / label),
                                           init=str(init), truth=str(truth)), progress=False)
@@ -100,14 +100,16 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--scenes", type=int, default=len(SCENES))
-    ap.add_argument("--starts", default="2cm10deg,5cm25deg")
+    ap.add_argument("--starts", default="exact5cm25deg,exact10cm45deg",
+                    help="comma-separated: 2cm10deg, 5cm25deg (up to), exact5cm25deg, exact10cm45deg (exactly)")
     args = ap.parse_args()
     from ycbvideo.models.proxies import make_proxies
 
     out = Path(args.out)
     names = sorted({n for s in SCENES[: args.scenes] for n in s})
     models = make_proxies(out / "models", names=names)
-    all_starts = {"2cm10deg": (2.0, 10.0), "5cm25deg": (5.0, 25.0)}
+    all_starts = {"2cm10deg": (2.0, 10.0, False), "5cm25deg": (5.0, 25.0, False),
+                  "exact5cm25deg": (5.0, 25.0, True), "exact10cm45deg": (10.0, 45.0, True)}
     starts = {k: all_starts[k] for k in args.starts.split(",")}
     rows: list[dict] = []
     for i, scene in enumerate(SCENES[: args.scenes]):

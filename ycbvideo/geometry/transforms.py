@@ -180,16 +180,21 @@ def axis_angle_to_matrix(rotvec: np.ndarray) -> np.ndarray:
 
 
 def perturb_pose(
-    T: np.ndarray, rng: np.random.Generator, max_translation: float, max_angle: float
+    T: np.ndarray, rng: np.random.Generator, max_translation: float, max_angle: float, exact: bool = False
 ) -> np.ndarray:
     """``T`` moved by a random translation of length <= ``max_translation`` (m) and a rotation about
-    a random axis through the object origin by an angle <= ``max_angle`` (radians)."""
+    a random axis through the object origin by an angle <= ``max_angle`` (radians); with ``exact``, by
+    exactly that length and angle (random directions)."""
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
-    dt = direction * rng.uniform(0.0, max_translation)
-    dR = axis_angle_to_matrix(axis * rng.uniform(0.0, max_angle))
+    length = rng.uniform(0.0, max_translation)
+    angle = rng.uniform(0.0, max_angle)
+    if exact:
+        length, angle = max_translation, max_angle
+    dt = direction * length
+    dR = axis_angle_to_matrix(axis * angle)
     out = np.array(T, dtype=np.float64)
     out[:3, :3] = out[:3, :3] @ dR
     out[:3, 3] = out[:3, 3] + dt
