@@ -8,7 +8,7 @@ from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
 @click.command("synth-video")
 @click.option("--out", type=click.Path(path_type=str), required=True, help="Output root: data/NNNN/ and ground_truth/.")
 @click.option("--objects", default="", help="Comma-separated class names in the scene; default 4-6 at random.")
-@click.option("--frames", type=click.IntRange(min=1), default=300, show_default=True, help="Number of frames (30 fps).")
+@click.option("--frames", type=click.IntRange(min=2), default=300, show_default=True, help="Number of frames (30 fps; at least 2).")
 @click.option("--video-id", type=click.IntRange(0, 9999), default=0, show_default=True, help="NNNN of data/NNNN.")
 @click.option("--models", type=click.Path(path_type=str), help="Models folder; default: procedural proxies made in OUT/models.")
 @click.option("--camera", type=click.Path(path_type=str), help="Camera JSON; default YCB-Video asus-uw 640 x 480.")

@@ -29,10 +29,20 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp_path
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if isinstance(e, OSError) and e.filename in (None, str(tmp_path), tmp_path):
+            e.filename = str(path)  # a write() that failed names no file (a full disk): name the output
         raise
+
+
+def copy_atomic(src: str | Path, dst: str | Path) -> Path:
+    """Copy file ``src`` to ``dst`` through a temporary name, keeping its modification time (so that
+    :func:`ycbvideo.resume.file_stamp` of the copy is the source's). Returns ``dst``."""
+    import shutil
+
+    return write_atomic(dst, lambda tmp: shutil.copy2(src, tmp))
 
 
 def _current_umask() -> int:

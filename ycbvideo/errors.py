@@ -78,23 +78,33 @@ def free_bytes(path: str | Path) -> int | None:
         return None
 
 
-def disk_full_error(path: str | Path, need: int | None = None) -> ResourceError:
+def disk_full_error(path: str | Path, need: int | None = None, disk: str | Path | None = "") -> ResourceError:
     """The ResourceError of a disk that filled up while writing ``path``: names the path, the free space
-    and, where known, the space still needed (bytes)."""
-    free = free_bytes(path)
+    of ``disk`` (default: ``path``'s own disk; None: not known) and, where known, the space still needed
+    (bytes)."""
+    disk = path if disk == "" else disk
+    free = None if disk is None else free_bytes(disk)
     free_txt = "unknown" if free is None else format_bytes(free)
     need_txt = f", about {format_bytes(need)} needed" if need is not None else ""
     return ResourceError(f"{path}: no space left on the device ({free_txt} free{need_txt}); free some space or "
                          "choose another output folder, then rerun (finished items are kept)")
 
 
-def error_from_os_error(e: OSError) -> YcbvError:
+def error_from_os_error(e: OSError, output: str | Path | None = None) -> YcbvError:
     """The project error an OSError stands for, naming its path: a missing file or folder (MissingFileError,
-    exit 3), a path of the wrong kind or without permission (BadInputError, exit 2), a full disk or
-    another failure of the machine (ResourceError, exit 5)."""
+    exit 3), a path of the wrong kind or without permission, or a file name too long (BadInputError, exit
+    2), a full disk or another failure of the machine (ResourceError, exit 5).
+
+    An OSError without a file name (a ``write()`` on a full disk names none) is blamed on ``output``, the
+    output the command was writing, and a full disk's free space is that output's disk's; never the current
+    folder's, which may be another disk.
+    """
     import errno
 
-    where = e.filename if e.filename is not None else "(no path)"
+    if e.filename is None and output is not None:
+        where = f"{output} (the output being written)"
+    else:
+        where = str(e.filename) if e.filename is not None else "(the output being written; path not known)"
     if e.filename2 is not None:
         where = f"{e.filename} -> {e.filename2}"
     reason = e.strerror or str(e) or type(e).__name__
@@ -108,8 +118,10 @@ def error_from_os_error(e: OSError) -> YcbvError:
         return BadInputError(where, f"is a folder, expected a file ({reason})")
     if isinstance(e, PermissionError):
         return BadInputError(where, f"permission denied ({reason}): choose a folder you can write to")
+    if e.errno == errno.ENAMETOOLONG:
+        return BadInputError(where, f"a file or folder name is too long ({reason}): choose a shorter name")
     if e.errno in (errno.ENOSPC, errno.EDQUOT):
-        return disk_full_error(e.filename if e.filename is not None else ".")
+        return disk_full_error(where, disk=e.filename if e.filename is not None else output)
     if e.errno == errno.EROFS:
         return BadInputError(where, f"read-only file system ({reason})")
     return ResourceError(f"{where}: {reason}")

@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import click
+import pytest
 
 from cli.main import _register, ycbv
 
@@ -52,7 +53,34 @@ def test_not_a_dataset_is_bad_input(tmp_path):
 
 def test_unknown_option_is_a_usage_error():
     res = run_ycbv("info", "--frobnicate")
-    assert res.returncode == 2 and "No such option" in res.stderr
+    assert res.returncode == 2 and res.stderr == "ycbv: error: --frobnicate: no such option\n"
+
+
+@pytest.mark.parametrize("args, line", [
+    (("synth", "--n", "1"), "ycbv: error: --out: missing option"),
+    (("synth-video", "--out", "o", "--frames", "1"), "ycbv: error: --frames: 1 is not in the range x>=2"),
+    (("pack", "a"), "ycbv: error: OUT: missing argument"),
+    (("pack", "a", "b", "--compression", "zip"), "ycbv: error: --compression: 'zip' is not one of 'gzip', 'lzf', 'none'"),
+    (("synth", "--bogus"), "ycbv: error: --bogus: no such option (did you mean --backgrounds, --bop, --out?)"),
+    (("nonesuch",), "ycbv: error: ycbv: no such command 'nonesuch'"),
+])
+def test_click_usage_errors_are_one_line_exit_2(capsys, args, line):
+    from tests.helpers.cli_runs import run
+
+    code, _, err = run(list(args), capsys)
+    assert code == 2 and err == line + "\n"
+
+
+def test_synth_video_help_states_the_frames_it_accepts():
+    res = run_ycbv("synth-video", "--help")
+    assert "x>=2" in res.stdout and "x>=1" not in res.stdout
+
+
+def test_too_long_file_name_is_bad_input(capsys, tmp_path):
+    from tests.helpers.cli_runs import run
+
+    code, _, err = run(["models", "make-proxies", str(tmp_path / ("m" * 300)), "--only", "061_foam_brick"], capsys)
+    assert code == 2 and err.startswith("ycbv: error: ") and "name is too long" in err and err.count("\n") == 1
 
 
 def test_info_on_the_sample(sample_root):

@@ -121,7 +121,7 @@ def test_errors_are_one_line_with_exit_codes(tiny, tmp_path, capsys):
     code, _, err = run(["eval", "--dataset", str(tmp_path / "absent"), "--predictions", str(tmp_path / "bad.jsonl")], capsys)
     assert code == 3
     code, _, err = run(["eval", "--dataset", str(root), "--predictions", "x.jsonl", "--symmetric", "all"], capsys)
-    assert code == 2 and "Invalid value" in err
+    assert code == 2 and err == "ycbv: error: --symmetric: 'all' is not one of 'ycbv', 'bop'\n"
 
 
 def test_real_frame_ground_truth_scores_100_and_a_miss_counts(sample_root, tmp_path, capsys):

@@ -176,16 +176,20 @@ def _has_vertex_colours(mesh: "trimesh.Trimesh") -> bool:
 
 
 def _write_mesh(mesh: "trimesh.Trimesh", folder: Path) -> str:
-    """Write the mesh (metres) into ``folder``: textured.obj with its material, or textured.ply for
-    vertex colours (OBJ has no standard vertex colours). Returns the file name."""
-    from ycbvideo.atomic import atomic_path
+    """Write the mesh (metres) into ``folder``: textured.obj with its material and texture, or textured.ply
+    for vertex colours (OBJ has no standard vertex colours). Every file goes through a temporary name
+    (the OBJ last), so a full disk leaves no truncated mesh. Returns the mesh's file name."""
+    from trimesh.exchange.obj import export_obj
 
-    name = "textured.ply" if _has_vertex_colours(mesh) else "textured.obj"
-    if name.endswith(".ply"):
-        with atomic_path(folder / name) as tmp:
-            tmp.write_bytes(mesh.export(file_type="ply"))
+    from ycbvideo.atomic import write_atomic
+
+    if _has_vertex_colours(mesh):
+        files: dict[str, bytes] = {"textured.ply": mesh.export(file_type="ply")}
     else:
-        mesh.export(folder / name, file_type="obj")  # writes its .mtl and texture beside it
+        text, beside = export_obj(mesh, return_texture=True)  # the .mtl and texture it names
+        files = {**beside, "textured.obj": text.encode("utf-8")}
+    for name, data in files.items():
+        write_atomic(folder / name, lambda tmp, data=data: tmp.write_bytes(data))
     return name
 
 
@@ -275,6 +279,7 @@ def import_models(cfg: ImportConfig, log=print) -> list[ImportedObject]:
     loaded = []
     for obj_id, (name, path) in zip(object_ids(sources, cfg.meshes), sources):
         mesh = _load_any(path)
+        check_geometry(path, mesh)
         extent = float(np.max(mesh.extents))
         units, note = decide_units(name, path, extent, cfg.units)
         if units == "mm":
@@ -283,7 +288,29 @@ def import_models(cfg: ImportConfig, log=print) -> list[ImportedObject]:
         check_record(cfg, name, path, mesh, record)
         loaded.append((obj_id, name, path, mesh, units, note, record))
     ObjectSet([ObjectInfo(i, n) for i, n, *_ in loaded], str(cfg.meshes))  # names valid as folder names, unique
-    out.mkdir(parents=True, exist_ok=True)
+    from ycbvideo.resume import output_lock, remove_temporaries
+
+    with output_lock(out, "ycbv models import"):
+        remove_temporaries(out)
+        return _write_imported(cfg, out, loaded, log)
+
+
+def check_geometry(path: Path, mesh: "trimesh.Trimesh") -> None:
+    """BadInputError naming the mesh file where a vertex is NaN or infinite (named by its index), or where
+    the triangles enclose no area (every face degenerate): neither has a size, a unit or a diameter."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if bad.size:
+        raise BadInputError(path, f"vertex {int(bad[0])} (0-based) has a NaN or infinite coordinate "
+                                  f"({bad.size} such vertices)")
+    extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    if not float(mesh.area) > 1e-12 * max(extent, 1e-9) ** 2:
+        raise BadInputError(path, f"the mesh's {len(mesh.faces)} triangles have zero area (all degenerate): "
+                                  "not a surface")
+
+
+def _write_imported(cfg: ImportConfig, out: Path, loaded: list[tuple], log) -> list[ImportedObject]:
+    """import_models' writing, with ``out``'s lock held: each object's mesh and points, then the records."""
     imported = []
     for obj_id, name, path, mesh, units, note, record in loaded:
         log(note)

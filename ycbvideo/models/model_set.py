@@ -55,8 +55,11 @@ def read_points_xyz(path: str | Path) -> np.ndarray:
 
 
 def write_points_xyz(path: str | Path, points: np.ndarray) -> None:
-    """Write N x 3 points (metres) as ``points.xyz``, six decimals as the dataset does."""
-    np.savetxt(path, np.asarray(points, dtype=np.float64), fmt="%.6f")
+    """Write N x 3 points (metres) as ``points.xyz``, six decimals as the dataset does (temporary name, then
+    renamed: a full disk leaves no truncated file)."""
+    from ycbvideo.atomic import write_atomic
+
+    write_atomic(path, lambda tmp: np.savetxt(tmp, np.asarray(points, dtype=np.float64), fmt="%.6f"))
 
 
 def load_mesh(path: str | Path, translation: np.ndarray | None = None) -> "trimesh.Trimesh":

@@ -131,14 +131,36 @@ def frame_images(frame: Frame, vertmap: bool) -> dict[str, np.ndarray]:
 # ----------------------------------------------------------------------------- one shard
 
 
-class _ShardWriter:
-    """Appends frames to an open HDF5 file; ``close`` writes the tables."""
+#: Room (bytes) kept free beyond the image bytes HDF5 may still write: its metadata, B-trees and tables.
+SHARD_DISK_MARGIN = 1 << 20
 
-    def __init__(self, h5, settings: dict[str, Any]) -> None:
+
+class _ShardWriter:
+    """Appends frames to an open HDF5 file; ``close`` writes the tables.
+
+    HDF5 cannot survive a full disk (a failed write leaves its caches unflushable: dozens of tracebacks
+    and a crashed interpreter), so the writer checks the room on the disk before each frame instead: at
+    least the raw bytes of this frame and of the last one (HDF5's chunk cache may still hold it; the
+    compressed chunks are no larger) plus ``SHARD_DISK_MARGIN``; a ResourceError (exit 5) naming the
+    shard ``path`` and the free space is raised before HDF5 is asked to write what does not fit.
+    """
+
+    def __init__(self, h5, settings: dict[str, Any], path: str | Path) -> None:
         self.h5 = h5
         self.settings = settings
+        self.path = Path(path)
         self.rows: list[dict[str, Any]] = []
         self.group_counts: dict[str, int] = {}
+        self.pending = 0  # raw bytes of the last frame, which may still sit in HDF5's chunk cache
+
+    def require_room(self, nbytes: int) -> None:
+        """ResourceError unless the shard's disk has ``nbytes`` + the pending bytes + the margin free."""
+        from ycbvideo.errors import disk_full_error, free_bytes
+
+        need = nbytes + self.pending + SHARD_DISK_MARGIN
+        free = free_bytes(self.path.parent)
+        if free is not None and free < need:
+            raise disk_full_error(self.path, need)
 
     def _filters(self) -> dict[str, Any]:
         if self.settings["compression"] == "gzip":
@@ -153,7 +175,11 @@ class _ShardWriter:
         row = self.group_counts.get(name, 0)
         self.group_counts[name] = row + 1
         group = self.h5.require_group(f"images/{name}")
-        for field, img in frame_images(frame, self.settings["vertmap"]).items():
+        images = frame_images(frame, self.settings["vertmap"])
+        raw = sum(img.nbytes for img in images.values())
+        self.require_room(raw)
+        self.pending = raw
+        for field, img in images.items():
             if img.shape[:2] != (H, W):
                 raise BadInputError(f"{frame.key} ({field})", f"is {img.shape[1]}x{img.shape[0]} but colour is {W}x{H}")
             if field not in group:
@@ -169,6 +195,7 @@ class _ShardWriter:
         import h5py
 
         rows, h5 = self.rows, self.h5
+        self.require_room(sum(len(r["class_id"]) * 160 + 200 for r in rows))  # the tables: poses, boxes, K, keys
         for name, count in self.group_counts.items():  # every image dataset of a group has its rows
             for ds in h5[f"images/{name}"].values():
                 ds.resize(count, axis=0)
@@ -197,7 +224,7 @@ def write_shard(path: str | Path, index: DatasetIndex, keys: list[str], settings
 
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as h5:
-            writer = _ShardWriter(h5, settings)
+            writer = _ShardWriter(h5, settings, path)
             for key in keys:
                 writer.add(index.read(key, vertmap=settings["vertmap"]))
                 if progress is not None:
