@@ -89,12 +89,8 @@ def timed(f, *args):
     return r, time.perf_counter() - t
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=13000)
-    ap.add_argument("--subset", type=int, default=200)
-    ap.add_argument("--points", type=int, default=2620)
-    args = ap.parse_args()
+def metric_loops(args: argparse.Namespace) -> None:
+    """instance_errors against the two per-pose loops (subset timed, extrapolated linearly)."""
     rng = np.random.default_rng(0)
     models = model_points(args.points, rng)
     ids, est, gt = make_poses(args.n, sorted(models), rng)
@@ -115,44 +111,187 @@ def main() -> None:
     print(f"per-pose KD-tree loop (toolbox style): {t_kd:.2f} s on {args.subset} -> {t_kd * scale:.1f} s "
           f"extrapolated; ratio {t_kd * scale / t_fast:.1f}x; max |diff| {diff_k:.2e} m")
 
-    if (SAMPLE / "data" / "0000" / "000001-meta.mat").is_file():
-        end_to_end(rng)
 
 
-def end_to_end(rng: np.random.Generator) -> None:
-    """``run_evaluation`` on the real keyframe.txt (2,949 keys), each key's meta a link to the real sample
-    meta (3 objects), predictions = ground truth + noise as JSON lines; with the full report written."""
-    import tempfile
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=13000)
+    ap.add_argument("--subset", type=int, default=200)
+    ap.add_argument("--points", type=int, default=2620)
+    ap.add_argument("--baseline", default=None, help="git revision whose ycbvideo/ the end-to-end runs compare against")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--metrics", action="store_true", help="also the metric micro-benchmark (fast vs per-pose loops)")
+    ap.add_argument("--no-end-to-end", action="store_true")
+    args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if args.metrics:
+        metric_loops(args)
+    if (SAMPLE / "data" / "0000" / "000001-meta.mat").is_file() and not args.no_end_to_end:
+        end_to_end(args.baseline, args.repeats)
 
-    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
+
+#: The issue's figures for the YCB-Video test set: 2,949 keyframes, 14,025 objects, 13,861 predictions.
+OBJECTS_PER_TEMPLATE = (5,) * 19 + (4,) * 6  # 25 meta templates, 4.76 objects per frame on average
+PREDICTED_SHARE = 13861 / 14025
+
+
+def build_fixture(folder: Path, seed: int = 0) -> dict[str, int]:
+    """A YCB-Video root shaped like the test set, in ``folder``: ``root/`` with the real keyframe.txt (2,949
+    keys), 21 model folders (each class's points.xyz a link to one of the sample's three real 2,620-point
+    files), each key's meta.mat a link to one of 25 meta files (4 or 5 distinct classes at random poses, the
+    sample's vertmap inside, as real metas carry one: 14,035 objects); ``predictions.csv`` (our CSV: ground
+    truth + ~1 cm / ~3 deg noise for 98.8 % of the objects, scores random) and ``results/`` (the same as a
+    toolbox result folder, one %06d.mat per keyframe with poses N x 7 and rois N x 7). Returns the counts."""
+    import scipy.io
+
     from ycbvideo.eval.predictions import PredictedObject, write_predictions
     from ycbvideo.formats.image_sets import read_frame_list
-    from ycbvideo.formats.native import read_meta
+    from ycbvideo.models.classes import default_objects
 
-    meta_path = SAMPLE / "data" / "0000" / "000001-meta.mat"
-    meta = read_meta(meta_path, vertmap=False)
+    rng = np.random.default_rng(seed)
+    objects = default_objects()
+    root = folder / "root"
+    (root / "image_sets").mkdir(parents=True)
+    for name in ("classes.txt", "keyframe.txt"):
+        (root / "image_sets" / name).symlink_to(SAMPLE / "image_sets" / name)
+    real = sorted((SAMPLE / "models").iterdir())
+    for c in objects.ids:
+        (root / "models" / objects.name_of(c)).mkdir(parents=True)
+        (root / "models" / objects.name_of(c) / "points.xyz").symlink_to(real[c % len(real)] / "points.xyz")
+    sample = scipy.io.loadmat(SAMPLE / "data" / "0000" / "000001-meta.mat")
+    templates = []
+    for t, n in enumerate(OBJECTS_PER_TEMPLATE):
+        cls = rng.choice(objects.ids, size=n, replace=False)
+        gt = np.stack([make_pose(axis_angle_to_matrix(rng.normal(size=3)), [0, 0, 0.8] + rng.normal(size=3) * 0.1)
+                       for _ in range(n)])
+        meta = {k: v for k, v in sample.items() if not k.startswith("__")}
+        meta.update(cls_indexes=cls.reshape(-1, 1).astype(np.uint8), poses=np.moveaxis(gt[:, :3, :], 0, 2),
+                    center=rng.uniform(0, 480, size=(n, 2)))
+        path = folder / "metas" / f"{t:02d}-meta.mat"
+        path.parent.mkdir(exist_ok=True)
+        scipy.io.savemat(path, meta, do_compression=True)
+        templates.append((path, cls, gt))
     keys = read_frame_list(SAMPLE / "image_sets" / "keyframe.txt")
+    preds: dict[str, list[PredictedObject]] = {}
+    (folder / "results").mkdir()
+    n_objects = 0
+    for i, k in enumerate(keys):
+        path, cls, gt = templates[i % len(templates)]
+        (root / "data" / k).parent.mkdir(parents=True, exist_ok=True)
+        (root / "data" / f"{k}-meta.mat").symlink_to(path)
+        n_objects += len(cls)
+        objs = []
+        for c, T in zip(cls, gt):
+            if rng.random() > PREDICTED_SHARE:
+                continue
+            E = T.copy()
+            E[:3, :3] = axis_angle_to_matrix(rng.normal(size=3) * 0.05) @ T[:3, :3]
+            E[:3, 3] += rng.normal(size=3) * 0.01
+            objs.append(PredictedObject(int(c), float(rng.random()), E, tuple(rng.uniform(0, 400, 4))))
+        preds[k] = objs
+        pose7 = np.stack([o.pose7() for o in objs]) if objs else np.zeros((0, 7))
+        rois = np.array([[0, o.class_id, *o.box, o.score] for o in objs]) if objs else np.zeros((0, 7))
+        scipy.io.savemat(folder / "results" / f"{i:06d}.mat", {"poses": pose7, "rois": rois})
+    write_predictions(folder / "predictions.csv", preds)
+    return {"frames": len(keys), "objects": n_objects, "predictions": sum(len(v) for v in preds.values())}
+
+
+def run_case(folder: Path, case: str) -> dict[str, float]:
+    """Time one ``ycbv eval`` as the CLI runs it (report written) on the fixture: ``case`` "csv" or "mat"
+    (the toolbox result folder). CPU seconds (all threads), wall seconds, and the stages: reading the
+    predictions, reading the ground truth, the metrics. Returns the figures and a digest of the report's
+    table.csv and errors.csv (equal digests: the same tables to the last digit)."""
+    import hashlib
+
+    from ycbvideo.eval import evaluate as ev
+    from ycbvideo.eval import predictions as pr
+    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
+
+    stages: dict[str, float] = {"read_predictions": 0.0, "load_ground_truth": 0.0, "instance_errors": 0.0}
+
+    def timed_stage(name, f):
+        def wrapper(*a, **kw):
+            t = time.process_time()
+            try:
+                return f(*a, **kw)
+            finally:
+                stages[name] += time.process_time() - t
+        return wrapper
+
+    for name in stages:
+        setattr(ev, name, timed_stage(name, getattr(ev, name)))
+    source = folder / ("predictions.csv" if case == "csv" else "results")
+    out = folder / f"report-{case}-{os.getpid()}"
+    config = EvalConfig(dataset=str(folder / "root"), predictions=str(source), out=str(out))
+    t_cpu, t_wall = time.process_time(), time.perf_counter()
+    result = run_evaluation(config)
+    figures = {"cpu_s": time.process_time() - t_cpu, "wall_s": time.perf_counter() - t_wall, **stages,
+               "objects": len(result.errors), "predictions": result.counts["predicted_objects"],
+               "all_adds_auc": result.table[-1].auc_adds}
+    digest = hashlib.sha256((out / "table.csv").read_bytes() + (out / "errors.csv").read_bytes()).hexdigest()[:16]
+    del pr
+    return {**figures, "digest": digest}
+
+
+def baseline_package(rev: str, into: Path) -> Path:
+    """The ``ycbvideo`` package as committed at ``rev``, extracted into ``into`` (git archive; the working
+    tree is not touched). Returns the folder to put on PYTHONPATH."""
+    import subprocess
+
+    into.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", rev, "ycbvideo"], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def run_in_subprocess(folder: Path, case: str, pythonpath: Path | None) -> dict[str, float]:
+    """``run_case`` in a fresh interpreter (imports and caches cold, as a user's ``ycbv eval``), with
+    ``pythonpath`` first on the path (the baseline's package) or the working tree's package."""
+    import json
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = f"{pythonpath}{os.pathsep}{env.get('PYTHONPATH', '')}"
+    code = (f"import json, sys; sys.path.insert(1, {str(REPO / 'benchmarks')!r}); import eval as b, ycbvideo; "
+            f"from pathlib import Path; r = b.run_case(Path({str(folder)!r}), {case!r}); "
+            "r['package'] = ycbvideo.__file__; print(json.dumps(r))")
+    res = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=REPO)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def end_to_end(baseline: str | None, repeats: int) -> None:
+    """``ycbv eval`` on a test-set-shaped fixture (build_fixture), our CSV and the toolbox MAT folder,
+    this working tree against ``baseline`` (a git revision) in the same run, alternating, ``repeats`` each."""
+    import tempfile
+
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp) / "root"
-        for k in keys:
-            (root / "data" / k).parent.mkdir(parents=True, exist_ok=True)
-            (root / "data" / f"{k}-meta.mat").symlink_to(meta_path)
-        (root / "models").symlink_to(SAMPLE / "models")
-        (root / "image_sets").symlink_to(SAMPLE / "image_sets")
-        preds = {}
-        for k in keys:
-            objs = []
-            for c, T in zip(meta["cls_indexes"], meta["poses"]):
-                E = T.copy()
-                E[:3, :3] = axis_angle_to_matrix(rng.normal(size=3) * 0.05) @ T[:3, :3]
-                E[:3, 3] += rng.normal(size=3) * 0.01
-                objs.append(PredictedObject(int(c), 1.0, E))
-            preds[k] = objs
-        write_predictions(Path(tmp) / "p.jsonl", preds)
-        config = EvalConfig(dataset=str(root), predictions=str(Path(tmp) / "p.jsonl"), out=str(Path(tmp) / "report"))
-        result, t_all = timed(run_evaluation, config)
-        print(f"end to end (ycbv eval): {len(keys)} keyframes, {len(result.errors)} objects, report written: "
-              f"{t_all:.2f} s; ALL ADD-S AUC {result.table[-1].auc_adds:.1f}")
+        folder = Path(tmp)
+        counts = build_fixture(folder)
+        print(f"end to end (ycbv eval, report written): {counts['frames']} keyframes, {counts['objects']} objects, "
+              f"{counts['predictions']} predictions; CPU seconds of all threads, medians of {repeats}")
+        old = baseline_package(baseline, folder / "baseline") if baseline else None
+        for case in ("csv", "mat"):
+            runs: dict[str, list[dict]] = {"now": [], "baseline": []}
+            for _ in range(repeats):
+                runs["now"].append(run_in_subprocess(folder, case, None))
+                if old is not None:
+                    runs["baseline"].append(run_in_subprocess(folder, case, old))
+            for label, rs in runs.items():
+                if not rs:
+                    continue
+                med = {k: float(np.median([r[k] for r in rs])) for k in ("cpu_s", "wall_s", "read_predictions",
+                                                                           "load_ground_truth", "instance_errors")}
+                name = "this tree" if label == "now" else f"baseline {baseline}"
+                print(f"  {case:3s} {name:18s}: CPU {med['cpu_s']:6.2f} s, wall {med['wall_s']:6.2f} s; read predictions "
+                      f"{med['read_predictions']:5.2f} s, ground truth {med['load_ground_truth']:5.2f} s, metrics "
+                      f"{med['instance_errors']:5.2f} s; {rs[0]['objects']} objects, ALL ADD-S AUC "
+                      f"{rs[0]['all_adds_auc']:.4f}; report digest {rs[0]['digest']}")
+            if runs["baseline"]:
+                same = {r["digest"] for r in runs["now"] + runs["baseline"]}
+                print(f"  {case}: table.csv + errors.csv {'identical' if len(same) == 1 else 'DIFFERENT'} to the byte "
+                      f"({len(same)} digest(s))")
 
 
 if __name__ == "__main__":

@@ -188,3 +188,30 @@ def test_targets_file_scores_only_its_instances(tiny, tmp_path, capsys):
     code, _, err = run(["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl"),
                         "--targets", str(tmp_path / "bad.json")], capsys)
     assert code != 0 and "bad.json: entry 0" in err and "inst_count" in err
+
+
+def test_a_full_disk_leaves_the_previous_report_whole(tiny, tmp_path, capsys, monkeypatch):
+    """A report that cannot be finished (curves.png, the last file drawn, hits ENOSPC half written) renames
+    nothing: the previous report stays byte for byte, no temporary file is left, and the error is one line
+    naming curves.png with exit 5."""
+    import errno
+
+    from ycbvideo.eval import evaluate
+
+    root, made = tiny
+    write_predictions(tmp_path / "p.jsonl", ground_truth_predictions(root, made["keyframe"]))
+    argv = ["eval", "--dataset", str(root), "--predictions", str(tmp_path / "p.jsonl"), "--out", str(tmp_path / "rep")]
+    assert run(argv, capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in (tmp_path / "rep").iterdir()}
+    write_predictions(tmp_path / "p.jsonl", hand_worked_predictions(root, made["keyframe"]))  # a different table
+
+    def full_disk(path, *args):
+        path.write_bytes(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(evaluate, "_save_curves", full_disk)
+    code, _, err = run(argv, capsys)
+    assert code == 5 and len(err.strip().splitlines()) == 1 and "curves.png" in err, err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "rep").iterdir()} == before
+    monkeypatch.undo()
+    assert run(argv, capsys)[0] == 0 and (tmp_path / "rep" / "table.csv").read_bytes() != before["table.csv"]

@@ -8,6 +8,7 @@ and ``eval_config.json`` (the resolved config, counts and versions).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -18,7 +19,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from ycbvideo.atomic import atomic_path, write_text_atomic
+from ycbvideo.atomic import atomic_path
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.matching import matched_poses
 from ycbvideo.eval.metrics import (ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ERRORS, OBJECT_MEAN, SCORES, ClassScores, InstanceErrors,
@@ -329,7 +330,15 @@ def errors_csv(gt: GroundTruth, errors: InstanceErrors, objects: ObjectSet | Non
 def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = AUC_MAX_DISTANCE,
                 objects: ObjectSet | None = None) -> Path:
     """Accuracy-threshold curves of the entries of ``ERRORS`` marked ``curve`` (ADD, ADD-S, ADD(-S)): one
-    thin line per class, ALL in black; PNG."""
+    thin line per class, ALL in black; PNG, written atomically."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        _save_curves(tmp, errors, max_distance, objects)
+    return path
+
+
+def _save_curves(path: Path, errors: InstanceErrors, max_distance: float, objects: ObjectSet | None) -> None:
+    """Draw plot_curves' figure into the PNG ``path`` (written in place)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -360,29 +369,34 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
         ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("accuracy")
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    fig.savefig(path, dpi=100, format="png")
     plt.close(fig)
-    return path
 
 
 def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:
-    """Write table.csv, table.md, errors.csv, curves.png and eval_config.json (with the object set) into ``out``."""
+    """Write table.csv, table.md, errors.csv, curves.png and eval_config.json (with the object set) into ``out``.
+
+    All or nothing: every file is written under a temporary name first and the five are renamed into place
+    only when all were written, so a failure (a full disk: OSError) leaves the previous report whole and no
+    temporary file behind.
+    """
     objects = result.objects or default_objects(config.symmetric)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = {
-        "table_csv": write_text_atomic(out / "table.csv", table_csv(result.table)),
-        "table_md": write_text_atomic(out / "table.md", result.table_markdown(config)),
-        "errors_csv": write_text_atomic(out / "errors.csv", errors_csv(result.ground_truth, result.errors, objects)),
-        "curves_png": plot_curves(out / "curves.png", result.errors, config.max_distance, objects),
-    }
+    texts = {"table_csv": ("table.csv", table_csv(result.table)),
+             "table_md": ("table.md", result.table_markdown(config)),
+             "errors_csv": ("errors.csv", errors_csv(result.ground_truth, result.errors, objects))}
+    files = {k: out / name for k, (name, _) in texts.items()} | {"curves_png": out / "curves.png"}
     meta = {"config": asdict(config), "objects": objects.to_json(), "object_set_digest": objects.digest(),
             "counts": result.counts, "versions": versions(),
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "files": {k: p.name for k, p in files.items()}}
-    files["config_json"] = write_text_atomic(out / "eval_config.json", json.dumps(meta, indent=1) + "\n")
+    texts["config_json"] = ("eval_config.json", json.dumps(meta, indent=1) + "\n")
+    files["config_json"] = out / "eval_config.json"
+    with contextlib.ExitStack() as renames:  # each atomic_path renames on a clean exit, removes on an error
+        for key, (name, text) in texts.items():
+            renames.enter_context(atomic_path(out / name)).write_text(text, encoding="utf-8")
+        _save_curves(renames.enter_context(atomic_path(files["curves_png"])), result.errors, config.max_distance, objects)
     return files
 
 

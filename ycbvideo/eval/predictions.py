@@ -121,12 +121,68 @@ def _floats(values: Sequence[Any], n: int, where: str, what: str) -> np.ndarray:
     return arr
 
 
+def poses_from_pose7(pose7: np.ndarray, where: Sequence[str]) -> np.ndarray:
+    """N x 4 x 4 poses (metres) from N x 7 rows ``qw qx qy qz tx ty tz``, checked and converted as one stack.
+
+    Each quaternion is normalised; a row with a non-finite value or a zero quaternion is a BadInputError
+    naming its ``where`` (``where[i]`` describes row i; the first bad row is named).
+    """
+    p = np.asarray(pose7, dtype=np.float64).reshape(-1, 7)
+    bad = ~np.all(np.isfinite(p), axis=1)
+    if bad.any():
+        raise BadInputError(where[int(np.argmax(bad))], "pose (qw qx qy qz tx ty tz) contains NaN or infinite values")
+    zero = np.linalg.norm(p[:, :4], axis=1) < 1e-6
+    if zero.any():
+        raise BadInputError(where[int(np.argmax(zero))], "pose quaternion is zero")
+    T = np.tile(np.eye(4), (p.shape[0], 1, 1))
+    if p.shape[0]:
+        T[:, :3, :3] = quat_to_matrix(p[:, :4])
+        T[:, :3, 3] = p[:, 4:]
+    return T
+
+
 def pose_from_pose7(pose7: Sequence[Any], where: str) -> np.ndarray:
     """4x4 pose from ``qw qx qy qz tx ty tz`` (the quaternion is normalised; a zero one is an error)."""
-    p = _floats(pose7, 7, where, "pose (qw qx qy qz tx ty tz)")
-    if np.linalg.norm(p[:4]) < 1e-6:
-        raise BadInputError(where, "pose quaternion is zero")
-    return make_pose(quat_to_matrix(p[:4]), p[4:])
+    return poses_from_pose7(_floats(pose7, 7, where, "pose (qw qx qy qz tx ty tz)")[None], [where])[0]
+
+
+def _number_columns(cells: Sequence[Sequence[Any]], where: Sequence[str], what: str) -> np.ndarray:
+    """(N, k) float64 of N rows of k cells (text or numbers), finite; a bad row is a BadInputError naming
+    its ``where`` (the row is re-read alone to say what is wrong)."""
+    n = len(cells)
+    k = len(cells[0]) if n else 0
+    try:
+        arr = np.array(cells, dtype=np.float64).reshape(n, k)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or not np.all(np.isfinite(arr)):
+        for row, w in zip(cells, where):
+            _floats(row, k, w, what)
+    return arr  # type: ignore[return-value]
+
+
+def _class_ids(values: Sequence[Any], where: Sequence[str], objects: ObjectSet | None) -> np.ndarray:
+    """(N,) 1-based ids of class names or ids (each distinct value parsed once, see _parse_class)."""
+    parsed: dict[Any, int] = {}
+    out = np.empty(len(values), dtype=np.int64)
+    for i, v in enumerate(values):
+        if v not in parsed:
+            parsed[v] = _parse_class(v, where[i], objects)
+        out[i] = parsed[v]
+    return out
+
+
+def _objects_from_columns(classes: Sequence[Any], scores: np.ndarray, poses: np.ndarray,
+                          boxes: Sequence[tuple[float, float, float, float] | None], objects: ObjectSet | None,
+                          where: Sequence[str], class_where: Sequence[str] | None = None) -> list[PredictedObject]:
+    """PredictedObjects of N rows given column by column: class names or ids, (N,) scores, N x 7 poses
+    (checked by poses_from_pose7), boxes or None; ``where[i]`` names row i in errors (``class_where[i]``
+    in a class's error where the classes come from another place)."""
+    ids = _class_ids(classes, class_where or where, objects)
+    T = poses_from_pose7(poses, where)
+    names = {int(c): objects.name_of(int(c)) for c in set(ids.tolist())} if objects is not None else {}
+    return [PredictedObject(int(c), float(s), T[i], b, names.get(int(c)))
+            for i, (c, s, b) in enumerate(zip(ids, scores, boxes))]
 
 
 def _make_object(cls: Any, score: Any, pose7: Sequence[Any], box: Sequence[Any] | None, where: str,
@@ -169,6 +225,8 @@ def check_duplicates(key: str, objs: Sequence[PredictedObject], where: Sequence[
     Several predictions of one class in a frame at different poses are instances, not duplicates: the
     matching (ycbvideo.eval.matching) shares the best-scoring ones among the ground-truth instances of that class.
     """
+    if len({o.class_id for o in objs}) == len(objs):
+        return  # no class twice: nothing to compare
     for j in range(1, len(objs)):
         b = objs[j]
         for i in range(j):
@@ -263,21 +321,34 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     header = [h.strip() for h in rows[0]]
     if tuple(header) not in (CSV_COLUMNS, CSV_COLUMNS[:10]):
         raise BadInputError(f"{path}:1", "expected the header " + ",".join(CSV_COLUMNS) + f", got {','.join(header)}")
-    preds: Predictions = {}
-    lines: dict[str, list[str]] = {}
+    keys, classes, scores, poses, boxes, where = [], [], [], [], [], []
     for lineno, row in enumerate(rows[1:], 2):
         if not any(c.strip() for c in row):
             continue
-        where = f"{path}:{lineno}"
+        w = f"{path}:{lineno}"
         if len(row) != len(header):
-            raise BadInputError(where, f"expected {len(header)} columns, got {len(row)}")
-        key = _check_key(row[0].strip(), where)
+            raise BadInputError(w, f"expected {len(header)} columns, got {len(row)}")
         box_cells = [c.strip() for c in row[10:14]]
         if any(box_cells) and not all(box_cells):
-            raise BadInputError(where, "box columns x1,y1,x2,y2 must be all filled or all empty")
-        box = box_cells if all(box_cells) and box_cells else None
-        preds.setdefault(key, []).append(_make_object(row[1], row[2].strip() or None, row[3:10], box, where, objects))
-        lines.setdefault(key, []).append(where)
+            raise BadInputError(w, "box columns x1,y1,x2,y2 must be all filled or all empty")
+        keys.append(_check_key(row[0].strip(), w))
+        classes.append(row[1])
+        scores.append(row[2].strip() or "1")
+        poses.append(row[3:10])
+        boxes.append(box_cells if all(box_cells) and box_cells else None)
+        where.append(w)
+    score = _number_columns([[v] for v in scores], where, "score")[:, 0] if where else np.zeros(0)
+    pose7 = _number_columns(poses, where, "pose (qw qx qy qz tx ty tz)") if where else np.zeros((0, 7))
+    with_box = [i for i, b in enumerate(boxes) if b is not None]
+    box_values = _number_columns([boxes[i] for i in with_box], [where[i] for i in with_box], "box (x1 y1 x2 y2)")
+    box_of: list[tuple[float, float, float, float] | None] = [None] * len(boxes)
+    for j, i in enumerate(with_box):
+        box_of[i] = tuple(box_values[j].tolist())  # type: ignore[assignment]
+    preds: Predictions = {}
+    lines: dict[str, list[str]] = {}
+    for key, o, w in zip(keys, _objects_from_columns(classes, score, pose7, box_of, objects, where), where):
+        preds.setdefault(key, []).append(o)
+        lines.setdefault(key, []).append(w)
     for key, objs in preds.items():
         check_duplicates(key, objs, lines[key])
     return preds
@@ -441,16 +512,13 @@ def read_toolbox_frame(path: str | Path, poses_field: str = "poses", rois_path: 
         raise BadInputError(path, "no 'rois' field (the classes); for DenseFusion results give the PoseCNN results folder")
     if rois.shape[0] != poses.shape[0]:
         raise BadInputError(path, f"{poses.shape[0]} poses but {rois.shape[0]} rois in {rois_file.name}")
-    out = []
-    for i in range(poses.shape[0]):
-        where = f"{path}: {poses_field} row {i + 1}"
-        if not np.any(poses[i, :4]):
-            continue  # a lost detection
-        cid = _parse_class(float(rois[i, 1]), f"{rois_file}: rois row {i + 1}")
-        score = float(rois[i, 6]) if rois.shape[1] == 7 else 1.0
-        box = tuple(float(v) for v in rois[i, 2:6])
-        out.append(PredictedObject(cid, score, pose_from_pose7(poses[i], where), box))  # type: ignore[arg-type]
-    return out
+    rows = np.flatnonzero(np.any(poses[:, :4] != 0, axis=1))  # an all-zero quaternion: a lost detection
+    scores = rois[rows, 6] if rois.shape[1] == 7 else np.ones(rows.size)
+    boxes = [tuple(b) for b in rois[rows, 2:6].tolist()]
+    classes = [float(v) for v in rois[rows, 1]]
+    where = [f"{path}: {poses_field} row {i + 1}" for i in rows]
+    class_where = [f"{rois_file}: rois row {i + 1}" for i in rows]
+    return _objects_from_columns(classes, scores, poses[rows], boxes, None, where, class_where)  # type: ignore[arg-type]
 
 
 def read_toolbox_results(

@@ -243,3 +243,35 @@ def test_bop_csv_rotations_rounded_as_released_are_projected_and_counted(tmp_pat
     with pytest.raises(BadInputError, match="more than rounding") as e:
         P.read_bop_csv(path)
     assert f"{path}:1: R" in str(e.value)
+
+
+def test_readers_convert_rows_as_one_stack_identically_and_name_the_bad_row(tmp_path):
+    """The CSV and MAT readers check and convert all rows at once: the poses equal, bit for bit, those of
+    the quaternion alone (quat_to_matrix of one row), and a bad row is still named by its line / row."""
+    from ycbvideo.geometry import quat_to_matrix
+
+    rng = np.random.default_rng(3)
+    rows = np.concatenate([rng.normal(size=(40, 4)), rng.uniform(-0.2, 0.9, size=(40, 3))], axis=1)
+    T = P.poses_from_pose7(rows, [f"row {i}" for i in range(40)])
+    for i in (0, 17, 39):
+        assert np.array_equal(T[i, :3, :3], quat_to_matrix(rows[i, :4])) and np.array_equal(T[i, :3, 3], rows[i, 4:])
+    lines = [",".join(P.CSV_COLUMNS)] + [f"0048/{i + 1:06d},{1 + i % 21},{0.5},{','.join(repr(float(v)) for v in r)},,,," for i, r in enumerate(rows)]
+    path = tmp_path / "p.csv"
+    path.write_text("\n".join(lines) + "\n")
+    read = P.read_csv(path)
+    assert np.array_equal(read["0048/000018"][0].T_cam_from_obj, T[17])
+    lines[30] = lines[30].replace(repr(float(rows[29, 5])), "nan")
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(BadInputError, match=f"{path}:31: pose .*NaN"):
+        P.read_csv(path)
+    folder = tmp_path / "r"
+    folder.mkdir()
+    poses = rows[:3].copy()
+    poses[2, :4] = 1e-9  # not the all-zero of a lost detection, but no rotation either
+    scipy.io.savemat(folder / "000000.mat", {"rois": np.array([[0, 3, 0, 0, 1, 1, 0.5]] * 3), "poses": poses})
+    with pytest.raises(BadInputError, match="000000.mat: poses row 3: pose quaternion is zero"):
+        P.read_toolbox_results(folder, ["0048/000001"])
+    scipy.io.savemat(folder / "000000.mat", {"rois": np.array([[0, 3, 0, 0, 1, 1, 0.5], [0, 99, 0, 0, 1, 1, 0.5]]),
+                                              "poses": rows[:2]})
+    with pytest.raises(UnknownObjectError, match="000000.mat: rois row 2"):
+        P.read_toolbox_results(folder, ["0048/000001"])
