@@ -27,6 +27,7 @@ from ycbvideo.errors import BadInputError, ResourceError, YcbvError, format_byte
 from ycbvideo.formats.root import attach_object_set
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.provenance import to_jsonable, write_provenance
+from ycbvideo.workers import Tether, tether_for, tie_to_parent
 
 from .compose import FrameConfig, SceneRenderer, distractor_models, frame_seed, warm_caches
 
@@ -176,9 +177,11 @@ def write_one(cfg: SynthConfig, index: int, frame) -> int:
 _WORKER: dict = {}
 
 
-def _init_worker(models_dir: str, cfg: SynthConfig) -> None:
-    """Pool initializer: open this worker's renderer once. A failure is kept and raised by the worker's
-    first frame, so that it reaches the caller as itself (an initializer's exception only breaks the pool)."""
+def _init_worker(models_dir: str, cfg: SynthConfig, tether: Tether) -> None:
+    """Pool initializer: tie this worker to the parent (it dies with it, holding OUT's lock until then:
+    ycbvideo.workers), then open its renderer once. A failure is kept and raised by the worker's first
+    frame, so that it reaches the caller as itself (an initializer's exception only breaks the pool)."""
+    tie_to_parent(tether)
     _WORKER["cfg"] = cfg
     if cfg.workers >= (os.cpu_count() or 1):
         # every core has its worker: one llvmpipe raster thread each costs 10-20% less CPU per frame than one
@@ -227,7 +230,8 @@ def _run_pool(cfg: SynthConfig, todo: list[int], models_dir: Path, progress: boo
     made: list[int] = []
     ctx = mp.get_context("spawn")  # never fork a process that may hold an EGL context
     with progress_bar(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05) as bar, \
-            ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker, initargs=(str(models_dir), cfg)) as pool:
+            ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
+                                initargs=(str(models_dir), cfg, tether_for(cfg.out))) as pool:
         in_flight = {}
         try:
             while queue or in_flight:

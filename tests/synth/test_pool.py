@@ -88,3 +88,68 @@ def test_a_killed_worker_is_reported_as_a_resource_error(tmp_path, primitive_mod
     assert proc.returncode == 5, stderr
     assert "worker died" in stderr and "rerun" in stderr
     assert len(done_indices(out)) < 400
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by its new parent, counts as gone)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _holds_lock(pid: int, out: Path) -> bool:
+    """Whether process ``pid`` has ``out``'s lock file open."""
+    target = str((out / ".ycbv.lock").resolve())
+    try:
+        return any(os.readlink(p) == target for p in Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:
+        return False
+
+
+def _lock_is_free(out: Path) -> bool:
+    import fcntl
+
+    with open(out / ".ycbv.lock", "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return True
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc to find the workers")
+def test_workers_and_the_resource_tracker_die_with_a_killed_parent_holding_the_lock(tmp_path, primitive_models,
+                                                                                   small_camera):
+    """kill -9 of `synth --workers 2`'s parent: its workers and resource tracker are gone within seconds, the
+    folder stays locked while any of them lives, no frame is written after they are gone, and a rerun
+    completes the set."""
+    out = tmp_path / "s"
+    proc = subprocess.Popen(synth_cmd(out, primitive_models, small_camera, n=400), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None and \
+                sum(_holds_lock(w, out) for w in _workers_of(proc.pid)) < 2:
+            time.sleep(0.05)
+        children = [int(c) for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
+        workers = _workers_of(proc.pid)
+        assert proc.poll() is None and len(workers) == 2 and len(children) == 3  # + the resource tracker
+        assert all(_holds_lock(w, out) for w in workers)  # the parent's open lock file, inherited
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.time() + 20
+        while any(_alive(c) for c in workers) and time.time() < deadline:
+            assert not _lock_is_free(out), "the lock was released while a worker still ran"
+            time.sleep(0.01)
+        while any(_alive(c) for c in children) and time.time() < deadline:  # the tracker follows its workers
+            time.sleep(0.01)
+        assert not any(_alive(c) for c in children)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert _lock_is_free(out)
+    made = len(done_indices(out))
+    time.sleep(0.5)
+    assert len(done_indices(out)) == made < 400  # nothing writes any more

@@ -307,12 +307,16 @@ def _shard_job(*job) -> tuple | None:
 
 
 def _write_shards_in_parallel(workers: int, jobs: list[tuple], bar) -> None:
-    """``write_shard(*job)`` for each job in ``workers`` spawned processes; the bar advances per shard.
-    The first failure cancels the shards not yet started and is raised here."""
+    """``write_shard(*job)`` for each job in ``workers`` spawned processes (tied to this one:
+    ycbvideo.workers); the bar advances per shard. The first failure cancels the shards not yet started and is raised here."""
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
+    from ycbvideo.workers import tether_for, tie_to_parent
+
+    tether = tether_for(Path(jobs[0][0]).parent)  # the workers die with this process, holding OUT's lock
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
+                             initializer=tie_to_parent, initargs=(tether,)) as pool:
         futures = {pool.submit(_shard_job, *job): len(job[2]) for job in jobs}
         pending = set(futures)
         while pending:
