@@ -29,6 +29,7 @@ import numpy as np
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError, disk_full_error, free_bytes
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_centers
+from ycbvideo.geometry.camera import check_intrinsics
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 
@@ -247,6 +248,16 @@ def _numeric(path: Path, m: dict, key: str) -> np.ndarray:
         raise BadInputError(f"{path}: {key}", f"must be numbers, got {np.asarray(m[key]).dtype} values") from None
 
 
+def _finite(path: Path, key: str, values: np.ndarray) -> np.ndarray:
+    """``values`` after checking that every one is finite: BadInputError naming the file, the field and the
+    first NaN or infinite entry (its index in the field as stored)."""
+    bad = np.argwhere(~np.isfinite(values))
+    if bad.size:
+        raise BadInputError(f"{path}: {key}", f"contains NaN or infinite values ({len(bad)}; the first at index "
+                                              f"{tuple(int(i) for i in bad[0])}: {values[tuple(bad[0])]})")
+    return values
+
+
 def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None = None) -> dict[str, Any]:
     """Read ``-meta.mat`` into normalised fields.
 
@@ -264,6 +275,8 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     try:
         source = path if vertmap else _mat_without(path, {"vertmap"})
         m = scipy.io.loadmat(source)
+    except BadInputError:
+        raise
     except Exception as e:  # scipy raises ValueError, TypeError, zlib errors ... for corrupt files
         raise BadInputError(path, f"cannot read MAT file ({type(e).__name__}: {e})") from None
     for required in ("poses", "cls_indexes"):
@@ -279,7 +292,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
             raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
                                                             f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
     n = cls.size
-    poses = _numeric(path, m, "poses")
+    poses = _finite(path, "poses", _numeric(path, m, "poses"))
     if poses.ndim == 2:
         poses = poses[:, :, None]
     if poses.shape[:2] != (3, 4) or poses.shape[2] != n:
@@ -289,7 +302,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     out: dict[str, Any] = {"poses": T, "cls_indexes": cls}
     center = m.get("center")
     if center is not None:
-        center = _numeric(path, m, "center")
+        center = _finite(path, "center", _numeric(path, m, "center"))
         if center.size != 2 * n:
             raise BadInputError(f"{path}: center", f"expected {n} x 2, got {m['center'].shape}")
         center = center.reshape(-1, 2)
@@ -299,16 +312,19 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     factor = _numeric(path, m, "factor_depth").reshape(-1) if "factor_depth" in m else np.array([DEFAULT_FACTOR_DEPTH])
     if factor.size != 1:
         raise BadInputError(f"{path}: factor_depth", f"expected one number, got {factor.size}")
+    if not (np.isfinite(factor[0]) and factor[0] > 0):
+        raise BadInputError(f"{path}: factor_depth", f"must be a positive number (depth units per metre), got {factor[0]}")
     out["factor_depth"] = float(factor[0])
     if "intrinsic_matrix" not in m:
         raise BadInputError(path, "meta.mat has no 'intrinsic_matrix' field")
-    K = _numeric(path, m, "intrinsic_matrix")
+    K = _finite(path, "intrinsic_matrix", _numeric(path, m, "intrinsic_matrix"))
     if K.shape != (3, 3):
         raise BadInputError(f"{path}: intrinsic_matrix", f"expected 3x3, got {K.shape}")
+    check_intrinsics(f"{path}: intrinsic_matrix", K)
     out["intrinsic_matrix"] = K
     rt = m.get("rotation_translation_matrix")
     if rt is not None:
-        rt = _numeric(path, m, "rotation_translation_matrix")
+        rt = _finite(path, "rotation_translation_matrix", _numeric(path, m, "rotation_translation_matrix"))
         if rt.shape != (3, 4):
             raise BadInputError(f"{path}: rotation_translation_matrix", f"expected 3x4, got {rt.shape}")
         rt = np.vstack([rt, [0.0, 0.0, 0.0, 1.0]])
@@ -327,7 +343,8 @@ def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
 
     scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
     meta.mat; here only the first bytes of each compressed element are inflated, to read its name.
-    Files that are not plain MAT v5 element streams are passed through unchanged.
+    Files that are not plain MAT v5 element streams are passed through unchanged; a variable cut short (a
+    truncated file) is a BadInputError naming the file, not a variable silently left out.
     ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/formats/test_native.py
     checks it on the dataset's files) but still inflates the first block of the vertmap to skip it:
     read_meta(vertmap=False) took 8.98 ms that way against 0.67 ms with this filter (real 0000/000001
@@ -342,8 +359,13 @@ def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
         return io.BytesIO(data)
     endian = "<" if data[126:128] == b"IM" else ">"
     out, pos = [data[:128]], 128
-    while pos + 8 <= len(data):
+    while pos < len(data):
+        if pos + 8 > len(data):
+            raise BadInputError(path, f"truncated MAT file: {len(data) - pos} stray bytes at the end (byte {pos})")
         mtype, nbytes = struct.unpack(endian + "II", data[pos : pos + 8])
+        if mtype in (14, 15) and pos + 8 + nbytes > len(data):  # a variable cut short: never drop it silently
+            raise BadInputError(path, f"truncated MAT file: the variable at byte {pos} needs {nbytes} bytes, "
+                                      f"{len(data) - pos - 8} are left ({len(data)} bytes in all)")
         end = pos + 8 + nbytes + ((8 - nbytes % 8) % 8 if mtype != 15 else 0)
         if mtype == 15:  # miCOMPRESSED: a zlib stream of one miMATRIX element
             try:

@@ -212,6 +212,19 @@ def _read_opencv_storage(path: Path) -> dict:
     return data
 
 
+def check_intrinsics(where: str, K: np.ndarray) -> np.ndarray:
+    """``K`` (3x3, pixels) after checking it is a camera matrix: every entry finite, fx and fy positive
+    (an all-zero K, as a camera_info of an uncalibrated driver sends, is refused); BadInputError naming
+    ``where`` (the file and field)."""
+    K = np.asarray(K, dtype=np.float64)
+    if not np.all(np.isfinite(K)):
+        raise BadInputError(where, f"contains NaN or infinite values: {K.reshape(-1).tolist()}")
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise BadInputError(where, f"focal lengths must be positive, got fx {K[0, 0]:g}, fy {K[1, 1]:g}"
+                                   + (" (K is all zeros: an uncalibrated camera)" if not np.any(K) else ""))
+    return K
+
+
 def _matrix3(where: str, value: Any) -> np.ndarray:
     """A 3x3 matrix from nested lists, a flat list of 9, or a ROS/OpenCV ``{rows, cols, data}`` mapping."""
     if isinstance(value, dict):
@@ -272,7 +285,7 @@ def camera_from_dict(data: dict, where: str, name: str = "") -> Camera:
         distortion = _distortion(f"{where}: {dist_key}", data[dist_key]) if dist_key else ()
         factor = factor_from_depth_fields(data, where)
         if key is not None:
-            K = Camera.from_K(_matrix3(f"{where}: {key}", data[key])).K
+            K = Camera.from_K(check_intrinsics(f"{where}: {key}", _matrix3(f"{where}: {key}", data[key]))).K
             fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
         else:
             missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
@@ -281,6 +294,8 @@ def camera_from_dict(data: dict, where: str, name: str = "") -> Camera:
                                            "intrinsic_matrix, cam_K or a ROS k)")
             fx, fy, cx, cy = (_positive(f"{where}: {k}", data[k]) if k in ("fx", "fy") else float(data[k])
                               for k in ("fx", "fy", "cx", "cy"))
+            if not (np.isfinite(cx) and np.isfinite(cy)):
+                raise BadInputError(f"{where}: cx, cy", f"must be finite numbers, got {cx}, {cy}")
         w, h = int(float(width)), int(float(height))
         if w <= 0 or h <= 0:
             raise BadInputError(where, f"image size must be positive, got {w} x {h}")

@@ -207,3 +207,64 @@ def test_mutated_file_reads_or_fails_with_a_documented_error(bases, tmp_path, ki
         assert str(target) in line or target.name in line, f"{kind} case {case}: the error does not name the file: {line}"
     except Exception as e:  # noqa: BLE001 - the point of the test
         pytest.fail(f"{kind} case {case}: {type(e).__name__} escaped the reader: {e}")
+
+
+def _mat_variable_ends(data: bytes) -> list[int]:
+    """Byte offsets where the variables of a (little-endian, compressed) MAT v5 file end."""
+    import struct
+
+    ends, pos = [], 128
+    while pos + 8 <= len(data):
+        _, nbytes = struct.unpack("<II", data[pos:pos + 8])
+        pos += 8 + nbytes
+        ends.append(pos)
+    return ends
+
+
+@pytest.mark.parametrize("vertmap", [True, False])
+def test_a_meta_mat_cut_anywhere_inside_a_variable_is_an_error(bases, tmp_path, vertmap):
+    """Truncation inside any variable (the vertmap included, which read_meta(vertmap=False) skips) is a
+    BadInputError naming the file, never a meta read without the lost fields (issue 24)."""
+    kinds = [k for k in ("meta", "sample_meta") if k in bases]
+    for kind in kinds:
+        data = bases[kind][0].read_bytes()
+        ends = _mat_variable_ends(data)
+        assert ends[-1] == len(data)
+        rng = random.Random(kind)
+        cuts = sorted({len(data) // 2, len(data) - 1, *(rng.randrange(129, len(data)) for _ in range(12))} - set(ends))
+        for cut in cuts:
+            target = tmp_path / f"{cut}-meta.mat"
+            target.write_bytes(data[:cut])
+            with pytest.raises(YcbvError) as e:
+                read_meta(target, vertmap=vertmap)
+            assert str(target) in str(e.value) and "\n" not in str(e.value), (kind, cut, str(e.value))
+
+
+@pytest.mark.parametrize("field, index", [("poses", (2, 3)), ("poses", (0, 0)), ("center", (0, 1)),
+                                          ("intrinsic_matrix", (0, 2)), ("rotation_translation_matrix", (1, 3)),
+                                          ("factor_depth", (0, 0))])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_meta_values_are_refused_naming_file_and_field(tmp_path, field, index, value):
+    import scipy.io
+
+    fields = {k: np.array(v, dtype=np.float64) if k != "cls_indexes" else v for k, v in META_FIELDS.items()}
+    fields[field][index] = value
+    path = tmp_path / "x-meta.mat"
+    scipy.io.savemat(path, fields, do_compression=True)
+    for vertmap in (True, False):
+        with pytest.raises(YcbvError) as e:
+            read_meta(path, vertmap=vertmap)
+        assert f"{path}: {field}" in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("K", [[[0.0] * 3] * 3, [[500.0, 0, np.nan], [0, 500, 240], [0, 0, 1]],
+                               [[-500.0, 0, 320], [0, 500, 240], [0, 0, 1]]])
+def test_camera_files_with_a_zero_or_non_finite_K_are_refused(tmp_path, K):
+    path = tmp_path / "camera_info.yaml"
+    flat = ", ".join("nan" if np.isnan(v) else str(v) for row in K for v in row)
+    path.write_text(f"image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{flat}]\n")
+    with pytest.raises(YcbvError) as e:
+        load_camera(path)
+    assert str(path) in str(e.value) and "camera_matrix" in str(e.value)
+    if not np.any(K):
+        assert "all zeros" in str(e.value)

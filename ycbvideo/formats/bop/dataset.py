@@ -44,6 +44,7 @@ from ycbvideo.formats.bop.models import (MM, bbox_centres, check_frame, model_fi
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.formats.bop.models import export_models as write_models_folder
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
+from ycbvideo.geometry.camera import check_intrinsics
 from ycbvideo.formats.image_sets import make_key, parse_key, write_classes, write_frame_list
 from ycbvideo.formats.index import SYN_PREFIX, DatasetIndex
 from ycbvideo.formats.native import read_color, read_depth, write_boxes, write_frame, write_meta
@@ -464,7 +465,11 @@ def _import_image(sdir: Path, im_id: int, cam: dict, gt: list, info: list | None
     where = sdir / "scene_camera.json"
     if cam is None or "cam_K" not in cam:
         raise BadInputError(where, f"no cam_K for image {im_id}")
-    K = np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3)
+    try:
+        K = np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise BadInputError(f"{where}: image {im_id}, cam_K", "expected 9 numbers (3x3 row by row)") from None
+    check_intrinsics(f"{where}: image {im_id}, cam_K", K)
     depth_scale = float(cam.get("depth_scale", default_scale))
     annotations = []
     for i, g in enumerate(gt):

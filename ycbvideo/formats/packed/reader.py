@@ -57,6 +57,16 @@ def load_pack_index(root: str | Path) -> dict[str, Any]:
     return data
 
 
+def _check_finite(where: str, meta: dict[str, Any]) -> None:
+    """BadInputError naming ``where`` and the field where a pose, the intrinsics, the camera pose or a
+    centre holds NaN or infinity, or the depth factor is not a positive number."""
+    for field, values in meta.items():
+        if isinstance(values, np.ndarray) and not np.all(np.isfinite(values)):
+            raise BadInputError(f"{where}: {field}", "contains NaN or infinite values")
+    if not meta["factor_depth"] > 0:
+        raise BadInputError(f"{where}: factor_depth", f"must be a positive number, got {meta['factor_depth']}")
+
+
 class _OpenShard:
     """One shard opened in this process: the file, its small tables in memory, its image datasets."""
 
@@ -200,15 +210,17 @@ class PackedIndex(FrameIndex):
         camera = None
         if t["has_camera"][r]:
             camera = np.vstack([t["T_cam_from_world"][r], [0.0, 0.0, 0.0, 1.0]])
-        return {
+        meta = {
             "poses": poses,
             "cls_indexes": o["class_id"][a:b].astype(np.int64),
             "center": o["center"][a:b].copy() if t["has_center"][r] else None,
             "factor_depth": float(t["factor_depth"][r]),
             "intrinsic_matrix": t["K"][r].copy(),
             "rotation_translation_matrix": camera,
-            "vertmap": self._image(shard, key, r, "vertmap") if vertmap and t["has_vertmap"][r] else None,
-        }, o["box"][a:b]
+        }
+        _check_finite(f"{shard.path}: frame {key}", meta)
+        meta["vertmap"] = self._image(shard, key, r, "vertmap") if vertmap and t["has_vertmap"][r] else None
+        return meta, o["box"][a:b]
 
     def _image(self, shard: _OpenShard, key: str, r: int, field: str) -> np.ndarray:
         try:

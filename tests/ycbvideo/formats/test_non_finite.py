@@ -1,0 +1,49 @@
+"""Issue 24, item 3: readers refuse non-finite poses, intrinsics and depth factors at read time, naming the
+file and the field (packed shards here; meta.mat and camera files in test_fuzz_readers)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ycbvideo.errors import BadInputError
+
+
+@pytest.mark.parametrize("table, value", [("objects/pose", np.nan), ("frames/K", np.inf), ("frames/factor_depth", 0.0)])
+def test_a_packed_shard_with_a_non_finite_value_names_shard_frame_and_field(tmp_path, sample_root, table, value):
+    import h5py
+
+    from ycbvideo.formats.packed.reader import PackedIndex
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
+
+    pack_dataset(PackConfig(root=str(sample_root), out=str(tmp_path / "p")), progress=False)
+    shard = tmp_path / "p" / "shard_00000.h5"
+    with h5py.File(shard, "r+") as h5:
+        data = h5[table][()]
+        data.reshape(-1)[0] = value
+        h5[table][...] = data
+    index = PackedIndex(tmp_path / "p")
+    key = index.keys()[0]
+    field = {"objects/pose": "poses", "frames/K": "intrinsic_matrix", "frames/factor_depth": "factor_depth"}[table]
+    with pytest.raises(BadInputError) as e:
+        index.read(key)
+    assert e.value.where == f"{shard}: frame {key}: {field}"
+
+
+def test_pack_refuses_a_nan_pose_in_a_meta_mat(tmp_path, sample_root):
+    import shutil
+
+    import scipy.io
+
+    from ycbvideo.formats.packed.writer import PackConfig, pack_dataset
+
+    root = tmp_path / "root"
+    shutil.copytree(sample_root, root)
+    meta = root / "data" / "0000" / "000001-meta.mat"
+    m = {k: v for k, v in scipy.io.loadmat(meta).items() if not k.startswith("__")}
+    m["poses"][0, 3, 1] = np.nan
+    scipy.io.savemat(meta, m, do_compression=True)
+    with pytest.raises(BadInputError, match="contains NaN or infinite values") as e:
+        pack_dataset(PackConfig(root=str(root), out=str(tmp_path / "p")), progress=False)
+    assert e.value.where == f"{meta}: poses"
+    assert not list((tmp_path / "p").glob("shard_*.h5"))
