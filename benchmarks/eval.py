@@ -257,7 +257,8 @@ def run_in_subprocess(folder: Path, case: str, pythonpath: Path | None) -> dict[
     code = (f"import json, sys; sys.path.insert(1, {str(REPO / 'benchmarks')!r}); import eval as b, ycbvideo; "
             f"from pathlib import Path; r = b.run_case(Path({str(folder)!r}), {case!r}); "
             "r['package'] = ycbvideo.__file__; print(json.dumps(r))")
-    res = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=REPO)
+    res = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True,
+                         cwd=folder)  # not the repository root, whose ycbvideo/ would come first on the path
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -287,7 +288,7 @@ def end_to_end(baseline: str | None, repeats: int) -> None:
                 print(f"  {case:3s} {name:18s}: CPU {med['cpu_s']:6.2f} s, wall {med['wall_s']:6.2f} s; read predictions "
                       f"{med['read_predictions']:5.2f} s, ground truth {med['load_ground_truth']:5.2f} s, metrics "
                       f"{med['instance_errors']:5.2f} s; {rs[0]['objects']} objects, ALL ADD-S AUC "
-                      f"{rs[0]['all_adds_auc']:.4f}; report digest {rs[0]['digest']}")
+                      f"{rs[0]['all_adds_auc']:.4f}; report digest {rs[0]['digest']}; package {rs[0]['package']}")
             if runs["baseline"]:
                 same = {r["digest"] for r in runs["now"] + runs["baseline"]}
                 print(f"  {case}: table.csv + errors.csv {'identical' if len(same) == 1 else 'DIFFERENT'} to the byte "

@@ -15,7 +15,10 @@ import click
 @click.option("--steps", type=click.IntRange(min=0), help="Total optimisation steps.")
 @click.option("--batch-size", type=click.IntRange(min=1), help="Images per step.")
 @click.option("--lr", type=click.FloatRange(min=0, min_open=True), help="Base learning rate (SGD with momentum).")
-@click.option("--checkpoint-every", type=click.IntRange(min=1), help="Steps between checkpoints (each also updates latest.pt).")
+@click.option("--checkpoint-every", type=click.IntRange(min=1), help="Steps between checkpoints (each updates latest.pt).")
+@click.option("--keep-checkpoints", "keep_checkpoints", metavar="all|last|N",
+              help="Which checkpoints stay: last (latest.pt and best.pt, the best validation's; the default), "
+                   "all (every step_NNNNNNN.pt as well), or N (the newest N step checkpoints as well).")
 @click.option("--val-every", type=click.IntRange(min=0), help="Steps between validations (0: only at the start and the end).")
 @click.option("--val-frames", type=click.IntRange(min=0), help="Held-out frames for validation.")
 @click.option("--synthetic-ratio", type=click.FloatRange(0, 1), help="Fraction of training samples from data_syn.")
@@ -29,8 +32,9 @@ import click
 @click.option("--resume", is_flag=True, help="Continue the run in --out from checkpoints/latest.pt.")
 @click.option("--resume-from", type=click.Path(path_type=str), help="Continue from this checkpoint.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_every, val_every, val_frames,
-          synthetic_ratio, vgg_weights, symmetric, seed, device, num_workers, resume, resume_from, quiet) -> None:
+def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_every, keep_checkpoints, val_every,
+          val_frames, synthetic_ratio, vgg_weights, symmetric, seed, device, num_workers, resume, resume_from,
+          quiet) -> None:
     """Train PoseCNN: SGD, checkpoints every K steps, a log of every loss, periodic validation.
 
     Several GPUs: torchrun --nproc_per_node N -m cli.main train ... (each process one slice of every batch).
@@ -41,11 +45,13 @@ def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_eve
     from posecnn.objectsets import describe
     from posecnn.train import TrainConfig, load_train_config
     from posecnn.train import train as run_train
+    from ycbvideo.validate import read_json_file
 
     logging.basicConfig(format="ycbv: %(message)s", level=logging.WARNING)
 
     overrides = dict(data=data, out=out, network=network, steps=steps, batch_size=batch_size, lr=lr,
-                     checkpoint_every=checkpoint_every, val_every=val_every, val_frames=val_frames,
+                     checkpoint_every=checkpoint_every, keep_checkpoints=parse_keep(keep_checkpoints),
+                     val_every=val_every, val_frames=val_frames,
                      synthetic_ratio=synthetic_ratio, vgg_weights=vgg_weights, seed=seed, device=device,
                      num_workers=num_workers)
     if config_path:
@@ -54,7 +60,12 @@ def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_eve
         cfg = TrainConfig(**{k: v for k, v in overrides.items() if v is not None})
     if symmetric is not None:
         cfg = TrainConfig.from_dict({**cfg.to_dict(), "loss": LossConfig(**{**cfg.loss.__dict__, "symmetry": symmetric})})
-    result = run_train(cfg, resume=resume_from or resume, progress=not quiet)
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if config_path:
+        given = {**read_json_file(config_path, "training config file"), **given}
+    if symmetric is not None:
+        given["symmetry"] = symmetric
+    result = run_train(cfg, resume=resume_from or resume, progress=not quiet, given=given)
     if result.rank != 0:  # one report from a run of several processes
         return
     last = result.losses[-1] if result.losses else {}
@@ -67,3 +78,17 @@ def train(data, out, config_path, network, steps, batch_size, lr, checkpoint_eve
         click.echo(f"validation at step {v['step']}: segmentation IoU {v['seg_iou']:.1f}, "
                    f"ADD-S AUC {v.get('adds_auc', float('nan')):.1f} on {v['frames']} frames")
     click.echo(f"run folder {result.out}" + (f" ({result.world} processes)" if result.world > 1 else ""))
+
+
+def parse_keep(value: str | None) -> int | None:
+    """``--keep-checkpoints``: "last" -> -1 (latest.pt and best.pt only), "all" -> 0, "N" -> N (> 0)."""
+    from ycbvideo.errors import BadInputError
+
+    if value is None:
+        return None
+    words = {"last": -1, "all": 0}
+    if value.strip().lower() in words:
+        return words[value.strip().lower()]
+    if value.strip().isdigit() and int(value) > 0:
+        return int(value)
+    raise BadInputError("--keep-checkpoints", f"expected all, last or a number N >= 1, got {value!r}")

@@ -40,7 +40,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import torch
@@ -82,8 +82,11 @@ class TrainConfig:
         lr: base learning rate; momentum, weight_decay: SGD's.
         lr_milestones: fractions of ``steps`` at which the learning rate is multiplied by ``lr_gamma``.
         warmup_steps: linear learning-rate warm-up from 0 over the first steps.
-        checkpoint_every: steps between checkpoints (each also updates ``latest``); keep_checkpoints:
-            how many step checkpoints to keep (0 = all).
+        checkpoint_every: steps between checkpoints (each updates ``latest.pt``); keep_checkpoints: which
+            checkpoints stay: -1 ``latest.pt`` and ``best.pt`` only (the default: no ``step_NNNNNNN.pt``
+            written), 0 every ``step_NNNNNNN.pt`` as well, N > 0 the newest N of them. ``best.pt`` is the
+            checkpoint of the validation with the highest ADD-S AUC so far (segmentation IoU where no pose
+            was scored), written at each validation that improves it.
         val_every: steps between validations (0 = only at the start and the end); val_frames: how many
             held-out frames (image_sets/val.txt where it exists, else the last synthetic or real frames,
             which are then not trained on).
@@ -109,7 +112,7 @@ class TrainConfig:
     lr_gamma: float = 0.1
     warmup_steps: int = 0
     checkpoint_every: int = 100
-    keep_checkpoints: int = 0
+    keep_checkpoints: int = -1
     val_every: int = 0
     val_frames: int = 20
     synthetic_ratio: float = 0.5
@@ -126,6 +129,8 @@ class TrainConfig:
         for name in ("steps", "batch_size", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise BadInputError(f"train config {name}", f"must be >= 1, got {getattr(self, name)}")
+        if self.keep_checkpoints < -1:
+            raise BadInputError("train config keep_checkpoints", f"must be -1 (latest and best), 0 (all) or N > 0, got {self.keep_checkpoints}")
         if self.lr <= 0 or not 0 <= self.momentum < 1:
             raise BadInputError("train config", f"need lr > 0 and momentum in [0, 1), got {self.lr}, {self.momentum}")
         NetworkConfig.named(self.network, **self.network_overrides)
@@ -451,8 +456,32 @@ def save_checkpoint(path: Path, parts: TrainingParts, step: int, cfg: TrainConfi
     if rng_ranks is not None:
         state["rng_ranks"] = rng_ranks
         state["world_size"] = len(rng_ranks)
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        sink = _KeptErrors(f)
+        try:
+            torch.save(state, sink)
+        except RuntimeError:
+            if sink.error is None:
+                raise
+            raise sink.error from None  # the disk's own error (a full disk: ENOSPC), not torch's "unexpected pos"
+
+
+class _KeptErrors:
+    """A binary file whose write errors are kept: torch.save turns an OSError of its writer (a full disk)
+    into a RuntimeError that names neither the file nor the cause."""
+
+    def __init__(self, f: Any) -> None:
+        self.f, self.error = f, None
+
+    def write(self, data: bytes) -> int:
+        try:
+            return self.f.write(data)
+        except OSError as e:
+            self.error = e
+            raise
+
+    def flush(self) -> None:
+        self.f.flush()
 
 
 def _read_jsonl(path: Path) -> list[dict]:
@@ -490,7 +519,7 @@ class TrainResult:
 
 
 def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int | None = None,
-          progress: bool = False) -> TrainResult:
+          progress: bool = False, given: Mapping[str, Any] | None = None) -> TrainResult:
     """Train (or resume training) PoseCNN as ``cfg`` says; under torchrun, one rank of a data-parallel run
     (see the module docstring).
 
@@ -500,6 +529,10 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
             the checkpoint's configuration except ``steps``.
         stop_after: stop after this many steps in this call (for tests and time-boxed runs); the run can
             be resumed.
+        given: the TrainConfig fields the user set explicitly (name -> value; the loss's symmetry as
+            "symmetry"). Resuming, those of ``RESUME_CAN_CHANGE`` are applied (and logged); any other that
+            differs from the checkpoint's is refused (BadInputError naming the option), since the resumed run
+            continues the checkpoint's run exactly.
     Returns:
         TrainResult (on every rank, read from rank 0's logs).
     """
@@ -511,7 +544,8 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
     try:
         # one run per run folder: rank 0 holds its lock (a second `ycbv train` on it stops naming the PID)
         with output_lock(cfg.out, "ycbv train") if ddp.main else contextlib.nullcontext():
-            return _train(cfg, ddp, device, resume=resume, stop_after=stop_after, progress=progress)
+            return _train(cfg, ddp, device, resume=resume, stop_after=stop_after, progress=progress,
+                          given=given or {})
     finally:
         if ddp.owns_group:
             dist.destroy_process_group()
@@ -529,9 +563,16 @@ class _Start:
     step: int = 0
 
 
-def _resume_point(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path) -> _Start:
-    """What to resume from (``train``'s ``resume``): the checkpoint read and checked (format, and that its
-    batch splits over the processes); a fresh run's folder must hold no run."""
+#: What a resumed run takes from this call rather than from its checkpoint (where given): where and how
+#: long it runs, and how often it saves and validates. Every other setting is the checkpoint's.
+RESUME_CAN_CHANGE = ("steps", "out", "data", "device", "num_workers", "checkpoint_every", "val_every", "keep_checkpoints")
+
+
+def _resume_point(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool | str | Path,
+                  given: Mapping[str, Any] | None = None) -> _Start:
+    """What to resume from (``train``'s ``resume``): the checkpoint read and checked (format, that its
+    batch splits over the processes, that ``given`` asks nothing it cannot honour); a fresh run's folder
+    must hold no run."""
     out = Path(cfg.out)
     latest = out / "checkpoints" / "latest.pt"
     if not resume:
@@ -545,11 +586,36 @@ def _resume_point(cfg: TrainConfig, ddp: Distributed, device: str, resume: bool 
     if state.get("format") != CHECKPOINT_FORMAT:
         raise BadInputError(path, f"checkpoint format {state.get('format')} is not {CHECKPOINT_FORMAT}")
     saved = TrainConfig.from_dict(state["config"])
+    changes = _resume_changes(saved, cfg, given or {}, path)
     cfg = TrainConfig.from_dict({**saved.to_dict(), "steps": cfg.steps, "out": str(out), "data": cfg.data,
-                                 "device": cfg.device, "num_workers": cfg.num_workers})
+                                 "device": cfg.device, "num_workers": cfg.num_workers, **changes})
     if cfg.batch_size % ddp.world:
         raise BadInputError(path, f"the run's batch size {cfg.batch_size} does not split over {ddp.world} processes")
+    if changes and ddp.main:
+        import logging
+
+        logging.getLogger(__name__).warning(
+            "resuming %s at step %d with its settings, except: %s", path, int(state["step"]),
+            ", ".join(f"{k} {getattr(saved, k)} -> {v}" for k, v in changes.items()))
     return _Start(cfg, path, state, int(state["step"]))
+
+
+def _resume_changes(saved: TrainConfig, cfg: TrainConfig, given: Mapping[str, Any], path: Path) -> dict[str, Any]:
+    """The settings of RESUME_CAN_CHANGE that ``given`` changes (name -> new value; steps, out, data, device
+    and workers are always this call's); a BadInputError naming the option (``--lr``) for any other given
+    setting that differs from the checkpoint's."""
+    saved_d = {**saved.to_dict(), "symmetry": saved.loss.symmetry}
+    fields = {k: v for k, v in given.items() if k != "symmetry"}
+    asked_d = {**TrainConfig.from_dict({**saved.to_dict(), **fields}).to_dict(),  # nested settings resolved
+               "symmetry": given.get("symmetry", saved.loss.symmetry)}
+    refused = [k for k in given if k not in RESUME_CAN_CHANGE and asked_d[k] != saved_d[k]]
+    if refused:
+        asked = "; ".join(f"--{k.replace('_', '-')} {asked_d[k]} (the run's: {saved_d[k]})" for k in refused)
+        raise BadInputError(f"--{refused[0].replace('_', '-')}", f"a resumed run continues {path} with its own settings, "
+                                                                 f"so it cannot take {asked}; leave the option out, or "
+                                                                 "start a new run in another --out")
+    return {k: asked_d[k] for k in ("checkpoint_every", "val_every", "keep_checkpoints")
+            if k in given and asked_d[k] != saved_d[k]}
 
 
 @dataclass(frozen=True)
@@ -578,6 +644,8 @@ def _open_data(start: _Start) -> _Data:
         raise MissingFileError(index.models_dir, "training needs the object models (models/<name>/points.xyz)")
     models = ModelSet.load(index.models_dir, objects=objects)
     split = split_keys(index, cfg.val_frames)
+    for key in split.train_real[:1] + split.train_syn[:1] + split.val[:1]:
+        index.read(key)  # a corrupt dataset fails here, before anything is written into the run folder
     net = cfg.network_config(objects)
     return _Data(index, objects, models, split, net, symmetric_classes(objects, net.num_classes))
 
@@ -667,12 +735,14 @@ def _barrier(ddp: Distributed) -> None:
 
 def _validate_into_log(run: _Run, step: int) -> None:
     """Rank 0 appends the validation after ``step`` steps to val.jsonl (where there are validation
-    frames); the other ranks wait for it."""
+    frames) and keeps ``best.pt`` (after a step); the other ranks wait for it."""
     data = run.data
     if data.split.val and run.ddp.main:
         _append(run.folder.validations, {"step": step, **validate(run.parts.model, data.index, data.split.val,
                                                                     data.models, run.cfg, data.objects)})
     _barrier(run.ddp)
+    if step > 0 and data.split.val:
+        _save_best(run, step)
 
 
 def _loader(start: _Start, data: _Data, ddp: Distributed, end: int) -> torch.utils.data.DataLoader:
@@ -744,24 +814,50 @@ def _train_step(run: _Run, batch: dict, step: int) -> _Stepped:
 
 
 def _save_checkpoints(run: _Run, step: int) -> None:
-    """``checkpoints/step_NNNNNNN.pt`` and ``latest.pt`` after ``step`` steps (rank 0; every rank's random
-    state gathered first), the oldest step checkpoints beyond ``keep_checkpoints`` removed."""
+    """``latest.pt`` after ``step`` steps and, where ``keep_checkpoints`` >= 0, ``step_NNNNNNN.pt`` (rank 0;
+    every rank's random state gathered first), the oldest step checkpoints beyond ``keep_checkpoints`` removed."""
     rng_ranks = _gather_rng(run.ddp)
     if not run.ddp.main:
         return
     folder = run.folder.checkpoints
-    save_checkpoint(folder / f"step_{step:07d}.pt", run.parts, step, run.cfg, rng_ranks)
+    if run.cfg.keep_checkpoints >= 0:
+        save_checkpoint(folder / f"step_{step:07d}.pt", run.parts, step, run.cfg, rng_ranks)
     save_checkpoint(folder / "latest.pt", run.parts, step, run.cfg, rng_ranks)
     if run.cfg.keep_checkpoints > 0:
         for old in sorted(folder.glob("step_*.pt"))[: -run.cfg.keep_checkpoints]:
             old.unlink()
 
 
+def validation_score(row: dict) -> float:
+    """What ``best.pt`` ranks validations by: ADD-S AUC (percent) where poses were scored, else the
+    segmentation IoU minus 100 (so that any pose score ranks above a run's IoU-only rows); NaN ranks last."""
+    adds = row.get("adds_auc")
+    if adds is not None and math.isfinite(adds):
+        return float(adds)
+    iou = row.get("seg_iou", float("nan"))
+    return float(iou) - 100.0 if math.isfinite(iou) else -math.inf
+
+
+def _save_best(run: _Run, step: int) -> None:
+    """``best.pt`` := the state after ``step`` steps where its validation (the last line of val.jsonl)
+    scores higher than every earlier one after a step (validation_score; the first is the best so far, a
+    tie keeps the earlier); a collective like _save_checkpoints."""
+    rng_ranks = _gather_rng(run.ddp)
+    if not run.ddp.main:
+        return
+    rows = _read_jsonl(run.folder.validations)
+    if not rows or rows[-1].get("step") != step:
+        return
+    scores = [validation_score(r) for r in rows if r.get("step", 0) > 0]  # not the untrained network's
+    if len(scores) == 1 or scores[-1] > max(scores[:-1]):
+        save_checkpoint(run.folder.checkpoints / "best.pt", run.parts, step, run.cfg, rng_ranks)
+
+
 def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | str | Path, stop_after: int | None,
-           progress: bool) -> TrainResult:
+           progress: bool, given: Mapping[str, Any]) -> TrainResult:
     """``train`` on this rank, inside the run folder's lock: resume point, data, network, run folder, then
     the steps, each logged, with checkpoints and validations on their schedules."""
-    start = _resume_point(cfg, ddp, device, resume)
+    start = _resume_point(cfg, ddp, device, resume, given)
     cfg = start.cfg
     _barrier(ddp)  # every rank has looked at the run folder before rank 0 writes to it
     torch.manual_seed(cfg.seed)

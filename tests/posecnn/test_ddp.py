@@ -55,7 +55,8 @@ def assert_same_losses(one: list[dict], two: list[dict]) -> None:
 
 
 def test_two_gloo_processes_train_like_one(tiny_root, tiny_config, tmp_path):
-    common = dict(network_overrides={**TINY_NET, "fc_dropout": 0.0}, batch_size=4, lr_milestones=(), checkpoint_every=2)
+    common = dict(network_overrides={**TINY_NET, "fc_dropout": 0.0}, batch_size=4, lr_milestones=(), checkpoint_every=2,
+                  keep_checkpoints=0)
     one = train(tiny_config(tiny_root, tmp_path / "one", steps=6, **common))
     two = tmp_path / "two"
     rows = run_two(tiny_config, tiny_root, two, steps=4, **common)
@@ -69,7 +70,8 @@ def test_two_gloo_processes_train_like_one(tiny_root, tiny_config, tmp_path):
     assert json.loads((two / "config.json").read_text())["world_size"] == 2
 
     # checkpoints once, of the unwrapped model (no "module." prefix), with every rank's random state
-    assert sorted(p.name for p in (two / "checkpoints").iterdir()) == ["latest.pt", "step_0000002.pt", "step_0000004.pt"]
+    assert sorted(p.name for p in (two / "checkpoints").iterdir()) == ["best.pt", "latest.pt", "step_0000002.pt",
+                                                                        "step_0000004.pt"]
     state = torch.load(two / "checkpoints" / "latest.pt", weights_only=False)
     assert state["step"] == 4 and state["world_size"] == 2 and len(state["rng_ranks"]) == 2
     model = PoseCNN(NetworkConfig.from_dict(state["network"]))

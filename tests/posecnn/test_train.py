@@ -18,7 +18,7 @@ from ycbvideo.formats.index import DatasetIndex
 from tests.helpers.posecnn_tiny import TINY_NET, own_objects
 
 def test_resume_reproduces_the_uninterrupted_losses(tiny_root, tiny_config, tmp_path):
-    full = train(tiny_config(tiny_root, tmp_path / "full"))
+    full = train(tiny_config(tiny_root, tmp_path / "full", keep_checkpoints=0))
     assert [r["step"] for r in full.losses] == [1, 2, 3, 4, 5, 6]
     part = train(tiny_config(tiny_root, tmp_path / "part"), stop_after=3)
     assert part.step == 3
@@ -34,9 +34,12 @@ def test_resume_reproduces_the_uninterrupted_losses(tiny_root, tiny_config, tmp_
     # validations at 0 (untrained) and at the end, the same in both runs
     assert [v["step"] for v in full.validations] == [0, 6] == [v["step"] for v in resumed.validations]
     assert full.validations[-1]["seg_iou"] == pytest.approx(resumed.validations[-1]["seg_iou"])
-    # the checkpoints: every 3 steps and a rolling latest, with the full state
+    # the checkpoints: every 3 steps (kept: all), a rolling latest and the best validation's, with the full
+    # state; by default (the part run) latest and best only
     ckpts = sorted(p.name for p in (tmp_path / "full" / "checkpoints").iterdir())
-    assert ckpts == ["latest.pt", "step_0000003.pt", "step_0000006.pt"]
+    assert ckpts == ["best.pt", "latest.pt", "step_0000003.pt", "step_0000006.pt"]
+    assert sorted(p.name for p in (tmp_path / "part" / "checkpoints").iterdir()) == ["best.pt", "latest.pt"]
+    assert torch.load(tmp_path / "part" / "checkpoints" / "best.pt", weights_only=False)["step"] == 6
     state = torch.load(tmp_path / "full" / "checkpoints" / "latest.pt", weights_only=False)
     assert state["step"] == 6 and {"model", "optimizer", "scheduler", "torch_rng", "config", "network"} <= set(state)
     assert state["optimizer"]["state"]  # momentum buffers
