@@ -70,3 +70,18 @@ def test_selection_must_be_exactly_one(tmp_path, capsys):
     assert code == 2 and "choose exactly one" in err
     code, _, err = run(["export-keyframes", str(tmp_path / "src"), str(tmp_path / "kf"), "--every", "2", "--motion-deg", "5"], capsys)
     assert code == 2 and "choose exactly one" in err
+
+
+def test_a_second_export_into_a_used_out_keeps_only_its_frames(tmp_path, capsys):
+    """Issue 24, item 4: --every 2 into an OUT made with --every 1 removes the frames keyframe.txt no longer
+    lists (data/ held the old ones beside a shorter list)."""
+    make_root(tmp_path / "src")
+    out = tmp_path / "kf"
+    code, _, err = run(["export-keyframes", str(tmp_path / "src"), str(out), "--every", "1"], capsys)
+    assert code == 0, err
+    first = len(list((out / "data").glob("*/*-meta.mat")))
+    code, _, err = run(["export-keyframes", str(tmp_path / "src"), str(out), "--every", "2"], capsys)
+    assert code == 0, err
+    keys = read_frame_list(out / "image_sets" / "keyframe.txt")
+    on_disk = sorted({f"{p.parent.name}/{p.name.split('-')[0]}" for p in (out / "data").glob("*/*-meta.mat")})
+    assert on_disk == sorted(keys) and 0 < len(keys) < first

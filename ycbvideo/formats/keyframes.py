@@ -275,6 +275,24 @@ def export_keyframes(
         return _export_locked(index, out, keys, selection, bop, copy_models, densefusion_lists)
 
 
+def remove_stale_frames(data: Path, keys: set[str]) -> list[Path]:
+    """Delete the frame files (``NNNN/FFFFFF-*``) under an export's ``data`` folder whose key ``NNNN/FFFFFF``
+    is not in ``keys``: an earlier export's frames (another selection) that keyframe.txt no longer lists.
+    Returns the paths removed."""
+    removed = []
+    if not data.is_dir():
+        return removed
+    for video in data.iterdir():
+        if not video.is_dir():
+            continue
+        for p in video.iterdir():
+            frame = p.name.split("-")[0]
+            if p.is_file() and "-" in p.name and frame.isdigit() and f"{video.name}/{frame}" not in keys:
+                p.unlink()
+                removed.append(p)
+    return removed
+
+
 def _export_locked(index: FrameIndex, out: Path, keys: list[str], selection: KeyframeSelection, bop: bool,
                    copy_models: bool, densefusion_lists: str | Path | None) -> KeyframeExport:
     """export_keyframes' copies and lists, with ``out`` locked and a killed run's temporaries removed."""
@@ -291,6 +309,7 @@ def _export_locked(index: FrameIndex, out: Path, keys: list[str], selection: Key
             write_frame(out / "data" / key, index.read(key))
             n_copied += 1
         classes.update(int(c) for c in index.read_meta(key)["cls_indexes"])
+    remove_stale_frames(out / "data", set(keys))
     write_frame_list(out / "image_sets" / "keyframe.txt", keys)
     objects = index.objects
     if objects.ids == list(range(1, len(objects) + 1)):

@@ -47,3 +47,24 @@ def test_pack_refuses_a_nan_pose_in_a_meta_mat(tmp_path, sample_root):
         pack_dataset(PackConfig(root=str(root), out=str(tmp_path / "p")), progress=False)
     assert e.value.where == f"{meta}: poses"
     assert not list((tmp_path / "p").glob("shard_*.h5"))
+
+
+def test_bop_export_into_a_used_out_keeps_only_this_exports_images_and_holds_a_lock(tmp_path, sample_root):
+    """Issue 24, item 4: a second export's OUT holds only its own images (the first one's extra image and
+    masks are gone), and an export while another holds OUT's lock stops at once (exit 5)."""
+    from ycbvideo.errors import ResourceError
+    from ycbvideo.formats.bop.dataset import export_bop
+    from ycbvideo.resume import output_lock
+
+    out = tmp_path / "bop"
+    export_bop(sample_root, out, keys=["0000/000001"])
+    scene = out / "test" / "000000"
+    stale = {d: scene / d / name for d, name in (("rgb", "000099.png"), ("depth", "000099.png"),
+                                                   ("mask", "000099_000000.png"), ("mask_visib", "000099_000000.png"))}
+    for p in stale.values():
+        p.write_bytes(b"from an earlier export")
+    export_bop(sample_root, out, keys=["0000/000001"])
+    assert not any(p.exists() for p in stale.values())
+    assert sorted(p.name for p in (scene / "rgb").iterdir()) == ["000001.png"]
+    with output_lock(out, "test"), pytest.raises(ResourceError, match="is writing this folder"):
+        export_bop(sample_root, out, keys=["0000/000001"])

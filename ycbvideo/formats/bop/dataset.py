@@ -28,20 +28,19 @@ Import reads all of it back (:func:`import_bop`). Millimetres appear only in the
 from __future__ import annotations
 
 import json
-import shutil
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ycbvideo.atomic import atomic_path, write_text_atomic
+from ycbvideo.atomic import atomic_path, copy_atomic, write_text_atomic
 from ycbvideo.formats.bop.info import BOP_DELTA, gt_infos
 from ycbvideo.formats.bop.models import (MM, bbox_centres, check_frame, model_files, model_set_geometry, offsets_for, pose_from_bop,
                          pose_to_bop, read_model_ply, shift_info)
-from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError, check_output_dir
 from ycbvideo.formats.bop.models import export_models as write_models_folder
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.geometry.camera import check_intrinsics
@@ -197,10 +196,25 @@ def test_targets(gt: Mapping[int, Mapping[str, list]], infos: Mapping[int, Mappi
     return out
 
 
+def _remove_stale_images(sdir: Path, im_ids: set[int]) -> list[Path]:
+    """Delete the images, depths and masks of an earlier export in scene folder ``sdir`` whose image id is
+    not in ``im_ids`` (this export's): the scene's new scene_gt.json lists only these. Returns the paths."""
+    removed = []
+    for sub in ("rgb", "depth", "mask", "mask_visib"):
+        folder = sdir / sub
+        if not folder.is_dir():
+            continue
+        for p in folder.iterdir():
+            head = p.name.split(".")[0].split("_")[0]
+            if p.is_file() and head.isdigit() and int(head) not in im_ids:
+                p.unlink()
+                removed.append(p)
+    return removed
+
+
 def _copy_rgb(src: Path, dst: Path, frame: Frame) -> None:
-    dst.parent.mkdir(parents=True, exist_ok=True)
     if frame.background_mask is None:
-        shutil.copyfile(src, dst)
+        copy_atomic(src, dst)
     else:  # RGBA data_syn colour: BOP rgb is 3-channel
         from ycbvideo.formats.native import write_color
 
@@ -223,7 +237,20 @@ def _update_meta(out: Path, split: str, record: dict) -> None:
     _json_dump(path, meta)
 
 
-def export_bop(
+def export_bop(ycbv_root: str | Path, out: str | Path, **options: Any) -> BopExportResult:
+    """:func:`export_bop_unlocked` (its docstring says what is written and the options) holding ``out``'s
+    lock (:func:`ycbvideo.resume.output_lock`): a second export into the same OUT stops at once (exit 5,
+    naming the first one's PID) instead of mixing two exports' images; a killed export's temporary files
+    are removed first."""
+    from ycbvideo.resume import output_lock, remove_temporaries
+
+    check_output_dir(out, "BOP output folder")
+    with output_lock(out, "ycbv bop export"):
+        remove_temporaries(out)
+        return export_bop_unlocked(ycbv_root, out, **options)
+
+
+def export_bop_unlocked(
     ycbv_root: str | Path,
     out: str | Path,
     keys: Iterable[str] | None = None,
@@ -276,6 +303,7 @@ def export_bop(
     with Renderer(render_models) as renderer:
         for scene, scene_keys in sorted(by_scene.items()):
             sdir = split_dir / f"{scene:06d}"
+            _remove_stale_images(sdir, {im for im, _ in scene_keys})
             cams, gts, infos = {}, {}, {}
             for im_id, k in sorted(scene_keys):
                 fr = index.read(k, vertmap=False)
@@ -287,8 +315,7 @@ def export_bop(
                 prefix = index.prefix(k)
                 _copy_rgb(Path(f"{prefix}-color.png"), sdir / "rgb" / f"{im_id:06d}.png", fr)
                 if fr.depth is not None:
-                    (sdir / "depth").mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(f"{prefix}-depth.png", sdir / "depth" / f"{im_id:06d}.png")
+                    copy_atomic(f"{prefix}-depth.png", sdir / "depth" / f"{im_id:06d}.png")
                 cams[str(im_id)] = camera_entry(fr)
                 gts[str(im_id)] = [gt_entry(pose_to_bop(o.T_cam_from_obj, offsets[o.class_id]) if frame == "bop"
                                             else o.T_cam_from_obj, o.class_id) for o in fr.objects]
