@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ycbvideo.geometry.camera import Camera
+from ycbvideo.models.objects import Symmetry
 from ycbvideo.models.sdf import SdfGrid
 
 from .free_space import DepthView, SurfaceSamples, surface_samples
 from .plane import plane_distance
 from .refine import RefineConfig, frame_points, refine_poses
-from .search import SearchConfig, SearchResult, even_samples, score_poses, search_around, search_at_click, search_frame
+from .search import SearchConfig, SearchResult, even_samples, score_poses, search_around, search_at_click, search_frame, search_wide
 from .support import Observed, Support, SupportConfig, render_support
 
 
@@ -36,6 +37,8 @@ class CaptureConfig:
         seed: the draw of the search's surface samples.
         enabled: the refinement stage captures the objects whose local fit is refused or not strongly
             supported (False: they keep the manual pose, as before the search existed).
+        wide: where the search near the start finds no supported pose for an object without a supported
+            pose, search the whole rotation group and a wider region (:func:`annotate.search.search_wide`).
         rounds: passes over those objects; a later one owns the pixels of every object captured before.
         replace_margin: a locally refined pose that the frame supports is replaced by a searched one only
             where the search's score is higher by this much.
@@ -46,6 +49,7 @@ class CaptureConfig:
     owned_tolerance: float = 0.01
     seed: int = 0
     enabled: bool = True
+    wide: bool = True
     rounds: int = 2
     replace_margin: float = 0.03
 
@@ -150,24 +154,32 @@ def capture(scene: CaptureScene, name: str, grid: SdfGrid, diameter: float, *, s
     owned = owned_pixels(scene, cfg.owned_tolerance)
     frame = search_frame(scene.observed.depth, scene.camera, owned, scene.observed.plane_cam, cfg.search)
     samples = search_samples(grid, cfg.search.samples, cfg.seed)
-    if click is not None:
-        from ycbvideo.models.objects import Symmetry
-
-        found: SearchResult = search_at_click(samples, diameter, frame, click, symmetry or Symmetry(), cfg.search)
-    else:
-        found = search_around(samples, diameter, frame, start, cfg.search)
+    symmetry = symmetry or Symmetry()
     pts = _claimable_points(scene, owned, cfg.refine)
     view = DepthView(np.asarray(scene.observed.depth), np.asarray(scene.camera.K, dtype=np.float64))
     plane = None if scene.observed.plane_cam is None else np.asarray(scene.observed.plane_cam, dtype=np.float64)
-    tried = []
-    for cand in found.candidates:
-        res = refine_poses(pts, {name: grid}, {name: cand.T_cam_from_obj}, cfg.refine, view, plane)[name]
-        T, score = res.T_cam_from_obj, float(score_poses(samples, res.T_cam_from_obj, frame, cfg.search)[0])
-        if score < cand.score:  # the refinement made it worse (pulled onto something else): keep the hypothesis
-            T, score = cand.T_cam_from_obj, cand.score
-        sup = render_support(scene.renderer, scene.camera, list(scene.others) + [(name, T)], scene.observed, support)[0][-1]
-        tried.append(Tried(T, cand.score, score, res.inliers, sup))
+    if click is not None:
+        searches = [lambda: search_at_click(samples, diameter, frame, click, symmetry, cfg.search)]
+    else:
+        searches = [lambda: search_around(samples, diameter, frame, start, cfg.search)]
+        if cfg.wide and incumbent is None:
+            searches.append(lambda: search_wide(samples, diameter, frame, start, symmetry, cfg.search))
+    tried: list[Tried] = []
+    hypotheses, start_score = 0, float("nan")
+    for run_search in searches:  # a wide search only where the near one found nothing supported
+        found: SearchResult = run_search()
+        hypotheses += found.hypotheses
+        start_score = found.start_score
+        for cand in found.candidates:
+            res = refine_poses(pts, {name: grid}, {name: cand.T_cam_from_obj}, cfg.refine, view, plane)[name]
+            T, score = res.T_cam_from_obj, float(score_poses(samples, res.T_cam_from_obj, frame, cfg.search)[0])
+            if score < cand.score:  # the refinement made it worse (pulled onto something else): keep the hypothesis
+                T, score = cand.T_cam_from_obj, cand.score
+            sup = render_support(scene.renderer, scene.camera, list(scene.others) + [(name, T)], scene.observed, support)[0][-1]
+            tried.append(Tried(T, cand.score, score, res.inliers, sup))
+        if any(t.support.supported for t in tried):
+            break
     supported = [t for t in tried if t.support.supported]
     best = max(supported, key=lambda t: t.score) if supported else None
     incumbent_score = float("nan") if incumbent is None else float(score_poses(samples, incumbent, frame, cfg.search)[0])
-    return CaptureResult(best, tried, found.hypotheses, found.start_score, time.perf_counter() - t0, incumbent_score)
+    return CaptureResult(best, tried, hypotheses, start_score, time.perf_counter() - t0, incumbent_score)

@@ -229,10 +229,11 @@ class RunContext:
 
 
 def _accept(run: RunContext, key: str, before: np.ndarray, after: np.ndarray, inliers: int | None,
-            support) -> tuple[bool, str, float]:
+            support, searched: bool = False) -> tuple[bool, str, float]:
     """Whether a stage may move object ``key`` from ``before`` to ``after`` (same frame), given the
     refinement's inlier count (None: not a refinement) and the support at ``after``: (accepted, the
-    reason where refused, the jump (m))."""
+    reason where refused, the jump (m)). A ``searched`` pose (the global stage's best of its whole search
+    region) may jump without strong support: the jump is what the search is for."""
     cfg = run.cfg.support
     m = run.models[model_name(key)]
     jump = model_jump(after, before, m.points, run.symmetric[key])
@@ -242,7 +243,7 @@ def _accept(run: RunContext, key: str, before: np.ndarray, after: np.ndarray, in
         return False, "; ".join(support.reasons), jump
     if support.status in ("hidden", "out_of_view"):
         return False, f"{support.status} in the frame: no depth to support a move", jump
-    if jump > cfg.max_jump * m.diameter and not support.strong(cfg):
+    if not searched and jump > cfg.max_jump * m.diameter and not support.strong(cfg):
         return False, (f"a jump of {jump * 1000:.0f} mm (> {cfg.max_jump:g} x the {m.diameter * 1000:.0f} mm diameter) "
                        "without strong support"), jump
     return True, "", jump
@@ -313,7 +314,7 @@ def _capture_objects(run: RunContext, grids: dict, init: dict[str, np.ndarray], 
             scene = CaptureScene(observed, run.video.camera, run.renderer, others)
             incumbent = poses[k] if records[k]["accepted"] else None
             found = capture(scene, name, grids[name], run.models[name].diameter, start=init[k], incumbent=incumbent,
-                            support=cfg.support, cfg=cfg.capture)
+                            symmetry=run.models[name].info.symmetry, support=cfg.support, cfg=cfg.capture)
             rec = records[k]
             rec["search"] = found.to_json()
             best = found.best
@@ -323,7 +324,7 @@ def _capture_objects(run: RunContext, grids: dict, init: dict[str, np.ndarray], 
                 if not best.score > found.incumbent_score + cfg.capture.replace_margin:
                     continue
             else:
-                ok, reason, jump = _accept(run, k, init[k], best.T_cam_from_obj, None, best.support)
+                ok, reason, jump = _accept(run, k, init[k], best.T_cam_from_obj, None, best.support, searched=True)
                 if not ok:
                     rec["search"]["refused"] = reason
                     continue

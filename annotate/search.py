@@ -50,7 +50,10 @@ class SearchConfig:
     Attributes:
         max_angle: around a start, rotations up to this angle (rad) from the start's rotation.
         rotation_step: spacing (rad) of the rotation grid around a start.
-        click_rotations: rotations of the whole group searched from a click (before the symmetry reduction).
+        click_rotations: rotations of the whole group searched from a click or in a wide search (before
+            the symmetry reduction).
+        wide_lateral: lateral search radius (m) of a wide search (:func:`search_wide`).
+        wide_step: spacing (m) of a wide search's lateral grid.
         lateral_radius: centres across the viewing ray up to this fraction of the diameter away, at least
             ``min_lateral`` (m).
         min_lateral: smallest lateral search radius (m): a start may be this far off whatever the size.
@@ -79,6 +82,8 @@ class SearchConfig:
     max_angle: float = np.deg2rad(45.0)
     rotation_step: float = np.deg2rad(15.0)
     click_rotations: int = 1500
+    wide_lateral: float = 0.15
+    wide_step: float = 0.02
     lateral_radius: float = 0.35
     min_lateral: float = 0.06
     max_lateral: float = 0.10
@@ -108,6 +113,8 @@ class SearchFrame:
         owned: H x W bool, pixels another object already explains (None: none).
         plane_cam: the support plane (4,) (n, d) in the camera frame, n towards the camera (None: none).
         on_plane: H x W bool, measured pixels on that plane (None without one).
+        reach: H x W float32, distance (pixels) to the nearest pixel that may show the object (measured,
+            above the plane, not owned); None where there is no plane.
     """
 
     depth: np.ndarray
@@ -115,6 +122,7 @@ class SearchFrame:
     owned: np.ndarray | None = None
     plane_cam: np.ndarray | None = None
     on_plane: np.ndarray | None = None
+    reach: np.ndarray | None = None
 
 
 def search_frame(depth: np.ndarray, camera: Camera, owned: np.ndarray | None = None, plane_cam: np.ndarray | None = None,
@@ -125,14 +133,19 @@ def search_frame(depth: np.ndarray, camera: Camera, owned: np.ndarray | None = N
     depth = check_array("depth", depth, (h, w), "fiu").astype(np.float64)
     if owned is not None:
         check_array("owned", owned, (h, w), "b")
-    on_plane = None
+    import cv2
+
+    on_plane = reach = None
     if plane_cam is not None:
         plane_cam = check_array("plane_cam", plane_cam, (4,), "fiu", finite=True).astype(np.float64)
         v, u = np.mgrid[0:h, 0:w]
         valid = np.isfinite(depth) & (depth > 0)
         points = pixel_rays(camera.K, np.stack([u, v], axis=-1)) * np.where(valid, depth, 0.0)[..., None]
-        on_plane = valid & (np.abs(points @ plane_cam[:3] + plane_cam[3]) < cfg.plane_band)
-    return SearchFrame(depth, camera, owned, plane_cam, on_plane)
+        height = points @ plane_cam[:3] + plane_cam[3]
+        on_plane = valid & (np.abs(height) < cfg.plane_band)
+        may_show = valid & (height >= cfg.plane_band) & (True if owned is None else ~owned)
+        reach = cv2.distanceTransform((~may_show).astype(np.uint8), cv2.DIST_L2, 3)
+    return SearchFrame(depth, camera, owned, plane_cam, on_plane, reach)
 
 
 @dataclass(frozen=True)
@@ -251,12 +264,13 @@ class _Looked:
 
 
 def _look(samples: SurfaceSamples, R: np.ndarray, t: np.ndarray, frame: SearchFrame, raised: float) -> _Looked:
-    """Project the samples at H poses (R: H x 3 x 3, t: H x 3) and read the depth under them."""
-    pc = np.einsum("hij,sj->hsi", R, samples.points) + t[:, None, :]
-    nc = np.einsum("hij,sj->hsi", R, samples.normals)
-    facing = np.einsum("hsi,hsi->hs", nc, pc) < 0
-    z = pc[..., 2]
-    uv = np.rint(project(frame.camera.K, pc))
+    """Project the samples at H poses (R: H x 3 x 3, t: H x 3) and read the depth under them. A sample p
+    with normal n faces the camera where n . (R p + t) < 0 in the camera frame, i.e. n . p + n . R^T t < 0."""
+    pc = np.matmul(R, samples.points.T) + t[:, :, None]  # H x 3 x S
+    Rt_t = np.einsum("hji,hj->hi", R, t)  # R^T t, H x 3
+    facing = np.einsum("si,si->s", samples.normals, samples.points)[None] + Rt_t @ samples.normals.T < 0
+    z = pc[:, 2]
+    uv = np.rint(project(frame.camera.K, np.moveaxis(pc, 1, -1)))
     u, v = uv[..., 0], uv[..., 1]
     h, w = frame.depth.shape
     inside = facing & (z > 1e-3) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
@@ -269,7 +283,9 @@ def _look(samples: SurfaceSamples, R: np.ndarray, t: np.ndarray, frame: SearchFr
     if frame.on_plane is not None:
         on = measured & frame.on_plane[iv, iu]
         free = free & ~on
-        over_plane = on & (pc @ frame.plane_cam[:3] + frame.plane_cam[3] > raised)
+        n, d = frame.plane_cam[:3], frame.plane_cam[3]
+        height = (R.transpose(0, 2, 1) @ n) @ samples.points.T + (t @ n + d)[:, None]  # n . (R p + t) + d
+        over_plane = on & (height > raised)
     return _Looked(np.where(measured, z_obs - z, 0.0), measured, free, over_plane)
 
 
@@ -292,10 +308,11 @@ def _fit_along_rays(samples: SurfaceSamples, R: np.ndarray, t: np.ndarray, frame
         looked = _look(samples, R, t, frame, cfg.raised)
         r = looked.residual
         use = looked.free & (np.abs(r) < window)
-        enough = use.sum(axis=1) >= 5
-        shift = np.zeros(len(t))
-        if enough.any():
-            shift[enough] = np.nanmedian(np.where(use, r, np.nan)[enough], axis=1)
+        count = use.sum(axis=1)
+        ordered = np.sort(np.where(use, r, np.inf), axis=1)  # each row's used residuals first, in order
+        lower = np.take_along_axis(ordered, (np.maximum(count, 1) - 1)[:, None] // 2, axis=1)[:, 0]
+        upper = np.take_along_axis(ordered, (count // 2)[:, None], axis=1)[:, 0]
+        shift = np.where(count >= 5, 0.5 * (lower + upper), 0.0)  # the median where five are used
         t = t + (shift / ray[:, 2])[:, None] * ray
     return t
 
@@ -341,11 +358,10 @@ def _keep_distinct(T: np.ndarray, scores: np.ndarray, points: np.ndarray, min_mo
     return kept
 
 
-def _score_pairs(samples: SurfaceSamples, diameter: float, frame: SearchFrame, R_all: np.ndarray, t_all: np.ndarray,
-                 tolerance: float, cfg: SearchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(H x 4 x 4 poses with their centres fitted along the rays, (H,) scores within ``tolerance``) of the
-    rotations R_all (H x 3 x 3) at the centres t_all (H x 3), in chunks."""
-    windows = (cfg.depth_window * diameter, 3.0 * cfg.agree_tolerance)
+def _score_pairs(samples: SurfaceSamples, frame: SearchFrame, R_all: np.ndarray, t_all: np.ndarray,
+                 tolerance: float, windows: tuple[float, ...], cfg: SearchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(H x 4 x 4 poses with their centres fitted along the rays within ``windows`` (m), (H,) scores within
+    ``tolerance``) of the rotations R_all (H x 3 x 3) at the centres t_all (H x 3), in chunks."""
     T_all = np.zeros((len(R_all), 4, 4))
     T_all[:, 3, 3] = 1.0
     scores = np.zeros(len(R_all))
@@ -365,7 +381,8 @@ def search_poses(samples: SurfaceSamples, diameter: float, frame: SearchFrame, r
     centres, the final tolerance); the ``cfg.keep`` best distinct of the last round."""
     R_all = np.repeat(rotations, len(centres), axis=0)
     t_all = np.tile(centres, (len(rotations), 1))
-    T, scores = _score_pairs(samples, diameter, frame, R_all, t_all, cfg.coarse_tolerance, cfg)
+    fine = (3.0 * cfg.agree_tolerance,)
+    T, scores = _score_pairs(samples, frame, R_all, t_all, cfg.coarse_tolerance, (cfg.depth_window * diameter,) + fine, cfg)
     n = len(T)
     seeds = _keep_distinct(T, scores, samples.points, 0.5 * cfg.distinct * diameter, cfg.seeds)
     for rot_step, lat_step in cfg.local_rounds:
@@ -375,33 +392,67 @@ def search_poses(samples: SurfaceSamples, diameter: float, frame: SearchFrame, r
             cents = lateral_centres(c.T_cam_from_obj[:3, 3], 1.5 * lat_step, lat_step)
             R_parts.append(np.repeat(rots, len(cents), axis=0))
             t_parts.append(np.tile(cents, (len(rots), 1)))
-        T, scores = _score_pairs(samples, diameter, frame, np.concatenate(R_parts), np.concatenate(t_parts),
-                                 cfg.agree_tolerance, cfg)
+        T, scores = _score_pairs(samples, frame, np.concatenate(R_parts), np.concatenate(t_parts), cfg.agree_tolerance,
+                                 fine, cfg)
         n += len(T)
         seeds = _keep_distinct(T, scores, samples.points, 0.5 * cfg.distinct * diameter, cfg.seeds)
     return _keep_distinct(np.stack([c.T_cam_from_obj for c in seeds]), np.array([c.score for c in seeds]),
                           samples.points, cfg.distinct * diameter, cfg.keep), n
 
 
-def search_around(samples: SurfaceSamples, diameter: float, frame: SearchFrame, T_start: np.ndarray,
-                  cfg: SearchConfig = SearchConfig()) -> SearchResult:
-    """Search around a rough pose ``T_start`` (4x4 T_cam_from_obj): rotations within ``cfg.max_angle``
-    of its rotation, centres across its viewing ray within the lateral radius."""
+def _search_region(samples: SurfaceSamples, diameter: float, frame: SearchFrame, rotations: np.ndarray,
+                   centre: np.ndarray, radius: float, step: float, cfg: SearchConfig) -> tuple[list[Candidate], int]:
+    """:func:`search_poses` of ``rotations`` with the lateral centres within ``radius`` (m, grid ``step``) of
+    ``centre`` (3,) that could lie inside the object: those projecting within 0.3 x its projected diameter
+    of a pixel that may show it (:attr:`SearchFrame.reach`), or outside the image."""
+    centres = lateral_centres(centre, radius, min(step, radius / 2))
+    if frame.reach is not None:
+        K, (h, w) = frame.camera.K, frame.reach.shape
+        u, v = np.rint(project(K, centres)).T
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        near = np.ones(len(centres), dtype=bool)
+        reach = frame.reach[np.where(inside, v, 0).astype(int), np.where(inside, u, 0).astype(int)]
+        near[inside] = reach[inside] <= 0.3 * K[0, 0] * diameter / centres[inside, 2]
+        centres = centres[near]
+    if not len(centres):
+        return [], 0
+    return search_poses(samples, diameter, frame, rotations, centres, cfg)
+
+
+def _check_start(T_start: np.ndarray) -> np.ndarray:
     T_start = check_array("T_start", T_start, (4, 4), "fiu", finite=True).astype(np.float64)
     if T_start[2, 3] <= 0:
         raise BadInputError("T_start", f"the object's centre is behind the camera (z = {T_start[2, 3]:.3f} m)")
+    return T_start
+
+
+def search_around(samples: SurfaceSamples, diameter: float, frame: SearchFrame, T_start: np.ndarray,
+                  cfg: SearchConfig = SearchConfig()) -> SearchResult:
+    """Search near a rough pose ``T_start`` (4x4 T_cam_from_obj): rotations within ``cfg.max_angle`` of
+    its rotation, centres across its viewing ray within the lateral radius."""
+    T_start = _check_start(T_start)
     radius = float(np.clip(cfg.lateral_radius * diameter, cfg.min_lateral, cfg.max_lateral))
-    step = min(cfg.lateral_step, radius / 2)
     rotations = rotations_around(T_start[:3, :3], cfg.max_angle, cfg.rotation_step)
-    centres = lateral_centres(T_start[:3, 3], radius, step)
-    kept, n = search_poses(samples, diameter, frame, rotations, centres, cfg)
+    kept, n = _search_region(samples, diameter, frame, rotations, T_start[:3, 3], radius, cfg.lateral_step, cfg)
+    return SearchResult(kept, n, float(score_poses(samples, T_start, frame, cfg)[0]))
+
+
+def search_wide(samples: SurfaceSamples, diameter: float, frame: SearchFrame, T_start: np.ndarray, symmetry: Symmetry,
+                cfg: SearchConfig = SearchConfig()) -> SearchResult:
+    """Search far from a rough pose ``T_start`` (4x4): the whole rotation group up to ``symmetry``, centres
+    within ``cfg.wide_lateral`` of its centre across its viewing ray (where :func:`search_around` found no
+    supported pose: a start farther off than its region)."""
+    T_start = _check_start(T_start)
+    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry), T_start[:3, 3],
+                             cfg.wide_lateral, cfg.wide_step, cfg)
     return SearchResult(kept, n, float(score_poses(samples, T_start, frame, cfg)[0]))
 
 
 def search_at_click(samples: SurfaceSamples, diameter: float, frame: SearchFrame, pixel: tuple[float, float],
                     symmetry: Symmetry, cfg: SearchConfig = SearchConfig()) -> SearchResult:
     """Search from one click at ``pixel`` (u, v) on the object's visible surface: the whole rotation group
-    (up to the symmetry), centres around the point behind the clicked surface by half the object's size."""
+    (up to the symmetry), centres around the point a quarter of the diameter behind the clicked surface,
+    within half the diameter across the ray."""
     h, w = frame.depth.shape
     u, v = float(pixel[0]), float(pixel[1])
     if not (0 <= u < w and 0 <= v < h):
@@ -409,12 +460,10 @@ def search_at_click(samples: SurfaceSamples, diameter: float, frame: SearchFrame
     z = _depth_near(frame.depth, int(round(u)), int(round(v)))
     if z is None:
         raise BadInputError("click", f"no measured depth at or near pixel ({u:.0f}, {v:.0f}): click on the object's surface")
-    ray = pixel_rays(frame.camera.K, np.array([u, v]))
-    centre = ray * (z + 0.25 * diameter)
-    radius = float(np.clip(0.5 * cfg.lateral_radius * diameter, 0.5 * cfg.min_lateral, cfg.max_lateral))
-    step = min(cfg.lateral_step, radius / 2)
-    kept, n = search_poses(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry),
-                           lateral_centres(centre, radius, step), cfg)
+    centre = pixel_rays(frame.camera.K, np.array([u, v])) * (z + 0.25 * diameter)
+    radius = float(np.clip(0.5 * diameter, 0.5 * cfg.min_lateral, cfg.max_lateral))
+    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry), centre, radius,
+                             cfg.lateral_step, cfg)
     return SearchResult(kept, n, float("nan"))
 
 
