@@ -2,7 +2,7 @@
 
 Runs the demo (the README's main job) in a fresh folder, as ``bash scripts/run.sh`` would after set-up,
 and prints the seconds of each step (from ``demo_summary.json``), the whole wall time, its ratio to the
-20-minute budget, and the load average before and after (the figure only means something on an otherwise
+20-minute budget, the megabytes written (the checkpoints' share), and the load average before and after (the figure only means something on an otherwise
 idle machine; the load says whether it was).
 
 Run: python benchmarks/demo.py [--keep DIR] [--budget-min 20] [-- extra demo options]
@@ -43,9 +43,15 @@ def main(argv: list[str] | None = None) -> int:
         print(res.stdout[-2000:], res.stderr[-3000:], sep="\n")
         return res.returncode
     summary = json.loads((out / "demo_summary.json").read_text())
+    if args.keep is not None:  # what the demo printed, for docs/cmd-demo.md
+        (out.parent / f"{out.name}_stdout.txt").write_text(res.stdout)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; load average before {load_before[0]:.1f}, after {load_after[0]:.1f}")
     print("seconds per step: " + ", ".join(f"{k} {v:.0f}" for k, v in summary["seconds"].items()))
     print(f"wall time {wall / 60:.1f} min; budget {args.budget_min:.0f} min; ratio {wall / 60 / args.budget_min:.2f}")
+    written = sum(p.stat().st_size for p in out.rglob("*") if p.is_file() and not p.is_symlink())
+    ckpts = sorted((out / "training" / "checkpoints").glob("*.pt"))
+    print(f"written: {written / 1e6:.0f} MB in OUT, of it {sum(p.stat().st_size for p in ckpts) / 1e6:.0f} MB in "
+          f"{len(ckpts)} checkpoints ({', '.join(p.name for p in ckpts)})")
     g = summary["annotation_errors"]["global"]
     print(f"annotation ADD after global refinement: mean {g['mean_add_mm']:.2f} mm, p99 {g['p99_add_mm']:.2f} mm")
     for name, rows in summary["tables"].items():

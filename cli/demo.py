@@ -42,6 +42,8 @@ class DemoConfig:
         train_steps: optimisation steps of the CPU network.
         workers: synthesis worker processes.
         seed: of everything random.
+        keep_checkpoints: the training's checkpoints kept (posecnn.train.TrainConfig): -1 ``latest.pt`` and
+            ``best.pt`` (the default, 2 of about 20 MB), 0 every ``step_NNNNNNN.pt`` as well (11 more).
     """
 
     out: str
@@ -53,11 +55,13 @@ class DemoConfig:
     train_steps: int = 1000
     workers: int = 2
     seed: int = 0
+    keep_checkpoints: int = -1
 
 
 @dataclass
 class DemoResult:
-    """Paths and figures of a demo run."""
+    """Paths and figures of a demo run: ``seconds`` step name -> wall seconds of that step in this call (a
+    step a rerun finds done takes about 0)."""
 
     out: Path
     annotation_errors: dict
@@ -128,6 +132,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
     from ycbvideo.formats.image_sets import write_frame_list
     from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.atomic import write_text_atomic
     from ycbvideo.models.proxies import ensure_proxies
 
     out = Path(cfg.out)
@@ -140,6 +145,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         now = time.perf_counter()
         seconds[name] = now - t0
         t0 = now
+        say(f"      ({name}: {seconds[name]:.0f} s)")
 
     if cfg.models is None:
         say("[1/7] procedural proxy models")
@@ -188,7 +194,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     latest = run_dir / "checkpoints" / "latest.pt"
     tcfg = TrainConfig(data=str(out / "train_set"), out=str(run_dir), network="cpu", steps=cfg.train_steps, batch_size=2,
                        lr=0.01, warmup_steps=50, checkpoint_every=100, val_every=0, val_frames=10,
-                       synthetic_ratio=1.0, seed=cfg.seed)
+                       synthetic_ratio=1.0, seed=cfg.seed, keep_checkpoints=cfg.keep_checkpoints)
     result = train(tcfg, resume=latest.is_file(), progress=progress)
     losses = [r["total"] for r in result.losses]
     if losses:
@@ -218,6 +224,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     pictures += sorted((out / "annotation" / "report").glob("*.png")) + sorted((out / "annotation" / "report" / "overlays").glob("*.png"))
     step("eval")
     summary = {"annotation_errors": {k: {m: v for m, v in e.items() if m != "per_frame_mean_mm"} for k, e in ann.errors.items()},
-               "tables": tables, "seconds": seconds, "pictures": [str(p) for p in pictures]}
-    (out / "demo_summary.json").write_text(json.dumps(summary, indent=1, default=float))
+               "tables": tables, "seconds": seconds,
+               "pictures": [str(Path(p).resolve().relative_to(out.resolve())) for p in pictures]}  # relative to OUT
+    write_text_atomic(out / "demo_summary.json", json.dumps(summary, indent=1, default=float))
     return DemoResult(out, ann.errors, tables, markdown, pictures, seconds)

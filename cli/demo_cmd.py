@@ -14,14 +14,18 @@ import click
 @click.option("--models", type=click.Path(path_type=str),
               help="Run the story on this models folder (e.g. from `ycbv models import`); default: the procedural proxies.")
 @click.option("--objects", default="", help="Comma-separated objects of the scenes; default: 5 demo classes, or the first 6 of --models.")
+@click.option("--keep-checkpoints", type=click.Choice(["last", "all"]), default="last", show_default=True,
+              help="Training checkpoints kept: last (latest.pt and best.pt) or all (every step_NNNNNNN.pt as well).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def demo(out, video_frames, train_frames, test_frames, train_steps, workers, seed, models, objects, quiet) -> None:
+def demo(out, video_frames, train_frames, test_frames, train_steps, workers, seed, models, objects, keep_checkpoints,
+         quiet) -> None:
     """Models -> simulated video -> annotation (errors per stage) -> synthetic frames -> training -> predictions
     with and without ICP -> the evaluation table, AUC curves and overlays."""
     from cli.demo import DemoConfig, run_demo
 
     cfg = DemoConfig(out=out, video_frames=video_frames, train_frames=train_frames, test_frames=test_frames,
                      train_steps=train_steps, workers=workers, seed=seed, models=models,
+                     keep_checkpoints=-1 if keep_checkpoints == "last" else 0,
                      objects=tuple(n.strip() for n in objects.split(",") if n.strip()))
     res = run_demo(cfg, say=click.echo, progress=not quiet)
     click.echo("")
@@ -33,5 +37,6 @@ def demo(out, video_frames, train_frames, test_frames, train_steps, workers, see
         click.echo(f"PoseCNN on {test_frames} held-out synthetic frames, {'with ICP' if name == 'icp' else 'network only'} (AUC, %):")
         click.echo(md)
     click.echo("")
-    click.echo(f"pictures ({len(res.pictures)}): AUC curves, prediction overlays, annotation report in {res.out}")
+    click.echo(f"pictures ({len(res.pictures)}): AUC curves, prediction overlays, annotation report in {res.out} "
+               "(listed in demo_summary.json, relative to it)")
     click.echo("time per step (s): " + ", ".join(f"{k} {v:.0f}" for k, v in res.seconds.items()))

@@ -18,10 +18,15 @@ def test_small_demo_run(tmp_path):
     for stage in ("init", "refine", "tracking", "global"):
         assert f"  {stage} " in text, stage
     assert text.count("| **ALL** |") == 2 and "with ICP" in text and "network only" in text
+    assert "ADD(-S)<0.1d" in text and "(train: " in text and "time per step (s): models" in text
+    # the training keeps the last checkpoint only (and the best validation's, where it validated: 10 frames
+    # are too few to hold 10 out)
+    assert sorted(p.name for p in (out / "training" / "checkpoints").iterdir()) == ["latest.pt"]
     summary = json.loads((out / "demo_summary.json").read_text())
     errors = summary["annotation_errors"]
     assert errors["global"]["mean_add_mm"] < errors["init"]["mean_add_mm"]
-    pictures = [p for p in summary["pictures"]]
+    assert all(not p.startswith("/") for p in summary["pictures"])  # relative to OUT, every one
+    pictures = [str(out / p) for p in summary["pictures"]]
     names = {p.split("/")[-1] for p in pictures}
     assert "curves.png" in names and "fit.png" in names and "errors.png" in names
     for p in pictures:
