@@ -12,10 +12,10 @@ import click
 @click.option("--config", "config_path", type=click.Path(path_type=str),
               help="JSON file of training settings (posecnn.train.TrainConfig fields); options below override it.")
 @click.option("--network", type=click.Choice(["cpu", "paper"]), help="Network size (default cpu).")
-@click.option("--steps", type=click.IntRange(min=0), help="Total optimisation steps.")
-@click.option("--batch-size", type=click.IntRange(min=1), help="Images per step.")
-@click.option("--lr", type=click.FloatRange(min=0, min_open=True), help="Base learning rate (SGD with momentum).")
-@click.option("--checkpoint-every", type=click.IntRange(min=1), help="Steps between checkpoints (each updates latest.pt).")
+@click.option("--steps", type=click.IntRange(min=0), help="Total optimisation steps (default 1000).")
+@click.option("--batch-size", type=click.IntRange(min=1), help="Images per step (default 2).")
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), help="Base learning rate, SGD with momentum (default 0.001).")
+@click.option("--checkpoint-every", type=click.IntRange(min=1), help="Steps between checkpoints, each updates latest.pt (default 100).")
 @click.option("--keep-checkpoints", "keep_checkpoints", metavar="all|last|N",
               help="Which checkpoints stay: last (latest.pt and best.pt, the best validation's; the default), "
                    "all (every step_NNNNNNN.pt as well), or N (the newest N step checkpoints as well).")
