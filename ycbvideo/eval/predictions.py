@@ -113,7 +113,7 @@ def _floats(values: Sequence[Any], n: int, where: str, what: str) -> np.ndarray:
     try:
         arr = np.array([float(v) for v in values], dtype=np.float64)
     except (TypeError, ValueError):
-        raise BadInputError(where, f"{what} must be {n} numbers, got {list(values)!r}") from None
+        raise BadInputError(where, f"{what} must be {n} numbers, got {values!r}") from None
     if arr.size != n:
         raise BadInputError(where, f"{what} must be {n} numbers, got {arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -146,19 +146,16 @@ def pose_from_pose7(pose7: Sequence[Any], where: str) -> np.ndarray:
     return poses_from_pose7(_floats(pose7, 7, where, "pose (qw qx qy qz tx ty tz)")[None], [where])[0]
 
 
-def _number_columns(cells: Sequence[Sequence[Any]], where: Sequence[str], what: str) -> np.ndarray:
-    """(N, k) float64 of N rows of k cells (text or numbers), finite; a bad row is a BadInputError naming
-    its ``where`` (the row is re-read alone to say what is wrong)."""
-    n = len(cells)
-    k = len(cells[0]) if n else 0
+def _number_columns(cells: Sequence[Any], k: int, where: Sequence[str], what: str) -> np.ndarray:
+    """(N, k) float64 of N rows of k cells each (text or numbers), finite; a bad row is a BadInputError
+    naming its ``where`` (the rows are then re-read one by one to say which and what is wrong)."""
     try:
-        arr = np.array(cells, dtype=np.float64).reshape(n, k)
+        arr = np.array(cells, dtype=np.float64)
     except (TypeError, ValueError):
         arr = None
-    if arr is None or not np.all(np.isfinite(arr)):
-        for row, w in zip(cells, where):
-            _floats(row, k, w, what)
-    return arr  # type: ignore[return-value]
+    if arr is None or arr.shape != (len(cells), k) or not np.all(np.isfinite(arr)):
+        return np.stack([_floats(row, k, w, what) for row, w in zip(cells, where)]).reshape(len(cells), k)
+    return arr
 
 
 def _class_ids(values: Sequence[Any], where: Sequence[str], objects: ObjectSet | None) -> np.ndarray:
@@ -183,15 +180,6 @@ def _objects_from_columns(classes: Sequence[Any], scores: np.ndarray, poses: np.
     names = {int(c): objects.name_of(int(c)) for c in set(ids.tolist())} if objects is not None else {}
     return [PredictedObject(int(c), float(s), T[i], b, names.get(int(c)))
             for i, (c, s, b) in enumerate(zip(ids, scores, boxes))]
-
-
-def _make_object(cls: Any, score: Any, pose7: Sequence[Any], box: Sequence[Any] | None, where: str,
-                 objects: ObjectSet | None = None) -> PredictedObject:
-    cid = _parse_class(cls, where, objects)
-    s = _floats([1.0 if score is None else score], 1, where, "score")[0]
-    T = pose_from_pose7(pose7, where)
-    b = None if box is None else tuple(float(v) for v in _floats(box, 4, where, "box (x1 y1 x2 y2)"))
-    return PredictedObject(cid, float(s), T, b, None if objects is None else objects.name_of(cid))  # type: ignore[arg-type]
 
 
 def _check_key(key: Any, where: str) -> str:
@@ -261,8 +249,9 @@ def write_jsonl(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]
 def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read JSON-lines predictions; errors name the file and line."""
     path = _existing(path)
-    preds: Predictions = {}
     first_line: dict[str, int] = {}
+    frames: list[tuple[str, int]] = []  # (key, number of objects), in file order
+    rows = _Rows()
     for lineno, line in enumerate(_read_text(path).splitlines(), 1):
         if not line.strip():
             continue
@@ -277,17 +266,57 @@ def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Prediction
         if key in first_line:
             raise BadInputError(where, f"frame {key} already given on line {first_line[key]}")
         first_line[key] = lineno
-        objs = []
         for i, o in enumerate(rec.get("objects", [])):
             w = f"{where}: objects[{i}]"
             if not isinstance(o, dict) or "class" not in o or "pose" not in o:
                 raise BadInputError(w, "each object needs 'class' and 'pose' (and optionally 'score', 'box')")
             if not isinstance(o["pose"], list):
                 raise BadInputError(w, "'pose' must be a list [qw, qx, qy, qz, tx, ty, tz]")
-            objs.append(_make_object(o["class"], o.get("score"), o["pose"], o.get("box"), w, objects))
-        preds[key] = objs
-        check_duplicates(key, objs, [f"{where}: objects[{i}]" for i in range(len(objs))])
+            rows.add(o["class"], 1.0 if o.get("score") is None else o["score"], o["pose"], o.get("box"), w)
+        frames.append((key, len(rec.get("objects", []))))
+    objs = rows.objects(objects)
+    preds: Predictions = {}
+    at = 0
+    for key, n in frames:
+        preds[key] = objs[at:at + n]
+        check_duplicates(key, preds[key], rows.where[at:at + n])
+        at += n
     return preds
+
+
+class _Rows:
+    """Predicted objects gathered row by row (cells as read) and checked and converted at once."""
+
+    def __init__(self) -> None:
+        self.classes: list[Any] = []
+        self.scores: list[Any] = []
+        self.poses: list[Sequence[Any]] = []
+        self.boxes: list[Sequence[Any] | None] = []
+        self.where: list[str] = []
+
+    def add(self, cls: Any, score: Any, pose7: Sequence[Any], box: Sequence[Any] | None, where: str) -> None:
+        """One object: class name or id, score, ``qw qx qy qz tx ty tz``, ``x1 y1 x2 y2`` or None (numbers or
+        text); ``where`` names it in errors."""
+        self.classes.append(cls)
+        self.scores.append(score)
+        self.poses.append(pose7)
+        self.boxes.append(box)
+        self.where.append(where)
+
+    def objects(self, objects: ObjectSet | None) -> list[PredictedObject]:
+        """The PredictedObjects of the rows, in order; a bad cell is a BadInputError naming its row."""
+        if not self.where:
+            return []
+        score = _number_columns([[v] for v in self.scores], 1, self.where, "score")[:, 0]
+        pose7 = _number_columns(self.poses, 7, self.where, "pose (qw qx qy qz tx ty tz)")
+        with_box = [i for i, b in enumerate(self.boxes) if b is not None]
+        box_of: list[tuple[float, float, float, float] | None] = [None] * len(self.boxes)
+        if with_box:
+            values = _number_columns([self.boxes[i] for i in with_box], 4, [self.where[i] for i in with_box],
+                                     "box (x1 y1 x2 y2)")
+            for j, i in enumerate(with_box):
+                box_of[i] = tuple(values[j].tolist())  # type: ignore[assignment]
+        return _objects_from_columns(self.classes, score, pose7, box_of, objects, self.where)
 
 
 # ----------------------------------------------------------------------------- CSV
@@ -321,7 +350,8 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     header = [h.strip() for h in rows[0]]
     if tuple(header) not in (CSV_COLUMNS, CSV_COLUMNS[:10]):
         raise BadInputError(f"{path}:1", "expected the header " + ",".join(CSV_COLUMNS) + f", got {','.join(header)}")
-    keys, classes, scores, poses, boxes, where = [], [], [], [], [], []
+    keys: list[str] = []
+    rows_read = _Rows()
     for lineno, row in enumerate(rows[1:], 2):
         if not any(c.strip() for c in row):
             continue
@@ -332,21 +362,10 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
         if any(box_cells) and not all(box_cells):
             raise BadInputError(w, "box columns x1,y1,x2,y2 must be all filled or all empty")
         keys.append(_check_key(row[0].strip(), w))
-        classes.append(row[1])
-        scores.append(row[2].strip() or "1")
-        poses.append(row[3:10])
-        boxes.append(box_cells if all(box_cells) and box_cells else None)
-        where.append(w)
-    score = _number_columns([[v] for v in scores], where, "score")[:, 0] if where else np.zeros(0)
-    pose7 = _number_columns(poses, where, "pose (qw qx qy qz tx ty tz)") if where else np.zeros((0, 7))
-    with_box = [i for i, b in enumerate(boxes) if b is not None]
-    box_values = _number_columns([boxes[i] for i in with_box], [where[i] for i in with_box], "box (x1 y1 x2 y2)")
-    box_of: list[tuple[float, float, float, float] | None] = [None] * len(boxes)
-    for j, i in enumerate(with_box):
-        box_of[i] = tuple(box_values[j].tolist())  # type: ignore[assignment]
+        rows_read.add(row[1], row[2].strip() or "1", row[3:10], box_cells if all(box_cells) and box_cells else None, w)
     preds: Predictions = {}
     lines: dict[str, list[str]] = {}
-    for key, o, w in zip(keys, _objects_from_columns(classes, score, pose7, box_of, objects, where), where):
+    for key, o, w in zip(keys, rows_read.objects(objects), rows_read.where):
         preds.setdefault(key, []).append(o)
         lines.setdefault(key, []).append(w)
     for key, objs in preds.items():

@@ -275,3 +275,17 @@ def test_readers_convert_rows_as_one_stack_identically_and_name_the_bad_row(tmp_
                                               "poses": rows[:2]})
     with pytest.raises(UnknownObjectError, match="000000.mat: rois row 2"):
         P.read_toolbox_results(folder, ["0048/000001"])
+
+
+@pytest.mark.parametrize("obj, message", [
+    ('{"class": 1, "pose": [1, 0, 0, 0, 0, 0, 1], "score": [1]}', "score must be 1 numbers"),
+    ('{"class": 1, "pose": [1, 0, 0, 0, 0, 0, 1], "box": 5}', "box .* must be 4 numbers, got 5"),
+    ('{"class": 1, "pose": [1, 0, 0, 0, 0, 1]}', "pose .* must be 7 numbers"),
+])
+def test_jsonl_rows_checked_at_once_still_name_the_bad_object(tmp_path, obj, message):
+    path = tmp_path / "p.jsonl"
+    good = '{"class": 2, "pose": [1, 0, 0, 0, 0, 0, 1]}'
+    path.write_text(f'{{"key": "0048/000001", "objects": [{good}]}}\n{{"key": "0048/000002", "objects": [{good}, {obj}]}}\n')
+    with pytest.raises(BadInputError, match=message) as e:
+        P.read_jsonl(path)
+    assert f"{path}:2: objects[1]" in str(e.value)
