@@ -10,7 +10,7 @@ from annotate.correspondences import read_init_json
 from ycbvideo.errors import BadInputError
 
 from .first_frame import read_object_list, read_rgbd_frame
-from .server import ToolServer, tunnel_hint
+from .server import IDLE_TIMEOUT, ToolServer, tunnel_hint
 from .session import ToolConfig, ToolSession
 
 
@@ -27,6 +27,7 @@ def open_pose_tool(
     host: str = "127.0.0.1",
     port: int = 8765,
     verbose: bool = False,
+    idle_timeout: float = IDLE_TIMEOUT,
 ) -> ToolServer:
     """A ToolServer (not yet serving) for frame ``frame`` of ``video``.
 
@@ -42,6 +43,7 @@ def open_pose_tool(
         frame, camera, factor_depth: which frame, and where its intrinsics / depth factor come from.
         host, port: where to listen (port 0: any free port).
         verbose: log every request.
+        idle_timeout: seconds before an idle connection is closed.
     """
     from ycbvideo.models.model_set import ModelSet
 
@@ -58,7 +60,8 @@ def open_pose_tool(
     if not names:
         raise BadInputError("--objects", f"no objects given, and neither {video / 'objects.txt'} nor {init_path} exists")
     models = ModelSet.load(models_dir, names=list(dict.fromkeys(parse_instance_key(n)[0] for n in names)), objects=object_set)
-    return ToolServer(lambda: ToolSession.open(rgbd, models, names, init_path, config, init), host, port, verbose)
+    return ToolServer(lambda: ToolSession.open(rgbd, models, names, init_path, config, init), host, port, verbose,
+                      idle_timeout)
 
 
 def serve_pose_tool(announce: Callable[[str], None] = print, **kwargs) -> None:

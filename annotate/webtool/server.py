@@ -12,13 +12,24 @@ Routes (JSON bodies and answers; every POST answers ``{"state": ..., "result": .
     POST /api/place   {"object", "u", "v"}   put the object behind a frame pixel, unrotated
     POST /api/nudge   {"object", "mode": "translate"|"rotate", "axis": "x"|"y"|"z", "step"}
                       (step in metres, or degrees for rotations; camera axes)
+    POST /api/capture {"object", "u", "v"}   one click on the object's visible surface: the global search
+                      proposes a pose (result: found, message, seconds, score, support; see
+                      session.capture_summary); nothing changes where none is supported
+    POST /api/accept  {"object"}        keep the proposed pose
+    POST /api/reject  {"object"}        drop it: the pose before the capture comes back
     POST /api/refine  {"objects": [NAME, ...]} (optional: default every posed object)
     POST /api/save    {}                write init.json (to the path given at start)
 
 Errors answer ``{"error": "..."}`` with 400 (bad request: malformed JSON, a missing or wrong field, a
-pixel without depth), 403 (refused, see below), 404 (unknown path), 405 (wrong method), 409 (not possible
-yet: e.g. nudging an object without a pose), 413 (body too large) or 500 (a bug: the message, and a
-traceback on stderr).
+pixel without depth), 403 (refused, see below), 404 (unknown path), 405 (wrong method), 408 (a body that
+stopped arriving), 409 (not possible yet: e.g. nudging an object without a pose), 413 (body too large)
+or 500 (a bug: the message, and a traceback on stderr). A body nested too deeply to parse (thousands of
+levels) is a 400 like any other malformed JSON.
+
+Connections: an idle connection (no request, or a request or body that stops arriving) is closed after
+``idle_timeout`` seconds, so that idle browser tabs and scripts do not hold threads; a client that leaves
+before its answer is written (broken pipe, connection reset) ends its connection quietly, without a
+traceback.
 
 Cross-site protection: any web page open in the same browser can send requests to localhost, so
   - every request must carry a Host header naming this server: ``localhost``, ``127.0.0.1`` or
@@ -53,6 +64,7 @@ from ycbvideo.errors import BadInputError
 from .session import NotReadyError, ToolSession
 
 MAX_BODY = 64 * 1024
+IDLE_TIMEOUT = 60.0
 TOKEN_HEADER = "X-Ycbv-Token"
 TOKEN_PLACEHOLDER = b"__YCBV_TOKEN__"
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
@@ -106,6 +118,9 @@ def _post_routes(s: ToolSession) -> dict[str, Callable[[dict], Any]]:
         "/api/undo": lambda b: s.undo(_field(b, "object", (str,))),
         "/api/clear": lambda b: s.clear(_field(b, "object", (str,))),
         "/api/place": lambda b: s.place(_field(b, "object", (str,)), _field(b, "u", NUMBER), _field(b, "v", NUMBER)).tolist(),
+        "/api/capture": lambda b: s.capture(_field(b, "object", (str,)), _field(b, "u", NUMBER), _field(b, "v", NUMBER)),
+        "/api/accept": lambda b: s.accept(_field(b, "object", (str,))),
+        "/api/reject": lambda b: s.reject(_field(b, "object", (str,))),
         "/api/nudge": nudge,
         "/api/refine": refine,
         "/api/save": lambda b: {"path": str(s.save())},
@@ -173,6 +188,10 @@ class _Handler(BaseHTTPRequestHandler):
     server: "_HttpServer"
     protocol_version = "HTTP/1.1"
 
+    def setup(self) -> None:
+        self.timeout = self.server.tool.idle_timeout  # StreamRequestHandler sets it on the socket
+        super().setup()
+
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 (the base class's name)
         if self.server.tool.verbose:
             super().log_message(format, *args)
@@ -185,7 +204,10 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("X-Content-Type-Options", "nosniff")
         self.send_header("X-Frame-Options", "DENY")  # no framing by another site's page (clickjacking)
         self.end_headers()
-        self.wfile.write(body)
+        try:
+            self.wfile.write(body)
+        except _GONE:  # the client left before its answer: nothing to tell it
+            self.close_connection = True
 
     def _send_json(self, status: int, data: Any) -> None:
         self._send(status, "application/json", json.dumps(data).encode())
@@ -199,6 +221,9 @@ class _Handler(BaseHTTPRequestHandler):
             status, ctype, body = 409, "application/json", json.dumps({"error": str(e)}).encode()
         except BadInputError as e:
             status, ctype, body = 400, "application/json", json.dumps({"error": str(e)}).encode()
+        except _GONE:  # the client left while its request was read: no one to answer
+            self.close_connection = True
+            return
         except Exception as e:  # a bug: answer it, keep serving
             traceback.print_exc(file=sys.stderr)
             status, ctype = 500, "application/json"
@@ -249,7 +274,17 @@ class _Handler(BaseHTTPRequestHandler):
         if length > MAX_BODY:
             self.close_connection = True
             raise HttpError(413, f"request body of {length} bytes is larger than {MAX_BODY}")
-        return self.rfile.read(length) if length > 0 else b""
+        if length <= 0:
+            return b""
+        try:
+            raw = self.rfile.read(length)
+        except TimeoutError:
+            self.close_connection = True
+            raise HttpError(408, f"the request body did not arrive within {self.timeout:g} s") from None
+        if len(raw) < length:
+            self.close_connection = True
+            raise HttpError(400, f"the request body ended after {len(raw)} of {length} bytes")
+        return raw
 
 
 def _json_object(raw: bytes) -> dict:
@@ -258,14 +293,27 @@ def _json_object(raw: bytes) -> dict:
         body = json.loads(raw.decode("utf-8")) if raw.strip() else {}
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise HttpError(400, f"request body is not valid JSON ({e})") from None
+    except RecursionError:
+        raise HttpError(400, "request body is nested too deeply to be a request") from None
     if not isinstance(body, dict):
         raise HttpError(400, "request body must be a JSON object")
     return body
 
 
+#: What a client that went away raises on its socket: such a connection ends quietly.
+_GONE = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
+
+
 class _HttpServer(ThreadingHTTPServer):
     daemon_threads = True
     tool: "ToolServer"
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """socketserver's hook for an exception escaping a connection: quiet for clients that left (or
+        timed out), the traceback on stderr for anything else."""
+        if isinstance(sys.exc_info()[1], _GONE):
+            return
+        super().handle_error(request, client_address)
 
 
 class ToolServer:
@@ -278,6 +326,8 @@ class ToolServer:
             machine through an SSH tunnel (with the same port number on both ends: the Host header
             must name this port).
         verbose: log every request on stderr.
+        idle_timeout: seconds a connection may wait for its next request (or the rest of one) before the
+            server closes it.
 
     Attributes:
         token: the random write token every POST must send as header X-Ycbv-Token (the page has it).
@@ -285,7 +335,10 @@ class ToolServer:
     """
 
     def __init__(self, open_session: Callable[[], ToolSession], host: str = "127.0.0.1", port: int = 8765,
-                 verbose: bool = False) -> None:
+                 verbose: bool = False, idle_timeout: float = IDLE_TIMEOUT) -> None:
+        if not idle_timeout > 0:
+            raise BadInputError("idle_timeout", f"must be a positive number of seconds, got {idle_timeout!r}")
+        self.idle_timeout = float(idle_timeout)
         self._gl = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ycbv-tool-render")
         try:
             self.session: ToolSession = self._gl.submit(open_session).result()

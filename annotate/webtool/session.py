@@ -5,6 +5,14 @@ One frame (colour, depth, K), the objects to annotate, and per object: its pose 
 the last rigid fit and SDF refinement. Frame clicks and model clicks pair up in order (the i-th frame
 click with the i-th model click); three or more pairs give the pose by a least-squares rigid fit.
 
+One click is enough where the depth shows the object: :meth:`ToolSession.capture` runs the global
+search (:func:`annotate.capture.capture`) at a frame pixel on the object's visible surface, with the
+objects already posed owning their pixels, and *proposes* the pose it finds (the object's pose, drawn in
+the overlay like any other, with ``proposal`` set); the person accepts it (:meth:`ToolSession.accept`),
+adjusts it with the nudges or the refinement (which accept it), or rejects it (:meth:`ToolSession.reject`:
+the pose before the capture comes back). A capture that finds no supported pose changes nothing. The
+SDF grids and the frame's support plane are computed on first use and kept for the session.
+
 The session owns the process's one Renderer and is not thread-safe: call it from one thread (the
 server runs every call in its single rendering thread).
 """
@@ -26,11 +34,15 @@ from annotate.correspondences import (
     points_at_pixels,
     write_init_json,
 )
+from annotate.capture import CaptureConfig, CaptureResult, CaptureScene
 from annotate.refine import RefineConfig, refine_frame
+from annotate.search import SearchConfig
+from annotate.support import Observed, SupportConfig
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
 from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.formats.frame import Frame
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.geometry import inverse, project, rotation_angle
 
 from .poses import NudgeMode, ViewCamera, model_view_cameras, nudge_pose
@@ -63,6 +75,13 @@ class ToolConfig:
         refine: settings of the SDF refinement (annotate.refine).
         refine_seed: seed of the refinement's RANSAC support-plane fit.
         overlay_style: default overlay ("edges" or "silhouette").
+        capture: the one-click capture (annotate.capture). The tool's search is coarser than the
+            pipeline's (700 rotations of the whole group, 150 surface samples, centres 3 cm apart within
+            8 cm of the click's ray): on three 320 x 240 simulated frames (proxies of 8 YCB objects: boxes,
+            bottle, cans, bowl, mug), a click at the visible centre took 2.3-4.1 s on 2 cores and came to
+            within 1.3 mm ADD-S of the truth every time; the pipeline's search took 16-33 s per click
+            (the first click of an object adds its SDF grid, 0.6-1.5 s uncached).
+        support: the support checks a captured pose must pass (annotate.support).
     """
 
     view_size: int = 240
@@ -78,6 +97,12 @@ class ToolConfig:
     refine: RefineConfig = RefineConfig()
     refine_seed: int = 0
     overlay_style: str = "edges"
+    capture: CaptureConfig = field(default_factory=lambda: TOOL_CAPTURE)
+    support: SupportConfig = SupportConfig()
+
+
+#: The pose tool's capture: the pipeline's, with a coarser search (see ToolConfig.capture).
+TOOL_CAPTURE = CaptureConfig(search=SearchConfig(click_rotations=700, samples=150, lateral_step=0.03, max_lateral=0.08))
 
 
 @dataclass
@@ -113,6 +138,13 @@ class ObjectState:
     fit_rms: float | None = None
     fit_error: str | None = None
     refined: dict[str, Any] | None = None
+    proposal: dict[str, Any] | None = None
+    before_proposal: np.ndarray | None = None
+    captured: dict[str, Any] | None = None
+
+    def settle(self) -> None:
+        """The pose is the person's now (accepted, adjusted or replaced): a proposal is no longer open."""
+        self.proposal = self.before_proposal = None
 
     def points(self, target: ClickTarget) -> list[Click]:
         return [c for c in self.clicks if c.target == target]
@@ -172,6 +204,7 @@ class ToolSession:
             n: model_view_cameras(*models[_model(n)].mesh.bounds, config.view_size) for n in names}
         self._view_renders: dict[tuple[str, int], "RenderResult"] = {}
         self._grids: dict[str, "SdfGrid"] = {}
+        self._observed: Observed | None = None
         if init is not None:
             self._load_init(init)
 
@@ -233,6 +266,8 @@ class ToolSession:
                 "fit_rms_m": o.fit_rms,
                 "fit_error": o.fit_error,
                 "refined": o.refined,
+                "proposal": o.proposal,
+                "captured": o.captured,
                 "views": len(self._views[o.name]),
             })
         c = self.config
@@ -306,6 +341,7 @@ class ToolSession:
             o.fit_error = e.problem
             return
         o.T_cam_from_obj, o.fit_rms, o.refined = T, rms, None
+        o.settle()
 
     def place(self, name: str, u: float, v: float) -> np.ndarray:
         """Put the object's box centre behind the frame point at pixel (u, v) (the clicked surface moved
@@ -318,6 +354,7 @@ class ToolSession:
         T = np.eye(4)
         T[:3, 3] = centre - self._centres[name]
         o.T_cam_from_obj, o.refined = T, None
+        o.settle()
         self._changed()
         return T
 
@@ -340,6 +377,7 @@ class ToolSession:
             raise BadInputError("mode", f"expected 'translate' or 'rotate', got {mode!r}")
         o.T_cam_from_obj = nudge_pose(o.T_cam_from_obj, mode, axis, amount, self._centres[name])
         o.refined = None
+        o.settle()  # adjusting a proposed pose accepts it
         self._changed()
         return o.T_cam_from_obj
 
@@ -372,9 +410,74 @@ class ToolSession:
                        "centre_moved_m": moved, "rotated_deg": float(np.rad2deg(rotation_angle(delta[:3, :3])))}
             o = self.objects[n]
             o.T_cam_from_obj, o.refined = r.T_cam_from_obj, summary
+            o.settle()
             out[n] = summary
         self._changed()
         return out
+
+    # ------------------------------------------------------------------ one click: the global search
+
+    def observed(self) -> Observed:
+        """The frame as the support checks see it: depth, the support plane (RANSAC as the annotation
+        pipeline fits it, seed 0; None where no plane fits) and colour; fitted on first use."""
+        from annotate.plane import fit_support_plane
+        from annotate.refine import frame_points
+
+        if self._observed is None:
+            f, r = self.frame, self.config.refine
+            try:
+                plane, _ = fit_support_plane(frame_points(f.depth, f.K, r.pixel_stride), np.random.default_rng(0),
+                                             r.plane_threshold)
+            except BadInputError:  # too few points for a plane: the search goes without it
+                plane = None
+            self._observed = Observed(f.depth, plane, f.rgb)
+        return self._observed
+
+    def capture(self, name: str, u: float, v: float) -> dict[str, Any]:
+        """Capture object ``name`` from one click at frame pixel (u, v) on its visible surface (the
+        objects already posed own their pixels). Where the search finds a supported pose, it becomes the
+        object's pose as a proposal (the earlier pose is kept for :meth:`reject`); otherwise nothing
+        changes. Returns the summary (:func:`capture_summary`). BadInputError for a pixel outside the
+        image or without depth near it."""
+        from annotate.capture import capture
+
+        o = self.object(name)
+        u, v = _number("u", u), _number("v", v)
+        f = self.frame
+        others = tuple((_model(n), p.T_cam_from_obj) for n, p in self.objects.items()
+                       if n != name and p.T_cam_from_obj is not None)
+        scene = CaptureScene(self.observed(), Camera.from_K(f.K, f.width, f.height), self.renderer, others)
+        model = self.models[_model(name)]
+        found = capture(scene, _model(name), self.grid(name), model.diameter, click=(u, v),
+                        symmetry=model.info.symmetry, support=self.config.support, cfg=self.config.capture)
+        summary = capture_summary(name, (u, v), found, [n for n in self.objects if n != name and
+                                                        self.objects[n].T_cam_from_obj is not None])
+        if found.best is not None:
+            before = o.before_proposal if o.proposal is not None else o.T_cam_from_obj
+            o.T_cam_from_obj, o.refined = found.best.T_cam_from_obj.copy(), None
+            o.proposal, o.before_proposal = summary, None if before is None else before.copy()
+            self._changed()
+        return summary
+
+    def accept(self, name: str) -> None:
+        """Keep the proposed pose of ``name`` (NotReadyError where there is none)."""
+        self._decide(name, keep=True)
+
+    def reject(self, name: str) -> None:
+        """Drop the proposed pose of ``name``: its pose before the capture (or none) comes back."""
+        self._decide(name, keep=False)
+
+    def _decide(self, name: str, keep: bool) -> None:
+        o = self.object(name)
+        if o.proposal is None:
+            raise NotReadyError("object", f"{name} has no proposed pose to {'accept' if keep else 'reject'}: "
+                                          "click on it with 'finds the pose' chosen")
+        if keep:
+            o.captured = o.proposal
+        else:
+            o.T_cam_from_obj = o.before_proposal
+        o.settle()
+        self._changed()
 
     # ------------------------------------------------------------------ init.json
 
@@ -384,6 +487,10 @@ class ToolSession:
         missing = [n for n, o in self.objects.items() if o.T_cam_from_obj is None]
         if missing:
             raise NotReadyError("objects", f"no pose yet for {', '.join(missing)}: every object needs one before saving")
+        open_ = [n for n, o in self.objects.items() if o.proposal is not None]
+        if open_:
+            raise NotReadyError("objects", f"proposed poses not yet accepted for {', '.join(open_)}: accept "
+                                           "(Enter), adjust or reject each before saving")
         out = []
         for o in self.objects.values():
             f, m = o.pairs()
@@ -464,6 +571,32 @@ class ToolSession:
 
     def model_view_png(self, name: str, view: Any) -> bytes:
         return _png(self.model_view(name, view))
+
+
+def capture_summary(name: str, click: tuple[float, float], found: CaptureResult, others: Sequence[str]) -> dict[str, Any]:
+    """What the page shows of a capture: ``found``, ``message`` (one line), ``click`` (u, v), ``seconds``,
+    ``hypotheses``, ``others`` (the objects that owned their pixels) and, for the best refined hypothesis
+    (the supported one where found, else the highest search score), its ``score``, ``status`` and
+    ``reasons`` and its support measures (agree_fraction, silhouette_iou, core_rms_m)."""
+    pick = found.best or max(found.tried, key=lambda t: t.score, default=None)
+    out: dict[str, Any] = {"found": found.best is not None, "click": [float(click[0]), float(click[1])],
+                           "seconds": round(found.seconds, 3), "hypotheses": int(found.hypotheses), "others": list(others)}
+    where = f"at pixel ({click[0]:.0f}, {click[1]:.0f})"
+    if pick is None:
+        out["message"] = f"{name}: no pose found {where} ({found.hypotheses} hypotheses scored): nothing kept"
+        return out
+    sup = pick.support
+    out.update({"score": round(pick.score, 4), "status": sup.status, "reasons": list(sup.reasons),
+                "agree_fraction": round(sup.agree_fraction, 4), "silhouette_iou": round(sup.silhouette_iou, 4),
+                "core_rms_m": None if np.isnan(sup.core_rms_m) else round(sup.core_rms_m, 5)})
+    if found.best is not None:
+        out["message"] = (f"{name}: pose proposed from the click {where} in {found.seconds:.1f} s (score {pick.score:.2f}, "
+                          f"{sup.agree_fraction:.0%} of its visible depth agrees): accept, adjust or reject")
+    else:
+        why = "; ".join(sup.reasons) or sup.status
+        out["message"] = (f"{name}: no supported pose found {where} ({len(found.tried)} refined hypotheses, the best "
+                          f"{sup.status}: {why}): nothing kept; click elsewhere on it, or use point pairs")
+    return out
 
 
 def _model(key: str) -> str:

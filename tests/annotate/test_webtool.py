@@ -488,3 +488,115 @@ def test_real_frame_from_a_perturbed_init_json_refines_to_the_annotation(shared_
         state = ok(srv, "/api/refine", {})["state"]
     for n in names:
         assert add_distance(np.array(state_object(state, n)["pose"]), truth[n], real_models[n].points)[0] < 0.003, n
+
+
+# ----------------------------------------------------------------------------- one click per object
+
+
+def visible_centre(tv: RenderedVideo, name: str) -> tuple[float, float]:
+    """The pixel of ``name``'s visible mask nearest the mask's centroid."""
+    v, u = np.nonzero(tv.instance == OBJECTS.index(name) + 1)
+    j = int(np.argmin((u - u.mean()) ** 2 + (v - v.mean()) ** 2))
+    return float(u[j]), float(v[j])
+
+
+def test_one_click_proposes_the_pose_to_accept_or_reject(server, tv, models, tmp_path):
+    """A click at the box's visible centre: the global search proposes a pose within 5 mm ADD-S of the
+    truth (the 180-degree turn of the box that its depth cannot tell is 3.2 mm); Save waits for the person's word; Accept keeps it (init.json has it); the bottle's
+    capture then has the box owning its pixels. Reject brings back the pose before the capture (none),
+    and a click on the bare table finds nothing supported and changes nothing."""
+    from ycbvideo.eval.metrics import adds_distance
+
+    out = ok(server, "/api/capture", {"object": BOX, "u": visible_centre(tv, BOX)[0], "v": visible_centre(tv, BOX)[1]})
+    r, o = out["result"], state_object(out["state"], BOX)
+    assert r["found"] and r["status"] == "supported" and r["others"] == [] and "pose proposed" in r["message"]
+    assert r["hypotheses"] > 1000 and o["proposal"] == r
+    assert adds_distance(np.array(o["pose"]), tv.truth[BOX], models[BOX].points)[0] < 0.005
+    o = state_object(ok(server, "/api/accept", {"object": BOX})["state"], BOX)
+    assert o["proposal"] is None and o["captured"] == r
+    assert call(server, "/api/accept", {"object": BOX})[0] == 409  # nothing left to accept
+    accepted = np.array(o["pose"])
+    r2 = ok(server, "/api/capture", {"object": BOTTLE, "u": visible_centre(tv, BOTTLE)[0], "v": visible_centre(tv, BOTTLE)[1]})
+    assert r2["result"]["found"] and r2["result"]["others"] == [BOX]
+    assert adds_distance(np.array(state_object(r2["state"], BOTTLE)["pose"]), tv.truth[BOTTLE], models[BOTTLE].points)[0] < 0.005
+    status, err = call(server, "/api/save", {})
+    assert status == 409 and "not yet accepted for 006_mustard_bottle" in err["error"]
+    assert not (tmp_path / "init.json").exists()
+    o = state_object(ok(server, "/api/reject", {"object": BOTTLE})["state"], BOTTLE)
+    assert o["pose"] is None and o["proposal"] is None and o["captured"] is None
+    version = ok(server, "/api/state")["version"]
+    miss = ok(server, "/api/capture", {"object": BOTTLE, "u": 20.0, "v": 225.0})
+    assert not miss["result"]["found"] and "no supported pose found at pixel (20, 225)" in miss["result"]["message"]
+    assert miss["result"]["status"] == "unsupported" and miss["result"]["reasons"]
+    assert miss["state"]["version"] == version and state_object(miss["state"], BOTTLE)["pose"] is None
+    ok(server, "/api/place", {"object": BOTTLE, "u": 240.0, "v": 120.0})
+    ok(server, "/api/save", {})
+    np.testing.assert_allclose(read_init_json(tmp_path / "init.json").objects[0].T_cam_from_obj, accepted, atol=1e-9)
+    # a pixel without depth is bad input, as for point clicks
+    server.call(lambda: server.session.frame.depth.__setitem__((slice(0, 20), slice(0, 20)), 0.0))
+    status, err = call(server, "/api/capture", {"object": BOX, "u": 5, "v": 5})
+    assert status == 400 and "no measured depth" in err["error"]
+
+
+# ----------------------------------------------------------------------------- the connection
+
+
+def test_deeply_nested_json_is_a_bad_request(server):
+    for raw in (b"[" * 30000 + b"]" * 30000, b'{"a":' * 10000 + b"1" + b"}" * 10000):
+        status, out = call(server, "/api/click", raw=raw)
+        assert status == 400 and "nested too deeply" in out["error"], (status, out)
+    assert ok(server, "/api/state")["version"] == 0
+
+
+@pytest.fixture
+def quick_server(tv, tmp_path):
+    """A server that closes connections idle for 0.3 s."""
+    with open_pose_tool(tv.video, tv.models_dir, [BOX], init_path=tmp_path / "init.json",
+                        config=ToolConfig(view_size=VIEW_SIZE), port=0, idle_timeout=0.3).start() as srv:
+        yield srv
+
+
+def test_idle_connections_are_closed(quick_server):
+    import socket
+
+    srv = quick_server
+    with socket.create_connection(("127.0.0.1", srv.port), timeout=30) as idle:
+        assert idle.recv(1) == b""  # closed by the server, nothing sent
+    # a body that stops arriving: answered 408, then closed
+    with socket.create_connection(("127.0.0.1", srv.port), timeout=30) as slow:
+        slow.sendall(f"POST /api/clear HTTP/1.1\r\nHost: localhost:{srv.port}\r\nContent-Type: application/json\r\n"
+                     f"X-Ycbv-Token: {srv.token}\r\nContent-Length: 100\r\n\r\n{{\"obj".encode())
+        answer = b""
+        while chunk := slow.recv(4096):
+            answer += chunk
+    assert answer.startswith(b"HTTP/1.1 408") and b"did not arrive" in answer
+    # a kept-alive connection serves requests, then closes when idle
+    conn = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=30)
+    conn.request("GET", "/api/state", headers={"Host": f"localhost:{srv.port}"})
+    assert conn.getresponse().read() and conn.sock is not None
+    assert conn.sock.recv(1) == b""
+    conn.close()
+
+
+def test_clients_that_leave_end_quietly(quick_server, capfd):
+    """Clients that reset the connection before, during or after their request: no traceback, and the
+    server keeps serving."""
+    import socket
+    import struct
+
+    srv = quick_server
+    host = f"localhost:{srv.port}"
+    requests = [f"GET /api/overlay.png HTTP/1.1\r\nHost: {host}\r\n\r\n".encode(),  # reset before the answer
+                f"GET /api/st".encode(),  # reset inside the request line
+                f"POST /api/clear HTTP/1.1\r\nHost: {host}\r\nContent-Length: 50\r\n\r\n{{".encode()]  # inside the body
+    capfd.readouterr()
+    for _ in range(5):
+        for req in requests:
+            s = socket.create_connection(("127.0.0.1", srv.port), timeout=30)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # close = RST
+            s.sendall(req)
+            s.close()
+    status, state = call(srv, "/api/state")
+    assert status == 200 and state["objects"][0]["name"] == BOX
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Exception occurred" not in err, err
