@@ -29,7 +29,7 @@ from ycbvideo.geometry import transform_points
 from ycbvideo.models.classes import class_id
 from ycbvideo.models.model_set import ModelSet
 
-from tests.helpers.webtool_video import OBJECTS, VIEW_SIZE, RenderedVideo, make_test_video, pick_pairs
+from tests.helpers.webtool_video import OBJECTS, VIEW_SIZE, RenderedVideo, make_test_video, pick_pairs, visible_centre
 
 BOX, BOTTLE = OBJECTS
 REPO = Path(__file__).resolve().parents[2]
@@ -493,11 +493,9 @@ def test_real_frame_from_a_perturbed_init_json_refines_to_the_annotation(shared_
 # ----------------------------------------------------------------------------- one click per object
 
 
-def visible_centre(tv: RenderedVideo, name: str) -> tuple[float, float]:
+def centre_of(tv: RenderedVideo, name: str) -> tuple[float, float]:
     """The pixel of ``name``'s visible mask nearest the mask's centroid."""
-    v, u = np.nonzero(tv.instance == OBJECTS.index(name) + 1)
-    j = int(np.argmin((u - u.mean()) ** 2 + (v - v.mean()) ** 2))
-    return float(u[j]), float(v[j])
+    return visible_centre(tv.instance == OBJECTS.index(name) + 1)
 
 
 def test_one_click_proposes_the_pose_to_accept_or_reject(server, tv, models, tmp_path):
@@ -507,7 +505,7 @@ def test_one_click_proposes_the_pose_to_accept_or_reject(server, tv, models, tmp
     and a click on the bare table finds nothing supported and changes nothing."""
     from ycbvideo.eval.metrics import adds_distance
 
-    out = ok(server, "/api/capture", {"object": BOX, "u": visible_centre(tv, BOX)[0], "v": visible_centre(tv, BOX)[1]})
+    out = ok(server, "/api/capture", {"object": BOX, "u": centre_of(tv, BOX)[0], "v": centre_of(tv, BOX)[1]})
     r, o = out["result"], state_object(out["state"], BOX)
     assert r["found"] and r["status"] == "supported" and r["others"] == [] and "pose proposed" in r["message"]
     assert r["hypotheses"] > 1000 and o["proposal"] == r
@@ -516,7 +514,7 @@ def test_one_click_proposes_the_pose_to_accept_or_reject(server, tv, models, tmp
     assert o["proposal"] is None and o["captured"] == r
     assert call(server, "/api/accept", {"object": BOX})[0] == 409  # nothing left to accept
     accepted = np.array(o["pose"])
-    r2 = ok(server, "/api/capture", {"object": BOTTLE, "u": visible_centre(tv, BOTTLE)[0], "v": visible_centre(tv, BOTTLE)[1]})
+    r2 = ok(server, "/api/capture", {"object": BOTTLE, "u": centre_of(tv, BOTTLE)[0], "v": centre_of(tv, BOTTLE)[1]})
     assert r2["result"]["found"] and r2["result"]["others"] == [BOX]
     assert adds_distance(np.array(state_object(r2["state"], BOTTLE)["pose"]), tv.truth[BOTTLE], models[BOTTLE].points)[0] < 0.005
     status, err = call(server, "/api/save", {})

@@ -19,7 +19,7 @@ from ycbvideo.models.classes import class_id
 from ycbvideo.models.model_set import ModelSet
 
 from tests.helpers.cdp_client import CHROMIUM, Browser
-from tests.helpers.webtool_video import OBJECTS, VIEW_SIZE, make_test_video, pick_pairs
+from tests.helpers.webtool_video import CLICK_OBJECTS, OBJECTS, VIEW_SIZE, make_click_video, make_test_video, pick_pairs
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
 BOX, BOTTLE = OBJECTS
@@ -41,6 +41,12 @@ def click_pixel(browser: Browser, selector: str, u: float, v: float, size: tuple
     browser.wait_for(IDLE)
 
 
+def set_click_mode(browser: Browser, mode: str) -> None:
+    """Choose what a click on the frame does ("capture", "point" or "place"), as the select does."""
+    browser.evaluate(f"(document.getElementById('clickmode').value = {json.dumps(mode)}, "
+                     "document.getElementById('clickmode').dispatchEvent(new Event('change')))")
+
+
 def pose(browser: Browser, name: str) -> np.ndarray | None:
     p = browser.evaluate(f"JSON.stringify(ycbvTool.state.objects.find(o => o.name === {json.dumps(name)}).pose)")
     return None if p == "null" else np.array(json.loads(p))
@@ -58,6 +64,8 @@ def test_page_clicks_nudges_saves_and_shows_the_overlay(tmp_path):
         assert browser.evaluate("ycbvTool.selected") == BOX
         assert browser.evaluate("document.getElementById('frame').width") == 320
         assert browser.evaluate("document.querySelectorAll('#views canvas').length") == 8
+        assert browser.evaluate("document.getElementById('clickmode').value") == "capture"  # the default
+        set_click_mode(browser, "point")
         # four pairs, clicked with the mouse: a frame point, then the same point on a model view
         for i, pair in enumerate(pick_pairs(tv, BOX, 4)):
             click_pixel(browser, "#frame", *pair.frame_uv, (320, 240))
@@ -94,9 +102,7 @@ def test_page_clicks_nudges_saves_and_shows_the_overlay(tmp_path):
         assert not init_path.exists()
         browser.key("2", "Digit2", 50)
         assert browser.evaluate("ycbvTool.selected") == BOTTLE
-        r = rect(browser, "#placemode")
-        browser.click(r["left"] + r["width"] / 2, r["top"] + r["height"] / 2)
-        assert browser.evaluate("document.getElementById('placemode').checked") is True
+        set_click_mode(browser, "place")
         click_pixel(browser, "#frame", 240.0, 120.0, (320, 240))
         assert pose(browser, BOTTLE) is not None
         browser.key("s", "KeyS", 83, ctrl=True)
@@ -108,7 +114,6 @@ def test_page_clicks_nudges_saves_and_shows_the_overlay(tmp_path):
         assert len(init.objects[0].correspondences.model_points) == 4
         # the screenshot shows the box's outline, in its class colour, where the box is (BOTTLE is
         # selected, so no click markers are drawn over the box)
-        browser.evaluate("document.getElementById('placemode').checked = false")
         browser.evaluate("(document.getElementById('style').value = 'edges', document.getElementById('style')"
                          ".dispatchEvent(new Event('change')))")
         browser.wait_for(IDLE)
@@ -123,3 +128,44 @@ def test_page_clicks_nudges_saves_and_shows_the_overlay(tmp_path):
     assert outline.sum() > 300, outline.sum()
     assert (outline & near).sum() > 0.8 * outline.sum()
     assert np.all(np.abs(tv.rgb.astype(np.int64) - class_color(class_id(BOX))) <= 2, axis=2).sum() < 20
+
+
+def test_one_click_per_object_then_annotate(tmp_path):
+    """The one-click workflow on a 4-frame simulated video of three objects: for each, pick it (key 1..3),
+    click once at its visible centre, accept the proposed pose (Enter); save init.json (Ctrl+S), and
+    annotate the video from it: every object ends below 3 mm ADD-S against the truth, none flagged."""
+    from annotate.pipeline import AnnotateConfig, run_annotate
+    from ycbvideo.eval.metrics import adds_distance
+
+    cv = make_click_video(tmp_path / "sim")
+    sim, init_path = cv.sim, tmp_path / "clicks.json"
+    points = {n: ModelSet.load(sim.models)[n].points for n in CLICK_OBJECTS}
+    with open_pose_tool(sim.video, sim.models, CLICK_OBJECTS, init_path=init_path, port=0).start() as srv, \
+            Browser(srv.url, tmp_path / "profile") as browser:
+        browser.wait_for(IDLE)
+        for i, name in enumerate(CLICK_OBJECTS):
+            browser.key(str(i + 1), f"Digit{i + 1}", 49 + i)
+            assert browser.evaluate("ycbvTool.selected") == name
+            click_pixel(browser, "#frame", *cv.clicks[name], (320, 240))
+            proposal = browser.evaluate(f"ycbvTool.state.objects[{i}].proposal")
+            assert proposal and proposal["found"], browser.evaluate("ycbvTool.lastError")
+            assert proposal["others"] == list(CLICK_OBJECTS[:i])  # the objects placed before own their pixels
+            assert "pose proposed" in browser.evaluate("document.getElementById('status').textContent")
+            assert adds_distance(pose(browser, name), cv.truth[name], points[name])[0] < 0.005, name
+            browser.key("Enter", "Enter", 13)
+            browser.wait_for(IDLE)
+            assert browser.evaluate(f"ycbvTool.state.objects[{i}].proposal") is None
+        browser.key("s", "KeyS", 83, ctrl=True)
+        browser.wait_for(IDLE)
+        assert browser.evaluate("document.getElementById('saved').textContent") == "saved"
+        assert browser.evaluate("ycbvTool.lastError") is None
+    init = read_init_json(init_path)
+    assert init.names == list(CLICK_OBJECTS) and init.frame == "000001"
+    cfg = AnnotateConfig(video=str(sim.video), models=str(sim.models), out=str(tmp_path / "out"), init=str(init_path),
+                         truth=str(sim.truth))
+    res = run_annotate(cfg, progress=False)
+    per_object = res.errors["global"]["per_object"]
+    assert set(per_object) == set(CLICK_OBJECTS)
+    for name in CLICK_OBJECTS:
+        assert per_object[name]["adds_mm"] < 3.0, (name, per_object)
+    assert res.flagged == {}, res.flagged

@@ -134,3 +134,54 @@ def pick_pairs(tv: RenderedVideo, name: str, n: int) -> list[Pair]:
         assert dist < 0.002, f"no model view shows {p_obj} (nearest {dist * 1000:.1f} mm)"
         out.append(Pair((float(u), float(v)), p_obj, view, (vu, vv), tv.views[name][view][1][vv, vu].astype(np.float64)))
     return out
+
+
+#: The objects of the simulated video that the one-click browser test annotates (procedural proxies).
+CLICK_OBJECTS = ("003_cracker_box", "006_mustard_bottle", "010_potted_meat_can")
+
+
+@dataclass
+class ClickVideo:
+    """A simulated video for the one-click workflow.
+
+    Attributes:
+        sim: the video (tests.helpers.annotate_videos.SimulatedVideo: frames, truth, models).
+        clicks: per object, the frame pixel (u, v) to click in the first frame: the pixel of its visible
+            mask (label.png) nearest the mask's centroid.
+        truth: per object, its true T_cam_from_obj in the first frame.
+    """
+
+    sim: object
+    clicks: dict[str, tuple[float, float]]
+    truth: dict[str, np.ndarray]
+
+
+def visible_centre(mask: np.ndarray) -> tuple[float, float]:
+    """The pixel (u, v) of a non-empty H x W bool mask nearest its centroid."""
+    v, u = np.nonzero(mask)
+    j = int(np.argmin((u - u.mean()) ** 2 + (v - v.mean()) ** 2))
+    return float(u[j]), float(v[j])
+
+
+def make_click_video(root: Path, frames: int = 4, seed: int = 3) -> ClickVideo:
+    """``frames`` simulated 320 x 240 frames of CLICK_OBJECTS on a table (synth-video, seeded) under
+    ``root``, with the pixel to click per object (see ClickVideo)."""
+    from PIL import Image
+
+    from annotate.truth import read_truth
+    from tests.helpers.annotate_videos import simulated_video
+    from ycbvideo.geometry.camera import Camera
+    from ycbvideo.models.proxies import make_proxies
+
+    camera = Camera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], WIDTH, HEIGHT, "half-uw")
+    models = make_proxies(root / "models", names=list(CLICK_OBJECTS))
+    sim = simulated_video(root, models, CLICK_OBJECTS, camera, frames=frames, seed=seed)
+    label = np.asarray(Image.open(sim.video / "000001-label.png"))
+    truth = read_truth(sim.truth)
+    clicks, poses = {}, {}
+    for n in CLICK_OBJECTS:
+        mask = label == models.objects.id_of(n)
+        assert mask.sum() > 200, f"{n} is hardly visible in the first frame ({mask.sum()} pixels)"
+        clicks[n] = visible_centre(mask)
+        poses[n] = truth["T_cam_from_world"][0] @ truth["T_world_from_obj"][truth["names"].index(n)]
+    return ClickVideo(sim, clicks, poses)
