@@ -92,29 +92,49 @@ def support_summary(records: Sequence[dict], frame_ids: Sequence[str], config) -
             "median_edge_agreement": med("edge_agreement")}
 
 
+def _frames_and_checks(records: Sequence[dict], frame_ids: Sequence[str], limit: int = 6) -> str:
+    """'000004, 000005 and 3 more: silhouette in 4, depth_rms in 1': the unsupported frames and how often
+    each check failed there (records: the per-frame Support JSON, ``failed`` naming the checks)."""
+    frames = [f for f, r in zip(frame_ids, records) if r["status"] == "unsupported"]
+    counts: dict[str, int] = {}
+    for r in records:
+        if r["status"] == "unsupported":
+            for c in r.get("failed") or ["unknown"]:
+                counts[c] = counts.get(c, 0) + 1
+    shown = ", ".join(frames[:limit]) + (f" and {len(frames) - limit} more" if len(frames) > limit else "")
+    checks = ", ".join(f"{c} in {n}" for c, n in sorted(counts.items(), key=lambda cn: -cn[1]))
+    return f"{shown}: {checks}" if checks else shown
+
+
 def flag_objects(keys: Sequence[str], frame_ids: Sequence[str], refine: Mapping[str, dict], global_moves: Mapping[str, dict],
                  support: Mapping[str, Sequence[dict]], config) -> dict[str, dict]:
-    """Per object: ``flagged`` and the ``reasons``, with its final support summary. An object is flagged
-    when its refinement or its global move was refused (it kept an earlier pose), when it is unsupported
-    in more than ``config.max_unsupported_share`` of the frames where it is seen, or when no frame
-    supports it."""
+    """Per object: ``flagged``, the ``reasons`` and ``notes``, with its final support summary.
+
+    Flags follow the final poses: an object is flagged when no frame supports it, or when it is unsupported
+    in more than ``config.max_unsupported_share`` of the frames where it is seen (the reason names those
+    frames and the checks that failed there). A refused refinement or global move (the object kept an
+    earlier pose) flags it only where the final poses lack that support; otherwise it is a note."""
     out = {}
     for k in keys:
-        reasons = []
-        r = refine.get(k, {})
-        if r and not r.get("accepted", True):
-            reasons.append(f"refinement refused ({r['reason']}): kept the manual pose")
-        g = global_moves.get(k, {})
-        if g and not g.get("accepted", True):
-            reasons.append(g["reason"])
+        reasons, notes = [], []
         summary = support_summary(support[k], frame_ids, config)
         n_bad = len(summary["unsupported_frames"])
         if summary["supported_frames"] == 0:
-            reasons.append("no frame's depth supports its pose" + (f" (unsupported in {n_bad})" if n_bad else
+            reasons.append("no frame's depth supports its pose" + (f" (unsupported in {n_bad}: "
+                                                                   f"{_frames_and_checks(support[k], frame_ids)})" if n_bad else
                                                                    " (hidden or out of view in every frame)"))
         elif summary["unsupported_share"] is not None and summary["unsupported_share"] > config.max_unsupported_share:
-            reasons.append(f"unsupported in {n_bad} of {n_bad + summary['supported_frames']} frames where it is seen")
-        out[k] = {"flagged": bool(reasons), "reasons": reasons, **summary}
+            reasons.append(f"unsupported in {n_bad} of {n_bad + summary['supported_frames']} frames where it is seen "
+                           f"({_frames_and_checks(support[k], frame_ids)})")
+        earlier = []
+        r = refine.get(k, {})
+        if r and not r.get("accepted", True):
+            earlier.append(f"refinement refused ({r['reason']}): kept the manual pose")
+        g = global_moves.get(k, {})
+        if g and not g.get("accepted", True):
+            earlier.append(g["reason"])
+        (reasons if reasons else notes).extend(earlier)
+        out[k] = {"flagged": bool(reasons), "reasons": reasons, "notes": notes, **summary}
     return out
 
 
@@ -185,7 +205,8 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
     for i in picks:
         f = video.frame_ids[i]
         inst = read_instance_label(frame_file(annotated_dir / f, "instance.png"), len(keys))
-        img = annotation_overlay(video.rgb(f), inst[None] == np.arange(1, len(keys) + 1)[:, None, None], ids, "edges")
+        img = annotation_overlay(video.rgb(f), inst[None] == np.arange(1, len(keys) + 1)[:, None, None], ids, "edges",
+                                 objects=objects)
         with atomic_path(out / "overlays" / f"{f}.png") as tmp:
             cv2.imwrite(str(tmp), img[:, :, ::-1])
     poor_ids = [video.frame_ids[i] for i in poor]
@@ -201,7 +222,8 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
             "refine": found.refine.get(k), "global": found.global_moves.get(k),
             "tracking": {"median_inliers": float(np.median(n_track)), "min_inliers": int(n_track.min()),
                          "frames_without_points": [video.frame_ids[i] for i in np.flatnonzero(n_track == 0)]},
-            "final": {m: v for m, v in flags[k].items() if m not in ("flagged", "reasons")},
+            "final": {m: v for m, v in flags[k].items() if m not in ("flagged", "reasons", "notes")},
+            "notes": flags[k]["notes"],
             "flagged": flags[k]["flagged"], "reasons": flags[k]["reasons"],
         }
     camera = video.camera.to_json()

@@ -54,12 +54,14 @@ class SearchConfig:
             the symmetry reduction).
         wide_lateral: lateral search radius (m) of a wide search (:func:`search_wide`).
         wide_step: spacing (m) of a wide search's lateral grid.
+        click_step: a click's lateral grid spacing as a fraction of the diameter (at least ``lateral_step``).
         lateral_radius: centres across the viewing ray up to this fraction of the diameter away, at least
             ``min_lateral`` (m).
         min_lateral: smallest lateral search radius (m): a start may be this far off whatever the size.
         max_lateral: largest lateral search radius (m).
         lateral_step: spacing (m) of the lateral grid of centres, at most ``lateral_radius / 2``.
-        samples: model surface samples scored per hypothesis.
+        samples: model surface samples scored per hypothesis of the local rounds.
+        coarse_samples: about this many of them score the grid (a coarser look, with the coarse tolerance).
         agree_tolerance: a sample agrees with the depth within this distance (m).
         violation_margin: a sample stands in seen-through space when the depth is more than this behind it (m).
         violation_weight: the cost of a sample in seen-through space, against 1 for an agreeing one.
@@ -81,14 +83,16 @@ class SearchConfig:
 
     max_angle: float = np.deg2rad(45.0)
     rotation_step: float = np.deg2rad(15.0)
-    click_rotations: int = 1500
+    click_rotations: int = 3000
     wide_lateral: float = 0.15
     wide_step: float = 0.02
+    click_step: float = 0.12
     lateral_radius: float = 0.35
     min_lateral: float = 0.06
     max_lateral: float = 0.10
     lateral_step: float = 0.015
     samples: int = 250
+    coarse_samples: int = 60
     agree_tolerance: float = 0.01
     violation_margin: float = 0.01
     violation_weight: float = 1.5
@@ -99,7 +103,7 @@ class SearchConfig:
     seeds: int = 24
     local_rounds: tuple[tuple[float, float], ...] = ((np.deg2rad(7.5), 0.0075), (np.deg2rad(3.75), 0.004))
     plane_band: float = 0.004
-    raised: float = 0.007
+    raised: float = 0.006
     chunk: int = 2048
 
 
@@ -382,7 +386,9 @@ def search_poses(samples: SurfaceSamples, diameter: float, frame: SearchFrame, r
     R_all = np.repeat(rotations, len(centres), axis=0)
     t_all = np.tile(centres, (len(rotations), 1))
     fine = (3.0 * cfg.agree_tolerance,)
-    T, scores = _score_pairs(samples, frame, R_all, t_all, cfg.coarse_tolerance, (cfg.depth_window * diameter,) + fine, cfg)
+    stride = max(1, len(samples.points) // max(cfg.coarse_samples, 1))
+    coarse = SurfaceSamples(samples.points[::stride], samples.normals[::stride])
+    T, scores = _score_pairs(coarse, frame, R_all, t_all, cfg.coarse_tolerance, (cfg.depth_window * diameter,) + fine, cfg)
     n = len(T)
     seeds = _keep_distinct(T, scores, samples.points, 0.5 * cfg.distinct * diameter, cfg.seeds)
     for rot_step, lat_step in cfg.local_rounds:
@@ -462,8 +468,8 @@ def search_at_click(samples: SurfaceSamples, diameter: float, frame: SearchFrame
         raise BadInputError("click", f"no measured depth at or near pixel ({u:.0f}, {v:.0f}): click on the object's surface")
     centre = pixel_rays(frame.camera.K, np.array([u, v])) * (z + 0.25 * diameter)
     radius = float(np.clip(0.5 * diameter, 0.5 * cfg.min_lateral, cfg.max_lateral))
-    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry), centre, radius,
-                             cfg.lateral_step, cfg)
+    step = max(cfg.lateral_step, cfg.click_step * diameter)
+    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry), centre, radius, step, cfg)
     return SearchResult(kept, n, float("nan"))
 
 

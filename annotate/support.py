@@ -108,10 +108,11 @@ class Support:
     core_rms_m: float = float("nan")
     status: str = ""
     reasons: tuple[str, ...] = ()
+    failed: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         d = asdict(self)
-        d["reasons"] = list(self.reasons)
+        d["reasons"], d["failed"] = list(self.reasons), list(self.failed)
         return {k: (round(v, 5) if isinstance(v, float) else v) for k, v in d.items()}
 
     @property
@@ -124,26 +125,34 @@ class Support:
                 and self.silhouette_iou >= config.jump_silhouette_iou)
 
 
+#: The support checks by name, as ``Support.failed`` and the flags name them.
+CHECKS = ("agree_pixels", "agree_fraction", "seen_through", "depth_rms", "silhouette")
+
+
 def classify(s: Support, config: SupportConfig) -> Support:
-    """``s`` with its status and reasons set from the thresholds."""
+    """``s`` with its status, reasons and failed checks set from the thresholds."""
     if s.in_view_pixels < config.min_pixels:
-        s.status, s.reasons = "out_of_view", ()
+        s.status, s.reasons, s.failed = "out_of_view", (), ()
         return s
     if s.visible_pixels < config.min_pixels:
-        s.status, s.reasons = "hidden", ()
+        s.status, s.reasons, s.failed = "hidden", (), ()
         return s
-    reasons = []
+    failed: list[tuple[str, str]] = []
     if s.agree_pixels < config.min_agree_pixels:
-        reasons.append(f"{s.agree_pixels} pixels agree with the depth (< {config.min_agree_pixels})")
+        failed.append(("agree_pixels", f"{s.agree_pixels} pixels agree with the depth (< {config.min_agree_pixels})"))
     if s.agree_fraction < config.min_agree_fraction:
-        reasons.append(f"{100 * s.agree_fraction:.0f}% of the visible pixels agree with the depth (< {100 * config.min_agree_fraction:.0f}%)")
+        failed.append(("agree_fraction", f"{100 * s.agree_fraction:.0f}% of the visible pixels agree with the depth "
+                                         f"(< {100 * config.min_agree_fraction:.0f}%)"))
     if s.violation_fraction > config.max_violation_fraction:
-        reasons.append(f"{100 * s.violation_fraction:.0f}% stand in front of the measured surface (> {100 * config.max_violation_fraction:.0f}%)")
+        failed.append(("seen_through", f"{100 * s.violation_fraction:.0f}% stand in front of the measured surface "
+                                       f"(> {100 * config.max_violation_fraction:.0f}%)"))
     if np.isfinite(s.core_rms_m) and s.core_rms_m > config.max_depth_rms:
-        reasons.append(f"depth RMS {s.core_rms_m * 1000:.1f} mm over the best 90 % of its pixels (> {config.max_depth_rms * 1000:.1f} mm)")
+        failed.append(("depth_rms", f"depth RMS {s.core_rms_m * 1000:.1f} mm over the best 90 % of its pixels "
+                                    f"(> {config.max_depth_rms * 1000:.1f} mm)"))
     if s.silhouette_iou < config.min_silhouette_iou:
-        reasons.append(f"silhouette IoU {s.silhouette_iou:.2f} with the foreground (< {config.min_silhouette_iou:.2f})")
-    s.status, s.reasons = ("unsupported", tuple(reasons)) if reasons else ("supported", ())
+        failed.append(("silhouette", f"silhouette IoU {s.silhouette_iou:.2f} with the foreground (< {config.min_silhouette_iou:.2f})"))
+    s.status = "unsupported" if failed else "supported"
+    s.failed, s.reasons = tuple(c for c, _ in failed), tuple(r for _, r in failed)
     return s
 
 

@@ -95,4 +95,10 @@ def test_flags_name_every_object_without_support():
     assert flags["drifts"]["flagged"] and flags["drifts"]["unsupported_frames"] == frames[7:]
     assert "unsupported in 3 of 10 frames" in flags["drifts"]["reasons"][0]
     assert flags["gone"]["flagged"] and "hidden or out of view in every frame" in flags["gone"]["reasons"][0]
-    assert flags["refused"]["flagged"] and "refinement refused (0 inlier points" in flags["refused"]["reasons"][0]
+    assert "000008, 000009, 000010: agree_pixels in 3, agree_fraction in 3" in flags["drifts"]["reasons"][0]
+    # a refused refinement whose final poses every frame supports is a note, not a flag
+    assert not flags["refused"]["flagged"] and "refinement refused (0 inlier points" in flags["refused"]["notes"][0]
+    support["refused"] = [_record("unsupported")] * 10
+    flags = flag_objects(list(support), frames, refine, {}, support, SupportConfig())
+    assert flags["refused"]["flagged"] and "refinement refused (0 inlier points" in flags["refused"]["reasons"][1]
+    assert flags["refused"]["reasons"][0].startswith("no frame's depth supports its pose (unsupported in 10: 000001,")
