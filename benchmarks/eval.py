@@ -1,17 +1,21 @@
-"""Benchmark: every metric (ADD, ADD-S, rotation, translation) for 13,000 poses on 2,620-point models.
+"""Benchmark: ``ycbv eval`` end to end on a test-set-shaped root, against a baseline revision in the same run,
+and (``--metrics``) every metric for 13,000 poses against per-pose loops.
 
-The fast path (ycbvideo.eval.metrics.instance_errors: one KD-tree per class, batched queries) against two
-per-pose loops measured on a subset and extrapolated linearly to the full count (said in the output):
+End to end (the default): build_fixture makes a root shaped as the YCB-Video test set (2,949 keyframes, 14,038
+objects, 13,863 predictions as our CSV and as a toolbox MAT folder); each case runs in a fresh interpreter, this
+working tree's ``ycbvideo`` and, with ``--baseline REV``, that revision's (extracted by ``git archive``, the
+working tree untouched), alternating; CPU seconds of all threads, the stages (reading the predictions, the
+ground truth, the metrics) and a digest of table.csv + errors.csv (equal digests: the same report to the byte).
+
+``--metrics``: the fast path (ycbvideo.eval.metrics.instance_errors: one KD-tree per class, batched queries)
+against two per-pose loops measured on a subset and extrapolated linearly to the full count (said in the output):
 
 - brute force: per pose, all pairwise distances between the two posed point sets (numpy, one pose at
   a time), the closest per ground-truth point;
 - per-pose KD-tree: a new cKDTree over each pose's estimated points, as the YCB-Video toolbox's ``adi``
   (KDTreeSearcher + knnsearch per pose).
 
-Also times reading the ground truth (poses and classes only) of 2,949 meta.mat files, using the real
-sample frame's meta (same file each time, so from the page cache).
-
-Run: python benchmarks/eval.py [--n 13000] [--subset 200]
+Run: python benchmarks/eval.py [--baseline REV] [--repeats 3] [--metrics [--n 13000] [--subset 200]] [--no-end-to-end]
 """
 
 from __future__ import annotations
