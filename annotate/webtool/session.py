@@ -36,7 +36,6 @@ from annotate.correspondences import (
 )
 from annotate.capture import CaptureConfig, CaptureResult, CaptureScene
 from annotate.refine import RefineConfig, refine_frame
-from annotate.search import SearchConfig
 from annotate.support import Observed, SupportConfig
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
@@ -75,12 +74,11 @@ class ToolConfig:
         refine: settings of the SDF refinement (annotate.refine).
         refine_seed: seed of the refinement's RANSAC support-plane fit.
         overlay_style: default overlay ("edges" or "silhouette").
-        capture: the one-click capture (annotate.capture). The tool's search is coarser than the
-            pipeline's (700 rotations of the whole group, 150 surface samples, centres 3 cm apart within
-            8 cm of the click's ray): on three 320 x 240 simulated frames (proxies of 8 YCB objects: boxes,
-            bottle, cans, bowl, mug), a click at the visible centre took 2.3-4.1 s on 2 cores and came to
-            within 1.3 mm ADD-S of the truth every time; the pipeline's search took 16-33 s per click
-            (the first click of an object adds its SDF grid, 0.6-1.5 s uncached).
+        capture: the one-click capture (annotate.capture), the pipeline's own settings by default. On
+            three 320 x 240 simulated frames (proxies of 8 YCB objects: boxes, bottle, cans, bowl, mug) a
+            click at each object's visible centre came within 1.1 mm ADD-S of the truth every time, in
+            3.9-8.3 s per click on a shared 2-core machine. A coarser search (700 rotations) took 1.3-2.6 s
+            but turned a box 12.8 mm off, so the tool keeps the pipeline's.
         support: the support checks a captured pose must pass (annotate.support).
     """
 
@@ -97,12 +95,9 @@ class ToolConfig:
     refine: RefineConfig = RefineConfig()
     refine_seed: int = 0
     overlay_style: str = "edges"
-    capture: CaptureConfig = field(default_factory=lambda: TOOL_CAPTURE)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
     support: SupportConfig = SupportConfig()
 
-
-#: The pose tool's capture: the pipeline's, with a coarser search (see ToolConfig.capture).
-TOOL_CAPTURE = CaptureConfig(search=SearchConfig(click_rotations=700, samples=150, lateral_step=0.03, max_lateral=0.08))
 
 
 @dataclass
