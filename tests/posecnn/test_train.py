@@ -129,7 +129,7 @@ def test_a_set_of_other_objects_sizes_the_network_and_is_recorded(own_root, tiny
 def test_symmetric_objects_of_the_set_take_shape_match_loss(own_root, tiny_config, tmp_path, monkeypatch):
     """The RoIs of the set's ADD-S objects (tube, id 3) get SLoss, the wedges (id 5) PLoss: the flags
     come from the data's set, not from YCB-Video names (id 3 would be 004_sugar_box there, not symmetric)."""
-    import posecnn.train as train_mod
+    import posecnn.training.loop as train_mod  # where the step calls posecnn_losses
 
     seen = []
     real = train_mod.posecnn_losses

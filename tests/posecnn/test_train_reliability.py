@@ -34,7 +34,7 @@ class _FullDisk(io.FileIO):
 
 
 def test_a_checkpoint_that_does_not_fit_is_one_line_and_a_rerun_resumes(tiny_root, tiny_json, tmp_path, capsys, monkeypatch):
-    import posecnn.train as train_mod
+    import posecnn.training.checkpoints as train_mod  # where save_checkpoint opens its file
 
     out = tmp_path / "run"
     assert run(tiny_args(tiny_root, out, "--steps", "2", "--checkpoint-every", "2"), capsys)[0] == 0
