@@ -38,8 +38,9 @@ import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, write_color, write_depth
-from ycbvideo.geometry.camera import Camera, load_camera
+from ycbvideo.geometry.camera import Camera
 
 from . import bag_messages as bm
 from .rgbd_sync import pair_by_time, read_extrinsic, register_depth

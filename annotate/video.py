@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.frame import Frame
 from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, read_color, read_depth, read_meta
-from ycbvideo.geometry.camera import Camera, load_camera
+from ycbvideo.geometry.camera import Camera
 
 _COLOR = re.compile(r"^(\d{6})-color\.png$")
 

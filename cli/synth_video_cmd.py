@@ -2,7 +2,8 @@
 
 import click
 
-from ycbvideo.geometry.camera import YCBV_CAMERA_UW, load_camera
+from ycbvideo.formats.camera_files import load_camera
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW
 
 
 @click.command("synth-video")

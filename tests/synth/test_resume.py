@@ -16,8 +16,8 @@ from synth.compose import FrameConfig, frame_seed
 from synth.run import SynthConfig, done_indices, run_synth
 from synth.scene import SceneConfig
 from ycbvideo.errors import BadInputError
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.index import DatasetIndex
-from ycbvideo.geometry.camera import load_camera
 from ycbvideo.resume import LOCK_NAME, lock_holder
 
 

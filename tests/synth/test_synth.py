@@ -16,9 +16,9 @@ from synth.compose import FrameConfig, frame_seed
 from synth.run import SynthConfig, done_indices, estimate_bytes, run_synth
 from synth.scene import SceneConfig
 from ycbvideo.errors import BadInputError, ResourceError
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry import inverse, project
-from ycbvideo.geometry.camera import load_camera
 from ycbvideo.models.model_set import ModelSet
 
 N = 6

@@ -5,9 +5,9 @@ import pytest
 
 from synth.noise import DepthNoise
 from synth.video import VideoConfig, read_truth, synth_video
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry import inverse, rotation_angle
-from ycbvideo.geometry.camera import load_camera
 from ycbvideo.models.model_set import ModelSet
 
 OBJECTS = ("002_master_chef_can", "003_cracker_box", "004_sugar_box", "005_tomato_soup_can")

@@ -17,8 +17,8 @@ from annotate.correspondences import read_init_json
 from annotate.video import png_header
 from ycbvideo.errors import YcbvError
 from ycbvideo.eval.predictions import read_predictions
+from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.native import read_color, read_depth, read_label, read_meta
-from ycbvideo.geometry.camera import load_camera
 from tests.conftest import SHARED_DATA
 
 SAMPLE = SHARED_DATA / "ycbv_sample" / "data" / "0000" / "000001"

@@ -1,12 +1,12 @@
 """Pins the camera conventions: OpenCV pinhole projection (pixel centres at integers, skew included), K first in
-every function, batched shapes, the YCB-Video cameras and camera files."""
+every function, batched shapes, the YCB-Video cameras (their files: tests/ycbvideo/formats/test_camera_files.py)."""
 
 import numpy as np
 import pytest
 
 from ycbvideo import geometry as g
 from ycbvideo.errors import BadInputError
-from ycbvideo.geometry.camera import YCBV_CAMERA_CMU, YCBV_CAMERA_UW, Camera, load_camera, ycbv_camera_for_video
+from ycbvideo.geometry.camera import YCBV_CAMERA_CMU, YCBV_CAMERA_UW, Camera, ycbv_camera_for_video
 
 
 def test_projection_opencv_convention():
@@ -42,11 +42,6 @@ def test_ycbv_cameras():
     assert ycbv_camera_for_video(60) is YCBV_CAMERA_CMU
     assert (YCBV_CAMERA_UW.fx, YCBV_CAMERA_UW.cy) == (1066.778, 241.3109)
     assert (YCBV_CAMERA_CMU.fy, YCBV_CAMERA_CMU.cx) == (1078.189, 323.7872)
-
-
-def test_camera_files_agree_with_constants(sample_root):
-    assert load_camera(sample_root / "cameras" / "asus-uw.json").K.tolist() == YCBV_CAMERA_UW.K.tolist()
-    assert load_camera(sample_root / "cameras" / "asus-cmu.json").K.tolist() == YCBV_CAMERA_CMU.K.tolist()
 
 
 def test_pixel_rays_of_any_shape_project_back_with_skew():
