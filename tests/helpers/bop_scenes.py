@@ -11,7 +11,8 @@ import numpy as np
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.formats.image_sets import write_frame_list
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.models.model_set import points_diameter, write_points_xyz
+from ycbvideo.geometry.points import points_diameter
+from ycbvideo.models.model_set import write_points_xyz
 from ycbvideo.models.objects import ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, object_info_from_points
 
 W, H = 160, 120

@@ -176,7 +176,7 @@ def _bop_objects(models_dir: Path, class_ids: Sequence[int], objects: ObjectSet,
     """class id -> what the BOP errors need (points, diameter, symmetry transformations, a depth caster
     where the model has a mesh and ``with_meshes``), and the names of the objects without a mesh."""
     from ycbvideo.eval.bop import BopObject, DepthCaster, symmetry_transformations
-    from ycbvideo.models.model_set import points_diameter
+    from ycbvideo.geometry.points import points_diameter
 
     ids = sorted({int(c) for c in class_ids})
     models = ModelSet.load(models_dir, names=[objects.name_of(c) for c in ids], objects=objects) if ids else None

@@ -305,7 +305,7 @@ def instance_errors(
         if info.diameter is not None:
             diameter[idx] = info.diameter
         else:
-            from ycbvideo.models.model_set import points_diameter
+            from ycbvideo.geometry.points import points_diameter
 
             diameter[idx] = points_diameter(np.asarray(pts, dtype=np.float64))
     return InstanceErrors(cls, {"add": add, "adds": adds, "add_or_adds": chosen, "rotation_deg": rotation_error_deg(est, gt),

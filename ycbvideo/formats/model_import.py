@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
-from ycbvideo.models.model_set import POINTS_FILE, load_mesh, points_diameter, write_points_xyz
+from ycbvideo.geometry.points import points_diameter
+from ycbvideo.models.model_set import POINTS_FILE, load_mesh, write_points_xyz
 from ycbvideo.models.objects import (MODELS_INFO_FILE, ObjectInfo, ObjectSet, Symmetry, bop_name_id, read_models_info,
                                      write_models_info)
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Iterable, Iterator
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.geometry.points import points_diameter
 from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_models_folder_set
 
@@ -147,22 +148,6 @@ class ObjectModel:
         if convention is not None and self.name in default_objects():
             return default_objects(convention).is_symmetric(self.name)
         return bool(self.info.symmetric)  # type: ignore[union-attr]
-
-
-def points_diameter(points: np.ndarray) -> float:
-    """Largest pairwise distance (m) of N x 3 points, exact, via their convex hull."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.asarray(points, dtype=np.float64)
-    try:
-        pts = pts[ConvexHull(pts).vertices]
-    except (QhullError, ValueError):
-        pass  # flat or tiny sets: use all points
-    best = 0.0
-    for i in range(0, len(pts), 512):
-        d = np.linalg.norm(pts[i : i + 512, None, :] - pts[None, :, :], axis=-1)
-        best = max(best, float(d.max()))
-    return best
 
 
 class ModelSet:

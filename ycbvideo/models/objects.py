@@ -594,7 +594,7 @@ def load_object_set(path: str | Path, symmetric: str = "ycbv") -> ObjectSet:
 
 def object_info_from_points(obj_id: int, name: str, points: np.ndarray, symmetry: Symmetry | None = None) -> ObjectInfo:
     """An ObjectInfo whose diameter, extents and bbox_min come from N x 3 model points (metres)."""
-    from ycbvideo.models.model_set import points_diameter
+    from ycbvideo.geometry.points import points_diameter
 
     pts = np.asarray(points, dtype=np.float64)
     lo, hi = pts.min(axis=0), pts.max(axis=0)

@@ -10,7 +10,7 @@ from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
 from ycbvideo.formats.image_sets import make_key, parse_key, read_classes, read_frame_list, write_frame_list
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.models.classes import CLASS_NAMES, SYMMETRIC_CLASSES, class_id, class_name, is_symmetric
-from ycbvideo.models.model_set import ModelSet, points_diameter
+from ycbvideo.models.model_set import ModelSet
 
 
 def test_class_ids_follow_classes_txt(sample_root):
@@ -56,11 +56,6 @@ def test_real_meshes_load_lazily_with_offsets(sample_root, shared_data, mesh_off
 
     d, _ = cKDTree(mesh.vertices).query(mug.points)
     assert np.median(d) < 0.002
-
-
-def test_points_diameter_of_a_unit_cube():
-    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
-    assert points_diameter(cube) == pytest.approx(np.sqrt(3))
 
 
 def test_dataset_index(sample_root):

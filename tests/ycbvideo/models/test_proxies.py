@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from ycbvideo.errors import UnknownObjectError
+from ycbvideo.geometry.points import points_diameter
 from ycbvideo.models.classes import CLASS_NAMES
-from ycbvideo.models.model_set import ModelSet, points_diameter
+from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.proxies import CATALOGUE, make_proxies, proxy_mesh, proxy_spec
 
 REPO = Path(__file__).resolve().parents[3]
