@@ -187,7 +187,7 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
     import cv2
 
     from ycbvideo.atomic import write_text_atomic
-    from ycbvideo.eval.overlay import annotation_overlay
+    from ycbvideo.vis.overlay import annotation_overlay
     from ycbvideo.formats.frame import parse_instance_key
     from ycbvideo.formats.native import frame_file, read_instance_label
 

@@ -97,7 +97,7 @@ def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path
     class the network can predict."""
     import cv2
 
-    from ycbvideo.eval.overlay import frame_overlay
+    from ycbvideo.vis.overlay import frame_overlay
     from ycbvideo.eval.predictions import read_predictions
     from ycbvideo.formats.frame import ObjectAnnotation
     from ycbvideo.formats.index import DatasetIndex

@@ -17,7 +17,7 @@ def render(folder: str, out: str | None, models: str | None, style: str, every: 
     """Render the annotated models of DIR (ROOT/data/NNNN, ROOT/data_syn or a pack) at their poses over DIR's
     images, in each class's colour with the class names: OUT/<frame>-overlay.png, one per frame. Frames without a
     colour image (ground truth only) are skipped and counted."""
-    from ycbvideo.eval.overlay import write_folder_overlays
+    from ycbvideo.vis.overlay import write_folder_overlays
 
     res = write_folder_overlays(folder, out=out, models=models, style=style, every=every)  # type: ignore[arg-type]
     skipped = (f"; skipped {len(res.skipped)} ground-truth-only frames without a colour image (first: {res.skipped[0]})"

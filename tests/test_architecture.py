@@ -1,7 +1,7 @@
 """The house's import directions, read from the source (no imports executed), as docs/architecture.md draws
 them: cli -> {annotate, synth, posecnn} -> ycbvideo; annotate, synth and posecnn never import each other;
 ycbvideo imports none of them; inside ycbvideo the wings import downwards only (base <- geometry <- models
-<- render <- formats <- eval); no code of ours imports a former flat path; ``import ycbvideo`` stays light
+<- render <- formats <- eval <- vis); no code of ours imports a former flat path; ``import ycbvideo`` stays light
 (torch, pyrender and open3d only inside functions)."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ ALLOWED = {
 }
 #: ycbvideo's wings, lowest first: a module may import its own wing and the wings before it. "base" is the
 #: top-level modules (errors, atomic, validate, provenance, progress, resume, ray_session).
-WINGS = ("base", "geometry", "models", "render", "formats", "eval")
+WINGS = ("base", "geometry", "models", "render", "formats", "eval", "vis")
 HEAVY = ("torch", "pyrender", "open3d", "OpenGL")
 
 

@@ -25,7 +25,7 @@ MOVED: dict[str, str] = {
     "pack": "formats.packed.writer", "packed_index": "formats.packed.reader",
     "bop": "formats.bop.dataset", "bop_info": "formats.bop.info", "bop_models": "formats.bop.models",
     "predictions": "eval.predictions", "matching": "eval.matching", "metrics": "eval.metrics",
-    "evaluation": "eval.evaluate", "overlay": "eval.overlay",
+    "evaluation": "eval.evaluate", "overlay": "vis.overlay",
 }
 
 

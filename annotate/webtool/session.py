@@ -38,11 +38,11 @@ from annotate.capture import CaptureConfig, CaptureResult, CaptureScene
 from annotate.refine import RefineConfig, refine_frame
 from annotate.support import Observed, SupportConfig
 from ycbvideo.errors import BadInputError
-from ycbvideo.eval.overlay import STYLES, annotation_overlay, class_color
 from ycbvideo.formats.frame import parse_instance_key
 from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.geometry import inverse, project, rotation_angle
+from ycbvideo.vis.overlay import STYLES, annotation_overlay, class_color
 
 from .poses import NudgeMode, ViewCamera, model_view_cameras, nudge_pose
 

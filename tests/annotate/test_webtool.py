@@ -24,10 +24,10 @@ from annotate.webtool import ToolConfig, model_view_cameras, nudge_pose, open_po
 from annotate.webtool.poses import look_at
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.eval.metrics import add_distance
-from ycbvideo.eval.overlay import class_color
 from ycbvideo.geometry import transform_points
 from ycbvideo.models.classes import class_id
 from ycbvideo.models.model_set import ModelSet
+from ycbvideo.vis.overlay import class_color
 
 from tests.helpers.webtool_video import OBJECTS, VIEW_SIZE, RenderedVideo, make_test_video, pick_pairs, visible_centre
 

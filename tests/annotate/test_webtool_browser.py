@@ -14,9 +14,9 @@ from scipy import ndimage
 from annotate.correspondences import read_init_json
 from annotate.webtool import ToolConfig, open_pose_tool
 from ycbvideo.eval.metrics import add_distance
-from ycbvideo.eval.overlay import class_color
 from ycbvideo.models.classes import class_id
 from ycbvideo.models.model_set import ModelSet
+from ycbvideo.vis.overlay import class_color
 
 from tests.helpers.cdp_client import CHROMIUM, Browser
 from tests.helpers.webtool_video import CLICK_OBJECTS, OBJECTS, VIEW_SIZE, make_click_video, make_test_video, pick_pairs

@@ -13,7 +13,7 @@ from PIL import Image
 from scipy.ndimage import binary_dilation, binary_erosion
 
 from cli.main import main
-from ycbvideo.eval.overlay import PALETTE, class_color
+from ycbvideo.vis.overlay import PALETTE, class_color
 
 SAMPLE_FILES = ("color.png", "depth.png", "label.png", "meta.mat", "box.txt")
 
@@ -57,7 +57,7 @@ def test_palette_has_21_distinct_colours():
 
 
 def test_overlay_functions_blend_outline_and_name():
-    from ycbvideo.eval.overlay import annotation_overlay, overlay_silhouettes
+    from ycbvideo.vis.overlay import annotation_overlay, overlay_silhouettes
 
     rgb = np.full((40, 60, 3), 100, dtype=np.uint8)
     masks = np.zeros((2, 40, 60), dtype=bool)
