@@ -10,7 +10,11 @@
   configuration, on random images and targets at each configuration's input size (the network's random
   weights seeded: the same draw every run). The ratio is CPU configuration / paper configuration.
 
+With ``--baseline REV`` the Hough timing runs that revision's posecnn/hough.py beside this tree's, in turns,
+and says whether the detections are identical.
+
 Run: python benchmarks/posecnn.py [--repeats 5] [--iters 3] [--skip-paper] [--device cpu] [--threads N]
+     [--baseline REV] [--hough-only]
 """
 
 from __future__ import annotations
@@ -79,17 +83,55 @@ def grid_baseline(label: torch.Tensor, center: torch.Tensor, cell: int, cos: flo
     return out
 
 
-def bench_hough(repeats: int) -> None:
+def baseline_hough(rev: str, into: Path):
+    """The module posecnn/hough.py of git revision ``rev`` (it imports only numpy, torch and
+    ycbvideo.errors), loaded under another name beside the working tree's."""
+    import importlib.util
+    import subprocess
+
+    path = into / "baseline_hough.py"
+    path.write_bytes(subprocess.run(["git", "-C", str(_HERE.parent), "show", f"{rev}:posecnn/hough.py"], check=True,
+                                    capture_output=True).stdout)
+    spec = importlib.util.spec_from_file_location("baseline_hough", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["baseline_hough"] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def time_alternating(calls: dict, repeats: int) -> dict[str, tuple[float, object]]:
+    """{name: (median seconds, last result)} of each no-argument call, run in turns ``repeats`` times
+    (after one warm-up each), so that the machine's load falls on all of them alike."""
+    times: dict[str, list[float]] = {name: [] for name in calls}
+    out = {name: f() for name, f in calls.items()}
+    for _ in range(repeats):
+        for name, f in calls.items():
+            t = time.perf_counter()
+            out[name] = f()
+            times[name].append(time.perf_counter() - t)
+    return {name: (float(np.median(times[name])), out[name]) for name in calls}
+
+
+def bench_hough(repeats: int, baseline: str | None) -> None:
+    import tempfile
+
     rng = np.random.default_rng(0)
     label, center, truth = hough_frame(rng)
     cfg = HoughConfig()
-    hough_voting(label, center, K, cfg)  # warm-up
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        det = hough_voting(label, center, K, cfg)
-        times.append(time.perf_counter() - t)
-    ms = 1000 * float(np.median(times))
+    with tempfile.TemporaryDirectory() as tmp:
+        calls = {"now": lambda: hough_voting(label, center, K, cfg)}
+        if baseline:
+            old = baseline_hough(baseline, Path(tmp))
+            old_cfg = old.HoughConfig()
+            calls["baseline"] = lambda: old.hough_voting(label, center, K, old_cfg)
+        timed = time_alternating(calls, repeats)
+    ms, det = 1000 * timed["now"][0], timed["now"][1]
+    if baseline:
+        old_ms, old_det = 1000 * timed["baseline"][0], timed["baseline"][1]
+        same = all(torch.equal(getattr(det, f), getattr(old_det, f)) for f in det.__dataclass_fields__)
+        shift = float((det.centers - old_det.centers).abs().max()) if len(det) == len(old_det) else float("inf")
+        print(f"  posecnn.hough at {baseline} (same run, alternating): {old_ms:.1f} ms/frame; this tree {ms:.1f} ms/frame "
+              f"({old_ms / ms:.2f}x); detections identical: {same} (largest centre difference {shift:.3g} px)")
     t = time.perf_counter()
     base = grid_baseline(label, center, cfg.cell, cfg.inlier_cos, cfg.max_voting_pixels)
     base_ms = 1000 * (time.perf_counter() - t)
@@ -182,12 +224,16 @@ def main() -> None:
     ap.add_argument("--skip-paper", action="store_true", help="leave out the paper configuration")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--baseline", default=None, help="git revision whose posecnn/hough.py the Hough timing compares against")
+    ap.add_argument("--hough-only", action="store_true", help="time Hough voting only")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}, "
           f"load average {os.getloadavg()[0]:.1f}")
-    bench_hough(args.repeats)
+    bench_hough(args.repeats, args.baseline)
+    if args.hough_only:
+        return
     cpu = bench_network("cpu", NetworkConfig.cpu(), args.iters, args.device)
     if not args.skip_paper:
         paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device)

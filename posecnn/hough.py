@@ -32,6 +32,30 @@ import torch
 from ycbvideo.errors import BadInputError
 
 
+def _where(mask: torch.Tensor) -> torch.Tensor:
+    """(M,) int64 the indices of the True entries of the (N,) bool ``mask``, ascending (torch.nonzero's;
+    on the CPU through numpy, about 9x faster at 10^5 entries)."""
+    if mask.device.type == "cpu":
+        return torch.from_numpy(np.flatnonzero(mask.numpy()))
+    return torch.nonzero(mask)[:, 0]
+
+
+def _bounds(group: torch.Tensor, points: torch.Tensor, groups: int, big: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """((G, 2), (G, 2)) the least and the largest (x, y) of the (N, 2) ``points`` of each group (``group``:
+    (N,) int64 0..G-1); ``big`` and ``-big`` where a group has none. Column by column (one 1-D scatter
+    each: 4x faster than one over the expanded (N, 2) index)."""
+    lo = torch.full((groups,), big, dtype=points.dtype, device=points.device)
+    hi = torch.full((groups,), -big, dtype=points.dtype, device=points.device)
+    cols = [points[:, i].contiguous() for i in range(2)]
+    return (torch.stack([lo.scatter_reduce(0, group, x, "amin") for x in cols], dim=1),
+            torch.stack([hi.scatter_reduce(0, group, x, "amax") for x in cols], dim=1))
+
+
+def _at(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``x[idx]`` for (M,) int64 ``idx`` along the first dimension (index_select: 3x faster than indexing)."""
+    return x.index_select(0, idx)
+
+
 @dataclass(frozen=True)
 class HoughConfig:
     """Parameters of the Hough voting layer.
@@ -174,17 +198,26 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     to_lo = (start - eps) / (-directions).clamp_min(1e-12)
     t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
     steps, order = torch.sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
-    sx, sy, nx, ny = start[order, 0], start[order, 1], directions[order, 0], directions[order, 1]
-    t_exit, base = t_exit[order], group[order] * (Hc * Wc)
+    start, directions = _at(start, order), _at(directions, order)
+    sx, sy, nx, ny = start[:, 0], start[:, 1], directions[:, 0], directions[:, 1]
+    t_exit, base = _at(t_exit, order), _at(group, order) * (Hc * Wc)
     outside = groups * Hc * Wc  # the steps past t_exit are counted here, then dropped
     size = max(256, -(-pixels.shape[0] // 16))
-    flat = [torch.zeros(0, dtype=torch.long, device=pixels.device)]
-    for a in range(0, pixels.shape[0], size):
-        tt = t[: int(steps[min(a + size, pixels.shape[0]) - 1])][None]
+    M = pixels.shape[0]
+    starts = list(range(0, M, size))
+    walked = steps[[min(a + size, M) - 1 for a in starts]].tolist() if M else []
+    shapes = [(min(size, M - a), n) for a, n in zip(starts, walked)]
+    flat = torch.empty(sum(rows * n for rows, n in shapes), dtype=torch.long, device=pixels.device)
+    off_grid = torch.tensor(outside, device=pixels.device)
+    at = 0
+    for a, (rows, n) in zip(starts, shapes):  # each chunk's cells written into its stretch of ``flat``
+        tt = t[:n][None]
         x = (sx[a: a + size, None] + tt * nx[a: a + size, None]).long()  # truncation = floor inside the grid
         y = (sy[a: a + size, None] + tt * ny[a: a + size, None]).long()
-        flat.append(torch.where(tt < t_exit[a: a + size, None], y * Wc + x + base[a: a + size, None], outside).view(-1))
-    counts = torch.bincount(torch.cat(flat), minlength=outside + 1)[:outside]
+        torch.where(tt < t_exit[a: a + size, None], y.mul_(Wc).add_(x).add_(base[a: a + size, None]), off_grid,
+                    out=flat[at: at + rows * n].view(rows, n))
+        at += rows * n
+    counts = torch.bincount(flat, minlength=outside + 1)[:outside]
     return counts.to(torch.float32).view(groups, Hc, Wc)
 
 
@@ -211,7 +244,7 @@ class _Rays:
 
     def take(self, idx: torch.Tensor) -> "_Rays":
         """The rays ``idx`` ((M,) indices)."""
-        return _Rays(self.u[idx], self.v[idx], self.nx[idx], self.ny[idx])
+        return _Rays(_at(self.u, idx), _at(self.v, idx), _at(self.nx, idx), _at(self.ny, idx))
 
     def pixels(self) -> torch.Tensor:
         """(N, 2) (u, v)."""
@@ -251,11 +284,11 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -
     ray, -1 for none): the point minimising the summed squared distances to the lines (p, n), i.e.
     sum (I - n n^T) c = sum (I - n n^T) p. A centre whose rays are (near) parallel, or that has none,
     keeps its position."""
-    sel = torch.nonzero(owner >= 0)[:, 0]
-    nx, ny, px, py = rays.nx[sel], rays.ny[sel], rays.u[sel], rays.v[sel]
+    sel = _where(owner >= 0)
+    nx, ny, px, py = _at(rays.nx, sel), _at(rays.ny, sel), _at(rays.u, sel), _at(rays.v, sel)
     a, b, d = 1.0 - nx * nx, -nx * ny, 1.0 - ny * ny  # I - n n^T = [[a, b], [b, d]]
-    terms = torch.stack([a, b, d, a * px + b * py, b * px + d * py, torch.ones_like(a)], dim=1)
-    S = torch.zeros(centers.shape[0], 6, device=px.device, dtype=px.dtype).index_add_(0, owner[sel], terms)
+    to, zero = _at(owner, sel), torch.zeros(centers.shape[0], device=px.device, dtype=px.dtype)
+    S = torch.stack([zero.index_add(0, to, x) for x in (a, b, d, a * px + b * py, b * px + d * py, torch.ones_like(a))], dim=1)
     det = S[:, 0] * S[:, 2] - S[:, 1] ** 2
     good = det > 1e-3 * S[:, 5].clamp_min(1) ** 2
     safe = torch.where(good, det, torch.ones_like(det))
@@ -290,15 +323,15 @@ def _window_counts(cells: torch.Tensor, tile: torch.Tensor, tiles: int, window: 
     it and one gather."""
     r, dev = window // 2, tile.device
     out = torch.zeros(tile.shape[0], dtype=torch.int64, device=dev)
-    sel = torch.nonzero(tile >= 0)[:, 0]
+    sel = _where(tile >= 0)
     if sel.numel() == 0:
         return out
-    t, at = tile[sel], cells[sel]
-    lo = torch.full((tiles, 2), 1 << 40, device=dev).scatter_reduce(0, t[:, None].expand(-1, 2), at, "amin")
-    hi = torch.full((tiles, 2), -1, device=dev).scatter_reduce(0, t[:, None].expand(-1, 2), at, "amax")
+    t, at = _at(tile, sel), _at(cells, sel)
+    lo, hi = _bounds(t, at, tiles, 1 << 40)
     h = (hi[:, 1] - lo[:, 1] + 1).clamp_min(0)  # 0 for a tile without pixels
     first = torch.cumsum(h + r, 0) - h  # each tile's first row; r zero rows before each
-    rows, cols = first[t] + at[:, 1] - lo[t, 1], at[:, 0] - lo[t, 0]
+    lo_t = _at(lo, t)
+    rows, cols = _at(first, t) + at[:, 1] - lo_t[:, 1], at[:, 0] - lo_t[:, 0]
     width, height = int((hi[:, 0] - lo[:, 0] + 1).max()), int(first[-1] + h[-1]) + r
     small = torch.uint8 if window * window < 2**8 else torch.int16 if window * window < 2**15 else torch.int32
     grid = torch.zeros(height, width + 2 * r, device=dev, dtype=small)
@@ -309,7 +342,7 @@ def _window_counts(cells: torch.Tensor, tile: torch.Tensor, tiles: int, window: 
     box = across[: height - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j)
     for k in range(1, 2 * r + 1):
         box += across[k: k + box.shape[0]]
-    out[sel] = box.view(-1)[(rows - r) * width + cols].long()
+    out[sel] = _at(box.view(-1), (rows - r) * width + cols).long()
     return out
 
 
@@ -352,7 +385,7 @@ class _Search:
     def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
         """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
         rays = self.classes.rays.take(sel)
-        return _vote_grids(rays.pixels(), rays.directions(), self.classes.slot[sel], len(self.classes.ids),
+        return _vote_grids(rays.pixels(), rays.directions(), _at(self.classes.slot, sel), len(self.classes.ids),
                            self.height, self.width, self.cfg.cell, self.cfg.margin, self.cfg.max_ray_length)
 
 
@@ -382,9 +415,26 @@ def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
         st.live = []
         return torch.zeros(0, 2, dtype=torch.long), torch.zeros(0)
     a = st.acc[live]
-    is_peak = (a >= torch.nn.functional.max_pool2d(a[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]) & (a > 0)
-    peaks = [(s, *_best_of(a[i], is_peak[i] & (a[i] >= st.min_score[s]), 1)) for i, s in enumerate(live)]
-    peaks = [peak for peak in peaks if peak[2].numel()]
+    # the best peak is the accumulator's maximum (a maximum is the largest of its window): where it is
+    # the only cell of its value, it is the answer without the suppression; where it ties, the best of
+    # the peaks is whichever the unstable sort of their scores puts first, so those classes take that path
+    top, at = a.view(len(live), -1).max(dim=1)
+    ties = (a == top[:, None, None]).view(len(live), -1).sum(dim=1)
+    top_, at_, ties_ = top.tolist(), at.tolist(), ties.tolist()
+    Wc, peaks, tied = a.shape[2], [], []
+    for i, s in enumerate(live):
+        if top_[i] <= 0 or top_[i] < st.min_score[s]:
+            continue  # no peak
+        if ties_[i] == 1:
+            peaks.append((s, torch.tensor([[at_[i] // Wc, at_[i] % Wc]]), top[i: i + 1]))
+        else:
+            tied.append((i, s))
+            peaks.append(None)
+    if tied:
+        b = a[[i for i, _ in tied]]
+        is_peak = (b >= torch.nn.functional.max_pool2d(b[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]) & (b > 0)
+        best = iter([(s, *_best_of(b[k], is_peak[k] & (b[k] >= st.min_score[s]), 1)) for k, (_, s) in enumerate(tied)])
+        peaks = [next(best) if p is None else p for p in peaks]
     st.live = [s for s, _, _ in peaks]
     if not peaks:
         return torch.zeros(0, 2, dtype=torch.long), torch.zeros(0)
@@ -399,11 +449,12 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     cfg, classes = st.cfg, st.classes
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
-    idx = torch.nonzero(st.free & (cand_of[classes.slot] >= 0))[:, 0]
-    sub, mine = classes.rays.take(idx), cand_of[classes.slot[idx]]
+    idx = _where(st.free & (_at(cand_of, classes.slot) >= 0))
+    sub, mine = classes.rays.take(idx), _at(cand_of, _at(classes.slot, idx))
 
     def owners(c: torch.Tensor) -> torch.Tensor:
-        return _assign(sub, [(idx.numel(), c[mine, 0], c[mine, 1], mine)], cfg.inlier_cos)
+        cm = _at(c, mine)
+        return _assign(sub, [(idx.numel(), cm[:, 0], cm[:, 1], mine)], cfg.inlier_cos)
 
     c = _cell_centres(cells, cfg, sub.u.dtype)
     owner = owners(c)
@@ -435,10 +486,11 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     tile_of[ask] = torch.arange(len(ask), device=dev)
     tile = torch.full_like(st.classes.slot, -1)
     inl = owner >= 0
-    tile[idx[inl]] = tile_of[owner[inl]]
-    on = torch.nonzero(tile >= 0)[:, 0]
-    mine = _window_counts(st.classes.cells, tile, len(ask), st.cfg.agreement_window)[on]
-    return dict(zip(ask, _lower_medians(mine.float() / st.free_counts[on].float(), tile[on], len(ask))))
+    inl = _where(inl)
+    tile[_at(idx, inl)] = _at(tile_of, _at(owner, inl))
+    on = _where(tile >= 0)
+    mine = _at(_window_counts(st.classes.cells, tile, len(ask), st.cfg.agreement_window), on)
+    return dict(zip(ask, _lower_medians(mine.float() / _at(st.free_counts, on).float(), _at(tile, on), len(ask))))
 
 
 def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
@@ -458,10 +510,11 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     anew = [s for s in taken if n_claimed[s] >= left[s]]
     which = torch.zeros(C, dtype=torch.long, device=dev)
     which[less], which[anew] = 1, 2
-    votes = st.votes_of(torch.nonzero(st.is_voter & ((which[slot] == 2) & st.free | (which[slot] == 1) & claimed))[:, 0])
+    which_of = _at(which, slot)
+    votes = st.votes_of(_where(st.is_voter & ((which_of == 2) & st.free | (which_of == 1) & claimed)))
     st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
     st.acc[anew] = votes[anew]
-    again = (which > 0)[slot]
+    again = which_of > 0
     st.free_counts[again] = _window_counts(st.classes.cells, torch.where(again & st.free, slot, -1), C,
                                            st.cfg.agreement_window)[again]
 
@@ -549,17 +602,17 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     def owners(which: list[int], c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
         pix, sub, ids = layout(which)
-        owner = _assign(sub, [(i.numel(), c[i, 0], c[i, 1], i) for i in ids], cfg.inlier_cos)
+        owner = _assign(sub, [(i.numel(), *_at(c, i).T, i) for i in ids], cfg.inlier_cos)
         mine = owner >= 0
-        tile = torch.full_like(slot, -1)
-        tile[pix[mine]] = owner[mine]
-        share = _window_counts(classes.cells, tile, c.shape[0], cfg.agreement_window)[pix].float() / all_counts[pix].float()
+        tile, m = torch.full_like(slot, -1), _where(mine)
+        tile.index_copy_(0, _at(pix, m), _at(owner, m))
+        share = _at(_window_counts(classes.cells, tile, c.shape[0], cfg.agreement_window), pix).float() / _at(all_counts, pix).float()
         return pix, torch.where(mine & (share < cfg.min_agreement), -1, owner)
 
     busy = [sl for sl in range(C) if k[sl] > 0]
     owner = torch.full_like(slot, -1)
     pix, first = owners(busy, centers)
-    owner[pix] = first
+    owner.index_copy_(0, pix, first)
     for step in range(max(rounds)):
         busy = [sl for sl in busy if rounds[sl] > step]
         if not busy:
@@ -567,11 +620,11 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
         on = torch.zeros(C, dtype=torch.bool, device=dev)
         on[busy] = True
         pix, sub, _ = layout(busy)
-        moved = _ray_intersection(centers, owner[pix], sub)  # the others' centres have no rays here: kept
+        moved = _ray_intersection(centers, _at(owner, pix), sub)  # the others' centres have no rays here: kept
         centers = torch.where(on[center_slot][:, None], moved, centers)
         pix, after = owners(busy, centers)
-        changed = torch.bincount(slot[pix[after != owner[pix]]], minlength=C).tolist()
-        owner[pix] = after
+        changed = torch.bincount(_at(slot, _at(pix, _where(after != _at(owner, pix)))), minlength=C).tolist()
+        owner.index_copy_(0, pix, after)
         busy = [sl for sl in busy if changed[sl]]  # a fixed point stays one
     return centers, owner
 
@@ -608,13 +661,11 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         votes = torch.stack([v for part in instances for _, v in part])
         center_slot = torch.tensor([s for s, part in enumerate(instances) for _ in part], device=device)
         centers, owner = _refine_jointly(found, all_counts, centers, center_slot, cfg)
-        k, sel = centers.shape[0], owner >= 0
-        pixels = found.rays.pixels()
-        n_in = torch.bincount(owner[sel], minlength=k)
-        depths = torch.zeros(k, device=device).index_add_(0, owner[sel], found.depth[sel]) / n_in.clamp_min(1)
-        big = torch.full((k, 2), float("inf"), device=device)
-        lo = big.scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amin")
-        hi = (-big).scatter_reduce(0, owner[sel, None].expand(-1, 2), pixels[sel], "amax")
+        k, sel = centers.shape[0], _where(owner >= 0)
+        mine, pixels = _at(owner, sel), _at(found.rays.pixels(), sel)
+        n_in = torch.bincount(mine, minlength=k)
+        depths = torch.zeros(k, device=device).index_add_(0, mine, _at(found.depth, sel)) / n_in.clamp_min(1)
+        lo, hi = _bounds(mine, pixels, k, float("inf"))
         good = n_in > 0
         ids = torch.tensor(found.ids, dtype=torch.long, device=device)
         return HoughDetections(
