@@ -113,3 +113,72 @@ def free_space_terms(samples: SurfaceSamples, T_obj_from_cam: np.ndarray, view: 
     """
     idx, r = violations(samples, np.linalg.inv(T_obj_from_cam), view, margin)
     return _push_rows(samples.points[idx], T_obj_from_cam[:3, 2]), r  # column 2: the camera z axis
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """Where the depth shows something standing on the support plane, as a distance: ``distance`` (H x W
+    float32) pixels from each pixel to the nearest foreground pixel (measured, more than a margin above the
+    plane; 0 on it), ``gradient`` (2 x H x W: d/du, d/dv) and the intrinsics ``K``."""
+
+    distance: np.ndarray
+    gradient: np.ndarray
+    K: np.ndarray
+
+
+def silhouette_of(view: DepthView, plane_cam: np.ndarray, margin: float) -> Silhouette:
+    """The :class:`Silhouette` of a depth image with its support plane (n, d), camera frame, n up: the
+    foreground is the measured pixels more than ``margin`` (m) above the plane, opened by a 3 x 3 square
+    (single noisy table pixels are no foreground)."""
+    import cv2
+
+    from ycbvideo.geometry import pixel_rays
+
+    depth = np.asarray(view.depth, dtype=np.float64)
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    valid = np.isfinite(depth) & (depth > 0)
+    height = (pixel_rays(view.K, np.stack([u, v], axis=-1)) * np.where(valid, depth, 0.0)[..., None]) @ plane_cam[:3] + plane_cam[3]
+    fg = cv2.morphologyEx((valid & (height > margin)).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    distance = cv2.distanceTransform(1 - fg, cv2.DIST_L2, 5)
+    gv, gu = np.gradient(distance)
+    return Silhouette(distance, np.stack([gu, gv]).astype(np.float32), np.asarray(view.K, dtype=np.float64))
+
+
+def silhouette_terms(samples: SurfaceSamples, T_obj_from_cam: np.ndarray, silhouette: Silhouette,
+                     max_cos: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobian rows (M x 6) and residuals (M,) of the model's outline samples (normals within ``max_cos`` of
+    perpendicular to their view ray) that project off the observed foreground: the residual is their distance
+    to it in metres at their depth (``distance`` x z / fx), for a left increment of ``T_obj_from_cam`` (the
+    convention of :func:`free_space_terms`: a model point p lands at q = R^T (exp(-xi) p - t), so
+    dq/dv = -R^T and dq/dw = R^T [p]x)."""
+    R, t = T_obj_from_cam[:3, :3], T_obj_from_cam[:3, 3]
+    q = (samples.points - t) @ R  # R^T (p - t), camera frame
+    n = samples.normals @ R
+    z = q[:, 2]
+    outline = (z > 1e-3) & (np.abs(np.einsum("ij,ij->i", n, q)) < max_cos * np.linalg.norm(q, axis=1))
+    K = silhouette.K
+    h, w = silhouette.distance.shape
+    uv = project(K, q[outline])
+    iu, iv = np.rint(uv).astype(np.int64).T
+    inside = (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    idx = np.flatnonzero(outline)[inside]
+    iu, iv = iu[inside], iv[inside]
+    r_px = silhouette.distance[iv, iu].astype(np.float64)
+    off = r_px > 0
+    idx, iu, iv, r_px = idx[off], iu[off], iv[off], r_px[off]
+    if not len(idx):
+        return np.zeros((0, 6)), np.zeros(0)
+    qc, zc, p = q[idx], z[idx], samples.points[idx]
+    g = silhouette.gradient[:, iv, iu].T.astype(np.float64)  # M x 2, d distance / d(u, v)
+    du = np.stack([K[0, 0] / zc, K[0, 1] / zc, -(K[0, 0] * qc[:, 0] + K[0, 1] * qc[:, 1]) / zc ** 2], axis=1)
+    dv = np.stack([np.zeros_like(zc), K[1, 1] / zc, -K[1, 1] * qc[:, 1] / zc ** 2], axis=1)
+    # r = distance(u, v) z / fx: d r / d q = (z / fx) (g_u du/dq + g_v dv/dq) + (distance / fx) e_z
+    dr_dq = (zc / K[0, 0])[:, None] * (g[:, :1] * du + g[:, 1:] * dv)
+    dr_dq[:, 2] += r_px / K[0, 0]
+    skew = np.zeros((len(p), 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -p[:, 2], p[:, 1], -p[:, 0]
+    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = p[:, 2], -p[:, 1], p[:, 0]
+    dq_dw = np.einsum("ji,mjk->mik", R, skew)  # R^T [p]x
+    J = np.concatenate([-dr_dq @ R.T, np.einsum("mi,mik->mk", dr_dq, dq_dw)], axis=1)
+    return J, r_px * zc / K[0, 0]

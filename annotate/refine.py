@@ -39,7 +39,8 @@ from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
 from .association import associate
-from .free_space import DepthView, SurfaceSamples, free_space_terms, resting_above, support_terms, surface_samples, violations
+from .free_space import (DepthView, Silhouette, SurfaceSamples, free_space_terms, resting_above, silhouette_of, silhouette_terms,
+                         support_terms, surface_samples, violations)
 from .gauss_newton import Loss, increment_pose, normal_equations, robust_weights, sdf_jacobian, solve_damped
 from .plane import fit_support_plane, plane_distance
 
@@ -85,6 +86,14 @@ class RefineConfig:
         support_weight: weight of a model surface sample beneath the support plane (0: the plane does
             not hold the objects up).
         support_margin: a sample is beneath the plane when more than this (m) below it.
+        silhouette_weight: weight of a model outline sample that projects off the observed foreground (the
+            pixels more than ``silhouette_margin`` above the support plane), pulled onto it by its distance
+            (:func:`annotate.free_space.silhouette_terms`; 0: not used; needs the plane). Off by default: on a
+            ray-cast 8 mm bar it lowered the mean ADD-S from 1.8 to 1.6 mm (weight 1, starts 2.5 cm / 15 deg off),
+            but a simulated scissors proxy barely above the foreground margin had its outline pulled onto its
+            neighbours and ended unsupported (weights 0.3 and 1). Thin objects get their outline from the global
+            stage's plane silhouette (:mod:`annotate.search`) instead.
+        silhouette_margin: foreground pixels stand more than this (m) above the support plane.
     """
 
     candidate_distance: float = 0.035
@@ -113,6 +122,8 @@ class RefineConfig:
     free_space_spacing: float = 0.003
     support_weight: float = 1.0
     support_margin: float = 0.002
+    silhouette_weight: float = 0.0
+    silhouette_margin: float = 0.004
 
 
 @dataclass
@@ -167,7 +178,9 @@ def refine_poses(
         raise BadInputError("RefineConfig", "inlier_schedule and start_offsets must not be empty")
     T_obj = [inverse(np.asarray(poses[n], dtype=np.float64)) for n in names]  # T_obj_from_cam
     grid_list = [grids[n] for n in names]
-    space = [_Space.build(g, T, view, plane_cam, config) for g, T in zip(grid_list, T_obj)]
+    silhouette = (silhouette_of(view, plane_cam, config.silhouette_margin)
+                  if view is not None and plane_cam is not None and config.silhouette_weight > 0 else None)
+    space = [_Space.build(g, T, view, plane_cam, silhouette, config) for g, T in zip(grid_list, T_obj)]
     candidates = [pts[associate(pts, [g], [T], config.candidate_distance)[0].index] for g, T in zip(grid_list, T_obj)]
     targets = [_Target(g, c, T, sp) for g, c, T, sp in zip(grid_list, candidates, T_obj, space)]  # T_obj: the manual poses
     iterations = [0] * len(names)
@@ -195,23 +208,24 @@ def refine_poses(
 
 @dataclass(frozen=True)
 class _Space:
-    """One object's free-space and support constraints (either may be off)."""
+    """One object's free-space, support and silhouette constraints (any may be off)."""
 
     samples: SurfaceSamples | None
     view: DepthView | None
     plane: np.ndarray | None
+    silhouette: Silhouette | None = None
 
     @staticmethod
     def build(grid: SdfGrid, T_obj_from_cam: np.ndarray, view: DepthView | None, plane: np.ndarray | None,
-              config: RefineConfig) -> "_Space":
+              silhouette: Silhouette | None, config: RefineConfig) -> "_Space":
         view = view if config.free_space_weight > 0 else None
         plane = plane if config.support_weight > 0 else None
-        if view is None and plane is None:
+        if view is None and plane is None and silhouette is None:
             return _Space(None, None, None)
         samples = surface_samples(grid, config.free_space_spacing)
         if plane is not None and not resting_above(samples, T_obj_from_cam, plane):
             plane = None
-        return _Space(samples, view, plane)
+        return _Space(samples, view, plane, silhouette)
 
     def terms(self, T_obj_from_cam: np.ndarray, weak: "WeakDirections", scale: float, config: RefineConfig):
         """(H, b) of the constraints at the pose (zeros where none apply)."""
@@ -226,6 +240,11 @@ class _Space:
             if len(r):
                 Hs, bs = normal_equations(J, r, config.support_weight * robust_weights(r, scale, "huber"))
                 H, b = H + Hs, b + bs
+        if self.silhouette is not None:
+            J, r = silhouette_terms(self.samples, T_obj_from_cam, self.silhouette)
+            if len(r):
+                Ho, bo = normal_equations(J, r, config.silhouette_weight * robust_weights(r, scale, "huber"))
+                H, b = H + Ho, b + bo
         return H, b
 
     def violations(self, T_obj_from_cam: np.ndarray, config: RefineConfig) -> int:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from annotate.free_space import DepthView, free_space_terms, resting_above, support_terms, surface_samples, violations
+from annotate.free_space import (DepthView, Silhouette, free_space_terms, resting_above, silhouette_of, silhouette_terms,
+                                 support_terms, surface_samples, violations)
 from annotate.gauss_newton import increment_pose
 from annotate.truth import surface_distances, surface_scene
 from ycbvideo.eval.metrics import add_distance as add_errors
@@ -98,3 +99,42 @@ def test_surface_adds_is_zero_for_a_spin_of_a_cylinder_that_add_penalises():
     assert surface_distances(spin, T_gt, points, scene)[0] < 2e-4
     d = surface_distances(shifted, T_gt, points, scene)[0]
     assert 0.0005 < d < 0.003  # a 3 mm slide: the side points move off the surface, the caps stay on
+
+
+def test_silhouette_rows_match_finite_differences_and_measure_the_foreground(box):
+    """A smooth distance field (pixels from a point) stands in for the foreground's distance: the rows are the
+    derivative of its value at each outline sample's projection, in metres at the sample's depth."""
+    _, S = box
+    h, w = 240, 320
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    field = np.hypot(u - 100.0, v - 80.0).astype(np.float32)  # off the object everywhere but one pixel
+    gv, gu = np.gradient(field)
+    sil = Silhouette(field, np.stack([gu, gv]).astype(np.float32), K)
+    T_cam = make_pose(axis_angle_to_matrix([0.4, -0.3, 0.2]), [0.01, 0.02, 0.6])
+    T = inverse(T_cam)  # T_obj_from_cam, the unknown
+    J, r = silhouette_terms(S, T, sil)
+    assert len(r) > 20 and np.all(r > 0)
+
+    def residuals(T_obj: np.ndarray) -> np.ndarray:
+        q = (S.points - T_obj[:3, 3]) @ T_obj[:3, :3]
+        n = S.normals @ T_obj[:3, :3]
+        keep = np.abs(np.einsum("ij,ij->i", n, q)) < 0.3 * np.linalg.norm(q, axis=1)
+        qk = q[keep]
+        uu, vv = K[0, 0] * qk[:, 0] / qk[:, 2] + K[0, 2], K[1, 1] * qk[:, 1] / qk[:, 2] + K[1, 2]
+        return np.hypot(uu - 100.0, vv - 80.0) * qk[:, 2] / K[0, 0], keep
+
+    r0, keep = residuals(T)
+    np.testing.assert_allclose(np.sort(r), np.sort(r0), atol=2.5 * 0.6 / K[0, 0])  # rounded to pixels
+    eps = 1e-6
+    for k in range(6):  # the same samples (the outline set does not change for so small a step)
+        xi = np.zeros(6)
+        xi[k] = eps
+        rk = residuals(increment_pose(xi) @ T)[0]
+        numeric = (rk - r0) / eps
+        np.testing.assert_allclose(np.sort(J[:, k]), np.sort(numeric), atol=0.02 * np.abs(numeric).max() + 1e-4)  # gradients at whole pixels
+    # the foreground of a depth image: a box standing 25 cm in front of a wall (the plane)
+    depth = np.zeros((h, w), dtype=np.float32)
+    depth[60:180, 120:200] = 0.55  # the box's front, 5 cm above a table far behind: all foreground
+    plane = np.array([0.0, 0.0, -1.0, 0.8])  # a wall 0.8 m away facing the camera stands in for the table
+    sil = silhouette_of(DepthView(depth, K), plane, 0.004)
+    assert sil.distance[100, 150] == 0 and sil.distance[100, 100] == pytest.approx(20, abs=1)
