@@ -64,7 +64,7 @@ class RecordingConfig:
             they are all 0) or "bag" (the time each message was recorded).
         factor_depth: depth PNG units per metre written (10000: YCB-Video's 0.1 mm; 1000: mm, which
             keeps depth beyond 6.55 m).
-        camera: a camera file (any format ycbvideo.geometry.camera.load_camera reads) for the colour camera,
+        camera: a camera file (any format ycbvideo.formats.camera_files.load_camera reads) for the colour camera,
             instead of the recording's camera_info.
         extrinsic: a JSON file with ``T_color_from_depth`` (4x4, metres), instead of the recording's.
         depth_aligned: the depth is already in the colour camera (same pixels): written as it is.

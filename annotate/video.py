@@ -3,7 +3,7 @@
 ``FFFFFF-color.png`` and ``FFFFFF-depth.png`` per frame (16-bit depth, metres x factor_depth). The camera
 is read once, here, into one :class:`~ycbvideo.geometry.camera.Camera` that every stage gets: its
 intrinsics and image size from, in order, an explicit camera file (any format
-:func:`ycbvideo.geometry.camera.load_camera` reads), ``camera.json`` in the folder, the first frame's
+:func:`ycbvideo.formats.camera_files.load_camera` reads), ``camera.json`` in the folder, the first frame's
 ``-meta.mat`` (with the first colour image's size); its ``factor_depth`` (PNG units per metre) from, in
 order, the explicit factor (``--depth-scale``), the explicit camera file's ``factor_depth`` /
 ``depth_scale``, ``camera.json`` in the folder, the first meta, 10000 (YCB-Video's 0.1 mm). Where the
