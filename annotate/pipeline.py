@@ -8,7 +8,9 @@ Stages, each with its own folder under ``OUT/stages/``:
 2. ``2_sdf``: the objects' signed distance grids (cached, one per model: instances share it);
 3. ``3_refine``: SDF refinement of each pose in the init frame's depth, and the support plane ->
    ``refine.json``; a refinement without support (too few inliers, a rendered silhouette that the depth
-   does not show, or a large jump without strong support: :mod:`annotate.support`) keeps the manual pose;
+   does not show, or a large jump without strong support: :mod:`annotate.support`) does not move the
+   object; such objects, and those only weakly supported, are searched around their start (the global
+   stage, :mod:`annotate.capture`), and take the best supported capture; otherwise they keep the manual pose;
 4. ``4_track``: the camera tracked through the depth video with the objects fixed, forward from the
    init frame to the last and backward from it to the first -> one JSON per frame;
 5. ``5_global``: camera poses of the key frames (every k-th, the last and the init frame) and the
@@ -19,8 +21,9 @@ Stages, each with its own folder under ``OUT/stages/``:
 7. the annotated video ``OUT/data/NNNN/`` (label, instance, box, meta, colour, depth for every frame) and
    each frame's support per object (``stages/7_support/FFFFFF.json``);
 8. ``OUT/report/``: per-frame residual and inlier plots, overlays, the frames with a poor fit, the support
-   of every object per stage, the flagged objects and, for a simulated video with its ground truth, the
-   errors after each stage.
+   of every object per stage, the flagged objects (those whose final poses the frames do not support:
+   :func:`annotate.report.flag_objects`) and, for a simulated video with its ground truth, the errors
+   after each stage.
 
 Objects are instances, keyed "name" / "name#k" (:func:`ycbvideo.formats.frame.instance_key`), of the models
 folder's object set (any names; the YCB-Video classes are one set among others). World frame: the init
@@ -69,7 +72,7 @@ class AnnotateConfig:
         models: the object models folder (its object set: objects.json, models_info.json or the folders).
         out: output root (stages/, data/NNNN/, report/).
         init: init.json with the init frame's poses.
-        camera: camera file (any format ycbvideo.geometry.camera.load_camera reads); default camera.json beside
+        camera: camera file (any format ycbvideo.formats.camera_files.load_camera reads); default camera.json beside
             the frames or the first meta.mat. Its factor_depth / depth_scale is honoured.
         depth_scale: depth PNG units per metre, overriding every file (None: from the files).
         sdf_voxel: SDF grid spacing (m).
