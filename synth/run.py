@@ -195,12 +195,62 @@ def _init_worker(models_dir: str, cfg: SynthConfig, tether: Tether) -> None:
         _WORKER["error"] = e
 
 
-def _make_in_worker(index: int) -> int:
-    """Pool task: make and write frame ``index`` with this worker's renderer; returns ``index``."""
+def make_and_write(renderer: SceneRenderer, cfg: SynthConfig, indices: list[int]) -> list[int]:
+    """Make frames ``indices`` in turn, each written by a writer thread while the next one is made (PNG
+    encoding and file writes release the GIL, so the writing hides behind the sampling and rendering);
+    returns ``indices`` once every frame is written. At most one frame waits to be written: a frame's
+    write finishes before the one after it is handed over. An error (making or writing a frame) is raised
+    with the frame's index as its ``frame_index`` attribute, after the write in progress has finished."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1, thread_name_prefix="synth-writer") as writer:
+        pending = None  # (index, future) of the frame being written
+        try:
+            for index in indices:
+                try:
+                    frame = renderer.make_frame(frame_seed(cfg.seed, index))
+                except Exception as e:
+                    e.frame_index = index
+                    raise
+                if pending is not None:
+                    _written(*pending)
+                pending = index, writer.submit(write_one, cfg, index, frame)
+            if pending is not None:
+                _written(*pending)
+                pending = None
+        finally:
+            if pending is not None:  # an error above: let the frame in writing finish (or fail) quietly
+                pending[1].exception()
+    return list(indices)
+
+
+def _written(index: int, future) -> None:
+    """Wait for frame ``index``'s write (``future``); its error carries ``frame_index``."""
+    try:
+        future.result()
+    except Exception as e:
+        e.frame_index = index
+        raise
+
+
+def _span(chunk: list[int]) -> str:
+    """' 7' for one frame, 's 4-7' for a run of them (what a message names)."""
+    return f" {chunk[0]}" if len(chunk) == 1 else f"s {chunk[0]}-{chunk[-1]}"
+
+
+def _make_in_worker(indices: list[int]) -> list[int]:
+    """Pool task: make and write frames ``indices`` with this worker's renderer (make_and_write)."""
     if "error" in _WORKER:
+        _WORKER["error"].frame_index = indices[0]
         raise _WORKER["error"]
-    make_one(_WORKER["renderer"], _WORKER["cfg"], index)
-    return index
+    return make_and_write(_WORKER["renderer"], _WORKER["cfg"], indices)
+
+
+def _chunks(todo: list[int], workers: int, most: int = 4) -> list[list[int]]:
+    """``todo`` in runs of consecutive tasks for the pool: up to ``most`` frames each (the writer thread
+    overlaps all but a run's last write), fewer where the frames would not keep every worker busy."""
+    size = max(1, min(most, len(todo) // (2 * workers)))
+    return [todo[a: a + size] for a in range(0, len(todo), size)]
 
 
 def _in_frame(e: BaseException, out: str, index: int) -> BaseException:
@@ -218,7 +268,8 @@ def _in_frame(e: BaseException, out: str, index: int) -> BaseException:
 
 def _run_pool(cfg: SynthConfig, todo: list[int], models_dir: Path, progress: bool) -> list[int]:
     """Make frames ``todo`` in ``cfg.workers`` spawned processes, each with one renderer (opened by the
-    pool's initializer); at most two frames per worker are queued at a time. The first failure stops the
+    pool's initializer) and a writer thread per task (runs of up to 4 frames: ``_chunks``); at most two
+    runs per worker are queued at a time. The first failure stops the
     run and is raised here as its own class; a worker that dies (killed, out of memory) is a ResourceError."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -226,7 +277,7 @@ def _run_pool(cfg: SynthConfig, todo: list[int], models_dir: Path, progress: boo
     from ycbvideo.progress import progress_bar
 
     n_workers = min(cfg.workers, len(todo))
-    queue = list(reversed(todo))
+    queue = list(reversed(_chunks(todo, n_workers)))
     made: list[int] = []
     ctx = mp.get_context("spawn")  # never fork a process that may hold an EGL context
     with progress_bar(total=len(todo), desc="synth", unit="frame", disable=not progress, smoothing=0.05) as bar, \
@@ -236,20 +287,20 @@ def _run_pool(cfg: SynthConfig, todo: list[int], models_dir: Path, progress: boo
         try:
             while queue or in_flight:
                 while queue and len(in_flight) < 2 * n_workers:
-                    index = queue.pop()
-                    in_flight[pool.submit(_make_in_worker, index)] = index
+                    chunk = queue.pop()
+                    in_flight[pool.submit(_make_in_worker, chunk)] = chunk
                 finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for f in finished:
-                    index = in_flight.pop(f)
+                    chunk = in_flight.pop(f)
                     try:
-                        made.append(f.result())
+                        made.extend(f.result())
                     except BrokenProcessPool:
                         raise ResourceError(
-                            f"{cfg.out}: a synth worker died while making frame {index} (killed, or out of memory); "
+                            f"{cfg.out}: a synth worker died while making frame{_span(chunk)} (killed, or out of memory); "
                             "rerun the same command to make the missing frames") from None
                     except Exception as e:
-                        raise _in_frame(e, cfg.out, index) from None
-                    bar.update(1)
+                        raise _in_frame(e, cfg.out, getattr(e, "frame_index", chunk[0])) from None
+                    bar.update(len(chunk))
         finally:
             for f in in_flight:
                 f.cancel()

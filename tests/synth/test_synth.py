@@ -249,3 +249,51 @@ def test_distractors_from_another_object_set(tmp_path, primitive_models, small_c
         run_synth(SynthConfig(n=1, out=str(tmp_path / "o"), frame=FrameConfig(load_camera(small_camera), distractor_models=str(clash)),
                               models=str(primitive_models), workers=1), progress=False)
     assert not (tmp_path / "o" / "synth_config.json").exists() and not (tmp_path / "o" / "data_syn").exists()
+
+
+def _same_frame_files(a_prefix: str, b_prefix: str) -> None:
+    """The frame files of two prefixes agree: images and boxes byte for byte, meta.mat field by field (its
+    header holds a creation time)."""
+    from scipy.io import loadmat
+
+    for s in ("color.png", "depth.png", "label.png", "box.txt"):
+        assert open(f"{a_prefix}-{s}", "rb").read() == open(f"{b_prefix}-{s}", "rb").read(), s
+    a, b = loadmat(f"{a_prefix}-meta.mat"), loadmat(f"{b_prefix}-meta.mat")
+    assert sorted(k for k in a if not k.startswith("__")) == sorted(k for k in b if not k.startswith("__"))
+    for k in a:
+        if not k.startswith("__"):
+            np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_writer_thread_writes_the_frames_the_pool_wrote(synth_set, tmp_path):
+    """make_and_write (a writer thread writes each frame while the next is made) writes, for frames 1, 2, 4
+    in one task, the files the pool's workers wrote one frame per task; a frame that fails names its index
+    (frame_index) after the frame before it was written whole."""
+    from synth.compose import SceneRenderer
+    from synth.run import cache_dir, make_and_write
+
+    out = tmp_path / "w"
+    (out / "data_syn").mkdir(parents=True)
+    cfg = SynthConfig(n=N, out=str(out), frame=synth_set.frame, models=synth_set.models, seed=7, workers=1)
+    renderer = SceneRenderer(ModelSet.load(synth_set.models), synth_set.frame, cache_dir=str(cache_dir(synth_set.out)))
+    try:
+        assert make_and_write(renderer, cfg, [1, 2, 4]) == [1, 2, 4]
+        for i in (1, 2, 4):
+            _same_frame_files(f"{out}/data_syn/{i:06d}", f"{synth_set.out}/data_syn/{i:06d}")
+        assert sorted(done_indices(out)) == [1, 2, 4]
+
+        class FailsOnSeed:
+            """The renderer, refusing frame 5's seed."""
+
+            def make_frame(self, seed):
+                if seed == frame_seed(7, 5):
+                    raise ResourceError("no frame 5")
+                return renderer.make_frame(seed)
+
+        with pytest.raises(ResourceError, match="no frame 5") as err:
+            make_and_write(FailsOnSeed(), cfg, [3, 5, 0])
+        assert err.value.frame_index == 5
+        _same_frame_files(f"{out}/data_syn/000003", f"{synth_set.out}/data_syn/000003")
+        assert sorted(done_indices(out)) == [1, 2, 3, 4]  # 0 never started
+    finally:
+        renderer.close()
