@@ -284,71 +284,136 @@ def export_bop_unlocked(
     index = DatasetIndex(ycbv_root)
     out = Path(out)
     keys = list(index.keys(syn=False) if keys is None else keys)
-    if models is None:
-        if not index.models_dir.is_dir():
-            raise MissingFileError(index.models_dir, "BOP masks and visib_fract need the object meshes (models/)")
-        models = ModelSet.load(index.models_dir, objects=index.objects)
-    geometry = model_set_geometry(models)
-    offsets = bbox_centres(geometry)
-    by_scene: dict[int, list[tuple[int, str]]] = {}
-    for k in keys:
-        scene, im = bop_scene_image(k)
-        by_scene.setdefault(scene, []).append((im, k))
+    models = _export_model_set(index, models)
+    offsets = bbox_centres(model_set_geometry(models))
+    by_scene = _images_by_scene(keys)
     split_dir = out / split
-    all_gt: dict[int, dict] = {}
-    all_info: dict[int, dict] = {}
-    n_inst, first = 0, None
     render_models, hulls = _render_models(models)
     vertices = {m.name: np.asarray(m.mesh.vertices) for m in render_models}
+    written = _SplitRecords()
     with Renderer(render_models) as renderer:
+        ctx = _FrameExport(index, renderer, vertices, offsets, frame, delta, models.root)
         for scene, scene_keys in sorted(by_scene.items()):
-            sdir = split_dir / f"{scene:06d}"
-            _remove_stale_images(sdir, {im for im, _ in scene_keys})
-            cams, gts, infos = {}, {}, {}
-            for im_id, k in sorted(scene_keys):
-                fr = index.read(k, vertmap=False)
-                first = first or fr
-                for o in fr.objects:
-                    if o.name not in vertices:
-                        raise BadInputError(f"{index.prefix(k)}-meta.mat", f"{o.name} has no model in {models.root}: "
-                                                                             "BOP masks and visib_fract are rendered from it")
-                prefix = index.prefix(k)
-                _copy_rgb(Path(f"{prefix}-color.png"), sdir / "rgb" / f"{im_id:06d}.png", fr)
-                if fr.depth is not None:
-                    copy_atomic(f"{prefix}-depth.png", sdir / "depth" / f"{im_id:06d}.png")
-                cams[str(im_id)] = camera_entry(fr)
-                gts[str(im_id)] = [gt_entry(pose_to_bop(o.T_cam_from_obj, offsets[o.class_id]) if frame == "bop"
-                                            else o.T_cam_from_obj, o.class_id) for o in fr.objects]
-                computed = gt_infos(renderer, fr.K, fr.width, fr.height, [(o.name, o.T_cam_from_obj) for o in fr.objects],
-                                    vertices, fr.depth, delta)
-                for gt_id, info in enumerate(computed):
-                    _write_mask(sdir / "mask" / f"{im_id:06d}_{gt_id:06d}.png", info.mask)
-                    _write_mask(sdir / "mask_visib" / f"{im_id:06d}_{gt_id:06d}.png", info.mask_visib)
-                infos[str(im_id)] = [i.entry for i in computed]
-                n_inst += len(fr.objects)
-            _json_dump(sdir / "scene_camera.json", cams)
-            _json_dump(sdir / "scene_gt.json", gts)
-            _json_dump(sdir / "scene_gt_info.json", infos)
-            all_gt[scene], all_info[scene] = gts, infos
+            _export_scene(ctx, split_dir / f"{scene:06d}", scene, scene_keys, written)
     if export_models:
         write_models_folder(models, out / "models", frame, objects=index.objects)
-    if first is not None:
-        _json_dump(out / "camera.json", camera_json(first))
-    n_targets = 0
-    if targets if targets is not None else split.startswith("test"):
-        found = test_targets(all_gt, all_info)
-        _json_dump(out / TARGETS_FILE, found)
-        n_targets = len(found)
+    if written.first is not None:
+        _json_dump(out / "camera.json", camera_json(written.first))
+    n_targets = _write_targets(out, written, targets if targets is not None else split.startswith("test"))
     _update_meta(out, split, {
         "model_frame": frame, "units": "mm", "delta_mm": delta * MM, "source": str(index.root.resolve()),
         "frame_offsets_mm": {str(i): [float(v) * MM for v in c] for i, c in offsets.items()},
-        "split": {"images": len(keys), "instances": n_inst, "scenes": sorted(by_scene)},
+        "split": {"images": len(keys), "instances": written.n_instances, "scenes": sorted(by_scene)},
         "objects": "models/objects.json",
         "masks_from_points_hull": hulls,
         "about": "model_frame 'ycbv': poses and models in the model files' frame (YCB-Video points.xyz); 'bop': "
                  "re-centred on each model's bounding box (p_bop = p_ycbv - offset), as BOP's YCB-V",
     })
-    return BopExportResult(split_dir, len(keys), n_inst, frame, n_targets, hulls)
+    return BopExportResult(split_dir, len(keys), written.n_instances, frame, n_targets, hulls)
+
+
+def _export_model_set(index: DatasetIndex, models: ModelSet | None) -> ModelSet:
+    """``models``, or the root's ``models/`` (with its object set) where None.
+
+    Raises:
+        MissingFileError when the root has no models/ folder."""
+    if models is not None:
+        return models
+    if not index.models_dir.is_dir():
+        raise MissingFileError(index.models_dir, "BOP masks and visib_fract need the object meshes (models/)")
+    return ModelSet.load(index.models_dir, objects=index.objects)
+
+
+def _images_by_scene(keys: Iterable[str]) -> dict[int, list[tuple[int, str]]]:
+    """Frame keys grouped by BOP scene id: scene -> [(image id, key)] in the keys' order."""
+    by_scene: dict[int, list[tuple[int, str]]] = {}
+    for k in keys:
+        scene, im = bop_scene_image(k)
+        by_scene.setdefault(scene, []).append((im, k))
+    return by_scene
+
+
+@dataclass(frozen=True)
+class _FrameExport:
+    """What exporting one frame needs: the source root, the mask renderer, the render models' vertices (m,
+    model frame) by name, the per-class bbox centres (m) for ``frame="bop"``, the model frame, the visibility
+    tolerance (m) and the models folder (for error messages)."""
+
+    index: DatasetIndex
+    renderer: Any
+    vertices: dict[str, np.ndarray]
+    offsets: dict[int, np.ndarray]
+    frame: str
+    delta: float
+    models_root: Path
+
+
+@dataclass
+class _SplitRecords:
+    """The split's records gathered scene by scene: scene -> scene_gt / scene_gt_info contents, the instance
+    count and the first frame read (for camera.json)."""
+
+    gt: dict[int, dict] = field(default_factory=dict)
+    info: dict[int, dict] = field(default_factory=dict)
+    n_instances: int = 0
+    first: Frame | None = None
+
+
+def _export_scene(ctx: _FrameExport, sdir: Path, scene: int, scene_keys: list[tuple[int, str]],
+                  written: _SplitRecords) -> None:
+    """One scene folder: its images (stale ones removed), masks and the three scene JSON files; adds its
+    records to ``written``."""
+    _remove_stale_images(sdir, {im for im, _ in scene_keys})
+    cams, gts, infos = {}, {}, {}
+    for im_id, k in sorted(scene_keys):
+        fr = _export_image(ctx, sdir, im_id, k)
+        written.first = written.first or fr
+        cams[str(im_id)], gts[str(im_id)], infos[str(im_id)] = _image_records(ctx, sdir, im_id, fr)
+        written.n_instances += len(fr.objects)
+    _json_dump(sdir / "scene_camera.json", cams)
+    _json_dump(sdir / "scene_gt.json", gts)
+    _json_dump(sdir / "scene_gt_info.json", infos)
+    written.gt[scene], written.info[scene] = gts, infos
+
+
+def _export_image(ctx: _FrameExport, sdir: Path, im_id: int, key: str) -> Frame:
+    """Frame ``key`` read, checked to have every object's model, and its rgb/ (and depth/) image copied;
+    returns the frame.
+
+    Raises:
+        BadInputError when an annotated object has no model."""
+    fr = ctx.index.read(key, vertmap=False)
+    for o in fr.objects:
+        if o.name not in ctx.vertices:
+            raise BadInputError(f"{ctx.index.prefix(key)}-meta.mat", f"{o.name} has no model in {ctx.models_root}: "
+                                                                   "BOP masks and visib_fract are rendered from it")
+    prefix = ctx.index.prefix(key)
+    _copy_rgb(Path(f"{prefix}-color.png"), sdir / "rgb" / f"{im_id:06d}.png", fr)
+    if fr.depth is not None:
+        copy_atomic(f"{prefix}-depth.png", sdir / "depth" / f"{im_id:06d}.png")
+    return fr
+
+
+def _image_records(ctx: _FrameExport, sdir: Path, im_id: int, fr: Frame) -> tuple[dict, list[dict], list[dict]]:
+    """One image's scene_camera entry, scene_gt entries (poses in ``ctx.frame``) and scene_gt_info entries;
+    writes its mask/ and mask_visib/ images."""
+    gts = [gt_entry(pose_to_bop(o.T_cam_from_obj, ctx.offsets[o.class_id]) if ctx.frame == "bop"
+                    else o.T_cam_from_obj, o.class_id) for o in fr.objects]
+    computed = gt_infos(ctx.renderer, fr.K, fr.width, fr.height, [(o.name, o.T_cam_from_obj) for o in fr.objects],
+                        ctx.vertices, fr.depth, ctx.delta)
+    for gt_id, info in enumerate(computed):
+        _write_mask(sdir / "mask" / f"{im_id:06d}_{gt_id:06d}.png", info.mask)
+        _write_mask(sdir / "mask_visib" / f"{im_id:06d}_{gt_id:06d}.png", info.mask_visib)
+    return camera_entry(fr), gts, [i.entry for i in computed]
+
+
+def _write_targets(out: Path, written: _SplitRecords, write: bool) -> int:
+    """``OUT/test_targets_bop19.json`` from the split's records where ``write``; returns the targets written."""
+    if not write:
+        return 0
+    found = test_targets(written.gt, written.info)
+    _json_dump(out / TARGETS_FILE, found)
+    return len(found)
 
 
 def _render_models(models: ModelSet) -> tuple[ModelSet, list[str]]:
