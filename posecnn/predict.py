@@ -219,7 +219,7 @@ def predict_dataset(model: PoseCNN, index: FrameIndex, keys: list[str], config: 
     if progress:
         from ycbvideo.progress import progress_bar
 
-        steps = progress_bar(steps, unit="batch")
+        steps = progress_bar(steps, desc="predict: network + ICP" if cfg.refine == "icp" else "predict: network", unit="batch")
     for s in steps:
         batch = keys[s: s + cfg.batch_size]
         frames = [index.read(k, vertmap=False) for k in batch]

@@ -194,7 +194,7 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | st
     if progress and ddp.main:
         from ycbvideo.progress import progress_bar
 
-        bar = progress_bar(total=end - start.step, initial=0, unit="step")
+        bar = progress_bar(total=end - start.step, initial=0, desc="train", unit="step")
     for batch in batches:
         done = _train_step(run, batch, step)
         step += 1
