@@ -1,6 +1,7 @@
 """Benchmark `ycbv synth`: end to end against the one-pass render bound and the old two-pass bound, in one run.
 
   python benchmarks/synth.py [--frames 200] [--e2e-frames 400] [--workers 2] [--memory-frames 2000]
+  python benchmarks/synth.py --baseline-root DIR [--rounds 2] [--e2e-frames 400]   (DIR: git worktree add DIR REV)
 
 All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 distractors on a table.
 
@@ -126,6 +127,38 @@ def end_to_end(models_dir: str, n: int, workers: int, out: str) -> tuple[float, 
     return (n - 1) / (t1 - first.get("t", t0)), n / (t1 - t0)
 
 
+def end_to_end_in(root: str | None, models_dir: str, n: int, workers: int, out: str) -> tuple[float, float]:
+    """``end_to_end`` in a fresh interpreter with the checkout ``root`` first on its path (None: this tree),
+    so that a baseline revision's synth/ and ycbvideo/ make the frames."""
+    import json
+    import subprocess
+
+    tree = root or str(Path(__file__).resolve().parents[1])
+    code = (f"import sys; sys.path.insert(0, {tree!r}); import json, runpy; "
+            f"m = runpy.run_path({str(Path(__file__).resolve())!r}, run_name='bench'); "
+            f"print(json.dumps(m['end_to_end']({models_dir!r}, {n}, {workers}, {out!r})))")
+    res = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd="/")
+    return tuple(json.loads(res.stdout.strip().splitlines()[-1]))
+
+
+def same_frames(a: str, b: str) -> tuple[int, list[str]]:
+    """(frames compared, the files that differ) between two synth outputs: PNGs and boxes byte for byte,
+    meta.mat field by field (its header holds a creation time)."""
+    import numpy as np
+    from scipy.io import loadmat
+
+    differ, keys = [], sorted(p.name[:6] for p in (Path(a) / "data_syn").glob("*-meta.mat"))
+    for k in keys:
+        pa, pb = Path(a) / "data_syn" / k, Path(b) / "data_syn" / k
+        for s in ("color.png", "depth.png", "label.png", "box.txt"):
+            if Path(f"{pa}-{s}").read_bytes() != Path(f"{pb}-{s}").read_bytes():
+                differ.append(f"{k}-{s}")
+        ma, mb = loadmat(f"{pa}-meta.mat"), loadmat(f"{pb}-meta.mat")
+        if any(not np.array_equal(ma[f], mb.get(f)) for f in ma if not f.startswith("__")):
+            differ.append(f"{k}-meta.mat")
+    return len(keys), differ
+
+
 def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
     """CPU seconds per frame of each stage and RSS (MB) every 100 frames, over ``n`` frames made and written."""
     import numpy as np
@@ -166,6 +199,10 @@ def main() -> None:
     ap.add_argument("--e2e-frames", type=int, default=400, help="frames made end to end")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--memory-frames", type=int, default=2000, help="frames of the one-process run (0: skip)")
+    ap.add_argument("--baseline-root", default=None,
+                    help="a checkout of the previous revision (git worktree add DIR REV): only the end-to-end run, "
+                         "this tree and DIR in turns (--rounds each), and their frames compared")
+    ap.add_argument("--rounds", type=int, default=2, help="end-to-end runs of each tree with --baseline-root")
     args = ap.parse_args()
     from synth.compose import warm_caches
     from ycbvideo.models.model_set import ModelSet
@@ -177,6 +214,20 @@ def main() -> None:
         warm_caches(ModelSet.load(models_dir), _frame_config("phong"), cache)
         print(f"workers {args.workers}, 640x480, 5-8 proxy objects, up to 5 distractors, a table; cores {os.cpu_count()}, "
               f"load average at start {os.getloadavg()[0]:.1f}")
+        if args.baseline_root:
+            rates: dict[str, list] = {"now": [], "baseline": []}
+            for r in range(args.rounds):
+                for name, root in (("now", None), ("baseline", args.baseline_root)):
+                    out = str(Path(tmp) / f"{name}{r}")
+                    rates[name].append(end_to_end_in(root, models_dir, args.e2e_frames, args.workers, out))
+            for name in rates:
+                steady = [x[0] for x in rates[name]]
+                print(f"end to end, {name:8s} steady {', '.join(f'{x:.2f}' for x in steady)} frames/s "
+                      f"({args.e2e_frames} frames each)")
+            n, differ = same_frames(str(Path(tmp) / "now0"), str(Path(tmp) / "baseline0"))
+            print(f"frames compared with the baseline's: {n}, files that differ: {len(differ)} {differ[:5]}")
+            print(f"load average at the end {os.getloadavg()[0]:.1f}")
+            return
         one, one_alone = bound_fps(models_dir, cache, args.frames, args.workers, "phong")
         two, two_alone = bound_fps(models_dir, cache, args.frames, args.workers, "pbr")
         print(f"one-pass render bound (phong)   {one:6.2f} frames/s   ({args.frames} scenes; the renderer calls alone "

@@ -69,6 +69,14 @@ class CollisionShape:
         return np.vstack([pts, self.trimesh.convex_hull.vertices])
 
     @cached_property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(3,), (3,) the vertices' least and largest corner (shape frame, m), widened by two grid voxels:
+        a point beyond it lies outside the mesh, and so do the voxel centres around it (both signed
+        distances, the grid's and the exact one, are positive there)."""
+        pad = 2.0 * self.voxel_size
+        return self.vertices.min(axis=0) - pad, self.vertices.max(axis=0) + pad
+
+    @cached_property
     def radius(self) -> float:
         """Largest distance of a vertex from the shape origin (m)."""
         return float(np.linalg.norm(self.vertices, axis=1).max())
@@ -126,17 +134,28 @@ class CollisionShape:
 
 
 def penetration(
-    a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray, dense: bool = False
+    a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray, dense: bool = False,
+    limit: float | None = None,
 ) -> float:
     """Deepest interpenetration (m, >= 0) between two posed shapes: how far a surface sample of one lies
     inside the other, both ways. Fast: the signed distance grids; ``dense``: eight times the samples and
-    exact signed distances. 0 where they do not overlap."""
+    exact signed distances. 0 where they do not overlap. With ``limit``, the second way is skipped where
+    the first already goes deeper than it (a depth above ``limit`` is returned, not always the deepest).
+
+    Broad phase: bounding spheres, then only the samples inside the other shape's widened box
+    (``CollisionShape.box``) are looked up; those beyond it have positive distances and add nothing."""
     T_ab = np.linalg.inv(T_world_from_a) @ T_world_from_b
     if np.linalg.norm(T_ab[:3, 3]) > a.radius + b.radius:
         return 0.0
     depth = 0.0
     for s, t, T in ((b, a, T_ab), (a, b, np.linalg.inv(T_ab))):
+        if limit is not None and depth > limit:
+            break
         pts = (s.dense_samples if dense else s.samples) @ T[:3, :3].T + T[:3, 3]  # s's samples in t's frame
+        lo, hi = t.box
+        pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+        if not len(pts):
+            continue
         sd = t.approx_signed_distance(pts)
         if dense:  # exact distances where the grid cannot rule a point out (its error < voxel diagonal)
             near = sd < np.sqrt(3.0) * t.voxel_size

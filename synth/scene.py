@@ -153,7 +153,7 @@ def _collides(shape, T, placed, shapes_of, limit, dense: bool = False) -> bool:
         other = shapes_of(p)
         if np.linalg.norm(p.T_world_from_obj[:3, 3] - T[:3, 3]) > shape.radius + other.radius:
             continue  # bounding spheres apart
-        if penetration(shape, T, other, p.T_world_from_obj, dense) > limit:
+        if penetration(shape, T, other, p.T_world_from_obj, dense, limit) > limit:
             if k:
                 placed.insert(0, placed.pop(k))
             return True
