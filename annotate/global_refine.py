@@ -20,7 +20,7 @@ Two terms per object keep what the video does not determine where it was: no mod
 the support plane (see :mod:`annotate.free_space`; an object seen only through a gap, its foot and top
 hidden, would otherwise slide along its axis), and, optionally (``prior``), the directions of an object's
 pose that its points over all frames leave weak (a can's spin, a mug's with the handle never seen) are
-pulled towards the starting pose (:func:`annotate.refine.weak_directions`) instead of drifting with the noise.
+pulled towards the starting pose (:func:`annotate.gauss_newton.weak_directions`) instead of drifting with the noise.
 """
 
 from __future__ import annotations
@@ -36,9 +36,10 @@ from ycbvideo.models.sdf import sdf_lookup
 from ycbvideo.validate import check_array
 
 from .free_space import SurfaceSamples, resting_above, support_terms, surface_samples
-from .gauss_newton import increment_pose, nearest_rigid, normal_equations, robust_weights, sdf_jacobian
-from .refine import WeakDirections, weak_directions
-from .tracking import SceneModel, associate_frame, plane_in_camera
+from .gauss_newton import (WeakDirections, increment_pose, nearest_rigid, normal_equations, robust_weights, sdf_jacobian,
+                           weak_directions)
+from .plane import plane_in_camera
+from .tracking import SceneModel, associate_frame
 
 
 @dataclass(frozen=True)

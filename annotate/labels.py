@@ -29,7 +29,7 @@ from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.maps import label_from_instances
 
 from .support import Observed, SupportConfig, frame_support
-from .tracking import plane_in_camera
+from .plane import plane_in_camera
 from .video import VideoInput
 
 

@@ -66,3 +66,9 @@ def fit_support_plane(
     if plane[3] < 0:
         plane = -plane
     return plane, np.abs(plane_distance(plane, pts)) < threshold
+
+
+def plane_in_camera(plane_world: np.ndarray, T_world_from_cam: np.ndarray) -> tuple[np.ndarray, float]:
+    """(n, d) of a world plane in the camera frame of T_world_from_cam."""
+    R, t = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
+    return R.T @ plane_world[:3], float(plane_world[:3] @ t + plane_world[3])

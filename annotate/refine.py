@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import depth_to_points, inverse
@@ -41,7 +40,8 @@ from ycbvideo.validate import check_array
 from .association import associate
 from .free_space import (DepthView, Silhouette, SurfaceSamples, free_space_terms, resting_above, silhouette_of, silhouette_terms,
                          support_terms, surface_samples, violations)
-from .gauss_newton import Loss, increment_pose, normal_equations, robust_weights, sdf_jacobian, solve_damped
+from .gauss_newton import (Loss, WeakDirections, increment_pose, normal_equations, robust_weights, sdf_jacobian,
+                           solve_damped, weak_directions)
 from .plane import fit_support_plane, plane_distance
 
 
@@ -318,55 +318,6 @@ def _refine_one(target: _Target, start: np.ndarray, config: RefineConfig, rivals
         rms = float(np.sqrt(np.mean(claimed.distances ** 2))) if len(claimed.index) else float("nan")
         hist.append((max_d, int(len(claimed.index)), rms))
     return poses[j], hist, its
-
-
-@dataclass(frozen=True)
-class WeakDirections:
-    """The directions of a 6-DoF pose increment (v m, w rad) that normal equations leave (nearly) free.
-
-    Attributes:
-        basis: 6 x k orthonormal basis of the weak directions in scaled coordinates (rotations times
-            ``scale[3:]``, metres at the prior radius); k may be 0.
-        information: the prior information per weak direction (scaled coordinates).
-        scale: (6,) the coordinate scaling (1, 1, 1, radius, radius, radius).
-    """
-
-    basis: np.ndarray
-    information: float
-    scale: np.ndarray
-
-    def project_out(self, J: np.ndarray) -> np.ndarray:
-        """Jacobian rows (N x 6) with their components along the weak directions removed."""
-        if self.basis.shape[1] == 0:
-            return J
-        Js = J / self.scale
-        return (Js - (Js @ self.basis) @ self.basis.T) * self.scale
-
-    def prior_terms(self, T_offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(P 6x6, e 6): the prior information in (m, rad) and the offset ``T_offset`` = T @ T_init^-1 as
-        (translation, rotation vector); the prior's energy is ``e P e / 2`` (zero P where none is weak)."""
-        e = np.concatenate([T_offset[:3, 3], Rotation.from_matrix(T_offset[:3, :3]).as_rotvec()])
-        if self.basis.shape[1] == 0:
-            return np.zeros((6, 6)), e
-        P = (self.basis * self.information) @ self.basis.T  # scaled coordinates
-        return P * np.outer(self.scale, self.scale), e
-
-    def add_prior(self, H: np.ndarray, b: np.ndarray, T_offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(H, b) plus a pull of the weak directions towards zero offset ``T_offset`` = T @ T_init^-1."""
-        P, e = self.prior_terms(T_offset)
-        return H + P, b + P @ e
-
-
-def weak_directions(H: np.ndarray, threshold: float, prior: float, radius: float) -> WeakDirections:
-    """The eigendirections of H (6x6, in coordinates where rotations are scaled by ``radius`` m/rad)
-    whose information is below ``threshold`` x the largest; each gets a prior of ``prior`` x the
-    largest (small, so that a weakly but truly observed direction is hardly biased)."""
-    D = np.array([1.0, 1.0, 1.0, radius, radius, radius])
-    if threshold <= 0:
-        return WeakDirections(np.zeros((6, 0)), 0.0, D)
-    lam, V = np.linalg.eigh(H / np.outer(D, D))
-    top = max(float(lam[-1]), 1e-12)
-    return WeakDirections(V[:, lam < threshold * top], prior * top, D)
 
 
 def frame_points(depth: np.ndarray, K: np.ndarray, stride: int = 1) -> np.ndarray:

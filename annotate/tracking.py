@@ -26,6 +26,7 @@ from ycbvideo.validate import check_array
 
 from .association import ObjectPoints, associate
 from .gauss_newton import Loss, increment_pose, nearest_rigid, robust_weights, sdf_jacobian, solve_damped
+from .plane import plane_in_camera
 
 
 @dataclass(frozen=True)
@@ -212,12 +213,6 @@ def associate_frame(
         free[c.index[mine]] = False
         c.index, c.points_obj, c.distances, c.gradients = c.index[mine], c.points_obj[mine], c.distances[mine], c.gradients[mine]
     return claimed, points_cam[free]
-
-
-def plane_in_camera(plane_world: np.ndarray, T_world_from_cam: np.ndarray) -> tuple[np.ndarray, float]:
-    """(n, d) of a world plane in the camera frame of T_world_from_cam."""
-    R, t = T_world_from_cam[:3, :3], T_world_from_cam[:3, 3]
-    return R.T @ plane_world[:3], float(plane_world[:3] @ t + plane_world[3])
 
 
 def predict_pose(previous: Sequence[np.ndarray], constant_velocity: bool = True) -> np.ndarray:

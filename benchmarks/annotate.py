@@ -6,9 +6,10 @@ The video: ``synth.video.synth_video`` (what ``ycbv synth-video`` runs), the pro
 exact truth in ``ground_truth/0000.npz``. Rendering it is not timed.
 
 - ours: ``run_annotate`` from the true first-frame poses perturbed by up to 2 cm and 10 degrees
-  (``annotate.simulated_init``, as ``ycbv annotate --init-from-truth``), every stage timed
-  (1_init .. 6_final, the labelled video, the report; scoring against the truth is timed apart), and the
-  PNG depth reads inside each stage counted separately;
+  (``annotate.simulated_init``, as ``ycbv annotate --init-from-truth``), every stage of annotate.stages.TABLE
+  timed through run_annotate's hook (1_init, with the models' loading and the units check, .. 7_support, the
+  labelled video; then the report; scoring against the truth is timed apart), and the PNG depth reads inside
+  each stage counted separately;
 - baseline: open3d ``registration_icp`` point-to-plane tracking of the same depth frames
   (``benchmarks/annotate_tracking.icp_track``: depth every 4th pixel, 1.5 cm max correspondence distance,
   10 iterations, constant-velocity prediction) onto dense 2 mm surface samples of the objects at the same
@@ -30,7 +31,7 @@ import shutil
 import sys
 import tempfile
 import time
-from contextlib import ExitStack
+from contextlib import contextmanager
 from pathlib import Path
 from unittest import mock
 
@@ -42,9 +43,7 @@ sys.path.insert(0, str(_HERE.parent))
 
 import numpy as np  # noqa: E402
 
-import annotate.labels  # noqa: E402
 import annotate.pipeline as pipeline  # noqa: E402
-import annotate.report  # noqa: E402
 import annotate.truth  # noqa: E402
 from annotate.simulated_init import write_perturbed_init  # noqa: E402
 from annotate.tracking import TrackingConfig  # noqa: E402
@@ -54,8 +53,8 @@ from ycbvideo.models.model_set import ModelSet  # noqa: E402
 sys.path.append(str(_HERE))
 from annotate_tracking import icp_target, icp_track  # noqa: E402
 
-STAGES = ("stage_init", "stage_sdf", "stage_refine", "stage_track", "stage_global", "stage_final")
-LABELS = ("1_init", "2_sdf", "3_refine", "4_track", "5_global", "6_final")
+#: What is timed: the stages of annotate.stages.TABLE, then the report and the scoring (run_annotate's hook names).
+LABELS = (*pipeline.STAGES, "8_report")
 
 
 class StageTimer:
@@ -66,16 +65,16 @@ class StageTimer:
         self.reads: dict[str, float] = {}
         self.current: str | None = None
 
-    def wrap(self, label: str, fn):
-        def timed(*args, **kwargs):
-            outer, self.current = self.current, label
-            t0 = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self.seconds[label] = self.seconds.get(label, 0.0) + time.perf_counter() - t0
-                self.current = outer
-        return timed
+    @contextmanager
+    def stage(self, label: str):
+        """run_annotate's hook: the time inside one stage (and the depth reads made there) under ``label``."""
+        outer, self.current = self.current, label
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[label] = self.seconds.get(label, 0.0) + time.perf_counter() - t0
+            self.current = outer
 
     def wrap_read(self, fn):
         def timed(*args, **kwargs):
@@ -104,16 +103,9 @@ def make_video(root: Path, frames: int, objects: tuple[str, ...], seed: int) -> 
 def run_pipeline(cfg: pipeline.AnnotateConfig) -> tuple[pipeline.AnnotateResult, StageTimer, float]:
     """run_annotate with every stage (and the depth reads inside them) timed; (result, timer, total s)."""
     timer = StageTimer()
-    with ExitStack() as stack:
-        for name, label in zip(STAGES, LABELS):
-            stack.enter_context(mock.patch.object(pipeline, name, timer.wrap(label, getattr(pipeline, name))))
-        for module, name, label in ((annotate.labels, "write_annotated_video", "7_labels"),
-                                    (annotate.report, "write_report", "8_report"),
-                                    (annotate.truth, "ground_truth_errors", "scoring")):
-            stack.enter_context(mock.patch.object(module, name, timer.wrap(label, getattr(module, name))))
-        stack.enter_context(mock.patch.object(VideoInput, "depth", timer.wrap_read(VideoInput.depth)))
+    with mock.patch.object(VideoInput, "depth", timer.wrap_read(VideoInput.depth)):
         t0 = time.perf_counter()
-        result = pipeline.run_annotate(cfg, progress=False)
+        result = pipeline.run_annotate(cfg, progress=False, hook=timer.stage)
         total = time.perf_counter() - t0
     return result, timer, total
 
@@ -204,8 +196,8 @@ def report(root: Path, frames: int, objects: tuple[str, ...], args) -> None:
     print(f"first-frame poses: truth perturbed by up to {args.perturb_cm:g} cm / {args.perturb_deg:g} deg")
     print()
     print(f"{'stage':10s} {'seconds':>9s} {'ms/frame':>9s} {'depth reads s':>14s}")
-    per_frame = {"4_track", "6_final", "7_labels"}
-    for label in (*LABELS, "7_labels", "8_report"):
+    per_frame = {"4_track", "6_final", "7_support"}
+    for label in LABELS:
         s = timer.seconds.get(label, 0.0)
         ms = f"{1000 * s / n:9.1f}" if label in per_frame else " " * 9
         print(f"{label:10s} {s:9.1f} {ms} {timer.reads.get(label, 0.0):14.1f}")

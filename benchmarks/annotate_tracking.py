@@ -30,9 +30,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 # benchmarks/annotate.py is named like the package: keep this folder off the import path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != REPO / "benchmarks"]
-sys.path.insert(0, str(REPO / "tests" / "annotate"))  # the test scenes (proxies, ray-cast depth)
+sys.path.insert(0, str(REPO))  # the test scenes (tests/helpers/annotate_scenes.py: proxies, ray-cast depth)
 
-from annotate_scenes import orbit, proxy_scene, render_depth  # noqa: E402
+from tests.helpers.annotate_scenes import orbit, proxy_scene, render_depth  # noqa: E402
 
 from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_sequence  # noqa: E402
 from ycbvideo.eval.metrics import add_distance  # noqa: E402

@@ -7,6 +7,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -228,3 +229,30 @@ def test_any_init_frame_tracks_forward_and_backward(annotated, sim_video, tmp_pa
     assert res.errors["global"]["mean_add_mm"] < 3.0 and res.errors["global"]["poses"] == 24 * len(OBJECTS)
     per_frame = np.array(res.errors["global"]["per_frame_mean_mm"])
     assert per_frame[:13].max() < 5.0 and per_frame[13:].max() < 5.0  # backward and forward alike
+
+
+def test_a_run_follows_the_stage_table_and_its_hook_sees_every_stage(annotated):
+    from contextlib import contextmanager
+
+    from annotate.pipeline import check_inputs, stage_inputs
+    from annotate.stages import FIRST_STAGE, STAGES, TABLE
+
+    cfg, res = annotated
+    seen: list[tuple[str, str]] = []
+
+    @contextmanager
+    def hook(name: str):
+        seen.append(("enter", name))
+        yield
+        seen.append(("exit", name))
+
+    again = run_annotate(cfg, progress=False, hook=hook)  # a resumed run: every stage kept, each still entered once
+    names = ("1_init", "2_sdf", "3_refine", "4_track", "5_global", "6_final", "7_support")
+    assert STAGES == names == tuple(st.name for st in TABLE)
+    assert seen == [(e, n) for n in (*names, "scoring", "8_report") for e in ("enter", "exit")]
+    assert {p.name for p in (Path(cfg.out) / "stages").iterdir() if p.is_dir()} == set(names)  # a folder per stage
+    video, objects = check_inputs(cfg)
+    assert set(stage_inputs(cfg, video, objects)) == set(FIRST_STAGE)  # every input redoes some stage
+    assert FIRST_STAGE == {"frames": "1_init", "camera": "1_init", "init": "1_init", "models": "2_sdf", "sdf": "2_sdf",
+                           "refine": "3_refine", "tracking": "4_track", "global": "5_global", "labels": "7_support"}
+    np.testing.assert_array_equal(again.T_world_from_obj, res.T_world_from_obj)
