@@ -188,7 +188,7 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
 
     from ycbvideo.atomic import write_text_atomic
     from ycbvideo.vis.overlay import annotation_overlay
-    from ycbvideo.formats.frame import parse_instance_key
+    from ycbvideo.formats.frame import instance_model_name
     from ycbvideo.formats.native import frame_file, read_instance_label
 
     keys, objects, tracked, final, errors, poor = found.keys, found.objects, found.tracked, found.final, found.errors, found.poor
@@ -200,7 +200,7 @@ def write_report(out: str | Path, video, annotated_dir: Path, found: RunFindings
     per_frame = {k: np.array(v["per_frame_mean_mm"]) for k, v in errors.items() if len(v["per_frame_mean_mm"]) > 1}
     if per_frame:
         _plot_errors(out / "errors.png", per_frame)
-    ids = np.array([objects.id_of(parse_instance_key(k)[0]) for k in keys])
+    ids = np.array([objects.id_of(instance_model_name(k)) for k in keys])
     picks = np.unique(np.linspace(0, len(video.frame_ids) - 1, min(n_overlays, len(video.frame_ids))).round().astype(int))
     for i in picks:
         f = video.frame_ids[i]

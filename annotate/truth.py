@@ -22,9 +22,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError
+from ycbvideo.validate import existing_file
 from ycbvideo.eval.metrics import add_distance
-from ycbvideo.formats.frame import instance_key, parse_instance_key
+from ycbvideo.formats.frame import instance_key, instance_model_name
 from ycbvideo.geometry import inverse
 from ycbvideo.geometry.raycast import triangle_scene
 from ycbvideo.models.model_set import ModelSet
@@ -32,9 +33,7 @@ from ycbvideo.models.model_set import ModelSet
 
 def read_truth(path: str | Path) -> dict:
     """A simulated video's ground truth (see module doc)."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, "ground truth file does not exist")
+    path = existing_file(path, "ground truth file does not exist")
     try:
         with np.load(path) as z:
             return {"T_cam_from_world": z["T_cam_from_world"], "T_world_from_obj": z["T_world_from_obj"],
@@ -95,7 +94,7 @@ def stage_errors(ref: Reference, T_world_from_cam: np.ndarray, T_world_from_obj:
     for j, key in enumerate(keys):
         if key not in gt_keys:
             raise BadInputError(f"ground truth ({key})", f"object not in the ground truth ({', '.join(gt_keys)})")
-        name = parse_instance_key(key)[0]
+        name = instance_model_name(key)
         T_gt = T_cw_gt @ truth["T_world_from_obj"][gt_keys.index(key)]
         T_est = T_cw @ T_world_from_obj[j]
         add[:, j] = add_distance(T_est, T_gt, models[name].points)
@@ -122,7 +121,7 @@ def ground_truth_errors(truth_path: str | Path, keys: Sequence[str], models: Mod
     the models' own flags).
     """
     truth = read_truth(truth_path)
-    names = [parse_instance_key(k)[0] for k in keys]
+    names = [instance_model_name(k) for k in keys]
     sym = np.array([symmetric[k] if symmetric is not None else models[n].is_symmetric() for k, n in zip(keys, names)])
     scenes = {n: surface_scene(models[n].mesh) for n in dict.fromkeys(names)}  # once, for every stage
     ref = Reference(truth, keys, models, scenes)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.validate import existing_file
 from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.frame import Frame
 from ycbvideo.formats.native import DEFAULT_FACTOR_DEPTH, frame_file, read_color, read_depth, read_meta
@@ -158,8 +159,7 @@ def png_header(path: Path) -> tuple[int, int, int, int]:
     """(width, height, bit depth, colour type) of a PNG from its IHDR chunk, after checking without decoding
     that the file starts with the PNG signature and IHDR and ends with the IEND chunk (a truncated file does
     not). BadInputError naming the file otherwise, MissingFileError where it does not exist."""
-    if not path.is_file():
-        raise MissingFileError(path)
+    existing_file(path)
     with path.open("rb") as f:
         head = f.read(26)
         size = f.seek(0, 2)

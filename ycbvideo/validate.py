@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError
+from ycbvideo.errors import BadInputError, MissingFileError
 
 
 def check_array(
@@ -40,16 +40,30 @@ def check_array(
     return arr
 
 
+def float_array(value: Any, where: str, problem: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``value`` (numbers, nested lists of them, numeric text) as a float64 array, reshaped to ``shape`` where
+    given; BadInputError naming ``where`` with ``problem`` where it is not numbers (or not of that size)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+        return arr if shape is None else arr.reshape(shape)
+    except (TypeError, ValueError):
+        raise BadInputError(where, problem) from None
+
+
+def existing_file(path: str | Path, problem: str = "does not exist") -> Path:
+    """``path`` as a Path where it is a file; MissingFileError naming it (with ``problem``) otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError(path, problem)
+    return path
+
+
 def read_json_file(path: str | Path, what: str = "") -> Any:
     """The parsed JSON of ``path``: MissingFileError where it is absent (``what`` names the file's role, e.g.
     "extrinsic file"), BadInputError naming it where it is not valid UTF-8 JSON."""
     import json
 
-    from ycbvideo.errors import MissingFileError
-
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, f"{what} does not exist" if what else "does not exist")
+    path = existing_file(path, f"{what} does not exist" if what else "does not exist")
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:

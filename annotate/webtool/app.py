@@ -50,7 +50,7 @@ def open_pose_tool(
     video = Path(video)
     rgbd = read_rgbd_frame(video, frame, camera, factor_depth)
     init_path = Path(init_path) if init_path is not None else video / "init.json"
-    from ycbvideo.formats.frame import parse_instance_key
+    from ycbvideo.formats.frame import instance_model_name
     from ycbvideo.models.objects import load_models_folder_set
 
     object_set = load_models_folder_set(models_dir)
@@ -59,7 +59,7 @@ def open_pose_tool(
     names = list(dict.fromkeys([*names, *(init.keys if init else [])]))  # instance keys: "my_cup", "my_cup#1"
     if not names:
         raise BadInputError("--objects", f"no objects given, and neither {video / 'objects.txt'} nor {init_path} exists")
-    models = ModelSet.load(models_dir, names=list(dict.fromkeys(parse_instance_key(n)[0] for n in names)), objects=object_set)
+    models = ModelSet.load(models_dir, names=list(dict.fromkeys(instance_model_name(n) for n in names)), objects=object_set)
     return ToolServer(lambda: ToolSession.open(rgbd, models, names, init_path, config, init), host, port, verbose,
                       idle_timeout)
 

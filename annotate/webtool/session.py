@@ -38,7 +38,7 @@ from annotate.capture import CaptureConfig, CaptureResult, CaptureScene
 from annotate.refine import RefineConfig, refine_frame
 from annotate.support import Observed, SupportConfig
 from ycbvideo.errors import BadInputError
-from ycbvideo.formats.frame import parse_instance_key
+from ycbvideo.formats.frame import instance_model_name, parse_instance_key
 from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.geometry import inverse, project, rotation_angle
@@ -179,8 +179,8 @@ class ToolSession:
         if len(set(names)) != len(names):
             raise BadInputError("objects", f"an object is named twice: {', '.join(names)}")
         for n in names:
-            models.objects.info(_model(n))  # UnknownObjectError for a name outside the models' object set
-            models[_model(n)]  # MissingFileError for an object without a model
+            models.objects.info(instance_model_name(n))  # UnknownObjectError for a name outside the models' object set
+            models[instance_model_name(n)]  # MissingFileError for an object without a model
         if frame.depth is None:
             raise BadInputError(f"frame {frame.key}", "has no depth image: clicks and the refinement need one")
         if config.overlay_style not in STYLES:
@@ -193,10 +193,10 @@ class ToolSession:
         self.objects: dict[str, ObjectState] = {n: ObjectState(n) for n in names}
         self.version = 0  # bumped on every change; the page reloads the overlay when it changes
         self.saved_version: int | None = None
-        self._centres = {n: models[_model(n)].mesh.bounds.mean(axis=0) for n in names}
-        self._extents = {n: np.asarray(models[_model(n)].mesh.extents, dtype=np.float64) for n in names}
+        self._centres = {n: models[instance_model_name(n)].mesh.bounds.mean(axis=0) for n in names}
+        self._extents = {n: np.asarray(models[instance_model_name(n)].mesh.extents, dtype=np.float64) for n in names}
         self._views: dict[str, list[ViewCamera]] = {
-            n: model_view_cameras(*models[_model(n)].mesh.bounds, config.view_size) for n in names}
+            n: model_view_cameras(*models[instance_model_name(n)].mesh.bounds, config.view_size) for n in names}
         self._view_renders: dict[tuple[str, int], "RenderResult"] = {}
         self._grids: dict[str, "SdfGrid"] = {}
         self._observed: Observed | None = None
@@ -211,7 +211,7 @@ class ToolSession:
         from ycbvideo.models.model_set import ModelSet
         from ycbvideo.render import Renderer
 
-        subset = ModelSet([models[m] for m in dict.fromkeys(_model(n) for n in names)], models.root, models.objects)
+        subset = ModelSet([models[m] for m in dict.fromkeys(instance_model_name(n) for n in names)], models.root, models.objects)
         renderer = Renderer(subset, width=frame.width, height=frame.height)
         try:
             return cls(frame, subset, renderer, names, init_path, config=config, init=init)
@@ -253,8 +253,8 @@ class ToolSession:
             f, m = o.pairs()
             objs.append({
                 "name": o.name,
-                "class_id": self.models.objects.id_of(_model(o.name)),
-                "color": list(class_color(self.models.objects.id_of(_model(o.name)))),
+                "class_id": self.models.objects.id_of(instance_model_name(o.name)),
+                "color": list(class_color(self.models.objects.id_of(instance_model_name(o.name)))),
                 "pose": None if o.T_cam_from_obj is None else o.T_cam_from_obj.tolist(),
                 "clicks": [c.to_json() for c in o.clicks],
                 "pairs": len(f),
@@ -381,7 +381,7 @@ class ToolSession:
         from ycbvideo.models.sdf import model_sdf
 
         if name not in self._grids:
-            self._grids[name] = model_sdf(self.models[_model(name)], self.config.sdf_cache, self.config.sdf_voxel_size)
+            self._grids[name] = model_sdf(self.models[instance_model_name(name)], self.config.sdf_cache, self.config.sdf_voxel_size)
         return self._grids[name]
 
     def refine(self, names: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
@@ -439,11 +439,11 @@ class ToolSession:
         o = self.object(name)
         u, v = _number("u", u), _number("v", v)
         f = self.frame
-        others = tuple((_model(n), p.T_cam_from_obj) for n, p in self.objects.items()
+        others = tuple((instance_model_name(n), p.T_cam_from_obj) for n, p in self.objects.items()
                        if n != name and p.T_cam_from_obj is not None)
         scene = CaptureScene(self.observed(), Camera.from_K(f.K, f.width, f.height), self.renderer, others)
-        model = self.models[_model(name)]
-        found = capture(scene, _model(name), self.grid(name), model.diameter, click=(u, v),
+        model = self.models[instance_model_name(name)]
+        found = capture(scene, instance_model_name(name), self.grid(name), model.diameter, click=(u, v),
                         symmetry=model.info.symmetry, support=self.config.support, cfg=self.config.capture)
         summary = capture_summary(name, (u, v), found, [n for n in self.objects if n != name and
                                                         self.objects[n].T_cam_from_obj is not None])
@@ -535,7 +535,7 @@ class ToolSession:
         style = self.config.overlay_style if style is None else style
         if style not in (*STYLES, "none"):
             raise BadInputError("style", f"expected one of {', '.join(STYLES)}, none; got {style!r}")
-        placed = [(_model(n), o.T_cam_from_obj) for n, o in self.objects.items() if o.T_cam_from_obj is not None]
+        placed = [(instance_model_name(n), o.T_cam_from_obj) for n, o in self.objects.items() if o.T_cam_from_obj is not None]
         if style == "none" or not placed:
             return self.frame.rgb.copy()
         f = self.frame
@@ -556,7 +556,7 @@ class ToolSession:
         if key not in self._view_renders:
             cam = self._views[name][view]
             self._view_renders[key] = self.renderer.render(
-                cam.K, cam.size, cam.size, [(_model(name), cam.T_cam_from_obj)], vertmap=True, color=True,
+                cam.K, cam.size, cam.size, [(instance_model_name(name), cam.T_cam_from_obj)], vertmap=True, color=True,
                 background=(0.15, 0.15, 0.15), znear=cam.znear, zfar=cam.zfar)
         return self._view_renders[key]
 
@@ -592,11 +592,6 @@ def capture_summary(name: str, click: tuple[float, float], found: CaptureResult,
         out["message"] = (f"{name}: no supported pose found {where} ({len(found.tried)} refined hypotheses, the best "
                           f"{sup.status}: {why}): nothing kept; click elsewhere on it, or use point pairs")
     return out
-
-
-def _model(key: str) -> str:
-    """The model name of an object key of the session ("my_cup#1" -> "my_cup")."""
-    return parse_instance_key(key)[0]
 
 
 def _number(where: str, value: Any) -> float:

@@ -42,12 +42,13 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
+from ycbvideo.validate import existing_file
 from ycbvideo.geometry import make_pose, matrix_to_quat, nearest_rotation, quat_to_matrix
 from ycbvideo.geometry.transforms import ROUNDED_ROTATION_TOLERANCE
 from ycbvideo.models.classes import default_objects
@@ -248,7 +249,7 @@ def write_jsonl(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]
 
 def read_jsonl(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read JSON-lines predictions; errors name the file and line."""
-    path = _existing(path)
+    path = existing_file(path)
     first_line: dict[str, int] = {}
     frames: list[tuple[str, int]] = []  # (key, number of objects), in file order
     rows = _Rows()
@@ -340,7 +341,7 @@ def write_csv(path: str | Path, preds: Mapping[str, Iterable[PredictedObject]]) 
 
 def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
     """Read CSV predictions (header ``key,class,score,qw,...,tz[,x1,y1,x2,y2]``); errors name file and line."""
-    path = _existing(path)
+    path = existing_file(path)
     try:
         rows = list(csv.reader(io.StringIO(_read_text(path))))
     except csv.Error as e:
@@ -352,20 +353,35 @@ def read_csv(path: str | Path, objects: ObjectSet | None = None) -> Predictions:
         raise BadInputError(f"{path}:1", "expected the header " + ",".join(CSV_COLUMNS) + f", got {','.join(header)}")
     keys: list[str] = []
     rows_read = _Rows()
-    for lineno, row in enumerate(rows[1:], 2):
-        if not any(c.strip() for c in row):
-            continue
-        w = f"{path}:{lineno}"
-        if len(row) != len(header):
-            raise BadInputError(w, f"expected {len(header)} columns, got {len(row)}")
+    for w, row in _csv_rows(path, [row if any(c.strip() for c in row) else None for row in rows[1:]], 2, len(header)):
         box_cells = [c.strip() for c in row[10:14]]
         if any(box_cells) and not all(box_cells):
             raise BadInputError(w, "box columns x1,y1,x2,y2 must be all filled or all empty")
         keys.append(_check_key(row[0].strip(), w))
         rows_read.add(row[1], row[2].strip() or "1", row[3:10], box_cells if all(box_cells) and box_cells else None, w)
+    return _by_frame(zip(keys, rows_read.objects(objects), rows_read.where))
+
+
+def _csv_rows(path: Path, rows: Sequence[list[str] | None], first_line: int, n_columns: int,
+              names: str = "") -> Iterator[tuple[str, list[str]]]:
+    """(where "path:line", cells) of each row that is not None (None: a blank line), the lines numbered from
+    ``first_line``; BadInputError naming the line where a row has not ``n_columns`` cells (``names``, e.g.
+    " (a,b,c)", follows the count in the message)."""
+    for lineno, row in enumerate(rows, first_line):
+        if row is None:
+            continue
+        where = f"{path}:{lineno}"
+        if len(row) != n_columns:
+            raise BadInputError(where, f"expected {n_columns} columns{names}, got {len(row)}")
+        yield where, row
+
+
+def _by_frame(rows: Iterable[tuple[str, PredictedObject, str]]) -> Predictions:
+    """Rows (frame key, object, where) as key -> objects in row order, keys in order of first appearance;
+    BadInputError (check_duplicates) where a frame holds one object twice."""
     preds: Predictions = {}
     lines: dict[str, list[str]] = {}
-    for key, o, w in zip(keys, rows_read.objects(objects), rows_read.where):
+    for key, o, w in rows:
         preds.setdefault(key, []).append(o)
         lines.setdefault(key, []).append(w)
     for key, objs in preds.items():
@@ -436,16 +452,14 @@ def read_bop_csv(path: str | Path, rotation_tol: float = ROUNDED_ROTATION_TOLERA
     """
     from ycbvideo.formats.bop.models import pose_from_bop
 
-    path = _existing(path)
+    path = existing_file(path)
     rows: list[tuple[str, PredictedObject, str]] = []
     projected, largest = 0, 0.0
-    for lineno, line in enumerate(_read_text(path).splitlines(), 1):
-        cells = [c.strip() for c in line.split(",")]
-        if not line.strip() or (lineno == 1 and cells[0] == "scene_id"):
-            continue
-        where = f"{path}:{lineno}"
-        if len(cells) != len(BOP_COLUMNS):
-            raise BadInputError(where, f"expected {len(BOP_COLUMNS)} columns ({','.join(BOP_COLUMNS)}), got {len(cells)}")
+    lines = _read_text(path).splitlines()
+    cells_of = [[c.strip() for c in line.split(",")] if line.strip() else None for line in lines]
+    if cells_of and cells_of[0] is not None and cells_of[0][0] == "scene_id":
+        cells_of[0] = None  # the header
+    for where, cells in _csv_rows(path, cells_of, 1, len(BOP_COLUMNS), f" ({','.join(BOP_COLUMNS)})"):
         try:
             scene, im = int(cells[0]), int(cells[1])
         except ValueError:
@@ -463,18 +477,11 @@ def read_bop_csv(path: str | Path, rotation_tol: float = ROUNDED_ROTATION_TOLERA
     if stats is not None:
         stats.update(rotations_projected=projected, max_rotation_correction=largest)
     centres = _bop_offsets(frame, objects, offsets, sorted({o.class_id for _, o, _ in rows}), str(path))
-    by_key: dict[str, list[tuple[PredictedObject, str]]] = {}
-    for key, o, where in rows:
-        by_key.setdefault(key, []).append((o, where))
-    for key, items in by_key.items():
-        check_duplicates(key, [o for o, _ in items], [w for _, w in items])
-    preds: Predictions = {}
-    for key, o, _ in rows:
-        if centres is not None:
-            o = PredictedObject(o.class_id, o.score, pose_from_bop(o.T_cam_from_obj, centres[o.class_id]), o.box,
-                                o.object_name)
-        preds.setdefault(key, []).append(o)
-    return preds
+    preds = _by_frame(rows)
+    if centres is None:
+        return preds
+    return {key: [PredictedObject(o.class_id, o.score, pose_from_bop(o.T_cam_from_obj, centres[o.class_id]), o.box,
+                                  o.object_name) for o in objs] for key, objs in preds.items()}
 
 
 # ----------------------------------------------------------------------------- toolbox / DenseFusion MAT
@@ -577,13 +584,6 @@ def _read_text(path: Path) -> str:
         raise BadInputError(path, f"not a UTF-8 text file (byte {e.start}: {e.reason})") from None
 
 
-def _existing(path: str | Path) -> Path:
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
-    return path
-
-
 def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_folder: str | Path | None = None,
                      poses_field: str = "poses", objects: ObjectSet | None = None, bop_frame: str = "ycbv",
                      stats: dict[str, float] | None = None) -> Predictions:
@@ -596,7 +596,7 @@ def read_predictions(path: str | Path, keys: Sequence[str] | None = None, rois_f
         if keys is None:
             raise BadInputError(path, "a folder of result files needs the keyframe list they were made for")
         return read_toolbox_results(path, keys, poses_field, rois_folder)
-    path = _existing(path)
+    path = existing_file(path)
     suffix = path.suffix.lower()
     if suffix in (".jsonl", ".json"):
         return read_jsonl(path, objects)

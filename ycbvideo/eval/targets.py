@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError
+from ycbvideo.validate import existing_file
 
 #: frame key -> obj_id -> inst_count
 Targets = dict[str, dict[int, int]]
@@ -23,9 +24,7 @@ Targets = dict[str, dict[int, int]]
 
 def read_targets(path: str | Path) -> Targets:
     """Read a BOP targets file; BadInputError naming the file and entry for anything else."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, "targets file does not exist")
+    path = existing_file(path, "targets file does not exist")
     try:
         entries = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:

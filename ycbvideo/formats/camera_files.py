@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError
+from ycbvideo.validate import existing_file, float_array
 from ycbvideo.geometry.camera import Camera, check_intrinsics
 
 
@@ -68,10 +69,7 @@ def _matrix3(where: str, value: Any) -> np.ndarray:
         if "data" not in value:
             raise BadInputError(where, "a matrix mapping needs 'data' (with rows and cols)")
         value = value["data"]
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BadInputError(where, "must be a 3x3 matrix of numbers (or 9 numbers row by row)") from None
+    arr = float_array(value, where, "must be a 3x3 matrix of numbers (or 9 numbers row by row)")
     if arr.size != 9:
         raise BadInputError(where, f"must be a 3x3 matrix (or 9 numbers row by row), got {arr.size} numbers")
     return arr.reshape(3, 3)
@@ -81,10 +79,7 @@ def _distortion(where: str, value: Any) -> tuple[float, ...]:
     """Distortion coefficients (OpenCV order) from a list or a ROS/OpenCV ``{data}`` mapping."""
     if isinstance(value, dict):
         value = value.get("data", [])
-    try:
-        arr = np.asarray(value, dtype=np.float64).ravel()
-    except (TypeError, ValueError):
-        raise BadInputError(where, "must be a list of numbers") from None
+    arr = float_array(value, where, "must be a list of numbers").ravel()
     if not np.all(np.isfinite(arr)):
         raise BadInputError(where, "must be finite numbers")
     return tuple(float(v) for v in arr)
@@ -170,9 +165,7 @@ def load_camera(path: str | Path) -> Camera:
 
     Errors name the file and the field.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path, "camera file does not exist")
+    path = existing_file(path, "camera file does not exist")
     if path.suffix.lower() in (".yaml", ".yml", ".xml"):
         data = _read_opencv_storage(path)
     else:

@@ -80,6 +80,11 @@ def parse_instance_key(key: str) -> tuple[str, int]:
     return name, int(num)
 
 
+def instance_model_name(key: str) -> str:
+    """The model name of an instance key (``"my_cup#1"`` -> ``"my_cup"``); BadInputError for a bad number."""
+    return parse_instance_key(key)[0]
+
+
 @dataclass
 class Frame:
     """One RGB-D frame with its annotation, as read from or written to the YCB-Video layout.

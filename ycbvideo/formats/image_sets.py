@@ -14,7 +14,8 @@ import re
 from pathlib import Path
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.errors import BadInputError
+from ycbvideo.validate import existing_file
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet, read_classes_txt
 
@@ -63,9 +64,7 @@ def make_key(video: int, frame: int) -> str:
 def read_frame_list(path: str | Path) -> list[str]:
     """Read a frame list (train.txt, keyframe.txt, DenseFusion's test_data_list.txt, ...): keys in ycbv's form
     (``NNNN/FFFFFF``, ``data_syn/FFFFFF``) in file order; blank lines ignored."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     keys = []
     for lineno, line in enumerate(path.read_text().splitlines(), 1):
         if line.strip():

@@ -39,7 +39,7 @@ from ycbvideo.formats.native import frame_file, write_frame
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.geometry import rotation_angle
 from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
-from ycbvideo.validate import check_array
+from ycbvideo.validate import check_array, existing_file
 
 META_SUFFIX = "-meta.mat"
 
@@ -190,8 +190,7 @@ def copy_frame(src_prefix: Path, dst_prefix: Path) -> bool:
 
     src_meta = src_prefix.with_name(src_prefix.name + META_SUFFIX)
     dst_meta = dst_prefix.with_name(dst_prefix.name + META_SUFFIX)
-    if not src_meta.is_file():
-        raise MissingFileError(src_meta)
+    existing_file(src_meta)
     files = [f for f in sorted(src_prefix.parent.glob(src_prefix.name + "-*")) if f != src_meta and f.is_file()]
     if all(file_stamp(f) == file_stamp(dst_prefix.with_name(f.name)) for f in [*files, src_meta]):
         return False

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
-from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError, disk_full_error, free_bytes
+from ycbvideo.errors import BadInputError, UnknownObjectError, disk_full_error, free_bytes
+from ycbvideo.validate import existing_file
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_centers
 from ycbvideo.geometry.camera import check_intrinsics
 from ycbvideo.models.classes import default_objects
@@ -51,8 +52,7 @@ def _read_png(path: Path) -> np.ndarray:
     """Decode a PNG with every channel and bit depth as stored; clear errors for missing/corrupt files."""
     import cv2
 
-    if not path.is_file():
-        raise MissingFileError(path)
+    existing_file(path)
     data = np.fromfile(path, dtype=np.uint8)
     if data.size < 8 or data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
         raise BadInputError(path, "not a PNG file")
@@ -95,12 +95,19 @@ def read_depth(path: str | Path, factor_depth: float = DEFAULT_FACTOR_DEPTH) -> 
     return (img.astype(np.float64) / factor_depth).astype(np.float32)
 
 
+def _read_mask_png(path: Path, what: str) -> np.ndarray:
+    """A one-channel 8-bit PNG (a label or instance mask) as H x W uint8; BadInputError naming ``path`` and
+    ``what`` it is otherwise."""
+    img = _read_png(path)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise BadInputError(path, f"{what} must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    return img
+
+
 def read_label(path: str | Path, objects: ObjectSet | None = None) -> np.ndarray:
     """Read a label PNG: H x W uint8 class ids, 0 or ids of ``objects`` (default: YCB-Video, 0..21)."""
     path = Path(path)
-    img = _read_png(path)
-    if img.ndim != 2 or img.dtype != np.uint8:
-        raise BadInputError(path, f"label must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    img = _read_mask_png(path, "label")
     _check_ids_in_set(img, objects or default_objects(), str(path))
     return img
 
@@ -108,9 +115,7 @@ def read_label(path: str | Path, objects: ObjectSet | None = None) -> np.ndarray
 def read_instance_label(path: str | Path, n_objects: int) -> np.ndarray:
     """Read an ``-instance.png``: H x W uint8, 0 background, i + 1 for the meta's i-th object."""
     path = Path(path)
-    img = _read_png(path)
-    if img.ndim != 2 or img.dtype != np.uint8:
-        raise BadInputError(path, f"instance mask must be a one-channel 8-bit PNG, got {img.dtype} shape {img.shape}")
+    img = _read_mask_png(path, "instance mask")
     if int(img.max(initial=0)) > n_objects:
         raise BadInputError(path, f"instance index {int(img.max())} but the meta has {n_objects} objects")
     return img
@@ -211,9 +216,7 @@ def _check_label(label: np.ndarray, path: str | Path, objects: ObjectSet | None 
 def read_boxes(path: str | Path, objects: ObjectSet | None = None) -> list[tuple[str, tuple[float, float, float, float]]]:
     """Read ``-box.txt``: [(class name, (x1, y1, x2, y2))] in file order; names must be in ``objects``
     (default: YCB-Video). A name appears once per instance."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     out = []
     for lineno, line in enumerate(path.read_text().splitlines(), 1):
         if not line.strip():
@@ -269,9 +272,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     """
     import scipy.io
 
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     try:
         source = path if vertmap else _mat_without(path, {"vertmap"})
         m = scipy.io.loadmat(source)

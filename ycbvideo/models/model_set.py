@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Iterable, Iterator
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError
+from ycbvideo.validate import existing_file
 from ycbvideo.geometry.points import points_diameter
 from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.objects import ObjectInfo, ObjectSet, load_models_folder_set
@@ -39,9 +40,7 @@ def find_mesh_file(folder: Path) -> Path:
 
 def read_points_xyz(path: str | Path) -> np.ndarray:
     """Read a ``points.xyz`` file: N x 3 float64 metres, one ``x y z`` line per point."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     try:
         pts = np.loadtxt(path, dtype=np.float64, ndmin=2)
     except ValueError as e:
@@ -67,9 +66,7 @@ def load_mesh(path: str | Path, translation: np.ndarray | None = None) -> "trime
     """Load a (textured) mesh file as one trimesh.Trimesh, optionally shifted by ``translation`` (m)."""
     import trimesh
 
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for bad files

@@ -26,7 +26,7 @@ from typing import Any, Iterable, Iterator, Literal, Sequence
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError, UnknownObjectError
-from ycbvideo.validate import read_json_file
+from ycbvideo.validate import existing_file, float_array, read_json_file
 
 SymmetryConvention = Literal["ycbv", "bop"]
 SYMMETRY_CONVENTIONS: tuple[str, ...] = ("ycbv", "bop")
@@ -128,10 +128,9 @@ class Symmetry:
 
 
 def _finite_array(value: Any, where: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BadInputError(where, f"expected numbers, got {value!r}") from None
+    """``value`` as a float64 array of ``shape``, every number finite; BadInputError naming ``where``
+    otherwise."""
+    arr = float_array(value, where, f"expected numbers, got {value!r}")
     if arr.shape != shape or not np.all(np.isfinite(arr)):
         raise BadInputError(where, f"expected {shape[0]} finite numbers, got {value!r}")
     return arr
@@ -430,9 +429,7 @@ def check_bop_names(objects: ObjectSet, where: str, data: str) -> None:
 
 def read_classes_txt(path: str | Path) -> list[str]:
     """Names of a classes.txt, one per line (ids are line numbers from 1); blank lines ignored."""
-    path = Path(path)
-    if not path.is_file():
-        raise MissingFileError(path)
+    path = existing_file(path)
     try:
         names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
     except UnicodeDecodeError:

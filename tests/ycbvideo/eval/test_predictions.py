@@ -289,3 +289,25 @@ def test_jsonl_rows_checked_at_once_still_name_the_bad_object(tmp_path, obj, mes
     with pytest.raises(BadInputError, match=message) as e:
         P.read_jsonl(path)
     assert f"{path}:2: objects[1]" in str(e.value)
+
+
+BOP_ROW = "48,1,14,0.9,1 0 0 0 1 0 0 0 1,10 20 700,0.5"
+
+
+@pytest.mark.parametrize("header", [True, False])
+def test_bop_csv_errors_name_the_line_past_blank_lines(tmp_path, header):
+    """Blank lines count in the line numbers of the messages; a header, where there is one, is line 1."""
+    path = tmp_path / "bad.csv"
+    first = ",".join(P.BOP_COLUMNS) + "\n" if header else ""
+    path.write_text(first + BOP_ROW + "\n\n48,1,14,0.9\n")
+    with pytest.raises(BadInputError) as e:
+        P.read_bop_csv(path)
+    assert str(e.value) == f"{path}:{4 if header else 3}: expected 7 columns ({','.join(P.BOP_COLUMNS)}), got 4"
+    path.write_text(first + BOP_ROW + "\n   \n" + BOP_ROW.replace("0.9", "0.4") + "\n")
+    with pytest.raises(BadInputError, match="twice") as e:
+        P.read_bop_csv(path)
+    lines = (2, 4) if header else (1, 3)
+    assert f"{path}:{lines[0]}" in str(e.value) and f"{path}:{lines[1]}" in str(e.value)
+    path.write_text(first + BOP_ROW + "\n\n" + BOP_ROW.replace("10 20 700", "15 20 700") + "\n")
+    preds = P.read_bop_csv(path)
+    assert list(preds) == ["0048/000001"] and [o.T_cam_from_obj[0, 3] for o in preds["0048/000001"]] == [0.01, 0.015]

@@ -280,3 +280,20 @@ def test_a_label_of_one_unknown_id_everywhere_is_refused(tmp_path):
         read_label(tmp_path / "full-label.png", objects)
     cv2.imwrite(str(tmp_path / "ok-label.png"), np.array([[1, 3], [3, 1]], np.uint8))
     assert read_label(tmp_path / "ok-label.png", objects).tolist() == [[1, 3], [3, 1]]
+
+
+def test_label_and_instance_mask_must_be_one_channel_8_bit(tmp_path):
+    import cv2
+
+    from ycbvideo.formats.native import read_instance_label, read_label
+
+    for name, img in (("rgb.png", np.zeros((4, 5, 3), np.uint8)), ("deep.png", np.zeros((4, 5), np.uint16))):
+        cv2.imwrite(str(tmp_path / name), img)
+        for reader, what in ((read_label, "label"), (lambda p: read_instance_label(p, 2), "instance mask")):
+            with pytest.raises(BadInputError) as e:
+                reader(tmp_path / name)
+            assert str(e.value) == (f"{tmp_path / name}: {what} must be a one-channel 8-bit PNG, "
+                                    f"got {img.dtype} shape {img.shape}")
+    ok = np.array([[0, 1, 2]], np.uint8)
+    cv2.imwrite(str(tmp_path / "ok.png"), ok)
+    assert read_instance_label(tmp_path / "ok.png", 2).tolist() == [[0, 1, 2]]

@@ -50,7 +50,7 @@ from ycbvideo.formats.native import read_color, read_depth, write_boxes, write_f
 from ycbvideo.models.model_set import ModelSet, write_points_xyz
 from ycbvideo.models.objects import (ObjectInfo, ObjectSet, check_bop_names, load_object_set, object_info_from_points,
                                      read_models_info)
-from ycbvideo.validate import read_json_file
+from ycbvideo.validate import float_array, read_json_file
 
 SYN_IMAGES_PER_SCENE = 1000
 TARGETS_FILE = "test_targets_bop19.json"
@@ -94,10 +94,7 @@ class RotationRounding:
         counted here; BadInputError naming ``where`` for anything no rounding explains."""
         from ycbvideo.geometry import nearest_rotation
 
-        try:
-            matrix = np.asarray(values, dtype=np.float64).reshape(3, 3)
-        except (TypeError, ValueError):
-            raise BadInputError(where, f"expected 9 numbers (a row-major 3x3 rotation), got {values!r}") from None
+        matrix = float_array(values, where, f"expected 9 numbers (a row-major 3x3 rotation), got {values!r}", (3, 3))
         R, correction = nearest_rotation(matrix, where)
         self.read += 1
         if correction <= self.PROJECTED_MIN:
@@ -557,10 +554,7 @@ def _import_image(sdir: Path, im_id: int, cam: dict, gt: list, info: list | None
     where = sdir / "scene_camera.json"
     if cam is None or "cam_K" not in cam:
         raise BadInputError(where, f"no cam_K for image {im_id}")
-    try:
-        K = np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3)
-    except (TypeError, ValueError):
-        raise BadInputError(f"{where}: image {im_id}, cam_K", "expected 9 numbers (3x3 row by row)") from None
+    K = float_array(cam["cam_K"], f"{where}: image {im_id}, cam_K", "expected 9 numbers (3x3 row by row)", (3, 3))
     check_intrinsics(f"{where}: image {im_id}, cam_K", K)
     depth_scale = float(cam.get("depth_scale", default_scale))
     annotations = []
