@@ -16,16 +16,14 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import project
+from ycbvideo.geometry.camera import scale_intrinsics
 from ycbvideo.validate import check_array
 
 
 def resize_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
-    """K of an image scaled by (sx, sy): ``f' = s f``, ``c' = s (c + 0.5) - 0.5`` (pixel centres at integers)."""
-    K = check_array("K", K, (3, 3), "fiu").astype(np.float64)
-    out = K.copy()
-    out[0, 0], out[0, 1], out[0, 2] = K[0, 0] * sx, K[0, 1] * sx, sx * (K[0, 2] + 0.5) - 0.5
-    out[1, 1], out[1, 2] = K[1, 1] * sy, sy * (K[1, 2] + 0.5) - 0.5
-    return out
+    """K of an image scaled by (sx, sy): ``f' = s f``, ``c' = s (c + 0.5) - 0.5`` (pixel centres at integers;
+    :func:`ycbvideo.geometry.camera.scale_intrinsics`)."""
+    return scale_intrinsics(K, sx, sy)
 
 
 def resize_nearest(image: np.ndarray, height: int, width: int) -> np.ndarray:

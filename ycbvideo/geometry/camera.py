@@ -11,7 +11,7 @@ asus-cmu.json for 0060-0091; 640 x 480 at 30 fps).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -68,6 +68,18 @@ class Camera:
             out["distortion_coefficients"] = list(self.distortion)
         return out
 
+    def scaled(self, sx: float, sy: float) -> "Camera":
+        """This camera for its image scaled by (sx, sy): intrinsics by :func:`scale_intrinsics`, size
+        (width sx, height sy), which must be whole pixels; name, depth factor and distortion (in normalised
+        coordinates, so unchanged) kept."""
+        width, height = self.width * sx, self.height * sy
+        if not (float(width).is_integer() and float(height).is_integer()) or width < 1 or height < 1:
+            raise BadInputError("camera scale", f"{self.width} x {self.height} scaled by ({sx:g}, {sy:g}) is "
+                                                f"{width:g} x {height:g}, not whole pixels")
+        K = scale_intrinsics(self.K, sx, sy)
+        return replace(self, fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+                       width=int(width), height=int(height))
+
     @property
     def has_distortion(self) -> bool:
         """Whether any distortion coefficient is non-zero."""
@@ -75,6 +87,20 @@ class Camera:
 
 
 # ----------------------------------------------------------------------------- projection
+
+
+def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """K (3x3) of the image scaled by (sx, sy), pixel centres at integers: ``f' = s f`` (skew times sx) and
+    ``c' = s c + (s - 1) / 2`` (= s (c + 0.5) - 0.5: pixel u covers [u - 0.5, u + 0.5), which becomes
+    [s u + (s - 1) / 2 - s / 2, ...); for an integer s, pixel u's centre is the middle one of its s
+    samples, s u + (s - 1) / 2). float64."""
+    K = check_array("K", K, (3, 3), "fiu").astype(np.float64)
+    out = K.copy()
+    out[0, :2] *= sx
+    out[1, 1] *= sy
+    out[0, 2] = sx * K[0, 2] + (sx - 1) / 2.0
+    out[1, 2] = sy * K[1, 2] + (sy - 1) / 2.0
+    return out
 
 
 def _last_axis(where: str, value: np.ndarray, n: int) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError, ResourceError
 from ycbvideo.geometry import nearest_rotation
+from ycbvideo.geometry.camera import scale_intrinsics
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.gl_camera import opengl_camera
@@ -355,9 +356,7 @@ class Renderer:
         # s x s samples per pixel: sample (i, j) of pixel (u, v) is pixel (s u + i, s v + j) of a camera with
         # s times the focal lengths and principal point s c + (s - 1) / 2, so sample (s // 2, s // 2) is
         # the pixel centre itself.
-        Ks = K.copy()
-        Ks[:2, :] *= s
-        Ks[:2, 2] += (s - 1) / 2.0
+        Ks = scale_intrinsics(K, s, s)
         P, T_cv_from_gl = opengl_camera(Ks, s * width, s * height, znear, zfar)
         clip_from_cam = P @ T_cv_from_gl  # T_cv_from_gl is its own inverse
         draws = [(name, T, i + 1) for i, (name, T) in enumerate(placed + extra)]

@@ -1,6 +1,8 @@
 """Pins the camera conventions: OpenCV pinhole projection (pixel centres at integers, skew included), K first in
 every function, batched shapes, the YCB-Video cameras (their files: tests/ycbvideo/formats/test_camera_files.py)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,22 @@ def test_depth_to_points_takes_the_intrinsics_first():
         g.depth_to_points(depth, K)
     with pytest.raises(BadInputError, match="K"):
         g.points_to_depth(np.zeros((5, 3)) + [0, 0, 1], K, 48, 64)
+
+
+def test_scaled_camera_keeps_pixel_centres_at_integers_and_refuses_fractional_sizes():
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW, scale_intrinsics
+
+    cam = replace(YCBV_CAMERA_UW, factor_depth=10000.0, distortion=(0.1, 0.0, 0.0, 0.0))
+    half = cam.scaled(0.5, 0.5)
+    assert (half.width, half.height, half.name, half.factor_depth, half.distortion) == (320, 240, "asus-uw", 10000.0,
+                                                                                         (0.1, 0.0, 0.0, 0.0))
+    p = np.array([[0.03, -0.02, 0.7], [-0.1, 0.05, 1.3]])
+    uv, uv_half = g.project(cam.K, p), g.project(half.K, p)
+    # the image's edge (u = -0.5) stays its edge: a point at full-size u is at (u + 0.5) / 2 - 0.5 half-size
+    np.testing.assert_allclose(uv_half, (uv + 0.5) / 2 - 0.5, atol=1e-12)
+    third = cam.scaled(3, 3)  # pixel u's centre is the middle of its 3 x 3 samples: 3 u + 1
+    np.testing.assert_allclose(g.project(third.K, p), 3 * uv + 1, atol=1e-9)
+    np.testing.assert_allclose(third.scaled(1 / 3, 1 / 3).K, cam.K, atol=1e-9)
+    np.testing.assert_array_equal(scale_intrinsics(cam.K, 1, 1), cam.K)  # bit for bit at scale 1
+    with pytest.raises(BadInputError, match=r"camera scale.*640 x 480 scaled by \(0.37, 0.37\)"):
+        cam.scaled(0.37, 0.37)
