@@ -16,6 +16,7 @@ from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.geometry.symmetry import find_symmetries
 
 from tests.helpers import bop_scenes
+from tests.helpers.frames import assert_frames_match
 
 PLY_TYPES = {"float": "<f4", "double": "<f8", "int": "<i4", "uint": "<u4", "uchar": "u1"}  # bop_toolkit load_ply's
 
@@ -181,12 +182,7 @@ def test_real_frame_round_trip(sample_export, sample_root, tmp_path):
     assert res.keys == ["0000/000001"] and res.frame == "ycbv"
     a = DatasetIndex(sample_root).read("0000/000001", vertmap=False)
     b = DatasetIndex(tmp_path / "back").read("0000/000001", vertmap=False)
-    assert [o.name for o in b.objects] == [o.name for o in a.objects]
-    for oa, ob in zip(a.objects, b.objects):
-        assert np.abs(oa.T_cam_from_obj - ob.T_cam_from_obj).max() < 1e-6
-    np.testing.assert_array_equal(a.rgb, b.rgb)
-    np.testing.assert_allclose(a.depth, b.depth, atol=1e-7)
-    np.testing.assert_allclose(a.T_cam_from_world, b.T_cam_from_world, atol=1e-9)
+    assert_frames_match(a, b, pose_atol=1e-6, depth_atol=1e-7, world_atol=1e-9)
     assert iou(b.label == 14, a.label == 14) > 0.9  # labels now come from BOP's visibility masks
     assert (tmp_path / "back" / "image_sets" / "keyframe.txt").read_text() == "0000/000001\n"
     assert json.loads((tmp_path / "back" / "bop_import.json").read_text())["model_frame"] == "ycbv"
@@ -241,12 +237,7 @@ def test_synthetic_split_round_trips_through_import(synthetic, tmp_path):
     assert [b_idx.objects.is_symmetric(n) for n in objects.names] == [True, True, False]
     for k in keys:
         a, b = a_idx.read(k, vertmap=False), b_idx.read(k, vertmap=False)
-        for oa, ob in zip(a.objects, b.objects):
-            assert (oa.name, oa.class_id) == (ob.name, ob.class_id)
-            assert np.abs(oa.T_cam_from_obj - ob.T_cam_from_obj).max() < 1e-6
-        np.testing.assert_array_equal(a.rgb, b.rgb)
-        np.testing.assert_allclose(a.depth, b.depth, atol=1e-7)
-        np.testing.assert_allclose(a.T_cam_from_world, b.T_cam_from_world, atol=1e-9)
+        assert_frames_match(a, b, pose_atol=1e-6, depth_atol=1e-7, world_atol=1e-9)
         assert (a.label == b.label).mean() > 0.995 and (a.instance_label == b.instance_label).mean() > 0.995
     pts = np.loadtxt(tmp_path / "back" / "models" / "tin_can" / "points.xyz")
     assert pts.min(0) == pytest.approx([-0.03, -0.03, 0.0], abs=1e-4)  # metres, the model files' frame

@@ -20,6 +20,7 @@ from ycbvideo.formats.keyframes import (
     select_by_motion,
 )
 
+from tests.helpers.frames import assert_frames_match
 from tests.helpers.tiny_roots import camera, make_root
 
 
@@ -152,11 +153,7 @@ def test_export_from_a_pack_equals_the_export_from_its_root(tmp_path):
     ra, rb = DatasetIndex(tmp_path / "a"), DatasetIndex(tmp_path / "b")
     for key in a.keys:
         fa, fb = ra.read(key), rb.read(key)
-        np.testing.assert_array_equal(fa.rgb, fb.rgb)
-        np.testing.assert_array_equal(fa.depth, fb.depth)
-        assert fa.class_ids.tolist() == fb.class_ids.tolist()
-        np.testing.assert_allclose(np.stack([o.T_cam_from_obj for o in fa.objects]),
-                                   np.stack([o.T_cam_from_obj for o in fb.objects]))
+        assert_frames_match(fa, fb, pose_atol=1e-9, images=("rgb", "depth"))
     targets = [json.loads((tmp_path / d / "bop" / "test_targets_bop19.json").read_text()) for d in "ab"]
     assert targets[0] == targets[1] and len(targets[0]) == 10
     with pytest.raises(BadInputError, match="DenseFusion lists"):

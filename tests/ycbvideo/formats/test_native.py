@@ -22,6 +22,8 @@ from ycbvideo.formats.native import (
     write_frame,
 )
 
+from tests.helpers.frames import assert_frames_match
+
 
 def test_real_frame_objects_poses_and_K_as_scipy_reads_them(real_frame_prefix):
     frame = read_frame(real_frame_prefix)
@@ -106,11 +108,7 @@ def test_data_syn_is_written_in_the_real_video_form(sample_root, tmp_path):
     assert m["cls_indexes"].shape == (6, 1) and m["cls_indexes"].dtype == np.uint8
     assert m["poses"].dtype == np.float64 and m["factor_depth"].dtype == np.uint16
     back = read_frame(tmp_path / "000000")
-    np.testing.assert_array_equal(back.background_mask, frame.background_mask)
-    np.testing.assert_array_equal(back.rgb, frame.rgb)
-    assert [o.name for o in back.objects] == [o.name for o in frame.objects]
-    for a, b in zip(back.objects, frame.objects):
-        np.testing.assert_allclose(a.T_cam_from_obj, b.T_cam_from_obj, atol=1e-7)  # float32 source
+    assert_frames_match(back, frame, pose_atol=1e-7, images=("background_mask", "rgb"))  # float32 source poses
 
 
 def synthetic_frame(n_objects: int, rng: np.random.Generator) -> Frame:
@@ -138,13 +136,8 @@ def test_write_read_round_trip_exact(tmp_path, n):
     frame = synthetic_frame(n, rng)
     write_frame(tmp_path / "000007", frame)
     back = read_frame(tmp_path / "000007")
-    np.testing.assert_array_equal(back.rgb, frame.rgb)
-    np.testing.assert_array_equal(back.label, frame.label)
-    np.testing.assert_array_equal(back.vertmap, frame.vertmap)
-    assert np.abs(back.depth - frame.depth).max() <= 0.5e-4 + 1e-6  # 0.1 mm steps, rounded
-    for a, b in zip(back.objects, frame.objects):
-        assert a.name == b.name and a.box == b.box
-        np.testing.assert_array_equal(a.T_cam_from_obj, b.T_cam_from_obj)
+    # depth in 0.1 mm steps, rounded; poses and boxes exact
+    assert_frames_match(back, frame, images=("rgb", "label", "vertmap"), depth_atol=0.5e-4 + 1e-6, boxes=True)
     assert len(back.objects) == n
     m = scipy.io.loadmat(tmp_path / "000007-meta.mat")
     assert m["poses"].shape == ((3, 4) if n == 1 else (3, 4, n))  # the dataset's N = 1 form

@@ -26,24 +26,9 @@ from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 from ycbvideo.models.classes import class_name
 from ycbvideo.resume import LOCK_NAME, output_lock
 
+from tests.helpers.frames import assert_same_frame
+
 K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
-
-
-def assert_same_frame(a: Frame, b: Frame) -> None:
-    """Every field of two Frame records equal, exactly (dtypes included)."""
-    assert a.key == b.key
-    for name in ("rgb", "depth", "label", "K", "T_cam_from_world", "vertmap", "background_mask"):
-        x, y = getattr(a, name), getattr(b, name)
-        assert (x is None) == (y is None), (a.key, name)
-        if x is not None:
-            assert x.dtype == y.dtype and x.shape == y.shape, (a.key, name, x.dtype, y.dtype)
-            np.testing.assert_array_equal(x, y, err_msg=f"{a.key} {name}")
-    assert a.factor_depth == b.factor_depth
-    assert len(a.objects) == len(b.objects)
-    for o, p in zip(a.objects, b.objects):
-        assert (o.name, o.box, o.center) == (p.name, p.box, p.center)
-        assert o.T_cam_from_obj.dtype == p.T_cam_from_obj.dtype
-        np.testing.assert_array_equal(o.T_cam_from_obj, p.T_cam_from_obj)
 
 
 def assert_same_meta(a: dict, b: dict) -> None:
