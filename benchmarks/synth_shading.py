@@ -170,12 +170,12 @@ def main() -> None:
     ap.add_argument("--held-out", nargs="+", default=["phong", "pbr"], choices=sorted(VARIANTS))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds, each a run per variant")
     args = ap.parse_args()
-    from cli.demo import DEMO_OBJECTS, _subset_models
+    from cli.demo import DEMO_OBJECTS, subset_models
     from ycbvideo.models.proxies import ensure_proxies
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    models = _subset_models(ensure_proxies(out / "models_all"), DEMO_OBJECTS, out / "models")
+    models = subset_models(ensure_proxies(out / "models_all"), DEMO_OBJECTS, out / "models")
     print(f"load average at start {os.getloadavg()[0]:.1f}; {args.train_frames} training frames, {args.test_frames} held out, "
           f"{args.steps} steps, variants {' '.join(args.variants)}, training seeds {' '.join(map(str, args.seeds))}",
           flush=True)

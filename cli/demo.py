@@ -71,7 +71,7 @@ class DemoResult:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def _subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
+def subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
     """A models folder holding only ``names`` (copies), with the whole set's objects.json / models_info.json so
     that every object keeps its id."""
     from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
@@ -92,7 +92,7 @@ def _small_camera():
     return Camera(c.fx / 2, c.fy / 2, (c.cx + 0.5) / 2 - 0.5, (c.cy + 0.5) / 2 - 0.5, 320, 240, "asus-uw-half")
 
 
-def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path, models_dir: Path) -> list[Path]:
+def write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path, models_dir: Path) -> list[Path]:
     """Predicted poses drawn (outlines in class colours) over the test images; ``models_dir`` must hold every
     class the network can predict."""
     import cv2
@@ -119,33 +119,37 @@ def _write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path
     return written
 
 
-def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool = True) -> DemoResult:
-    """Run (or resume) every step of the demo; ``say`` gets one line per step."""
-    from annotate.pipeline import AnnotateConfig, run_annotate
-    from annotate.simulated_init import write_perturbed_init
-    from posecnn.predict import PredictConfig, run_predict
-    from posecnn.train import TrainConfig, train
-    from synth.compose import FrameConfig
-    from synth.run import SynthConfig, run_synth
-    from synth.scene import SceneConfig
-    from synth.video import VideoConfig, synth_video
-    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
-    from ycbvideo.formats.image_sets import write_frame_list
-    from ycbvideo.models.model_set import ModelSet
-    from ycbvideo.atomic import write_text_atomic
-    from ycbvideo.models.proxies import ensure_proxies
+class StepTimer:
+    """Wall seconds of each demo step: ``done(name)`` records the time since the previous step ended (or since
+    the timer was made) and says it."""
 
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    seconds: dict[str, float] = {}
-    t0 = time.perf_counter()
+    def __init__(self, say: Callable[[str], None]):
+        self.say = say
+        self.seconds: dict[str, float] = {}
+        self._t0 = time.perf_counter()
 
-    def step(name: str) -> None:
-        nonlocal t0
+    def done(self, name: str) -> None:
+        """Record step ``name`` as ended now and say its seconds."""
         now = time.perf_counter()
-        seconds[name] = now - t0
-        t0 = now
-        say(f"      ({name}: {seconds[name]:.0f} s)")
+        self.seconds[name] = now - self._t0
+        self._t0 = now
+        self.say(f"      ({name}: {self.seconds[name]:.0f} s)")
+
+
+@dataclass(frozen=True)
+class DemoModels:
+    """Step 1's result: ``all_models`` (the proxies or the given folder), ``demo`` (the folder of ``objects``
+    only, ``OUT/models_demo``) and the demo's object names."""
+
+    all_models: Path
+    demo: Path
+    objects: tuple[str, ...]
+
+
+def prepare_models(cfg: DemoConfig, out: Path, say: Callable[[str], None]) -> DemoModels:
+    """Step 1: the procedural proxies (``OUT/models``) or ``cfg.models``, and the demo objects' subset."""
+    from ycbvideo.models.model_set import ModelSet
+    from ycbvideo.models.proxies import ensure_proxies
 
     if cfg.models is None:
         say("[1/7] procedural proxy models")
@@ -155,39 +159,68 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         all_models = Path(cfg.models)
         objects = cfg.objects or tuple(ModelSet.load(all_models).names[:6])
         say(f"[1/7] models of {all_models}: {', '.join(objects)}")
-    demo_models = _subset_models(all_models, objects, out / "models_demo")
-    step("models")
+    return DemoModels(all_models, subset_models(all_models, objects, out / "models_demo"), objects)
 
-    say(f"[2/7] simulated RGB-D video, {cfg.video_frames} frames of {len(objects)} objects")
-    video = synth_video(ModelSet.load(demo_models), VideoConfig(frames=cfg.video_frames, objects=objects, seed=cfg.seed),
+
+def simulate_video(cfg: DemoConfig, out: Path, models: DemoModels, say: Callable[[str], None],
+                   progress: bool) -> tuple[Path, Path]:
+    """Step 2: the simulated RGB-D video (``OUT/sim``); returns (video folder, first frame's truth .npz)."""
+    from synth.video import VideoConfig, synth_video
+    from ycbvideo.models.model_set import ModelSet
+
+    say(f"[2/7] simulated RGB-D video, {cfg.video_frames} frames of {len(models.objects)} objects")
+    video = synth_video(ModelSet.load(models.demo),
+                        VideoConfig(frames=cfg.video_frames, objects=models.objects, seed=cfg.seed),
                         out / "sim", progress=progress)
-    truth = out / "sim" / "ground_truth" / "0000.npz"
-    step("video")
+    return video, out / "sim" / "ground_truth" / "0000.npz"
+
+
+def annotate_video(cfg: DemoConfig, out: Path, models: DemoModels, video: Path, truth: Path,
+                   say: Callable[[str], None], progress: bool):
+    """Step 3: the annotation (``OUT/annotation``) from first-frame poses 2 cm / 10 degrees off the truth;
+    says the ADD error after each stage; returns run_annotate's result."""
+    from annotate.pipeline import AnnotateConfig, run_annotate
+    from annotate.simulated_init import write_perturbed_init
 
     say("[3/7] annotation from first-frame poses 2 cm / 10 degrees off")
     init = out / "annotation_init.json"
     if not init.is_file():
         write_perturbed_init(init, truth, 0.02, np.deg2rad(10.0), cfg.seed)
-    ann = run_annotate(AnnotateConfig(video=str(video), models=str(demo_models), out=str(out / "annotation"),
+    ann = run_annotate(AnnotateConfig(video=str(video), models=str(models.demo), out=str(out / "annotation"),
                                       init=str(init), truth=str(truth)), progress=progress)
     for stage, e in ann.errors.items():
         say(f"      ADD after {stage:<9} mean {e['mean_add_mm']:6.2f} mm   p99 {e['p99_add_mm']:6.2f} mm")
-    step("annotate")
+    return ann
+
+
+def synthesize_frames(cfg: DemoConfig, out: Path, models: DemoModels, say: Callable[[str], None],
+                      progress: bool) -> tuple[list[str], Path]:
+    """Step 4: the synthetic training and held-out frames (``OUT/train_set``, ``OUT/test_set``, each with a
+    copy of the demo models); returns (held-out frame keys, their keyframe list file)."""
+    from synth.compose import FrameConfig
+    from synth.run import SynthConfig, run_synth
+    from synth.scene import SceneConfig
+    from ycbvideo.formats.image_sets import write_frame_list
 
     say(f"[4/7] synthetic frames: {cfg.train_frames} to train on, {cfg.test_frames} held out")
-    n_obj = len(objects)
+    n_obj = len(models.objects)
     frame_cfg = FrameConfig(_small_camera(), SceneConfig(min_objects=min(3, n_obj), max_objects=n_obj, max_distractors=2))
-    run_synth(SynthConfig(n=cfg.train_frames, out=str(out / "train_set"), frame=frame_cfg, models=str(demo_models),
-                          seed=cfg.seed, workers=cfg.workers), progress=progress)
-    run_synth(SynthConfig(n=cfg.test_frames, out=str(out / "test_set"), frame=frame_cfg, models=str(demo_models),
-                          seed=cfg.seed + 1000, workers=cfg.workers), progress=progress)
+    for name, n, seed in (("train_set", cfg.train_frames, cfg.seed), ("test_set", cfg.test_frames, cfg.seed + 1000)):
+        run_synth(SynthConfig(n=n, out=str(out / name), frame=frame_cfg, models=str(models.demo), seed=seed,
+                              workers=cfg.workers), progress=progress)
     test_keys = [f"data_syn/{i:06d}" for i in range(cfg.test_frames)]
     keyframes = out / "test_set" / "image_sets" / "keyframe.txt"
     write_frame_list(keyframes, test_keys)
     for d in ("train_set", "test_set"):
         if not (out / d / "models").exists():
-            shutil.copytree(demo_models, out / d / "models")
-    step("synth")
+            shutil.copytree(models.demo, out / d / "models")
+    return test_keys, keyframes
+
+
+def train_network(cfg: DemoConfig, out: Path, say: Callable[[str], None], progress: bool) -> Path:
+    """Step 5: the CPU PoseCNN trained (or resumed) on ``OUT/train_set`` into ``OUT/training``; says the loss
+    before and after; returns the latest checkpoint's path."""
+    from posecnn.train import TrainConfig, train
 
     say(f"[5/7] training the CPU PoseCNN for {cfg.train_steps} steps")
     run_dir = out / "training"
@@ -199,7 +232,14 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
     losses = [r["total"] for r in result.losses]
     if losses:
         say(f"      loss {np.mean(losses[:20]):.3f} -> {np.mean(losses[-20:]):.3f}")
-    step("train")
+    return latest
+
+
+def predict_test_set(out: Path, checkpoint: Path, test_keys: list[str], say: Callable[[str], None],
+                     progress: bool) -> dict[str, Path]:
+    """Step 6: predictions on the held-out frames without (``network``) and with ICP (``icp``), each a
+    ``OUT/predictions/<name>.jsonl`` (kept where a rerun finds it); returns name -> file."""
+    from posecnn.predict import PredictConfig, run_predict
 
     say("[6/7] predictions on the held-out frames, without and with ICP")
     preds = {}
@@ -207,9 +247,17 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         name = "network" if refine == "none" else "icp"
         path = out / "predictions" / f"{name}.jsonl"
         if not path.is_file():
-            run_predict(latest, out / "test_set", path, keys=test_keys, config=PredictConfig(refine=refine), progress=progress)
+            run_predict(checkpoint, out / "test_set", path, keys=test_keys, config=PredictConfig(refine=refine), progress=progress)
         preds[name] = path
-    step("predict")
+    return preds
+
+
+def evaluate_predictions(out: Path, preds: dict[str, Path], keyframes: Path, test_keys: list[str], models: DemoModels,
+                         say: Callable[[str], None]) -> tuple[dict[str, list[dict]], dict[str, str], list[Path]]:
+    """Step 7: each prediction file's evaluation (``OUT/eval/<name>``) and overlays of its first 4 frames;
+    returns (name -> table rows as JSON, name -> markdown table, every picture: the evaluation's and the
+    annotation report's)."""
+    from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
 
     say("[7/7] evaluation")
     tables, markdown, pictures = {}, {}, []
@@ -220,11 +268,41 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool
         tables[name] = [r.to_json() for r in res.table]
         markdown[name] = res.table_markdown(ecfg)
         pictures += [Path(p) for p in (res.files or {}).values() if str(p).endswith(".png")]
-        pictures += _write_overlays(out / "test_set", path, test_keys[:4], out / "eval" / name / "overlays", all_models)
+        pictures += write_overlays(out / "test_set", path, test_keys[:4], out / "eval" / name / "overlays", models.all_models)
     pictures += sorted((out / "annotation" / "report").glob("*.png")) + sorted((out / "annotation" / "report" / "overlays").glob("*.png"))
-    step("eval")
-    summary = {"annotation_errors": {k: {m: v for m, v in e.items() if m != "per_frame_mean_mm"} for k, e in ann.errors.items()},
+    return tables, markdown, pictures
+
+
+def write_summary(out: Path, annotation_errors: dict, tables: dict[str, list[dict]], seconds: dict[str, float],
+                  pictures: list[Path]) -> None:
+    """``OUT/demo_summary.json``: the annotation errors (without the per-frame lists), the evaluation tables, the
+    steps' seconds and the pictures' paths relative to OUT."""
+    from ycbvideo.atomic import write_text_atomic
+
+    summary = {"annotation_errors": {k: {m: v for m, v in e.items() if m != "per_frame_mean_mm"} for k, e in annotation_errors.items()},
                "tables": tables, "seconds": seconds,
                "pictures": [str(Path(p).resolve().relative_to(out.resolve())) for p in pictures]}  # relative to OUT
     write_text_atomic(out / "demo_summary.json", json.dumps(summary, indent=1, default=float))
-    return DemoResult(out, ann.errors, tables, markdown, pictures, seconds)
+
+
+def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print, progress: bool = True) -> DemoResult:
+    """Run (or resume) every step of the demo; ``say`` gets one line per step."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    timer = StepTimer(say)
+    models = prepare_models(cfg, out, say)
+    timer.done("models")
+    video, truth = simulate_video(cfg, out, models, say, progress)
+    timer.done("video")
+    ann = annotate_video(cfg, out, models, video, truth, say, progress)
+    timer.done("annotate")
+    test_keys, keyframes = synthesize_frames(cfg, out, models, say, progress)
+    timer.done("synth")
+    checkpoint = train_network(cfg, out, say, progress)
+    timer.done("train")
+    preds = predict_test_set(out, checkpoint, test_keys, say, progress)
+    timer.done("predict")
+    tables, markdown, pictures = evaluate_predictions(out, preds, keyframes, test_keys, models, say)
+    timer.done("eval")
+    write_summary(out, ann.errors, tables, timer.seconds, pictures)
+    return DemoResult(out, ann.errors, tables, markdown, pictures, timer.seconds)
