@@ -21,9 +21,12 @@ import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from annotate.pipeline import AnnotateResult
 
 DEMO_OBJECTS = ("003_cracker_box", "004_sugar_box", "005_tomato_soup_can", "006_mustard_bottle", "025_mug")
 
@@ -176,7 +179,7 @@ def simulate_video(cfg: DemoConfig, out: Path, models: DemoModels, say: Callable
 
 
 def annotate_video(cfg: DemoConfig, out: Path, models: DemoModels, video: Path, truth: Path,
-                   say: Callable[[str], None], progress: bool):
+                   say: Callable[[str], None], progress: bool) -> "AnnotateResult":
     """Step 3: the annotation (``OUT/annotation``) from first-frame poses 2 cm / 10 degrees off the truth;
     says the ADD error after each stage; returns run_annotate's result."""
     from annotate.pipeline import AnnotateConfig, run_annotate
