@@ -33,7 +33,7 @@ from typing import Mapping
 import numpy as np
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.geometry import depth_to_points, inverse
+from ycbvideo.geometry import DepthSampler, inverse
 from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
@@ -323,9 +323,7 @@ def _refine_one(target: _Target, start: np.ndarray, config: RefineConfig, rivals
 def frame_points(depth: np.ndarray, K: np.ndarray, stride: int = 1) -> np.ndarray:
     """Camera-frame points (N x 3, m) of a depth image (H x W, m), sampled every ``stride`` pixels."""
     depth = check_array("depth", depth, (None, None), "fiu")
-    mask = np.zeros(depth.shape, dtype=bool)
-    mask[::stride, ::stride] = True
-    return depth_to_points(K, depth, mask)[0]
+    return DepthSampler.of(K, depth.shape[1], depth.shape[0], stride).points(depth)
 
 
 def refine_frame(

@@ -21,7 +21,7 @@ import numpy as np
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import parse_instance_key
-from ycbvideo.geometry import inverse
+from ycbvideo.geometry import DepthSampler, inverse
 from ycbvideo.geometry.symmetry import hold_spin
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
@@ -34,7 +34,7 @@ from .global_refine import global_refine
 from .plane import fit_support_plane, plane_in_camera
 from .refine import frame_points, refine_frame
 from .support import Observed, model_jump, render_support
-from .tracking import SceneModel, pixel_rays, predict_pose, sampled_points, track_frame
+from .tracking import SceneModel, predict_pose, track_frame
 from .video import VideoInput
 
 if TYPE_CHECKING:
@@ -252,12 +252,11 @@ def _track_frames(run: RunContext, scene: SceneModel, folder: Path, order: list[
             done[i] = json.loads(p.read_text())
         except (OSError, json.JSONDecodeError):
             break  # missing (or damaged, not possible with atomic writes): redone from here
-    cam = video.camera
-    rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
+    sampler = DepthSampler.of_camera(video.camera, cfg.tracking.pixel_stride)
     for i in progress_bar(order[len(done):], desc=desc, unit="frame", disable=not run.progress, initial=len(done),
                            total=len(order)):
         f = video.frame_ids[i]
-        fit = track_frame(sampled_points(video.depth(f), rays, sl), scene, start_pose(i, done), cfg.tracking)
+        fit = track_frame(sampler.points(video.depth(f)), scene, start_pose(i, done), cfg.tracking)
         record = _fit_record(fit)
         write_text_atomic(folder / f"{f}.json", json.dumps(record))
         done[i] = record
@@ -296,9 +295,8 @@ def stage_global(run: RunContext, scene: SceneModel, tracked: list[dict]) -> tup
     if path.is_file() and rec_path.is_file():
         with np.load(path) as z:
             return z["T_world_from_cam"], z["T_world_from_obj"], [int(k) for k in z["keys"]], json.loads(rec_path.read_text())
-    cam = video.camera
-    rays, sl = pixel_rays(cam.K, cam.height, cam.width, cfg.tracking.pixel_stride)
-    points = [sampled_points(video.depth(video.frame_ids[k]), rays, sl) for k in keys]
+    sampler = DepthSampler.of_camera(video.camera, cfg.tracking.pixel_stride)
+    points = [sampler.points(video.depth(video.frame_ids[k])) for k in keys]
     init = np.stack([np.array(tracked[k]["T_world_from_cam"]) for k in keys])
     res = global_refine(points, scene, init, replace(cfg.global_refine, fixed_frame=keys.index(i0)))
     objs = np.array(res.T_world_from_obj)

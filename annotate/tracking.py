@@ -20,7 +20,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse, rotation_angle
-from ycbvideo.geometry import pixel_rays as rays_of_pixels
+from ycbvideo.geometry import DepthSampler
 from ycbvideo.models.sdf import SdfGrid, sdf_lookup
 from ycbvideo.validate import check_array
 
@@ -111,22 +111,6 @@ class TrackingResult:
     rms: np.ndarray
     lost: np.ndarray
     fits: list[FrameFit] = field(default_factory=list, repr=False)
-
-
-def pixel_rays(K: np.ndarray, height: int, width: int, stride: int) -> tuple[np.ndarray, tuple[slice, slice]]:
-    """Camera-frame ray directions with z = 1 of the pixels sampled every ``stride`` (h x w x 3), and the
-    slices selecting those pixels from an image."""
-    K = check_array("K", K, (3, 3), "fiu", finite=True)
-    sl = (slice(0, height, stride), slice(0, width, stride))
-    v, u = np.mgrid[sl]
-    return rays_of_pixels(K, np.stack([u, v], axis=-1)), sl
-
-
-def sampled_points(depth: np.ndarray, rays: np.ndarray, sl: tuple[slice, slice]) -> np.ndarray:
-    """Camera-frame points (N x 3, m) of the sampled pixels with depth."""
-    z = depth[sl]
-    ok = np.isfinite(z) & (z > 0)
-    return rays[ok] * z[ok, None].astype(np.float64)
 
 
 def track_frame(
@@ -236,7 +220,7 @@ def track_sequence(
     The first frame's pose is ``T_world_from_cam0`` (identity: the world is the first camera frame) and
     is optimised too; each later frame starts from the constant-velocity prediction.
     """
-    rays = sl = None
+    sampler = None
     shape = None
     fits: list[FrameFit] = []
     poses: list[np.ndarray] = []
@@ -244,14 +228,14 @@ def track_sequence(
         depth = np.asarray(depth)
         if depth.ndim != 2:
             raise BadInputError(f"depth frame {k}", f"expected H x W, got shape {depth.shape}")
-        if rays is None or depth.shape != shape:
+        if sampler is None or depth.shape != shape:
             shape = depth.shape
-            rays, sl = pixel_rays(K, shape[0], shape[1], config.pixel_stride)
+            sampler = DepthSampler.of(K, shape[1], shape[0], config.pixel_stride)
         if k == 0:
             start = np.eye(4) if T_world_from_cam0 is None else np.asarray(T_world_from_cam0, dtype=np.float64)
         else:
             start = predict_pose(poses, config.constant_velocity)
-        fit = track_frame(sampled_points(depth, rays, sl), scene, start, config)
+        fit = track_frame(sampler.points(depth), scene, start, config)
         fits.append(fit)
         poses.append(fit.T_world_from_cam)
     if not fits:

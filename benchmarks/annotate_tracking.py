@@ -34,9 +34,9 @@ sys.path.insert(0, str(REPO))  # the test scenes (tests/helpers/annotate_scenes.
 
 from tests.helpers.annotate_scenes import orbit, proxy_scene, render_depth  # noqa: E402
 
-from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_sequence  # noqa: E402
+from annotate.tracking import SceneModel, TrackingConfig, predict_pose, track_sequence  # noqa: E402
 from ycbvideo.eval.metrics import add_distance  # noqa: E402
-from ycbvideo.geometry import inverse  # noqa: E402
+from ycbvideo.geometry import DepthSampler, inverse  # noqa: E402
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 SIZE = (480, 640)
@@ -50,12 +50,12 @@ def icp_track(depths, target, config: TrackingConfig, max_distance: float = 0.01
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    rays, sl = pixel_rays(K, size[0], size[1], config.pixel_stride)
+    sampler = DepthSampler.of(K, size[1], size[0], config.pixel_stride)
     criteria = reg.ICPConvergenceCriteria(max_iteration=iterations)
     poses: list[np.ndarray] = []
     for k, depth in enumerate(depths):
         start = np.eye(4) if k == 0 else predict_pose(poses)
-        src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sampled_points(depth, rays, sl)))
+        src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sampler.points(depth)))
         res = reg.registration_icp(src, target, max_distance, start, reg.TransformationEstimationPointToPlane(), criteria)
         poses.append(np.asarray(res.transformation))
     return np.stack(poses)

@@ -8,10 +8,10 @@ import pytest
 
 from annotate.gauss_newton import increment_pose
 from annotate.global_refine import GlobalConfig, _NormalBlocks, _solve_schur, global_refine
-from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, sampled_points, track_sequence
+from annotate.tracking import SceneModel, TrackingConfig, track_sequence
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.metrics import add_distance
-from ycbvideo.geometry import inverse, perturb_pose
+from ycbvideo.geometry import DepthSampler, inverse, perturb_pose
 
 from tests.helpers.annotate_scenes import K_SMALL, SIZE_SMALL, orbit, proxy_scene, render_depth
 
@@ -29,8 +29,8 @@ def video():
     plane = np.append(n, -n @ T_c0_from_w[:3, 3])
     truth_cams = np.stack([T_c0_from_w @ c for c in cams])
     truth_objs = [T_c0_from_w @ T for T in sc.T_world_from_obj]
-    rays, sl = pixel_rays(K_SMALL, *SIZE_SMALL, 2)
-    pts = [sampled_points(d, rays, sl) for d in depths]
+    sampler = DepthSampler.of(K_SMALL, SIZE_SMALL[1], SIZE_SMALL[0], 2)
+    pts = [sampler.points(d) for d in depths]
     return sc, depths, pts, plane, truth_cams, truth_objs
 
 

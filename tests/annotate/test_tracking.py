@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from annotate.tracking import SceneModel, TrackingConfig, pixel_rays, predict_pose, sampled_points, track_frame, track_sequence
+from annotate.tracking import SceneModel, TrackingConfig, predict_pose, track_frame, track_sequence
 from ycbvideo.errors import BadInputError
 from ycbvideo.eval.metrics import add_distance
-from ycbvideo.geometry import axis_angle_to_matrix, depth_to_points, inverse, make_pose, rotation_angle
+from ycbvideo.geometry import DepthSampler, axis_angle_to_matrix, depth_to_points, inverse, make_pose, rotation_angle
 
 from tests.helpers.annotate_scenes import K_SMALL, SIZE_SMALL, orbit, proxy_scene, render_depth
 
@@ -64,8 +64,7 @@ def test_constant_velocity_prediction():
 def test_tracking_recovers_from_a_poor_prediction(sequence):
     """A single frame started 1 cm and 2 degrees off converges back."""
     _, scene, depths, truth = sequence
-    rays, sl = pixel_rays(K_SMALL, *SIZE_SMALL, 1)
-    pts = sampled_points(depths[12], rays, sl)
+    pts = DepthSampler.of(K_SMALL, SIZE_SMALL[1], SIZE_SMALL[0], 1).points(depths[12])
     np.testing.assert_allclose(np.sort(pts[:, 2]), np.sort(depth_to_points(K_SMALL, depths[12])[0][:, 2]))
     start = truth[12] @ make_pose(axis_angle_to_matrix([0.0, np.deg2rad(2), 0.0]), [0.01, 0.0, 0.0])
     fit = track_frame(pts, scene, start, TrackingConfig(rounds=5, iterations=4))

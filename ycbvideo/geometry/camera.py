@@ -163,6 +163,46 @@ def depth_to_points(
     return pts, np.stack([v, u], axis=1)
 
 
+@dataclass(frozen=True)
+class DepthSampler:
+    """Every ``stride``-th pixel (rows and columns from 0) of a camera's images, with their rays computed once,
+    to take many depth images' points at the same pixels.
+
+    Attributes:
+        rays: (h, w, 3) camera-frame ray directions with z = 1 of the sampled pixels (skew included).
+        rows, cols: the slices selecting the sampled pixels of an H x W image.
+    """
+
+    rays: np.ndarray
+    rows: slice
+    cols: slice
+
+    @classmethod
+    def of(cls, K: np.ndarray, width: int, height: int, stride: int = 1) -> "DepthSampler":
+        """The sampler of ``width`` x ``height`` images under intrinsics K (3x3), every ``stride`` >= 1 pixels."""
+        K = check_array("K", K, (3, 3), "fiu", finite=True)
+        if int(stride) != stride or stride < 1:
+            raise BadInputError("pixel stride", f"must be a whole number >= 1, got {stride}")
+        rows, cols = slice(0, int(height), int(stride)), slice(0, int(width), int(stride))
+        v, u = np.mgrid[rows, cols]
+        return cls(pixel_rays(K, np.stack([u, v], axis=-1)), rows, cols)
+
+    @classmethod
+    def of_camera(cls, camera: Camera, stride: int = 1) -> "DepthSampler":
+        """The sampler of ``camera``'s images (its K and size)."""
+        return cls.of(camera.K, camera.width, camera.height, stride)
+
+    def points(self, depth: np.ndarray) -> np.ndarray:
+        """Camera-frame points (N x 3 float64, m) of the sampled pixels of ``depth`` (H x W metres) that have
+        a depth (finite, > 0), row by row: the points ``depth_to_points`` gives for those pixels."""
+        z = check_array("depth", depth, (None, None), "fiu")[self.rows, self.cols]
+        if z.shape != self.rays.shape[:2]:
+            raise BadInputError("depth", f"a {depth.shape[1]} x {depth.shape[0]} image gives {z.shape[1]} x {z.shape[0]} "
+                                         f"samples, the sampler's image {self.rays.shape[1]} x {self.rays.shape[0]}")
+        ok = np.isfinite(z) & (z > 0)
+        return self.rays[ok] * z[ok, None].astype(np.float64)
+
+
 def points_to_depth(K: np.ndarray, points_cam: np.ndarray, height: int, width: int) -> np.ndarray:
     """Depth image (H x W float32 metres, 0 = empty) of camera-frame points, nearest point per pixel.
 

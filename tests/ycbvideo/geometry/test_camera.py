@@ -102,3 +102,27 @@ def test_scaled_camera_keeps_pixel_centres_at_integers_and_refuses_fractional_si
     np.testing.assert_array_equal(scale_intrinsics(cam.K, 1, 1), cam.K)  # bit for bit at scale 1
     with pytest.raises(BadInputError, match=r"camera scale.*640 x 480 scaled by \(0.37, 0.37\)"):
         cam.scaled(0.37, 0.37)
+
+
+def test_depth_sampler_gives_depth_to_points_of_every_stride_th_pixel_and_names_a_size_mismatch():
+    from ycbvideo.geometry import DepthSampler, depth_to_points
+
+    K = np.array([[300.0, 0.4, 80.3], [0.0, 310.0, 59.7], [0.0, 0.0, 1.0]])  # skew included
+    depth = np.random.default_rng(0).uniform(0.3, 2.0, (120, 160)).astype(np.float32)
+    depth[5, 6] = 0.0
+    depth[9, 9] = np.nan
+    depth[::7, ::5] = 0.0
+    K0 = K.copy()
+    K0[0, 1] = 0.0  # a Camera has no skew
+    for stride in (1, 3):
+        mask = np.zeros(depth.shape, dtype=bool)
+        mask[::stride, ::stride] = True
+        points = DepthSampler.of(K, 160, 120, stride).points(depth)
+        assert len(points) == np.count_nonzero(mask & (depth > 0))  # the NaN and the zeros left out
+        np.testing.assert_array_equal(points, depth_to_points(K, depth, mask)[0])  # bit for bit, row by row
+        np.testing.assert_array_equal(DepthSampler.of_camera(Camera.from_K(K0, 160, 120), stride).points(depth),
+                                      depth_to_points(K0, depth, mask)[0])
+    with pytest.raises(BadInputError, match="depth.*a 80 x 120 image"):
+        DepthSampler.of(K, 160, 120, 2).points(depth[:, :80])
+    with pytest.raises(BadInputError, match="pixel stride"):
+        DepthSampler.of(K, 160, 120, 0)
