@@ -89,10 +89,12 @@ def subset_models(models_dir: Path, names: tuple[str, ...], out: Path) -> Path:
 
 
 def _small_camera():
-    from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
+    """The YCB-Video camera (videos 0000-0059) at half size, 320 x 240."""
+    from dataclasses import replace
 
-    c = YCBV_CAMERA_UW
-    return Camera(c.fx / 2, c.fy / 2, (c.cx + 0.5) / 2 - 0.5, (c.cy + 0.5) / 2 - 0.5, 320, 240, "asus-uw-half")
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW
+
+    return replace(YCBV_CAMERA_UW.scaled(0.5, 0.5), name="asus-uw-half")
 
 
 def write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path, models_dir: Path) -> list[Path]:
