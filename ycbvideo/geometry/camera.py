@@ -203,8 +203,9 @@ class DepthSampler:
         return self.rays[ok] * z[ok, None].astype(np.float64)
 
 
-def points_to_depth(K: np.ndarray, points_cam: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Depth image (H x W float32 metres, 0 = empty) of camera-frame points, nearest point per pixel.
+def points_to_depth(K: np.ndarray, points_cam: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Depth image (height x width float32 metres, 0 = empty) of camera-frame points, nearest point per pixel
+    (width before height, as a Camera and the renderer take them).
 
     Each point lands on the pixel whose centre is nearest to its projection.
     """

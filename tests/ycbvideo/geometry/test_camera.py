@@ -36,7 +36,7 @@ def test_depth_image_point_cloud_round_trip():
     # pixel (row 10, col 5) back-projects on the ray through its centre
     i = np.flatnonzero((pix[:, 0] == 10) & (pix[:, 1] == 5))[0]
     np.testing.assert_allclose(pts[i], [(5 - 31.5) / 500 * 0.5, (10 - 23.5) / 500 * 0.5, 0.5], atol=1e-7)
-    np.testing.assert_allclose(g.points_to_depth(K, pts, 48, 64), depth, atol=1e-7)
+    np.testing.assert_allclose(g.points_to_depth(K, pts, 64, 48), depth, atol=1e-7)
 
 
 def test_ycbv_cameras():
@@ -82,7 +82,7 @@ def test_depth_to_points_takes_the_intrinsics_first():
     with pytest.raises(BadInputError, match="K"):
         g.depth_to_points(depth, K)
     with pytest.raises(BadInputError, match="K"):
-        g.points_to_depth(np.zeros((5, 3)) + [0, 0, 1], K, 48, 64)
+        g.points_to_depth(np.zeros((5, 3)) + [0, 0, 1], K, 64, 48)
 
 
 def test_scaled_camera_keeps_pixel_centres_at_integers_and_refuses_fractional_sizes():
