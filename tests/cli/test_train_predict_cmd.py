@@ -10,19 +10,11 @@ import pytest
 
 from ycbvideo.eval.predictions import read_predictions
 
-from tests.helpers.posecnn_tiny import OWN_SLOTS, TINY_NET, own_objects, write_tiny_root
+from tests.helpers.posecnn_tiny import TINY_NET, own_root_fixture, tiny_root_fixture
 
 
-@pytest.fixture(scope="module")
-def tiny_root(tmp_path_factory):
-    """A tiny root of YCB-Video classes (tests.helpers.posecnn_tiny)."""
-    return write_tiny_root(tmp_path_factory.mktemp("tiny_ycbv"))
-
-
-@pytest.fixture(scope="module")
-def own_root(tmp_path_factory):
-    """A tiny root of the six-object OWN set (ids with gaps)."""
-    return write_tiny_root(tmp_path_factory.mktemp("tiny_own"), 8, OWN_SLOTS, own_objects())
+tiny_root = pytest.fixture(scope="module", name="tiny_root")(tiny_root_fixture)
+own_root = pytest.fixture(scope="module", name="own_root")(own_root_fixture)
 
 
 def run_ycbv(*args: str) -> subprocess.CompletedProcess:

@@ -78,3 +78,13 @@ def write_tiny_root(root, n_frames: int = 8, slots=TINY_CLASSES, objects=None):
 
 TINY_NET = dict(input_width=64, input_height=48, width_multiplier=1 / 16, semantic_channels=4,
                 center_channels=6, fc_width=16)
+
+
+def tiny_root_fixture(tmp_path_factory):
+    """A tiny root of YCB-Video classes (session-wide as a fixture: ``pytest.fixture(scope=...)(this)``)."""
+    return write_tiny_root(tmp_path_factory.mktemp("tiny_ycbv"))
+
+
+def own_root_fixture(tmp_path_factory):
+    """A tiny root of the six-object OWN set (ids with gaps): two "wedge" instances and a "tube" a frame."""
+    return write_tiny_root(tmp_path_factory.mktemp("tiny_own"), 8, OWN_SLOTS, own_objects())

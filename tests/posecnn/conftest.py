@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from tests.helpers.posecnn_tiny import OWN_SLOTS, TINY_NET, own_objects, write_tiny_root
+from tests.helpers.posecnn_tiny import TINY_NET, own_root_fixture, tiny_root_fixture
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -13,15 +13,8 @@ def _one_torch_thread():
     torch.set_num_threads(before)
 
 
-@pytest.fixture(scope="session")
-def tiny_root(tmp_path_factory):
-    return write_tiny_root(tmp_path_factory.mktemp("tiny_ycbv"))
-
-
-@pytest.fixture(scope="session")
-def own_root(tmp_path_factory):
-    """A tiny root of the six-object OWN set (ids with gaps): two "wedge" instances and a "tube" a frame."""
-    return write_tiny_root(tmp_path_factory.mktemp("tiny_own"), 8, OWN_SLOTS, own_objects())
+tiny_root = pytest.fixture(scope="session", name="tiny_root")(tiny_root_fixture)
+own_root = pytest.fixture(scope="session", name="own_root")(own_root_fixture)
 
 
 @pytest.fixture()
