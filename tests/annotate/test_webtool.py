@@ -356,7 +356,8 @@ def test_cross_site_requests_are_refused(server, tv, tmp_path):
         ("GET", "/", {}, "Host"),
         # a JSON POST without the page's token, or with another
         ("POST", "/api/place", {k: v for k, v in good.items() if k != "X-Ycbv-Token"}, "X-Ycbv-Token"),
-        ("POST", "/api/place", {**good, "X-Ycbv-Token": server.token[:-1] + "x"}, "X-Ycbv-Token"),
+        ("POST", "/api/place", {**good, "X-Ycbv-Token": server.token[:-1] + ("y" if server.token.endswith("x") else "x")},
+         "X-Ycbv-Token"),
         ("POST", "/api/place", {**good, "Origin": "http://evil.example"}, "Origin"),
     ]
     for method, path, headers, words in refused:
