@@ -98,30 +98,12 @@ def _small_camera():
 
 
 def write_overlays(dataset: Path, predictions: Path, keys: list[str], out: Path, models_dir: Path) -> list[Path]:
-    """Predicted poses drawn (outlines in class colours) over the test images; ``models_dir`` must hold every
-    class the network can predict."""
-    import cv2
+    """The test images with their ground truth (outlines) and each object's matched prediction coloured by its
+    error, at a size a person can read (:func:`ycbvideo.vis.eval_overlay.write_prediction_overlays`);
+    ``models_dir`` must hold every class the frames show."""
+    from ycbvideo.vis.eval_overlay import write_prediction_overlays
 
-    from ycbvideo.vis.overlay import frame_overlay
-    from ycbvideo.eval.predictions import read_predictions
-    from ycbvideo.formats.frame import ObjectAnnotation
-    from ycbvideo.formats.index import DatasetIndex
-    from ycbvideo.models.model_set import ModelSet
-    from ycbvideo.render import Renderer
-
-    index = DatasetIndex(dataset)
-    preds = read_predictions(predictions, objects=index.objects)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    with Renderer(ModelSet.load(models_dir), width=320, height=240) as r:
-        for key in keys:
-            frame = index.read(key, vertmap=False)
-            frame.objects = [ObjectAnnotation.from_class_id(p.class_id, p.T_cam_from_obj, r.objects) for p in preds.get(key, [])]
-            img = frame_overlay(frame, r, "edges")
-            path = out / f"{key.replace('/', '_')}.png"
-            cv2.imwrite(str(path), img[:, :, ::-1])
-            written.append(path)
-    return written
+    return write_prediction_overlays(dataset, predictions, keys, out, models_dir)
 
 
 class StepTimer:
