@@ -50,8 +50,9 @@ class SearchConfig:
     Attributes:
         max_angle: around a start, rotations up to this angle (rad) from the start's rotation.
         rotation_step: spacing (rad) of the rotation grid around a start.
-        click_rotations: rotations of the whole group searched from a click or in a wide search (before
-            the symmetry reduction).
+        click_rotations: rotations of the whole group searched from a click (before the symmetry reduction).
+        wide_rotations: rotations of the whole group in a wide search (before the symmetry reduction): fewer
+            than a click's, its region being larger (3,000 took 12-110 s per object at load 8-12).
         wide_lateral: lateral search radius (m) of a wide search (:func:`search_wide`).
         wide_step: spacing (m) of a wide search's lateral grid.
         click_step: a click's lateral grid spacing as a fraction of the diameter (at least ``lateral_step``).
@@ -84,6 +85,7 @@ class SearchConfig:
     max_angle: float = np.deg2rad(45.0)
     rotation_step: float = np.deg2rad(15.0)
     click_rotations: int = 3000
+    wide_rotations: int = 1000
     wide_lateral: float = 0.15
     wide_step: float = 0.02
     click_step: float = 0.12
@@ -449,7 +451,7 @@ def search_wide(samples: SurfaceSamples, diameter: float, frame: SearchFrame, T_
     within ``cfg.wide_lateral`` of its centre across its viewing ray (where :func:`search_around` found no
     supported pose: a start farther off than its region)."""
     T_start = _check_start(T_start)
-    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.click_rotations, symmetry), T_start[:3, 3],
+    kept, n = _search_region(samples, diameter, frame, whole_group(cfg.wide_rotations, symmetry), T_start[:3, 3],
                              cfg.wide_lateral, cfg.wide_step, cfg)
     return SearchResult(kept, n, float(score_poses(samples, T_start, frame, cfg)[0]))
 
