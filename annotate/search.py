@@ -2,30 +2,32 @@
 render-and-compare, and hand the best few to the local refinement.
 
 Hypotheses. Rotations: a grid of the rotation group around the start's rotation (an axis-angle ball of
-``max_angle``, spacing ``rotation_step``), or the whole group for a click (a super-Fibonacci set of unit
-quaternions, Alexa 2022, uniform on the group), reduced by the object's symmetry (a continuous axis leaves
-the axis direction only; a discrete group of order m needs 1/m of the rotations for the same coverage of
-the quotient). Translations: a square grid of centres across the viewing ray through the start's centre
-(or the clicked pixel), within ``lateral_radius`` x the object's diameter; the position along each ray is
-fitted to the depth (the median depth residual of the hypothesis's visible samples, twice).
+``max_angle``, spacing ``rotation_step``), or the whole group for a click or a wide search (a super-Fibonacci
+set of unit quaternions, Alexa 2022, uniform on the group), reduced by the object's symmetry (a continuous axis
+leaves the axis direction only; a discrete group of order m needs 1/m of the rotations for the same coverage of
+the quotient). Translations: a square grid of centres across the viewing ray through the start's centre (or the
+clicked pixel), kept where they could lie inside the object (near a pixel above the plane that no other object
+owns, or outside the image); the position along each ray is fitted to the depth (the median depth residual of
+the hypothesis's free samples, in a wide window, then a narrow one).
 
 Score (render-and-compare, batched: every hypothesis's surface samples projected at once, no render per
-hypothesis): each camera-facing model surface sample (``samples`` of them, about evenly spread, with its
-outward normal) that projects into the image onto a measured depth ``z_obs`` has the residual
-``r = z_obs - z``:
+hypothesis): each camera-facing model surface sample (about evenly spread, with its outward normal) that projects
+into the image onto a measured depth ``z_obs`` has the residual ``r = z_obs - z``:
 
-- ``|r| < agree_tolerance``: the depth shows the surface there: ``+ (1 - (r / tol)^2)``;
+- ``|r| < tolerance``: the depth shows the surface there: ``+ (1 - (r / tolerance)^2)``;
 - ``r > violation_margin``: the sensor saw through the model (it stands in observed free space, off the
   object's silhouette or floating in front of it): ``- violation_weight``;
+- over a pixel of the support plane while more than ``raised`` above the plane: seen-through as well (the
+  silhouette of an object lying on the table, thinner than the depth tolerance); plane pixels give no agreement;
 - ``r < -violation_margin``: something stands in front (an occluder): nothing;
 - samples landing on pixels that another object explains (``owned``) count no agreement.
 
-The score is the sum over the samples, over the number of samples: the share of the model the frame
-shows where the hypothesis puts it, less the share in seen-through space. Free space is the silhouette
-term: a pose that slides off its object puts samples over the table or the background, which the depth
-saw through. The best ``keep`` hypotheses that differ by more than ``distinct`` x the diameter go to the
-local refinement (:mod:`annotate.refine`), and the caller accepts the best one the support checks
-(:mod:`annotate.support`) back.
+The score is the sum over the samples, over the number of samples: the share of the model the frame shows where
+the hypothesis puts it, less the share in seen-through space. Coarse to fine: the grid is scored with
+``coarse_samples`` samples at ``coarse_tolerance``; around the best ``seeds`` distinct ones, the ``local_rounds``
+(finer rotations and centres, all ``samples``, ``agree_tolerance``). The best ``keep`` that differ by more than
+``distinct`` x the diameter go to the local refinement (:mod:`annotate.refine`, by :mod:`annotate.capture`), which
+accepts the best one the support checks (:mod:`annotate.support`) back.
 """
 
 from __future__ import annotations
