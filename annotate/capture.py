@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+
 import numpy as np
 
+from ycbvideo.errors import BadInputError
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.objects import Symmetry
 from ycbvideo.models.sdf import SdfGrid
@@ -92,7 +94,7 @@ class CaptureResult:
 
     Attributes:
         best: the best refined hypothesis that the frame supports, or None (then ``tried`` says why).
-        tried: every refined hypothesis, best search score first.
+        tried: every refined hypothesis, best search score first (the near search's, then the wide one's).
         hypotheses: how many the search scored.
         start_score: the start's search score (NaN for a click).
         seconds: the capture's wall time.
@@ -143,13 +145,15 @@ def search_samples(grid: SdfGrid, n: int, seed: int) -> SurfaceSamples:
 
 
 def capture(scene: CaptureScene, name: str, grid: SdfGrid, diameter: float, *, start: np.ndarray | None = None,
-            click: tuple[float, float] | None = None, symmetry=None, incumbent: np.ndarray | None = None,
+            click: tuple[float, float] | None = None, symmetry: Symmetry | None = None, incumbent: np.ndarray | None = None,
             support: SupportConfig = SupportConfig(), cfg: CaptureConfig = CaptureConfig()) -> CaptureResult:
     """Capture object ``name`` (its SDF grid, diameter m) in the scene's frame from a rough ``start``
     (4x4 T_cam_from_obj) or a ``click`` (u, v) on its visible surface (then ``symmetry``, the object's
     ycbvideo.models.objects.Symmetry, reduces the rotations searched). Returns every refined hypothesis and
     the best one the frame supports (the highest search score at its refined pose among the supported),
     and the score of an ``incumbent`` pose (4x4) in the same frame, to compare with."""
+    if (start is None) == (click is None):
+        raise BadInputError("capture", f"{name}: give either a start pose or a click, not {'both' if click else 'neither'}")
     t0 = time.perf_counter()
     owned = owned_pixels(scene, cfg.owned_tolerance)
     frame = search_frame(scene.observed.depth, scene.camera, owned, scene.observed.plane_cam, cfg.search)

@@ -12,6 +12,7 @@ import pytest
 from annotate.capture import CaptureScene, capture
 from annotate.simulated_init import write_perturbed_init
 from annotate.support import Observed
+from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import project
 from ycbvideo.geometry.camera import Camera
 
@@ -79,3 +80,5 @@ def test_one_click_captures_the_clicked_object(far_start):
     err = surface_distances(found.best.T_cam_from_obj[None], T[None], m.points, surface_scene(m.mesh))[0]
     assert err < 0.003, err
     assert json.loads(json.dumps(found.to_json()))["found"] is True
+    with pytest.raises(BadInputError, match="either a start pose or a click"):
+        capture(CaptureScene(Observed(depth, plane), NARROW, None), "006_mustard_bottle", grid, m.diameter)
