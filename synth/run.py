@@ -357,6 +357,7 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
     Ray instance); the output folder must then be on a file system every node sees.
     ``force``: where the inputs changed since the kept frames were made (:func:`input_digests`), discard
     them and make the set again; without it such a rerun is refused (BadInputError naming what changed).
+    Where no frame was kept (a first run that stopped on a bad input), changed inputs are simply recorded.
     One run per output folder at a time: a second stops at once (ResourceError naming the first's PID).
     """
     from ycbvideo.resume import changed_inputs, output_lock, record_inputs, refuse_changed, remove_temporaries
@@ -375,8 +376,8 @@ def run_synth(cfg: SynthConfig, only: int | None = None, progress: bool = True, 
         changed = changed_inputs(cfg.out, digests)
         if "config" in changed and not force and _stored_record(Path(cfg.out)) == _config_record(cfg):
             changed.remove("config")  # digested by an older version with options that do not change the frames
-        if changed and not force:
-            raise refuse_changed(cfg.out, changed, "every frame")
+        if changed and not force and done_indices(cfg.out):  # only kept frames can be lost: a failed
+            raise refuse_changed(cfg.out, changed, "every frame")  # first run's record refuses nothing
         if changed or force:
             discard_frames(cfg.out)
         done = {i for i in done_indices(cfg.out) if i < cfg.n}

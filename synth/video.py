@@ -170,7 +170,8 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
     """Render the video (resumably) and its ground truth; returns the video folder.
 
     ``force``: where the inputs changed since the kept frames were rendered (:func:`video_input_digests`),
-    render the video again; without it such a rerun is refused (BadInputError naming what changed).
+    render the video again; without it such a rerun is refused (BadInputError naming what changed). Where no
+    frame was kept (a first run that stopped on a bad input, e.g. an unknown object), the new inputs are recorded.
     """
     from ycbvideo.resume import changed_inputs, output_lock, record_inputs, refuse_changed, remove_temporaries
 
@@ -183,8 +184,8 @@ def synth_video(models: ModelSet, cfg: VideoConfig, out: str | Path, progress: b
         remove_temporaries(out / "ground_truth")
         digests = video_input_digests(models, cfg)
         changed = changed_inputs(vdir, digests)
-        if changed and not force:
-            raise refuse_changed(vdir, changed, "the video")
+        if changed and not force and any(vdir.glob("[0-9][0-9][0-9][0-9][0-9][0-9]-meta.mat")):
+            raise refuse_changed(vdir, changed, "the video")  # only kept frames can be lost
         if changed or force:
             _discard_video(out, vdir, cfg.video_id)
         record_inputs(vdir, digests)

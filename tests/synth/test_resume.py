@@ -15,7 +15,7 @@ import pytest
 from synth.compose import FrameConfig, frame_seed
 from synth.run import SynthConfig, done_indices, run_synth
 from synth.scene import SceneConfig
-from ycbvideo.errors import BadInputError
+from ycbvideo.errors import BadInputError, YcbvError
 from ycbvideo.formats.camera_files import load_camera
 from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.resume import LOCK_NAME, lock_holder
@@ -122,3 +122,26 @@ def test_phong_options_change_phong_sets_only(tmp_path, primitive_models, small_
     assert run_synth(phong, progress=False) == [0]
     with pytest.raises(BadInputError, match=r"config changed since"):
         run_synth(replace(phong, frame=replace(phong.frame, specular=(0.0, 0.2))), progress=False)
+
+
+def test_a_failed_first_run_does_not_refuse_the_corrected_rerun(tmp_path, primitive_models, small_camera):
+    """A first run that stops on a bad input keeps no frame; the rerun with the input corrected is not refused
+    as "made from other inputs" (issue 24 item 5), for synth and synth-video."""
+    from synth.video import VideoConfig, synth_video
+    from ycbvideo.models.model_set import ModelSet
+
+    frame = FrameConfig(load_camera(small_camera), SceneConfig(max_distractors=0), min_visible_pixels=1)
+    cfg = SynthConfig(n=1, out=str(tmp_path / "set"), frame=frame, models=str(primitive_models), seed=3, workers=1)
+    with pytest.raises(YcbvError, match="nope"):
+        run_synth(SynthConfig(n=1, out=cfg.out, frame=FrameConfig(load_camera(small_camera), SceneConfig(max_distractors=0),
+                                                                   min_visible_pixels=1, backgrounds=str(tmp_path / "nope")),
+                              models=str(primitive_models), seed=3, workers=1), progress=False)
+    assert run_synth(cfg, progress=False) == [0]
+    models = ModelSet.load(primitive_models)
+    video = VideoConfig(frames=2, objects=("no_such_object",), camera=load_camera(small_camera), seed=1)
+    with pytest.raises(YcbvError, match="no_such_object"):
+        synth_video(models, video, tmp_path / "video", progress=False)
+    name = models.names[0]
+    vdir = synth_video(models, VideoConfig(frames=2, objects=(name,), camera=load_camera(small_camera), seed=1),
+                       tmp_path / "video", progress=False)
+    assert sorted(p.name for p in vdir.glob("*-meta.mat")) == ["000001-meta.mat", "000002-meta.mat"]
