@@ -176,12 +176,19 @@ def png_header(path: Path) -> tuple[int, int, int, int]:
 
 
 def check_frames(video: VideoInput) -> None:
-    """Check every frame's files before anything is written (headers only, no decoding): colour an 8-bit RGB
-    or RGBA PNG and depth a 16-bit one-channel PNG, both complete (IEND) and both of the camera's image size.
+    """Check every frame's files before anything is written: colour an 8-bit RGB or RGBA PNG and depth a 16-bit
+    one-channel PNG, both of the camera's image size, both whole (every chunk's CRC, IEND last, the image data's
+    zlib stream complete and of the right size: :func:`ycbvideo.formats.native.png_problem`; no pixels decoded).
     BadInputError naming the first file that is wrong."""
+    from ycbvideo.formats.native import png_problem
+
     cam = video.camera
     for f in video.frame_ids:
         color, depth = frame_file(video.prefix(f), "color.png"), frame_file(video.prefix(f), "depth.png")
+        for path in (color, depth):
+            problem = png_problem(existing_file(path).read_bytes(), inflate=True)
+            if problem:
+                raise BadInputError(path, problem)
         cw, ch, cbits, ctype = png_header(color)
         if cbits != 8 or ctype not in (_PNG_RGB, _PNG_RGBA):
             raise BadInputError(color, f"colour must be an 8-bit RGB or RGBA PNG, got bit depth {cbits}, colour type {ctype}")

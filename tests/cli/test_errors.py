@@ -88,6 +88,31 @@ def test_truncated_colour_png_is_an_error_not_copied(capsys, video, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def _corrupt_idat(data: bytes, fix_crc: bool) -> bytes:
+    """The PNG with bytes in the middle of its first IDAT chunk's data flipped (header and IEND intact), its
+    CRC recomputed where ``fix_crc`` (then only the zlib stream is broken)."""
+    import zlib
+
+    pos = data.index(b"IDAT") - 4
+    length = int.from_bytes(data[pos:pos + 4], "big")
+    body = bytearray(data[pos + 8:pos + 8 + length])
+    for i in range(len(body) // 3, len(body) // 3 + 8):
+        body[i] ^= 0x5A
+    crc = zlib.crc32(b"IDAT" + bytes(body)).to_bytes(4, "big") if fix_crc else data[pos + 8 + length:pos + 12 + length]
+    return data[:pos + 8] + bytes(body) + crc + data[pos + 12 + length:]
+
+
+@pytest.mark.parametrize("fix_crc", [False, True])
+def test_corrupt_image_data_is_refused_before_anything_is_written(capsys, video, tmp_path, fix_crc):
+    v = copy_video(video, tmp_path / "v")
+    (v / "000002-depth.png").write_bytes(_corrupt_idat((v / "000002-depth.png").read_bytes(), fix_crc))
+    code, err = annotate(capsys, video, tmp_path / "out", vid=v)
+    line = one_error_line(err)
+    assert code == 2 and "000002-depth.png" in line and "corrupt PNG" in line, line
+    assert ("fails its CRC" in line) != fix_crc
+    assert not (tmp_path / "out").exists()
+
+
 def test_depth_and_colour_of_different_sizes(capsys, video, tmp_path):
     v = copy_video(video, tmp_path / "v")
     write_depth(v / "000002-depth.png", np.full((H // 2, W // 2), 0.8, np.float32))

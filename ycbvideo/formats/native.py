@@ -48,6 +48,51 @@ def frame_file(prefix: str | Path, suffix: str) -> Path:
 # ----------------------------------------------------------------------------- images
 
 
+def png_problem(data: bytes, inflate: bool = False) -> str | None:
+    """What is wrong with a PNG file's bytes, or None: the signature, each chunk's length and CRC-32 (the
+    PNG specification's integrity check: a corrupt IDAT with its header and IEND intact fails it), IHDR first
+    and IEND last; with ``inflate``, also the image data's zlib stream (complete, of the size IHDR implies for
+    a non-interlaced image). Reads no pixels into an image; libpng is not involved, so it prints nothing."""
+    import zlib
+
+    if len(data) < 8 or data[:8] != b"\x89PNG\r\n\x1a\n":
+        return "not a PNG file"
+    pos, n, idat, ihdr = 8, len(data), [], None
+    while pos + 12 <= n:
+        length = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8]
+        end = pos + 8 + length
+        if end + 4 > n:  # a chunk runs past the end
+            return "truncated PNG (no IEND chunk at the end)"
+        if zlib.crc32(data[pos + 4:end]) != int.from_bytes(data[end:end + 4], "big"):
+            return f"corrupt PNG ({kind.decode('latin-1')} chunk at byte {pos} fails its CRC)"
+        if pos == 8:
+            if kind != b"IHDR" or length != 13:
+                return "not a PNG file (no IHDR chunk first)"
+            ihdr = data[pos + 8:end]
+        if kind == b"IDAT":
+            idat.append(data[pos + 8:end])
+        pos = end + 4
+        if kind == b"IEND":
+            break
+    if ihdr is None or data[pos - 8:pos - 4] != b"IEND":
+        return "truncated PNG (no IEND chunk at the end)"
+    if inflate:
+        width, height = int.from_bytes(ihdr[0:4], "big"), int.from_bytes(ihdr[4:8], "big")
+        bits, colour, interlaced = ihdr[8], ihdr[9], ihdr[12]
+        channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(colour)
+        stream = zlib.decompressobj()
+        try:
+            raw = stream.decompress(b"".join(idat))
+        except zlib.error as e:
+            return f"corrupt PNG (image data: {e})"
+        if not stream.eof:
+            return "corrupt PNG (the image data's zlib stream ends early)"
+        if channels and not interlaced and len(raw) != height * (1 + (width * channels * bits + 7) // 8):
+            return f"corrupt PNG (image data of {len(raw)} bytes, {width} x {height} needs another size)"
+    return None
+
+
 def _read_png(path: Path) -> np.ndarray:
     """Decode a PNG with every channel and bit depth as stored; clear errors for missing/corrupt files."""
     import cv2
@@ -56,8 +101,9 @@ def _read_png(path: Path) -> np.ndarray:
     data = np.fromfile(path, dtype=np.uint8)
     if data.size < 8 or data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
         raise BadInputError(path, "not a PNG file")
-    if data[-12:].tobytes()[4:8] != b"IEND":
-        raise BadInputError(path, "truncated PNG (no IEND chunk at the end)")
+    problem = png_problem(data.tobytes())  # before libpng, which would print its own line
+    if problem:
+        raise BadInputError(path, problem)
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise BadInputError(path, "corrupt PNG (cannot be decoded)")

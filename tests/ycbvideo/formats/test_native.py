@@ -290,3 +290,28 @@ def test_label_and_instance_mask_must_be_one_channel_8_bit(tmp_path):
     ok = np.array([[0, 1, 2]], np.uint8)
     cv2.imwrite(str(tmp_path / "ok.png"), ok)
     assert read_instance_label(tmp_path / "ok.png", 2).tolist() == [[0, 1, 2]]
+
+
+def test_png_problem_checks_chunks_crc_and_the_image_stream(tmp_path):
+    """A whole PNG passes; cut short, a flipped image byte (its CRC then fails) and a broken zlib stream under a
+    recomputed CRC are each named, without libpng."""
+    import zlib
+
+    import cv2
+
+    from ycbvideo.formats.native import png_problem
+
+    ok, buf = cv2.imencode(".png", (np.arange(48 * 32, dtype=np.uint16).reshape(32, 48) * 7))
+    data = buf.tobytes()
+    assert ok and png_problem(data, inflate=True) is None
+    assert png_problem(data[: len(data) // 2]) == "truncated PNG (no IEND chunk at the end)"
+    assert png_problem(b"GIF89a" + data[6:]) == "not a PNG file"
+    pos = data.index(b"IDAT") - 4
+    length = int.from_bytes(data[pos:pos + 4], "big")
+    body = bytearray(data[pos + 8:pos + 8 + length])
+    body[len(body) // 2] ^= 0xFF
+    flipped = data[:pos + 8] + bytes(body) + data[pos + 8 + length:]
+    assert png_problem(flipped) == f"corrupt PNG (IDAT chunk at byte {pos} fails its CRC)"
+    recrc = flipped[:pos + 8 + length] + zlib.crc32(b"IDAT" + bytes(body)).to_bytes(4, "big") + flipped[pos + 12 + length:]
+    assert png_problem(recrc) is None  # the chunks are whole: only inflating the stream finds it
+    assert png_problem(recrc, inflate=True).startswith("corrupt PNG (")
