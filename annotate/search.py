@@ -134,15 +134,17 @@ class SearchFrame:
 
 
 def search_frame(depth: np.ndarray, camera: Camera, owned: np.ndarray | None = None, plane_cam: np.ndarray | None = None,
-                 cfg: "SearchConfig" = None) -> SearchFrame:
-    """A checked SearchFrame; ``on_plane``: the measured pixels within ``cfg.plane_band`` of ``plane_cam``."""
+                 cfg: SearchConfig | None = None) -> SearchFrame:
+    """A checked SearchFrame of a depth image (H x W, m, 0 = none) seen by ``camera``: ``on_plane``, the measured
+    pixels within ``cfg.plane_band`` of ``plane_cam``, and ``reach``, each pixel's distance to the nearest one
+    that may show the object (both None without a plane)."""
+    import cv2
+
     cfg = cfg or SearchConfig()
     h, w = camera.height, camera.width
     depth = check_array("depth", depth, (h, w), "fiu").astype(np.float64)
     if owned is not None:
         check_array("owned", owned, (h, w), "b")
-    import cv2
-
     on_plane = reach = None
     if plane_cam is not None:
         plane_cam = check_array("plane_cam", plane_cam, (4,), "fiu", finite=True).astype(np.float64)
