@@ -10,13 +10,12 @@ ground-truth order) and takes that many best-scoring estimates (n_top).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ycbvideo.errors import BadInputError
-from ycbvideo.validate import existing_file
+from ycbvideo.validate import read_json_file
 
 #: frame key -> obj_id -> inst_count
 Targets = dict[str, dict[int, int]]
@@ -24,11 +23,8 @@ Targets = dict[str, dict[int, int]]
 
 def read_targets(path: str | Path) -> Targets:
     """Read a BOP targets file; BadInputError naming the file and entry for anything else."""
-    path = existing_file(path, "targets file does not exist")
-    try:
-        entries = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInputError(path, f"not a JSON file ({e})") from None
+    path = Path(path)
+    entries = read_json_file(path, "targets file")
     if not isinstance(entries, list):
         raise BadInputError(path, "expected a JSON list of {scene_id, im_id, obj_id, inst_count}")
     out: Targets = {}
