@@ -326,6 +326,16 @@ def frame_points(depth: np.ndarray, K: np.ndarray, stride: int = 1) -> np.ndarra
     return DepthSampler.of(K, depth.shape[1], depth.shape[0], stride).points(depth)
 
 
+def frame_plane(depth: np.ndarray, K: np.ndarray, config: RefineConfig = RefineConfig(),
+                rng: np.random.Generator | None = None) -> np.ndarray:
+    """The support plane (4,) (n, d), camera frame, n towards the camera, of a depth image (H x W, m) as the
+    refinement fits it: RANSAC drawn from ``rng`` (default: seed 0) over the points every ``pixel_stride``
+    pixels, inliers within ``plane_threshold``. BadInputError where the depth has too few points."""
+    plane, _ = fit_support_plane(frame_points(depth, K, config.pixel_stride),
+                                 rng if rng is not None else np.random.default_rng(0), config.plane_threshold)
+    return plane
+
+
 def refine_frame(
     depth: np.ndarray,
     K: np.ndarray,

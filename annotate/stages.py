@@ -31,8 +31,8 @@ from ycbvideo.provenance import write_provenance
 from .capture import CaptureScene, capture
 from .correspondences import InitObject, InitPoses, read_init_json, resolve_poses, write_init_json
 from .global_refine import global_refine
-from .plane import fit_support_plane, plane_in_camera
-from .refine import frame_points, refine_frame
+from .plane import plane_in_camera
+from .refine import frame_plane, refine_frame
 from .support import Observed, model_jump, render_support
 from .tracking import SceneModel, predict_pose, track_frame
 from .video import VideoInput
@@ -160,8 +160,7 @@ def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> t
     f0 = video.frame_ids[run.i0]
     depth = video.depth(f0)
     cam = video.camera
-    pts = frame_points(depth, cam.K, cfg.refine.pixel_stride)
-    plane, _ = fit_support_plane(pts, np.random.default_rng(0), cfg.refine.plane_threshold)
+    plane = frame_plane(depth, cam.K, cfg.refine)
     keys = list(init)
     results = refine_frame(depth, cam.K, {k: grids[model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
     observed = Observed(depth, plane, video.rgb(f0))

@@ -56,8 +56,7 @@ def scene_objects(truth_path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
 def run_scene(models, names, root: Path, seed: int, args) -> list[dict]:
     from annotate.capture import CaptureScene, capture
     from annotate.pipeline import model_name
-    from annotate.plane import fit_support_plane
-    from annotate.refine import RefineConfig, frame_points, refine_frame
+    from annotate.refine import RefineConfig, frame_plane, refine_frame
     from annotate.support import Observed
     from annotate.truth import surface_distances, surface_scene
     from annotate.video import open_video
@@ -73,7 +72,7 @@ def run_scene(models, names, root: Path, seed: int, args) -> list[dict]:
     video = open_video(str(root / "data" / "0000"))
     f0 = video.frame_ids[0]
     depth = video.depth(f0)
-    plane, _ = fit_support_plane(frame_points(depth, cam.K, 2), np.random.default_rng(0), 0.006)
+    plane = frame_plane(depth, cam.K)
     observed = Observed(depth, plane, video.rgb(f0))
     grids = {n: model_sdf(models[n], root / "sdf", voxel_size=0.002) for n in set(map(model_name, keys))}
     rng = np.random.default_rng(seed)

@@ -77,8 +77,7 @@ def main() -> None:
     if not (DATA / "ycbv_sample").is_dir():
         sys.exit(f"the real sample data is not at {DATA}")
     from annotate.pipeline import AnnotateConfig, RunContext, stage_refine
-    from annotate.plane import fit_support_plane
-    from annotate.refine import frame_points, refine_frame
+    from annotate.refine import frame_plane, refine_frame
     from annotate.support import Observed, render_support
     from annotate.video import open_video
     from ycbvideo.eval.metrics import adds_distance
@@ -97,7 +96,7 @@ def main() -> None:
     truth = {o.name: o.T_cam_from_obj for o in frame.objects}
     keys = list(truth)
     grids = {k: model_sdf(models[k], out / "sdf", voxel_size=0.002) for k in keys}
-    plane, _ = fit_support_plane(frame_points(depth, cam.K, 2), np.random.default_rng(0), 0.006)
+    plane = frame_plane(depth, cam.K)
     observed = Observed(depth, plane, video.rgb("000001"))
     rows, wins = [], 0
     with Renderer(models, width=cam.width, height=cam.height) as renderer:

@@ -415,14 +415,12 @@ class ToolSession:
     def observed(self) -> Observed:
         """The frame as the support checks see it: depth, the support plane (RANSAC as the annotation
         pipeline fits it, seed 0; None where no plane fits) and colour; fitted on first use."""
-        from annotate.plane import fit_support_plane
-        from annotate.refine import frame_points
+        from annotate.refine import frame_plane
 
         if self._observed is None:
-            f, r = self.frame, self.config.refine
+            f = self.frame
             try:
-                plane, _ = fit_support_plane(frame_points(f.depth, f.K, r.pixel_stride), np.random.default_rng(0),
-                                             r.plane_threshold)
+                plane = frame_plane(f.depth, f.K, self.config.refine)
             except BadInputError:  # too few points for a plane: the search goes without it
                 plane = None
             self._observed = Observed(f.depth, plane, f.rgb)

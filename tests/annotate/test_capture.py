@@ -52,8 +52,7 @@ def test_objects_5cm_25deg_off_are_captured_and_end_below_3mm(far_start):
 
 
 def test_one_click_captures_the_clicked_object(far_start):
-    from annotate.plane import fit_support_plane
-    from annotate.refine import frame_points
+    from annotate.refine import frame_plane
     from annotate.truth import read_truth, surface_distances, surface_scene
     from annotate.video import open_video
     from ycbvideo.models.sdf import model_sdf
@@ -63,7 +62,7 @@ def test_one_click_captures_the_clicked_object(far_start):
     video = open_video(str(sim.video))
     f0 = video.frame_ids[0]
     depth = video.depth(f0)
-    plane, _ = fit_support_plane(frame_points(depth, NARROW.K, 2), np.random.default_rng(0), 0.006)
+    plane = frame_plane(depth, NARROW.K)
     truth = read_truth(sim.truth)
     j = truth["names"].index("006_mustard_bottle")
     T = truth["T_cam_from_world"][0] @ truth["T_world_from_obj"][j]
