@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("rosbags")
 
 from annotate.recording import RecordingConfig, import_recording  # noqa: E402
-from annotate.rgbd_sync import pair_by_time, register_depth  # noqa: E402
+from annotate.recording.rgbd_sync import pair_by_time, register_depth  # noqa: E402
 from annotate.video import open_video  # noqa: E402
 from cli.main import main  # noqa: E402
 from tests.helpers.ros_bags import Msgs, write_bag  # noqa: E402
@@ -136,7 +136,7 @@ def test_image_decoding_padding_byte_order_and_compressed_colour():
 
     import cv2
 
-    from annotate import bag_messages as bm
+    from annotate.recording import bag_messages as bm
 
     mm = np.array([[1000, 0, 65535], [1, 2, 3]], dtype=np.uint16)
     raw = np.zeros((2, 8), np.uint8)  # 3 pixels x 2 bytes + 2 bytes of padding per row

@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from annotate import bag_messages as bm  # noqa: E402
+from annotate.recording import bag_messages as bm  # noqa: E402
 from annotate.recording import RecordingConfig, import_recording  # noqa: E402
 from cli.main import main  # noqa: E402
 from tests.helpers.ros_bags import (Msgs, compressed_depth, encode_rvl, inverse_depth, jpeg, png16,  # noqa: E402
