@@ -68,3 +68,32 @@ def test_bop_export_into_a_used_out_keeps_only_this_exports_images_and_holds_a_l
     assert sorted(p.name for p in (scene / "rgb").iterdir()) == ["000001.png"]
     with output_lock(out, "test"), pytest.raises(ResourceError, match="is writing this folder"):
         export_bop(sample_root, out, keys=["0000/000001"])
+
+
+
+def test_a_second_bop_export_removes_the_scene_folders_of_the_first_that_it_does_not_list(tmp_path, sample_root):
+    """Issue 24, item 4: a second export into a used OUT holds only its own scenes: the first export's
+    extra scene folder (images, masks, scene JSON) is gone, while a user's file in it and a scene folder no
+    record of ours names are kept."""
+    import json
+    import shutil
+
+    from ycbvideo.formats.bop.dataset import export_bop
+
+    root = tmp_path / "root"
+    shutil.copytree(sample_root, root, ignore=shutil.ignore_patterns("data_syn"))
+    shutil.copytree(root / "data" / "0000", root / "data" / "0001")
+    out, split = tmp_path / "bop", tmp_path / "bop" / "test"
+    export_bop(root, out, keys=["0000/000001", "0001/000001"], export_models=False)
+    first = sorted(str(p.relative_to(split / "000001")) for p in (split / "000001").rglob("*"))
+    assert "scene_gt.json" in first and "rgb/000001.png" in first and "mask_visib/000001_000000.png" in first
+    (split / "000001" / "notes.txt").write_text("mine")
+    (split / "000007" / "rgb").mkdir(parents=True)
+    (split / "000007" / "rgb" / "000001.png").write_bytes(b"a scene of another tool")
+
+    export_bop(root, out, keys=["0000/000001"], export_models=False)
+    assert json.loads((out / "ycbv_bop.json").read_text())["splits"]["test"]["scenes"] == [0]
+    assert [p.name for p in (split / "000001").iterdir()] == ["notes.txt"]  # ours removed, the user's kept
+    assert (split / "000007" / "rgb" / "000001.png").read_bytes() == b"a scene of another tool"
+    assert sorted(p.name for p in (split / "000000" / "rgb").iterdir()) == ["000001.png"]
+    assert {t["scene_id"] for t in json.loads((out / "test_targets_bop19.json").read_text())} == {0}

@@ -55,6 +55,8 @@ from ycbvideo.validate import float_array, read_json_file
 SYN_IMAGES_PER_SCENE = 1000
 TARGETS_FILE = "test_targets_bop19.json"
 META_FILE = "ycbv_bop.json"
+#: A scene folder's image folders, as our export writes them.
+IMAGE_FOLDERS = ("rgb", "depth", "mask", "mask_visib")
 VISIB_TARGET_MIN = 0.1  # bop_toolkit's visib_gt_min for the BOP'19 test targets
 
 
@@ -197,7 +199,7 @@ def _remove_stale_images(sdir: Path, im_ids: set[int]) -> list[Path]:
     """Delete the images, depths and masks of an earlier export in scene folder ``sdir`` whose image id is
     not in ``im_ids`` (this export's): the scene's new scene_gt.json lists only these. Returns the paths."""
     removed = []
-    for sub in ("rgb", "depth", "mask", "mask_visib"):
+    for sub in IMAGE_FOLDERS:
         folder = sdir / sub
         if not folder.is_dir():
             continue
@@ -206,6 +208,52 @@ def _remove_stale_images(sdir: Path, im_ids: set[int]) -> list[Path]:
             if p.is_file() and head.isdigit() and int(head) not in im_ids:
                 p.unlink()
                 removed.append(p)
+    return removed
+
+
+#: The files our export writes in a scene folder beside its image folders (which _remove_stale_images empties).
+SCENE_FILES = ("scene_camera.json", "scene_gt.json", "scene_gt_info.json")
+
+
+def _recorded_scenes(out: Path, split: str) -> set[int]:
+    """The scene ids of ``split`` that ``OUT/ycbv_bop.json`` says our exports wrote (empty where none)."""
+    path = out / META_FILE
+    meta = read_json_file(path) if path.is_file() else {}
+    scenes = meta.get("splits", {}).get(split, {}).get("scenes", []) if isinstance(meta, dict) else []
+    if not isinstance(scenes, list) or not all(isinstance(s, int) for s in scenes):
+        raise BadInputError(f"{path}: splits.{split}.scenes", "must be a list of scene ids; remove the folder "
+                                                              "or export into a new one")
+    return set(scenes)
+
+
+def _record_scenes(out: Path, split: str, scenes: set[int]) -> None:
+    """Add ``scenes`` to the scenes ``OUT/ycbv_bop.json`` records for ``split``, before they are written: a
+    killed export's scene folders stay known as ours (the finished export's record replaces the list)."""
+    path = out / META_FILE
+    meta = read_json_file(path) if path.is_file() else {}
+    record = meta.setdefault("splits", {}).setdefault(split, {})
+    record["scenes"] = sorted(set(record.get("scenes", [])) | scenes)
+    _json_dump(path, meta)
+
+
+def _remove_stale_scenes(split_dir: Path, stale: Iterable[int]) -> list[Path]:
+    """Delete what an earlier export of ours wrote in the scene folders ``stale`` of ``split_dir`` (their
+    images, masks and scene JSON files), then the folders where nothing else is left: a user's own files
+    there, and scene folders no record of ours names, are kept. Returns the paths removed."""
+    removed: list[Path] = []
+    for scene in sorted(stale):
+        sdir = split_dir / f"{scene:06d}"
+        if not sdir.is_dir():
+            continue
+        removed += _remove_stale_images(sdir, set())
+        for name in SCENE_FILES:
+            if (sdir / name).is_file():
+                (sdir / name).unlink()
+                removed.append(sdir / name)
+        for folder in (*(sdir / sub for sub in IMAGE_FOLDERS), sdir):
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+                removed.append(folder)
     return removed
 
 
@@ -271,6 +319,10 @@ def export_bop_unlocked(
         targets: write ``out/test_targets_bop19.json``; default for splits named ``test*``.
     Masks and gt info are rendered from each model's mesh; a model with only points.xyz is rendered as
     the convex hull of its points (logged, and listed in ``hull_masks`` and ycbv_bop.json).
+    Into a used OUT, the split ends holding only this export: an earlier export's scene folders that
+    ``keys`` do not reach are removed once the new scenes are written (known as ours by ycbv_bop.json's
+    record of the split's scenes, which names a scene before its folder is written; a user's own files
+    there and folders no record names are kept), and so are its images in the scenes kept.
 
     Raises:
         BadInputError when an annotated object has no model.
@@ -285,6 +337,7 @@ def export_bop_unlocked(
     offsets = bbox_centres(model_set_geometry(models))
     by_scene = _images_by_scene(keys)
     split_dir = out / split
+    _record_scenes(out, split, set(by_scene))
     render_models, hulls = _render_models(models)
     vertices = {m.name: np.asarray(m.mesh.vertices) for m in render_models}
     written = _SplitRecords()
@@ -292,6 +345,7 @@ def export_bop_unlocked(
         ctx = _FrameExport(index, renderer, vertices, offsets, frame, delta, models.root)
         for scene, scene_keys in sorted(by_scene.items()):
             _export_scene(ctx, split_dir / f"{scene:06d}", scene, scene_keys, written)
+    _remove_stale_scenes(split_dir, _recorded_scenes(out, split) - set(by_scene))  # an earlier export's
     if export_models:
         write_models_folder(models, out / "models", frame, objects=index.objects)
     if written.first is not None:
