@@ -141,3 +141,18 @@ def test_real_mesh_surface_fits_model_points(real_models, tmp_path):
     grid = model_sdf(real_models["025_mug"], tmp_path, voxel_size=0.002, margin=0.02)
     d = grid.distance(real_models["025_mug"].points)
     assert np.median(np.abs(d)) < 1.5e-3
+
+
+def test_saved_grid_is_deflated_and_exact(tmp_path):
+    """The cache file is a compressed .npz (a truncated-looking far field deflates to a small share of the
+    raw float32 grid) and reads back bit for bit."""
+    from ycbvideo.models.sdf import save_sdf_grid
+
+    m = trimesh.creation.box(extents=[0.06, 0.04, 0.02])
+    g = compute_sdf_grid(m.vertices, m.faces, voxel_size=0.002, margin=0.01)
+    path = save_sdf_grid(tmp_path / "g.npz", g, key="k")
+    assert path.stat().st_size < 0.5 * g.values.nbytes
+    back = load_sdf_grid(path, key="k")
+    np.testing.assert_array_equal(back.values, g.values)
+    np.testing.assert_array_equal(back.origin, g.origin)
+    assert back.voxel_size == g.voxel_size
