@@ -117,8 +117,8 @@ def mesh_key(vertices: np.ndarray, faces: np.ndarray, voxel_size: float, margin:
 
 
 def save_sdf_grid(path: str | Path, grid: SdfGrid, key: str = "") -> Path:
-    """Write ``grid`` to ``path`` (.npz, deflated: the demo's five 2 mm grids take 0.28 MB instead of
-    10.8 MB, read in about 30 ms each) atomically."""
+    """Write ``grid`` to ``path`` (.npz, deflated: the demo's five 2 mm grids take 2.95 MB instead of
+    10.8 MB, from 3 % (the cracker box) to 85 % (the mug) of the raw grid; 3-12 ms to read one) atomically."""
     path = Path(path)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
