@@ -182,6 +182,10 @@ def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
     import cv2
 
     params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
+    if img.dtype == np.uint16 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # depth: the Sub filter at level 4 is as fast
+        # as level 1 and smaller: noisy simulated 640x480 depth 225 -> 169 kB, synthetic 320x240 19 -> 16 kB,
+        # real YCB-Video 87 -> 74 kB (2026-12-23, OpenCV 4.14)
+        params = [cv2.IMWRITE_PNG_COMPRESSION, 4, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
     if colour:  # Paeth filter + Huffman-only deflate: 20-35% faster than level 1 and 26% smaller on synthetic
         # colour (its noise defeats deflate's string matching); depth and label compress better with matching
         params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
