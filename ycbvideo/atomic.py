@@ -45,6 +45,23 @@ def copy_atomic(src: str | Path, dst: str | Path) -> Path:
     return write_atomic(dst, lambda tmp: shutil.copy2(src, tmp))
 
 
+def link_or_copy_atomic(src: str | Path, dst: str | Path) -> Path:
+    """Make ``dst`` a hard link of file ``src`` (no bytes written: both names share one file) through a
+    temporary name; where the file system refuses a link (another device, no hard links), a copy as
+    :func:`copy_atomic`. Safe with this project's writers, which replace a file and never write into it:
+    rewriting either name later leaves the other as it was. Returns ``dst``."""
+    import shutil
+
+    def link(tmp: Path) -> None:
+        tmp.unlink()
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copy2(src, tmp)
+
+    return write_atomic(dst, link)
+
+
 def _current_umask() -> int:
     """The process umask (read by setting and restoring it)."""
     mask = os.umask(0o022)

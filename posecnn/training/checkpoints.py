@@ -10,7 +10,7 @@ from typing import Any
 
 import torch
 
-from ycbvideo.atomic import atomic_path
+from ycbvideo.atomic import atomic_path, link_or_copy_atomic
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.provenance import versions
 
@@ -93,11 +93,13 @@ def save_checkpoints(folder: Path, parts: TrainingParts, step: int, cfg: TrainCo
 
 
 def save_best(folder: Path, validations: list[dict], parts: TrainingParts, step: int, cfg: TrainConfig,
-              ddp: Distributed) -> None:
+              ddp: Distributed, latest_step: int | None = None) -> None:
     """``folder/best.pt`` := the state after ``step`` steps where its validation (the last of
     ``validations``, val.jsonl's rows as rank 0 read them) scores higher than every earlier one after a step
     (validation_score; the first is the best so far, a tie keeps the earlier); a collective like
-    save_checkpoints."""
+    save_checkpoints. Where ``latest_step`` == ``step`` (``latest.pt`` holds this very state: the
+    validation changes nothing) ``best.pt`` is a hard link of it (``link_or_copy_atomic``: no second
+    20 MB written; the next ``latest.pt`` replaces its own name only)."""
     rng_ranks = gather_rng(ddp)
     if not ddp.main:
         return
@@ -105,4 +107,8 @@ def save_best(folder: Path, validations: list[dict], parts: TrainingParts, step:
         return
     scores = [validation_score(r) for r in validations if r.get("step", 0) > 0]  # not the untrained network's
     if len(scores) == 1 or scores[-1] > max(scores[:-1]):
-        save_checkpoint(folder / "best.pt", parts, step, cfg, rng_ranks)
+        latest = folder / "latest.pt"
+        if latest_step == step and latest.is_file():
+            link_or_copy_atomic(latest, folder / "best.pt")
+        else:
+            save_checkpoint(folder / "best.pt", parts, step, cfg, rng_ranks)

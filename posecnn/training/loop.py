@@ -113,9 +113,10 @@ class _Run:
     device: str
 
 
-def _validate_into_log(run: _Run, step: int) -> None:
+def _validate_into_log(run: _Run, step: int, latest_step: int | None = None) -> None:
     """Rank 0 appends the validation after ``step`` steps to val.jsonl (where there are validation
-    frames) and keeps ``best.pt`` (after a step); the other ranks wait for it."""
+    frames) and keeps ``best.pt`` (after a step; a link of ``latest.pt`` where ``latest_step``, the step it
+    holds, is ``step``); the other ranks wait for it."""
     data = run.data
     if data.split.val and run.ddp.main:
         append_row(run.folder.validations, {"step": step, **validate(run.parts.model, data.index, data.split.val,
@@ -123,7 +124,7 @@ def _validate_into_log(run: _Run, step: int) -> None:
     barrier(run.ddp)
     if step > 0 and data.split.val:
         validations = read_jsonl(run.folder.validations) if run.ddp.main else []
-        save_best(run.folder.checkpoints, validations, run.parts, step, run.cfg, run.ddp)
+        save_best(run.folder.checkpoints, validations, run.parts, step, run.cfg, run.ddp, latest_step)
 
 
 @dataclass(frozen=True)
@@ -189,6 +190,7 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | st
     batches = loader(start, data, ddp, end)
     parts.model.train()
     step = start.step
+    latest_step: int | None = None  # the step latest.pt was written at in this run
     t0 = time.perf_counter()
     bar = None
     if progress and ddp.main:
@@ -206,8 +208,9 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | st
             bar.set_postfix(loss=f"{done.losses['total']:.4f}")
         if step % cfg.checkpoint_every == 0 or step == end:
             save_checkpoints(run.folder.checkpoints, parts, step, cfg, ddp)
+            latest_step = step
         if (cfg.val_every and step % cfg.val_every == 0) or step == cfg.steps:
-            _validate_into_log(run, step)
+            _validate_into_log(run, step, latest_step)
     if bar is not None:
         bar.close()
     barrier(ddp)  # rank 0's logs and checkpoints are complete

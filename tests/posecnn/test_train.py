@@ -40,6 +40,10 @@ def test_resume_reproduces_the_uninterrupted_losses(tiny_root, tiny_config, tmp_
     assert ckpts == ["best.pt", "latest.pt", "step_0000003.pt", "step_0000006.pt"]
     assert sorted(p.name for p in (tmp_path / "part" / "checkpoints").iterdir()) == ["best.pt", "latest.pt"]
     assert torch.load(tmp_path / "part" / "checkpoints" / "best.pt", weights_only=False)["step"] == 6
+    # the best state is the one latest.pt was just written with: one file under two names, not 2 x 20 MB
+    for run in ("full", "part"):
+        best, latest = (tmp_path / run / "checkpoints" / n for n in ("best.pt", "latest.pt"))
+        assert best.stat().st_ino == latest.stat().st_ino, run
     state = torch.load(tmp_path / "full" / "checkpoints" / "latest.pt", weights_only=False)
     assert state["step"] == 6 and {"model", "optimizer", "scheduler", "torch_rng", "config", "network"} <= set(state)
     assert state["optimizer"]["state"]  # momentum buffers
@@ -48,6 +52,17 @@ def test_resume_reproduces_the_uninterrupted_losses(tiny_root, tiny_config, tmp_
     assert saved["versions"]["torch"] == torch.__version__
     with pytest.raises(MissingFileError):
         train(tiny_config(tiny_root, tmp_path / "nothing"), resume=True)
+
+
+def test_best_between_checkpoints_is_written_whole(tiny_root, tiny_config, tmp_path):
+    """A validation at a step where no latest.pt was written (step 2; latest at 3) saves best.pt as its own
+    full checkpoint of that step, which the later latest.pt does not touch."""
+    train(tiny_config(tiny_root, tmp_path / "run", val_every=2), stop_after=3)
+    best, latest = (tmp_path / "run" / "checkpoints" / n for n in ("best.pt", "latest.pt"))
+    assert best.stat().st_ino != latest.stat().st_ino
+    state = torch.load(best, weights_only=False)
+    assert state["step"] == 2 and state["optimizer"]["state"]
+    assert torch.load(latest, weights_only=False)["step"] == 3
 
 
 def test_loss_falls_on_a_tiny_set(tiny_root, tiny_config, tmp_path):
