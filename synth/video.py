@@ -56,6 +56,9 @@ class VideoConfig:
         distractors: allow distractor shapes in the scene.
         distractor_models: a models folder of other objects that join the distractors (unlabelled).
         seed: scene, path and noise seed.
+        vertmap: render each frame's vertex map into its meta.mat (YCB-Video's field; about 1 MB a frame
+            at 640 x 480, most of the video's bytes); False leaves the field out (``ycbv demo`` does: the
+            annotation reads colour, depth and camera.json only).
     """
 
     frames: int = 300
@@ -72,6 +75,7 @@ class VideoConfig:
     distractors: bool = False
     distractor_models: str | None = None
     seed: int = 0
+    vertmap: bool = True
 
 
 def _smooth_noise(rng: np.random.Generator, t: np.ndarray, amplitude: float, dims: int = 3) -> np.ndarray:
@@ -237,7 +241,7 @@ def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarr
     scenery = [(f"distractor_{d.distractor:02d}", scene.T_cam_from_world @ d.T_world_from_obj) for d in scene.distractors]
     scenery.append((f"table_{table:02d}", scene.T_cam_from_world))
     res = sr.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True, label=True,
-                             vertmap=True, color=True, lights=scene.lights)
+                             vertmap=cfg.vertmap, color=True, lights=scene.lights)
     depth = res.depth if cfg.depth_noise is None else apply_depth_noise(res.depth, K, rng, cfg.depth_noise)
     annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points), class_id=sr.models.objects.id_of(n))
                    for n, T in objects]

@@ -54,7 +54,7 @@ def test_video_depth_carries_noise(video, primitive_models):
     out, cfg = video
     frame = DatasetIndex(out).read("0003/000005")
     with Renderer(ModelSet.load(primitive_models), width=160, height=120) as r:
-        clean = r.render(frame.K, 160, 120, frame.objects, depth=True).depth
+        clean = r.render(frame.camera, frame.objects, depth=True).depth
     both = (clean > 0) & (frame.depth > 0) & (frame.label > 0)
     err = frame.depth[both] - clean[both]
     z = clean[both]
@@ -107,3 +107,25 @@ def test_depth_is_written_at_the_factor_camera_json_records(tmp_path, primitive_
     depth = DatasetIndex(tmp_path / "out").read("0000/000001").depth  # metres, read with meta's factor
     assert raw.max() > 300 and 0.3 < depth[raw > 0].min() < 2.0  # a table scene 0.3-2 m away, in mm
     np.testing.assert_allclose(depth, raw / 1000.0, atol=1e-9)
+
+
+def test_video_without_vertmaps_is_the_same_video_less_the_field(video, primitive_models, small_camera, tmp_path):
+    """``vertmap=False`` (the demo's setting) writes the same colour, depth, label and meta fields, only
+    without ``vertmap``, and smaller meta.mat files."""
+    import scipy.io
+
+    from ycbvideo.formats.native import frame_file
+
+    out, cfg = video
+    cfg2 = VideoConfig(frames=12, objects=OBJECTS, video_id=3, camera=load_camera(small_camera), seed=5, vertmap=False)
+    synth_video(ModelSet.load(primitive_models), cfg2, tmp_path, progress=False)
+    a, b = DatasetIndex(out).read("0003/000002"), DatasetIndex(tmp_path).read("0003/000002")
+    assert a.vertmap is not None and b.vertmap is None
+    for name in ("rgb", "depth", "label"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    ma, mb = (scipy.io.loadmat(frame_file(root / "data" / "0003" / "000002", "meta.mat")) for root in (out, tmp_path))
+    assert set(ma) - set(mb) == {"vertmap"} and set(mb) <= set(ma)
+    for k in set(mb) - {"__header__", "__version__", "__globals__"}:
+        np.testing.assert_array_equal(ma[k], mb[k], err_msg=k)
+    sizes = [frame_file(root / "data" / "0003" / "000002", "meta.mat").stat().st_size for root in (out, tmp_path)]
+    assert sizes[1] < 0.2 * sizes[0]
