@@ -37,8 +37,8 @@ AUC_MAX_DISTANCE = 0.1
 ACCURACY_THRESHOLD = 0.02
 #: LINEMOD / LM-O: a pose is correct when its ADD(-S) is below this share of the object's diameter.
 DIAMETER_SHARE = 0.1
-# Points transformed per chunk: bounds the temporary arrays to a few tens of MB.
-_CHUNK_POINTS = 1_000_000
+# Points transformed per chunk: bounds the temporary arrays to about 150 MB.
+_CHUNK_POINTS = 2_000_000
 
 
 def _pose_stack(where: str, T: np.ndarray) -> np.ndarray:
@@ -111,16 +111,17 @@ def add_and_adds(
     ADD-S is ``mean_i min_j |T_gt x_i - T_est x_j|`` (closest point). Both are computed on
     ``q_i = T_est^-1 T_gt x_i`` (the ground-truth-posed points in the estimate's model frame): ADD's
     per-point distance is ``|q_i - x_i|`` and ADD-S's is the distance from ``q_i`` to the nearest model
-    point, found in one scipy cKDTree over ``points`` that serves every pose (batched queries).
+    point, found exactly for every pose at once (ycbvideo.geometry.nearest: scipy's cKDTree distances, bit
+    for bit, from a grid of candidate lists where numba is installed).
 
     Args:
         T_est, T_gt: 4x4 or N x 4 x 4 poses ``T_cam_from_obj`` (metres); a non-finite T_est is a miss.
         points: M x 3 model points (metres, model frame).
-        workers: threads for the KD-tree queries (-1: all cores).
+        workers: threads for the nearest-point search (-1: all cores).
     Returns:
         (ADD, ADD-S): two (N,) float64 arrays in metres (inf for a miss).
     """
-    from scipy.spatial import cKDTree
+    from ycbvideo.geometry.nearest import nearest_distances
 
     est, gt = _pose_pair(T_est, T_gt)
     pts = _model_points(points)
@@ -129,7 +130,6 @@ def add_and_adds(
     ok = np.flatnonzero(_finite_rows(est))
     if ok.size == 0:
         return add, adds
-    tree = cKDTree(pts)
     R_est_T = np.transpose(est[ok, :3, :3], (0, 2, 1))
     A = R_est_T @ gt[ok, :3, :3]
     b = np.einsum("nij,nj->ni", R_est_T, gt[ok, :3, 3] - est[ok, :3, 3])
@@ -137,7 +137,7 @@ def add_and_adds(
         q = _rotate(A[s], pts) + b[s, None, :]
         own = np.linalg.norm(q - pts[None], axis=-1)
         add[ok[s]] = own.mean(axis=1)
-        nearest, _ = tree.query(q.reshape(-1, 3), k=1, workers=workers)
+        nearest = nearest_distances(pts, q.reshape(-1, 3), workers=workers)
         adds[ok[s]] = nearest.reshape(own.shape).mean(axis=1)
     return add, adds
 

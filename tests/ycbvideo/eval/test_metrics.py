@@ -289,3 +289,25 @@ def test_linemod_diameter_share_and_set_symmetries():
     assert rows["ring"].add_or_adds_under_diameter == pytest.approx(50.0)
     assert rows["stick"].add_or_adds_under_diameter == pytest.approx(50.0)
     assert rows["ALL"].add_or_adds_under_diameter == pytest.approx(50.0)
+
+
+def test_adds_of_many_poses_is_the_kd_tree_answer_to_the_bit():
+    """Enough poses for the grid search (ycbvideo.geometry.nearest): ADD-S equals the per-class cKDTree
+    computation it replaced (the same model-frame queries) bit for bit, and the brute force to 1e-15 m."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(-1, 1, size=(1500, 3)) * [0.04, 0.06, 0.02]
+    n = 60
+    gt = np.stack([make_pose(axis_angle_to_matrix(rng.normal(size=3)), [0, 0, 0.8]) for _ in range(n)])
+    est = gt.copy()
+    for i in range(n):
+        est[i, :3, :3] = axis_angle_to_matrix(rng.normal(size=3) * (1.0 if i % 10 == 0 else 0.08)) @ gt[i, :3, :3]
+        est[i, :3, 3] += rng.normal(size=3) * (0.1 if i % 10 == 0 else 0.01)
+    _, adds = M.add_and_adds(est, gt, pts)
+    R_est_T = np.transpose(est[:, :3, :3], (0, 2, 1))
+    q = np.matmul(pts[None], np.transpose(R_est_T @ gt[:, :3, :3], (0, 2, 1)))
+    q += np.einsum("nij,nj->ni", R_est_T, gt[:, :3, 3] - est[:, :3, 3])[:, None, :]
+    kd = cKDTree(pts).query(q.reshape(-1, 3))[0].reshape(n, -1).mean(axis=1)
+    assert np.array_equal(adds, kd)
+    assert np.allclose(adds[:5], brute_adds(est[:5], gt[:5], pts), rtol=0, atol=1e-15)

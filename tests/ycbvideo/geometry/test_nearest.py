@@ -1,0 +1,101 @@
+"""ycbvideo.geometry.nearest: the grid search gives cKDTree's distances bit for bit, on shapes it was not tuned on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from ycbvideo.geometry import axis_angle_to_matrix
+from ycbvideo.geometry.nearest import MIN_GRID_QUERIES, _kernels, nearest_distances
+
+needs_numba = pytest.mark.skipif(_kernels() is None, reason="numba not installed: only the KD-tree path exists")
+
+
+def _box_surface(rng: np.random.Generator, n: int, half: np.ndarray) -> np.ndarray:
+    p = rng.uniform(-1, 1, size=(n, 3))
+    axis = rng.integers(0, 3, size=n)
+    p[np.arange(n), axis] = np.sign(p[np.arange(n), axis])
+    return p * half
+
+
+def _rigid_queries(rng: np.random.Generator, pts: np.ndarray, n_poses: int, rot: float, shift: float) -> np.ndarray:
+    """The points under n_poses random rigid motions (rot radians per axis, shift per axis): ADD-S's queries."""
+    out = []
+    for _ in range(n_poses):
+        R = axis_angle_to_matrix(rng.normal(size=3) * rot)
+        out.append(pts @ R.T + rng.normal(size=3) * shift)
+    return np.concatenate(out)
+
+
+SHAPES = {
+    # name: (points, queries); every set has >= MIN_GRID_QUERIES queries so the grid path runs
+    "box, near and far estimates": lambda rng: (
+        p := _box_surface(rng, 2620, np.array([0.045, 0.035, 0.015])),
+        np.concatenate([_rigid_queries(rng, p, 20, 0.08, 0.01), _rigid_queries(rng, p, 5, 1.0, 0.1)]),
+    ),
+    "thin flat disc (zero thickness)": lambda rng: (
+        p := np.column_stack([rng.uniform(-0.1, 0.1, (3000, 2)), np.zeros(3000)]),
+        _rigid_queries(rng, p, 20, 0.3, 0.02),
+    ),
+    "a line of points": lambda rng: (
+        p := np.column_stack([np.linspace(0, 0.3, 500), np.zeros(500), np.zeros(500)]),
+        rng.normal(scale=0.05, size=(60_000, 3)) + [0.15, 0, 0],
+    ),
+    "one point": lambda rng: (np.array([[0.01, -0.02, 0.5]]), rng.normal(size=(60_000, 3))),
+    "large object in millimetres": lambda rng: (
+        p := _box_surface(rng, 8000, np.array([400.0, 250.0, 30.0])),
+        _rigid_queries(rng, p, 10, 0.05, 20.0),
+    ),
+    "clustered points with exact ties": lambda rng: (
+        p := np.repeat(rng.integers(0, 5, size=(300, 3)).astype(np.float64) * 0.01, 3, axis=0),
+        np.round(rng.uniform(-0.01, 0.05, size=(80_000, 3)), 3),
+    ),
+}
+
+
+@needs_numba
+@pytest.mark.parametrize("name", sorted(SHAPES))
+def test_grid_search_equals_kd_tree_bit_for_bit(name):
+    pts, q = SHAPES[name](np.random.default_rng(7))
+    assert len(q) >= MIN_GRID_QUERIES
+    expected = cKDTree(pts).query(q)[0]
+    got = nearest_distances(pts, q)
+    assert got.dtype == np.float64 and got.shape == (len(q),)
+    assert np.array_equal(got, expected), f"{name}: max |diff| {np.abs(got - expected).max()}"
+
+
+@needs_numba
+def test_margin_and_threads_do_not_change_the_answer():
+    rng = np.random.default_rng(3)
+    pts = _box_surface(rng, 2000, np.array([0.05, 0.05, 0.05]))
+    q = _rigid_queries(rng, pts, 40, 0.5, 0.05)
+    expected = cKDTree(pts).query(q)[0]
+    for margin, workers in ((0.0, -1), (0.01, 1), (0.5, 2)):
+        assert np.array_equal(nearest_distances(pts, q, margin=margin, workers=workers), expected)
+
+
+def test_non_finite_input_is_refused_as_the_kd_tree_refuses_it():
+    rng = np.random.default_rng(5)
+    pts = _box_surface(rng, 1000, np.array([0.05, 0.05, 0.05]))
+    q = rng.normal(scale=0.05, size=(MIN_GRID_QUERIES + 10, 3))
+    q[97, 1] = np.nan
+    with pytest.raises(ValueError, match="queries: must be finite"):
+        nearest_distances(pts, q)
+    q[97, 1] = np.inf
+    with pytest.raises(ValueError, match="queries: must be finite"):
+        nearest_distances(pts, q)
+    pts[3, 0] = np.nan
+    with pytest.raises(ValueError, match="points: must be finite"):
+        nearest_distances(pts, q[:10])
+
+
+def test_few_queries_and_bad_shapes():
+    pts = np.eye(3)
+    q = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    assert np.array_equal(nearest_distances(pts, q), cKDTree(pts).query(q)[0])
+    assert nearest_distances(pts, np.zeros((0, 3))).shape == (0,)
+    with pytest.raises(ValueError, match="points"):
+        nearest_distances(np.zeros((0, 3)), q)
+    with pytest.raises(ValueError, match="queries"):
+        nearest_distances(pts, np.zeros((4, 2)))
