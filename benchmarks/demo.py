@@ -2,7 +2,7 @@
 
 Runs the demo (the README's main job) in a fresh folder, as ``bash scripts/run.sh`` would after set-up,
 and prints the seconds of each step (from ``demo_summary.json``), the whole wall time, its ratio to the
-20-minute budget, the megabytes written (the checkpoints' share), and the load average before and after (the figure only means something on an otherwise
+20-minute budget, the megabytes written per folder (hard links counted once), and the load average before and after (the figure only means something on an otherwise
 idle machine; the load says whether it was).
 
 Run: python benchmarks/demo.py [--keep DIR] [--budget-min 20] [-- extra demo options]
@@ -22,6 +22,24 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def bytes_written(out: Path) -> dict[str, int]:
+    """Bytes of the files under ``out`` per top-level entry (``sim``, ``annotation``, ...; files at the top
+    count as ``.``), each file counted once however many hard links name it (at its first name in sorted
+    order), symbolic links not followed."""
+    seen: set[tuple[int, int]] = set()
+    per: dict[str, int] = {}
+    for p in sorted(out.rglob("*")):
+        if p.is_symlink() or not p.is_file():
+            continue
+        st = p.stat()
+        if (st.st_dev, st.st_ino) in seen:
+            continue
+        seen.add((st.st_dev, st.st_ino))
+        top = p.relative_to(out).parts[0] if len(p.relative_to(out).parts) > 1 else "."
+        per[top] = per.get(top, 0) + st.st_size
+    return per
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,10 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; load average before {load_before[0]:.1f}, after {load_after[0]:.1f}")
     print("seconds per step: " + ", ".join(f"{k} {v:.0f}" for k, v in summary["seconds"].items()))
     print(f"wall time {wall / 60:.1f} min; budget {args.budget_min:.0f} min; ratio {wall / 60 / args.budget_min:.2f}")
-    written = sum(p.stat().st_size for p in out.rglob("*") if p.is_file() and not p.is_symlink())
+    per_folder = bytes_written(out)
     ckpts = sorted((out / "training" / "checkpoints").glob("*.pt"))
-    print(f"written: {written / 1e6:.0f} MB in OUT, of it {sum(p.stat().st_size for p in ckpts) / 1e6:.0f} MB in "
-          f"{len(ckpts)} checkpoints ({', '.join(p.name for p in ckpts)})")
+    print(f"written: {sum(per_folder.values()) / 1e6:.0f} MB in OUT (a hard-linked file counted once): "
+          + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in sorted(per_folder.items(), key=lambda kv: -kv[1]))
+          + f"; checkpoints: {', '.join(p.name for p in ckpts)}"
+          + (" (best.pt a link of latest.pt)" if len({p.stat().st_ino for p in ckpts}) < len(ckpts) else ""))
     g = summary["annotation_errors"]["global"]
     print(f"annotation ADD after global refinement: mean {g['mean_add_mm']:.2f} mm, p99 {g['p99_add_mm']:.2f} mm")
     for name, rows in summary["tables"].items():

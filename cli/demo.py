@@ -47,6 +47,9 @@ class DemoConfig:
         seed: of everything random.
         keep_checkpoints: the training's checkpoints kept (posecnn.train.TrainConfig): -1 ``latest.pt`` and
             ``best.pt`` (the default, 2 of about 20 MB), 0 every ``step_NNNNNNN.pt`` as well (11 more).
+        vertmaps: write the vertex map into every meta.mat of the video (``OUT/sim``) and of its annotation
+            (about 1 MB a 640 x 480 frame each, 190 MB at the defaults); by default left out: nothing in
+            the demo reads them (the annotation reads colour, depth and camera.json).
     """
 
     out: str
@@ -59,6 +62,7 @@ class DemoConfig:
     workers: int = 2
     seed: int = 0
     keep_checkpoints: int = -1
+    vertmaps: bool = False
 
 
 @dataclass
@@ -157,7 +161,7 @@ def simulate_video(cfg: DemoConfig, out: Path, models: DemoModels, say: Callable
 
     say(f"[2/7] simulated RGB-D video, {cfg.video_frames} frames of {len(models.objects)} objects")
     video = synth_video(ModelSet.load(models.demo),
-                        VideoConfig(frames=cfg.video_frames, objects=models.objects, seed=cfg.seed),
+                        VideoConfig(frames=cfg.video_frames, objects=models.objects, seed=cfg.seed, vertmap=cfg.vertmaps),
                         out / "sim", progress=progress)
     return video, out / "sim" / "ground_truth" / "0000.npz"
 
@@ -174,7 +178,7 @@ def annotate_video(cfg: DemoConfig, out: Path, models: DemoModels, video: Path, 
     if not init.is_file():
         write_perturbed_init(init, truth, 0.02, np.deg2rad(10.0), cfg.seed)
     ann = run_annotate(AnnotateConfig(video=str(video), models=str(models.demo), out=str(out / "annotation"),
-                                      init=str(init), truth=str(truth)), progress=progress)
+                                      init=str(init), truth=str(truth), vertmap=cfg.vertmaps), progress=progress)
     for stage, e in ann.errors.items():
         say(f"      ADD after {stage:<9} mean {e['mean_add_mm']:6.2f} mm   p99 {e['p99_add_mm']:6.2f} mm")
     return ann
@@ -187,6 +191,7 @@ def synthesize_frames(cfg: DemoConfig, out: Path, models: DemoModels, say: Calla
     from synth.compose import FrameConfig
     from synth.run import SynthConfig, run_synth
     from synth.scene import SceneConfig
+    from ycbvideo.atomic import link_or_copy_atomic
     from ycbvideo.formats.image_sets import write_frame_list
 
     say(f"[4/7] synthetic frames: {cfg.train_frames} to train on, {cfg.test_frames} held out")
@@ -198,9 +203,9 @@ def synthesize_frames(cfg: DemoConfig, out: Path, models: DemoModels, say: Calla
     test_keys = [f"data_syn/{i:06d}" for i in range(cfg.test_frames)]
     keyframes = out / "test_set" / "image_sets" / "keyframe.txt"
     write_frame_list(keyframes, test_keys)
-    for d in ("train_set", "test_set"):
+    for d in ("train_set", "test_set"):  # the demo models' files, hard-linked where the disk allows
         if not (out / d / "models").exists():
-            shutil.copytree(models.demo, out / d / "models")
+            shutil.copytree(models.demo, out / d / "models", copy_function=link_or_copy_atomic)
     return test_keys, keyframes
 
 

@@ -16,16 +16,18 @@ import click
 @click.option("--objects", default="", help="Comma-separated objects of the scenes; default: 5 demo classes, or the first 6 of --models.")
 @click.option("--keep-checkpoints", type=click.Choice(["last", "all"]), default="last", show_default=True,
               help="Training checkpoints kept: last (latest.pt and best.pt) or all (every step_NNNNNNN.pt as well).")
+@click.option("--vertmaps", is_flag=True,
+              help="Write the vertex map into every meta.mat of sim/ and annotation/ (about 1 MB a frame each; left out by default).")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def demo(out, video_frames, train_frames, test_frames, train_steps, workers, seed, models, objects, keep_checkpoints,
-         quiet) -> None:
+         vertmaps, quiet) -> None:
     """Models -> simulated video -> annotation (errors per stage) -> synthetic frames -> training -> predictions
     with and without ICP -> the evaluation table, AUC curves and overlays."""
     from cli.demo import DemoConfig, run_demo
 
     cfg = DemoConfig(out=out, video_frames=video_frames, train_frames=train_frames, test_frames=test_frames,
                      train_steps=train_steps, workers=workers, seed=seed, models=models,
-                     keep_checkpoints=-1 if keep_checkpoints == "last" else 0,
+                     keep_checkpoints=-1 if keep_checkpoints == "last" else 0, vertmaps=vertmaps,
                      objects=tuple(n.strip() for n in objects.split(",") if n.strip()))
     res = run_demo(cfg, say=click.echo, progress=not quiet)
     click.echo("")
