@@ -123,8 +123,7 @@ def owned_pixels(scene: CaptureScene, tolerance: float) -> np.ndarray | None:
     (None without others)."""
     if not scene.others:
         return None
-    cam = scene.camera
-    res = scene.renderer.render(cam.K, cam.width, cam.height, list(scene.others), depth=True)
+    res = scene.renderer.render(scene.camera, list(scene.others), depth=True)
     depth = scene.observed.depth
     return (res.depth > 0) & (depth > 0) & (np.abs(depth - res.depth) < tolerance)
 

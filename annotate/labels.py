@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.atomic import write_text_atomic
-from ycbvideo.formats.frame import Frame, ObjectAnnotation, parse_instance_key, projected_box
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, instance_model_name, projected_box
 from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
@@ -55,15 +55,14 @@ def frame_annotation(result, camera: Camera, models: ModelSet, keys: Sequence[st
     """The annotation (label, instance label, vertmap, objects, camera pose) of one frame of ``camera`` (its
     K, size and factor_depth) from its render ``result`` (instance image and, where asked, vertmap);
     rgb/depth left empty. Class ids are those of ``models.objects``."""
-    cam = camera
-    K = cam.K
-    names = [parse_instance_key(k)[0] for k in keys]
+    K = camera.K
+    names = [instance_model_name(k) for k in keys]
     ids = np.array([models.objects.id_of(n) for n in names], dtype=np.int64)
     ann = [ObjectAnnotation(n, T, box=projected_box(K, T, models[n].points), class_id=int(c))
            for n, T, c in zip(names, T_cam_from_obj, ids)]
     label = label_from_instances(result.instance, ids).astype(np.uint8)
-    return Frame(rgb=np.zeros((cam.height, cam.width, 3), np.uint8), depth=None, label=label, K=K, objects=ann,
-                 T_cam_from_world=T_cam_from_world, vertmap=result.vertmap, factor_depth=cam.factor_depth,
+    return Frame(rgb=np.zeros((camera.height, camera.width, 3), np.uint8), depth=None, label=label, K=K, objects=ann,
+                 T_cam_from_world=T_cam_from_world, vertmap=result.vertmap, factor_depth=camera.factor_depth,
                  instance_label=result.instance.astype(np.uint8))
 
 
@@ -93,15 +92,14 @@ def write_annotated_video(
     out_dir.mkdir(parents=True, exist_ok=True)
     support_dir.mkdir(parents=True, exist_ok=True)
     keys = poses.keys
-    names = [parse_instance_key(k)[0] for k in keys]
+    names = [instance_model_name(k) for k in keys]
     cam = video.camera
     todo = [(i, f) for i, f in enumerate(video.frame_ids)
             if not (frame_file(out_dir / f, "meta.mat").is_file() and (support_dir / f"{f}.json").is_file())]
     for i, f in progress_bar(todo, desc="labels", unit="frame", disable=not progress):
         T_cw = np.asarray(poses.T_cam_from_world[i])
         T_cam_from_obj = [T_cw @ T for T in poses.T_world_from_obj]
-        res = renderer.render(cam.K, cam.width, cam.height, list(zip(names, T_cam_from_obj)), depth=True,
-                              full_masks=True, vertmap=vertmap)
+        res = renderer.render(cam, list(zip(names, T_cam_from_obj)), depth=True, full_masks=True, vertmap=vertmap)
         plane = None if poses.plane_world is None else np.append(*plane_in_camera(poses.plane_world, np.linalg.inv(T_cw)))
         sup = frame_support(Observed(video.depth(f), plane, video.rgb(f)), cam.K, res, support)
         ann = frame_annotation(res, cam, models, keys, T_cam_from_obj, T_cw)

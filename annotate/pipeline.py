@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ycbvideo.errors import BadInputError, MissingFileError, check_output_dir
+from ycbvideo.formats.frame import instance_model_name
 from ycbvideo.models.objects import ObjectSet, load_models_folder_set
 
 from .capture import CaptureConfig
@@ -50,7 +51,7 @@ from .correspondences import check_init_in_view, read_init_json
 from .global_refine import GlobalConfig
 from .refine import RefineConfig
 from .stages import (FIRST_STAGE, STAGES, TABLE, Hook, RunContext, StageState, init_frame_index, key_frames,  # noqa: F401
-                     model_name, run_stages, spin_of_manual_pose, stage_dir, stage_final, stage_global, stage_init,
+                     run_stages, spin_of_manual_pose, stage_dir, stage_final, stage_global, stage_init,
                      stage_refine, stage_sdf, stage_track, timed, track_order)
 from .support import SupportConfig
 from .tracking import TrackingConfig
@@ -161,7 +162,7 @@ def stage_inputs(cfg: AnnotateConfig, video: VideoInput, objects: ObjectSet) -> 
 
     wanted = {f"{f}-{kind}.png" for f in video.frame_ids for kind in ("color", "depth")}
     frames = {n: st for n, st in folder_stamps(video.folder).items() if n in wanted}
-    names = sorted({model_name(o.key) for o in read_init_json(cfg.init, objects).objects})
+    names = sorted({instance_model_name(o.key) for o in read_init_json(cfg.init, objects).objects})
     models = Path(cfg.models)
     return {
         "frames": digest(frames),

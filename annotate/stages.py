@@ -20,7 +20,7 @@ import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError
-from ycbvideo.formats.frame import parse_instance_key
+from ycbvideo.formats.frame import instance_model_name
 from ycbvideo.geometry import DepthSampler, inverse
 from ycbvideo.geometry.symmetry import hold_spin
 from ycbvideo.models.model_set import ModelSet
@@ -52,11 +52,6 @@ def stage_dir(cfg: AnnotateConfig, name: str) -> Path:
 
 def _pose_json(T: np.ndarray) -> list[list[float]]:
     return np.asarray(T, dtype=np.float64).tolist()
-
-
-def model_name(key: str) -> str:
-    """The model name of an instance key ("my_cup#1" -> "my_cup")."""
-    return parse_instance_key(key)[0]
 
 
 def init_frame_index(video: VideoInput, init: InitPoses, where: str) -> int:
@@ -125,7 +120,7 @@ def _accept(run: RunContext, key: str, before: np.ndarray, after: np.ndarray, in
     reason where refused, the jump (m)). A ``searched`` pose (the global stage's best of its whole search
     region) may jump without strong support: the jump is what the search is for."""
     cfg = run.cfg.support
-    m = run.models[model_name(key)]
+    m = run.models[instance_model_name(key)]
     jump = model_jump(after, before, m.points, run.symmetric[key])
     if inliers is not None and inliers < cfg.min_inliers:
         return False, f"{inliers} inlier points (< {cfg.min_inliers})", jump
@@ -162,10 +157,10 @@ def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> t
     cam = video.camera
     plane = frame_plane(depth, cam.K, cfg.refine)
     keys = list(init)
-    results = refine_frame(depth, cam.K, {k: grids[model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
+    results = refine_frame(depth, cam.K, {k: grids[instance_model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
     observed = Observed(depth, plane, video.rgb(f0))
-    before, _ = render_support(run.renderer, cam, [(model_name(k), init[k]) for k in keys], observed, cfg.support)
-    after, _ = render_support(run.renderer, cam, [(model_name(k), results[k].T_cam_from_obj) for k in keys], observed,
+    before, _ = render_support(run.renderer, cam, [(instance_model_name(k), init[k]) for k in keys], observed, cfg.support)
+    after, _ = render_support(run.renderer, cam, [(instance_model_name(k), results[k].T_cam_from_obj) for k in keys], observed,
                               cfg.support)
     records, poses = {}, {}
     for j, k in enumerate(keys):
@@ -198,8 +193,8 @@ def _capture_objects(run: RunContext, grids: dict, init: dict[str, np.ndarray], 
     for _ in range(max(cfg.capture.rounds, 1)):
         pending = [k for k in order if not records[k]["accepted"] or "search" not in records[k]]
         for k in pending:
-            name = model_name(k)
-            others = tuple((model_name(o), poses[o]) for o in run.keys if o != k and records[o]["accepted"])
+            name = instance_model_name(k)
+            others = tuple((instance_model_name(o), poses[o]) for o in run.keys if o != k and records[o]["accepted"])
             scene = CaptureScene(observed, run.video.camera, run.renderer, others)
             incumbent = poses[k] if records[k]["accepted"] else None
             found = capture(scene, name, grids[name], run.models[name].diameter, start=init[k], incumbent=incumbent,
@@ -321,7 +316,7 @@ def _check_global_moves(run: RunContext, scene: SceneModel, keys: list[int], cam
     out = {}
     picks = np.unique(np.linspace(0, len(keys) - 1, min(sc.jump_check_frames, len(keys))).round().astype(int))
     for j, k in enumerate(keys_obj):
-        m = models[model_name(k)]
+        m = models[instance_model_name(k)]
         jump = model_jump(objs[j], scene.T_world_from_obj[j], m.points, run.symmetric[k])
         rec = {"jump_mm": jump * 1000, "accepted": True, "reason": "", "checked_frames": 0}
         if jump > sc.max_jump * m.diameter:
@@ -331,9 +326,9 @@ def _check_global_moves(run: RunContext, scene: SceneModel, keys: list[int], cam
                 T_cw = inverse(cams[p])
                 plane = None if scene.plane_world is None else np.append(*plane_in_camera(scene.plane_world, cams[p]))
                 observed = Observed(video.depth(f), plane)
-                placed = [(model_name(kk), T_cw @ objs[i]) for i, kk in enumerate(keys_obj)]
+                placed = [(instance_model_name(kk), T_cw @ objs[i]) for i, kk in enumerate(keys_obj)]
                 new, _ = render_support(run.renderer, cam, placed, observed, sc)
-                placed[j] = (model_name(k), T_cw @ scene.T_world_from_obj[j])
+                placed[j] = (instance_model_name(k), T_cw @ scene.T_world_from_obj[j])
                 old, _ = render_support(run.renderer, cam, placed, observed, sc)
                 if new[j].status in ("hidden", "out_of_view"):
                     continue
@@ -425,20 +420,20 @@ def _run_init(s: StageState) -> None:
     cfg, video = s.cfg, s.video
     s.init, s.i0 = stage_init(cfg, video, s.objects)
     s.keys = list(s.init)
-    names = list(dict.fromkeys(model_name(k) for k in s.keys))
+    names = list(dict.fromkeys(instance_model_name(k) for k in s.keys))
     s.models = ModelSet.load(cfg.models, names=names, objects=s.objects)
     f0 = video.frame_ids[s.i0]
     write_provenance(Path(cfg.out) / "annotate_config.json", cfg, objects=s.objects.to_json(), instances=s.keys,
                      camera=video.camera.to_json(), factor_source=video.factor_source, init_frame=f0)
     if cfg.check_units:
         reading = DepthReading(video.depth(f0), video.factor_depth, video.factor_source, str(video.prefix(f0)) + "-depth.png")
-        s.units = check_depth_units(reading, video.camera.K, s.init, {k: s.models[model_name(k)].points for k in s.keys})
-    s.symmetric = {k: s.models[model_name(k)].is_symmetric("bop") for k in s.keys}  # ADD(-S) and jumps: BOP's convention
+        s.units = check_depth_units(reading, video.camera.K, s.init, {k: s.models[instance_model_name(k)].points for k in s.keys})
+    s.symmetric = {k: s.models[instance_model_name(k)].is_symmetric("bop") for k in s.keys}  # ADD(-S) and jumps: BOP's convention
 
 
 def _run_sdf(s: StageState) -> None:
     """2_sdf."""
-    s.grids = stage_sdf(s.cfg, s.models, list(dict.fromkeys(model_name(k) for k in s.keys)))
+    s.grids = stage_sdf(s.cfg, s.models, list(dict.fromkeys(instance_model_name(k) for k in s.keys)))
 
 
 def _run_refine(s: StageState) -> None:
@@ -449,8 +444,8 @@ def _run_refine(s: StageState) -> None:
     renderer = s.resources.enter_context(Renderer(s.models, width=cam.width, height=cam.height))
     s.run = RunContext(s.cfg, s.video, s.i0, tuple(s.keys), s.models, s.symmetric, renderer, s.progress)
     refined, s.plane, s.refine_records = stage_refine(s.run, s.grids, s.init)
-    s.refined = {k: spin_of_manual_pose(refined[k], s.init[k], s.models[model_name(k)]) for k in s.keys}
-    s.scene = SceneModel([s.grids[model_name(k)] for k in s.keys], [s.refined[k] for k in s.keys], s.plane)
+    s.refined = {k: spin_of_manual_pose(refined[k], s.init[k], s.models[instance_model_name(k)]) for k in s.keys}
+    s.scene = SceneModel([s.grids[instance_model_name(k)] for k in s.keys], [s.refined[k] for k in s.keys], s.plane)
 
 
 def _run_track(s: StageState) -> None:
@@ -461,7 +456,7 @@ def _run_track(s: StageState) -> None:
 def _run_global(s: StageState) -> None:
     """5_global; the objects' poses keep the manual spin about continuous axes."""
     s.key_poses, objs, s.key_idx, s.global_records = stage_global(s.run, s.scene, s.tracked)
-    s.objs = np.stack([spin_of_manual_pose(objs[j], s.init[k], s.models[model_name(k)]) for j, k in enumerate(s.keys)])
+    s.objs = np.stack([spin_of_manual_pose(objs[j], s.init[k], s.models[instance_model_name(k)]) for j, k in enumerate(s.keys)])
 
 
 def _run_final(s: StageState) -> None:

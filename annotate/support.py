@@ -267,9 +267,8 @@ def render_support(renderer, camera: Camera, objects: Sequence[tuple[str, np.nda
     """Render ``objects`` ((model name, T_cam_from_obj) pairs, names may repeat) with ``camera`` and measure
     each one's support by the ``observed`` frame; returns (supports, the RenderResult with depth, instance,
     full masks)."""
-    K = camera.K
-    res = renderer.render(K, camera.width, camera.height, objects, depth=True, full_masks=True)
-    return frame_support(observed, K, res, config), res
+    res = renderer.render(camera, objects, depth=True, full_masks=True)
+    return frame_support(observed, camera.K, res, config), res
 
 
 def model_jump(T_a: np.ndarray, T_b: np.ndarray, points: np.ndarray, symmetric: bool = False) -> float:

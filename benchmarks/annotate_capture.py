@@ -55,13 +55,13 @@ def scene_objects(truth_path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
 
 def run_scene(models, names, root: Path, seed: int, args) -> list[dict]:
     from annotate.capture import CaptureScene, capture
-    from annotate.pipeline import model_name
     from annotate.refine import RefineConfig, frame_plane, refine_frame
     from annotate.support import Observed
     from annotate.truth import surface_distances, surface_scene
     from annotate.video import open_video
     from synth.video import VideoConfig, synth_video
     from ycbvideo.geometry import perturb_pose
+    from ycbvideo.formats.frame import instance_model_name
     from ycbvideo.geometry.camera import Camera
     from ycbvideo.models.sdf import model_sdf
     from ycbvideo.render import Renderer
@@ -74,19 +74,18 @@ def run_scene(models, names, root: Path, seed: int, args) -> list[dict]:
     depth = video.depth(f0)
     plane = frame_plane(depth, cam.K)
     observed = Observed(depth, plane, video.rgb(f0))
-    grids = {n: model_sdf(models[n], root / "sdf", voxel_size=0.002) for n in set(map(model_name, keys))}
+    grids = {n: model_sdf(models[n], root / "sdf", voxel_size=0.002) for n in set(map(instance_model_name, keys))}
     rng = np.random.default_rng(seed)
     starts = {k: perturb_pose(truth[k], rng, args.cm / 100, np.deg2rad(args.deg), exact=True) for k in keys}
-    local = refine_frame(depth, cam.K, {k: grids[model_name(k)] for k in keys}, starts, RefineConfig(), plane_cam=plane)
+    local = refine_frame(depth, cam.K, {k: grids[instance_model_name(k)] for k in keys}, starts, RefineConfig(), plane_cam=plane)
     rows = []
     with Renderer(models, width=cam.width, height=cam.height) as renderer:
-        seen = renderer.render(cam.K, cam.width, cam.height, [(model_name(k), truth[k]) for k in keys], label=False,
-                               visible_masks=True)
+        seen = renderer.render(cam, [(instance_model_name(k), truth[k]) for k in keys], label=False, visible_masks=True)
         pixels = {k: int(seen.visible_masks[j].sum()) for j, k in enumerate(keys)}
         order = sorted((k for k in keys if pixels[k] >= args.min_pixels), key=lambda k: -pixels[k])
         placed: list[tuple[str, np.ndarray]] = []
         for k in order:
-            name, m = model_name(k), models[model_name(k)]
+            name, m = instance_model_name(k), models[instance_model_name(k)]
             scene = surface_scene(m.mesh)
 
             def adds(T: np.ndarray) -> float:
@@ -97,7 +96,7 @@ def run_scene(models, names, root: Path, seed: int, args) -> list[dict]:
                               click=click_pixel(seen.visible_masks[keys.index(k)]), symmetry=sym)
             if clicked.best is not None:
                 placed.append((name, clicked.best.T_cam_from_obj))
-            others = tuple((model_name(o), truth[o]) for o in order if o != k)
+            others = tuple((instance_model_name(o), truth[o]) for o in order if o != k)
             started = capture(CaptureScene(observed, cam, renderer, others), name, grids[name], m.diameter,
                               start=starts[k], symmetry=sym)
             rows.append({"scene": root.name, "object": k, "visible_pixels": pixels[k],

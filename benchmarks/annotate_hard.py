@@ -89,15 +89,14 @@ def narrow_camera():
 def first_frame_pixels(models, truth_path: Path, cam) -> dict[str, int]:
     """Per instance key: the pixels where the object is the nearest surface in the first frame at its true pose."""
     from annotate.truth import read_truth, truth_keys
-    from ycbvideo.formats.frame import parse_instance_key
+    from ycbvideo.formats.frame import instance_model_name
     from ycbvideo.render import Renderer
 
     truth = read_truth(truth_path)
     keys = truth_keys(truth["names"])
     T_cw = truth["T_cam_from_world"][0]
     with Renderer(models, width=cam.width, height=cam.height) as renderer:
-        res = renderer.render(cam.K, cam.width, cam.height,
-                              [(parse_instance_key(k)[0], T_cw @ T) for k, T in zip(keys, truth["T_world_from_obj"])],
+        res = renderer.render(cam, [(instance_model_name(k), T_cw @ T) for k, T in zip(keys, truth["T_world_from_obj"])],
                               visible_masks=True)
     return {k: int(m.sum()) for k, m in zip(keys, res.visible_masks)}
 

@@ -28,20 +28,20 @@ import numpy as np
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose  # noqa: E402
-from ycbvideo.render import Renderer  # noqa: E402
+from ycbvideo.geometry.camera import YCBV_CAMERA_UW  # noqa: E402
+from ycbvideo.render import Look, Renderer  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MESHES = REPO.parent / "shared" / "data" / "ycb_meshes"
-K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
-W, H = 640, 480
+CAMERA = YCBV_CAMERA_UW  # 640 x 480
 KINDS = {
     "label-only": dict(label=True),
     "depth-only": dict(depth=True),
     "vertex-map": dict(vertmap=True),
     "colour+depth": dict(color=True, depth=True),
     # the one-pass pipeline: colour, depth and label (or all four outputs) from one draw
-    "1-pass c+d+l": dict(color=True, depth=True, label=True, shading="phong"),
-    "1-pass all": dict(color=True, depth=True, label=True, vertmap=True, shading="phong"),
+    "1-pass c+d+l": dict(color=True, depth=True, label=True, look=Look("phong")),
+    "1-pass all": dict(color=True, depth=True, label=True, vertmap=True, look=Look("phong")),
 }
 
 
@@ -91,18 +91,18 @@ def rss_mib() -> float:
 
 
 def time_reused(renderer: Renderer, names, rng, frames: int, kind: dict) -> float:
-    renderer.render(K, W, H, random_scene(names, rng), **kind)  # warm (shader compilation)
+    renderer.render(CAMERA, random_scene(names, rng), **kind)  # warm (shader compilation)
     t0 = time.perf_counter()
     for _ in range(frames):
-        renderer.render(K, W, H, random_scene(names, rng), **kind)
+        renderer.render(CAMERA, random_scene(names, rng), **kind)
     return frames / (time.perf_counter() - t0)
 
 
 def time_per_frame(meshes, names, rng, frames: int, kind: dict) -> float:
     t0 = time.perf_counter()
     for _ in range(frames):
-        with Renderer(meshes, shading=kind.get("shading", "pbr")) as r:  # uploads for that pipeline only
-            r.render(K, W, H, random_scene(names, rng), **kind)
+        with Renderer(meshes, shading=kind.get("look", Look("pbr")).shading) as r:  # uploads for that pipeline only
+            r.render(CAMERA, random_scene(names, rng), **kind)
     return frames / (time.perf_counter() - t0)
 
 
@@ -117,7 +117,7 @@ def main() -> None:
     meshes = scene_meshes()
     names = list(meshes)
     print(f"scene: {len(names)} objects ({', '.join(names)}), "
-          f"{sum(len(m.faces) for m in meshes.values())} triangles, {W}x{H}; {platform.node()}")
+          f"{sum(len(m.faces) for m in meshes.values())} triangles, {CAMERA.width}x{CAMERA.height}; {platform.node()}")
 
     t0 = time.perf_counter()
     renderer = Renderer(meshes)
@@ -127,11 +127,11 @@ def main() -> None:
     # memory: 1,000 frames, cycling kinds and scene sizes
     kinds = list(KINDS.values())
     for i in range(20):  # warm up every kind and pool size first
-        renderer.render(K, W, H, random_scene(names, rng, 3 + i % 4), **kinds[i % 4])
+        renderer.render(CAMERA, random_scene(names, rng, 3 + i % 4), **kinds[i % 4])
     rss = [(0, rss_mib())]
     t0 = time.perf_counter()
     for i in range(1, args.memory_frames + 1):
-        renderer.render(K, W, H, random_scene(names, rng, 3 + i % 4), **kinds[i % 4])
+        renderer.render(CAMERA, random_scene(names, rng, 3 + i % 4), **kinds[i % 4])
         if i % 250 == 0 or i == args.memory_frames:
             rss.append((i, rss_mib()))
     mem_s = time.perf_counter() - t0

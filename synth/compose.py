@@ -15,7 +15,7 @@ import numpy as np
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
-from ycbvideo.render.renderer import Shading
+from ycbvideo.render.renderer import Look, Shading
 
 from .collision import CollisionShape
 from .noise import DepthNoise, apply_depth_noise
@@ -158,8 +158,8 @@ class SceneRenderer:
         scenery = [(f"distractor_{d.distractor:02d}", T_cw @ d.T_world_from_obj) for d in scene.distractors]
         if scene.support:
             scenery.append((f"table_{int(rng.integers(self.n_tables)):02d}", T_cw))
-        res = self.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True,
-                                   vertmap=self.cfg.vertmap, color=True, lights=scene.lights, **self.shading_of(scene))
+        res = self.renderer.render(cam, objects, scenery=scenery, depth=True, vertmap=self.cfg.vertmap, color=True,
+                                   look=self.shading_of(scene))
         bg = background_image(rng, cam.width, cam.height, self.backgrounds)
         import cv2
 
@@ -200,23 +200,24 @@ class SceneRenderer:
         specular = self.cfg.specular[1]
         T = np.eye(4)
         T[2, 3] = 1.0
-        K = np.array([[20.0, 0.0, 8.0], [0.0, 20.0, 6.0], [0.0, 0.0, 1.0]])
+        tiny = Camera(20.0, 20.0, 8.0, 6.0, 16, 12)
         for n in range(lo, hi + 1):
             for n_point in range(n + 1):
                 lights = [Light("directional")] * (n - n_point) + [Light("point")] * n_point
-                self.renderer.render(K, 16, 12, [(self.names[0], T)], depth=True, vertmap=self.cfg.vertmap,
-                                     color=True, lights=lights, shading="phong", specular=specular)
+                self.renderer.render(tiny, [(self.names[0], T)], depth=True, vertmap=self.cfg.vertmap, color=True,
+                                     look=Look("phong", lights, specular=specular))
 
-    def shading_of(self, scene: Scene) -> dict:
-        """The shading options of a scene's render: for "phong", its specular strength and shininess, drawn
-        from their own stream of the scene's seed (so they change neither the scene nor its background)."""
+    def shading_of(self, scene: Scene) -> Look:
+        """The look of a scene's render: its lights and the configured pipeline, and for "phong" its specular
+        strength and shininess, drawn from their own stream of the scene's seed (so they change neither the
+        scene nor its background)."""
         cfg = self.cfg
         if cfg.shading != "phong":
-            return {"shading": cfg.shading}
+            return Look(cfg.shading, scene.lights)
         rng = np.random.default_rng([scene.seed, 2])
         specular = float(rng.uniform(*cfg.specular))
         shininess = float(np.exp(rng.uniform(np.log(cfg.shininess[0]), np.log(cfg.shininess[1]))))
-        return {"shading": "phong", "specular": specular, "shininess": shininess, "antialias": cfg.antialias}
+        return Look("phong", scene.lights, specular=specular, shininess=shininess, antialias=cfg.antialias)
 
     def make_frame(self, seed: int) -> Frame:
         """The frame of ``seed``: its scene, then its rendering (the render draws from the same seed's stream)."""

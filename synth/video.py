@@ -30,6 +30,7 @@ from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.provenance import write_provenance
 from ycbvideo.render.lights import Light
+from ycbvideo.render.renderer import Look
 
 from .compose import FrameConfig, SceneRenderer
 from .noise import DepthNoise, apply_depth_noise
@@ -240,8 +241,8 @@ def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarr
     objects = scene.camera_poses()
     scenery = [(f"distractor_{d.distractor:02d}", scene.T_cam_from_world @ d.T_world_from_obj) for d in scene.distractors]
     scenery.append((f"table_{table:02d}", scene.T_cam_from_world))
-    res = sr.renderer.render(K, cam.width, cam.height, objects, scenery=scenery, depth=True, label=True,
-                             vertmap=cfg.vertmap, color=True, lights=scene.lights)
+    res = sr.renderer.render(cam, objects, scenery=scenery, depth=True, label=True, vertmap=cfg.vertmap, color=True,
+                             look=Look(lights=scene.lights))
     depth = res.depth if cfg.depth_noise is None else apply_depth_noise(res.depth, K, rng, cfg.depth_noise)
     annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points), class_id=sr.models.objects.id_of(n))
                    for n, T in objects]

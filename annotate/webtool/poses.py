@@ -14,6 +14,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, inverse
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.validate import check_array
 
 NudgeMode = Literal["translate", "rotate"]
@@ -84,15 +85,13 @@ class ViewCamera:
     """A camera showing one model alone.
 
     Attributes:
-        K: 3x3 intrinsics of a ``size`` x ``size`` image.
+        camera: the camera of a square image (width = height, pixels).
         T_cam_from_obj: 4x4 pose of the model in this camera.
-        size: image width = height, pixels.
         znear, zfar: clipping distances (m) that bracket the model.
     """
 
-    K: np.ndarray
+    camera: Camera
     T_cam_from_obj: np.ndarray
-    size: int
     znear: float
     zfar: float
 
@@ -111,11 +110,11 @@ def model_view_cameras(lower: np.ndarray, upper: np.ndarray, size: int,
     radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
     f = float(size)
     distance = 1.05 * radius / np.sin(np.arctan(size / 2 / f))
-    K = np.array([[f, 0.0, (size - 1) / 2], [0.0, f, (size - 1) / 2], [0.0, 0.0, 1.0]])
+    camera = Camera(f, f, (size - 1) / 2, (size - 1) / 2, size, size, "model view")
     out = []
     for d in directions:
         d = np.asarray(d, dtype=np.float64) / np.linalg.norm(d)
         up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
         T = look_at(centre + distance * d, centre, up)
-        out.append(ViewCamera(K, T, size, znear=0.5 * (distance - radius), zfar=distance + 2 * radius))
+        out.append(ViewCamera(camera, T, znear=0.5 * (distance - radius), zfar=distance + 2 * radius))
     return out

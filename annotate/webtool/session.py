@@ -40,8 +40,8 @@ from annotate.support import Observed, SupportConfig
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import instance_model_name, parse_instance_key
 from ycbvideo.formats.frame import Frame
-from ycbvideo.geometry.camera import Camera
 from ycbvideo.geometry import inverse, project, rotation_angle
+from ycbvideo.render.renderer import Look
 from ycbvideo.vis.overlay import STYLES, annotation_overlay, class_color
 
 from .poses import NudgeMode, ViewCamera, model_view_cameras, nudge_pose
@@ -52,6 +52,9 @@ if TYPE_CHECKING:
     from ycbvideo.render import Renderer, RenderResult
 
 ClickTarget = Literal["frame", "model"]
+
+#: how the model views are shaded: the renderer's lights on a dark grey background
+VIEW_LOOK = Look(background=(0.15, 0.15, 0.15))
 
 
 class NotReadyError(BadInputError):
@@ -439,7 +442,7 @@ class ToolSession:
         f = self.frame
         others = tuple((instance_model_name(n), p.T_cam_from_obj) for n, p in self.objects.items()
                        if n != name and p.T_cam_from_obj is not None)
-        scene = CaptureScene(self.observed(), Camera.from_K(f.K, f.width, f.height), self.renderer, others)
+        scene = CaptureScene(self.observed(), f.camera, self.renderer, others)
         model = self.models[instance_model_name(name)]
         found = capture(scene, instance_model_name(name), self.grid(name), model.diameter, click=(u, v),
                         symmetry=model.info.symmetry, support=self.config.support, cfg=self.config.capture)
@@ -536,9 +539,8 @@ class ToolSession:
         placed = [(instance_model_name(n), o.T_cam_from_obj) for n, o in self.objects.items() if o.T_cam_from_obj is not None]
         if style == "none" or not placed:
             return self.frame.rgb.copy()
-        f = self.frame
-        res = self.renderer.render(f.K, f.width, f.height, placed, visible_masks=True)
-        return annotation_overlay(f.rgb, res.visible_masks, res.class_ids, style)  # type: ignore[arg-type]
+        res = self.renderer.render(self.frame.camera, placed, visible_masks=True)
+        return annotation_overlay(self.frame.rgb, res.visible_masks, res.class_ids, style)  # type: ignore[arg-type]
 
     def overlay_png(self, style: str | None = None) -> bytes:
         return _png(self.overlay(style))
@@ -554,8 +556,8 @@ class ToolSession:
         if key not in self._view_renders:
             cam = self._views[name][view]
             self._view_renders[key] = self.renderer.render(
-                cam.K, cam.size, cam.size, [(instance_model_name(name), cam.T_cam_from_obj)], vertmap=True, color=True,
-                background=(0.15, 0.15, 0.15), znear=cam.znear, zfar=cam.zfar)
+                cam.camera, [(instance_model_name(name), cam.T_cam_from_obj)], vertmap=True, color=True,
+                look=VIEW_LOOK, znear=cam.znear, zfar=cam.zfar)
         return self._view_renders[key]
 
     def model_view(self, name: str, view: Any) -> np.ndarray:

@@ -69,7 +69,7 @@ def test_one_click_captures_the_clicked_object(far_start):
     m = models["006_mustard_bottle"]
     grid = model_sdf(m, sim.root / "sdf", voxel_size=0.002)
     with Renderer(models, width=NARROW.width, height=NARROW.height) as renderer:
-        seen = renderer.render(NARROW.K, NARROW.width, NARROW.height, [("006_mustard_bottle", T)], visible_masks=True)
+        seen = renderer.render(NARROW, [("006_mustard_bottle", T)], visible_masks=True)
         v, u = np.nonzero(seen.visible_masks[0])
         c = project(NARROW.K, T[:3, 3])
         i = int(np.argmin((u - c[0]) ** 2 + (v - c[1]) ** 2))  # the visible pixel nearest the projected centre

@@ -129,7 +129,7 @@ def test_model_view_cameras_frame_the_model(models):
     for cam in cams:
         p = transform_points(cam.T_cam_from_obj, corners)
         assert np.all(p[:, 2] > cam.znear) and np.all(p[:, 2] < cam.zfar)
-        uv = p[:, :2] / p[:, 2:] * cam.K[0, 0] + cam.K[0, 2]
+        uv = p[:, :2] / p[:, 2:] * cam.camera.fx + cam.camera.cx
         assert np.all((uv > 0) & (uv < 99))
         np.testing.assert_allclose(transform_points(cam.T_cam_from_obj, ((lo + hi) / 2)[None])[0, :2], 0, atol=1e-12)
 

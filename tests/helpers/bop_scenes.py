@@ -11,12 +11,14 @@ import numpy as np
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.formats.image_sets import write_frame_list
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.geometry.points import points_diameter
 from ycbvideo.models.model_set import write_points_xyz
 from ycbvideo.models.objects import ContinuousSymmetry, ObjectInfo, ObjectSet, Symmetry, object_info_from_points
 
 W, H = 160, 120
 K = np.array([[200.0, 0.0, 79.5], [0.0, 200.0, 59.5], [0.0, 0.0, 1.0]])
+CAMERA = Camera.from_K(K, W, H, "bop test")
 
 
 def meshes() -> dict[str, "object"]:
@@ -94,7 +96,7 @@ def write_root(root: Path) -> tuple[ObjectSet, list[str]]:
     keys = []
     with Renderer(ModelSet.load(root / "models")) as r:
         for i, placed in enumerate(scene_poses()):
-            res = r.render(K, W, H, placed, depth=True, label=True, color=True)
+            res = r.render(CAMERA, placed, depth=True, label=True, color=True)
             anns = [ObjectAnnotation(n, T, class_id=objects.id_of(n)) for n, T in placed]
             T_cw = make_pose(axis_angle_to_matrix([0.0, 0.1 * i, 0.0]), (0.1, 0.0, 0.5 + 0.01 * i))
             key = f"0001/{i + 1:06d}"

@@ -10,10 +10,13 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from ycbvideo.geometry.camera import Camera
+
 OBJECTS = ("003_cracker_box", "006_mustard_bottle")
 WIDTH, HEIGHT = 320, 240
 # the YCB-Video asus-uw colour camera at half resolution
 K = np.array([[1066.778 / 2, 0.0, 312.9869 / 2], [0.0, 1067.487 / 2, 241.3109 / 2], [0.0, 0.0, 1.0]])
+CAMERA = Camera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], WIDTH, HEIGHT, "half-uw")
 VIEW_SIZE = 160
 
 
@@ -66,14 +69,12 @@ def make_test_video(root: Path) -> RenderedVideo:
     T_table = T_cam_from_world @ _pose(0.0, (0.0, 0.0, -0.01))
     with Renderer(models, scenery={"table": table}, width=WIDTH, height=HEIGHT) as r:
         placed = [(n, truth[n]) for n in OBJECTS]
-        res = r.render(K, WIDTH, HEIGHT, placed, scenery=[("table", T_table)], depth=True, label=True,
-                       vertmap=True, color=True)
+        res = r.render(CAMERA, placed, scenery=[("table", T_table)], depth=True, label=True, vertmap=True, color=True)
         views = {}
         for n in OBJECTS:
             views[n] = []
             for cam in model_view_cameras(*models[n].mesh.bounds, VIEW_SIZE):
-                v = r.render(cam.K, cam.size, cam.size, [(n, cam.T_cam_from_obj)], vertmap=True,
-                             znear=cam.znear, zfar=cam.zfar)
+                v = r.render(cam.camera, [(n, cam.T_cam_from_obj)], vertmap=True, znear=cam.znear, zfar=cam.zfar)
                 views[n].append((v.instance, v.vertmap))
     video = root / "data" / "0000"
     frame = Frame(rgb=res.color, depth=res.depth, label=res.label, K=K,
@@ -170,12 +171,10 @@ def make_click_video(root: Path, frames: int = 4, seed: int = 3) -> ClickVideo:
 
     from annotate.truth import read_truth
     from tests.helpers.annotate_videos import simulated_video
-    from ycbvideo.geometry.camera import Camera
     from ycbvideo.models.proxies import make_proxies
 
-    camera = Camera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], WIDTH, HEIGHT, "half-uw")
     models = make_proxies(root / "models", names=list(CLICK_OBJECTS))
-    sim = simulated_video(root, models, CLICK_OBJECTS, camera, frames=frames, seed=seed)
+    sim = simulated_video(root, models, CLICK_OBJECTS, CAMERA, frames=frames, seed=seed)
     label = np.asarray(Image.open(sim.video / "000001-label.png"))
     truth = read_truth(sim.truth)
     clicks, poses = {}, {}

@@ -81,10 +81,10 @@ def test_phong_frames_vary_their_specular_per_scene_and_keep_their_seed(scene_re
         looks = [sr.shading_of(sr.scene(frame_seed(11, i))) for i in range(6)]
         again = sr.make_frame(frame_seed(11, 0))
         np.testing.assert_array_equal(again.rgb, sr.make_frame(frame_seed(11, 0)).rgb)  # one seed, one frame
-    assert all(look["shading"] == "phong" for look in looks)
-    specular = [look["specular"] for look in looks]
+    assert all(look.shading == "phong" for look in looks)
+    specular = [look.specular for look in looks]
     assert len(set(specular)) == 6 and all(0.0 <= s <= 0.1 for s in specular)
-    assert all(8.0 <= look["shininess"] <= 64.0 for look in looks)
+    assert all(8.0 <= look.shininess <= 64.0 for look in looks)
 
 
 def _colour_against_pbr(sr: SceneRenderer, seeds: range) -> tuple[float, float, float]:

@@ -50,7 +50,7 @@ def test_frames_read_back_and_agree_with_a_re_render(synth_set, primitive_models
             f = index.read(key)
             assert 1 <= len(f.objects) <= 8  # 5-8 in the scene; those out of view are left out
             assert f.background_mask is not None and np.array_equal(f.background_mask, f.label == 0)
-            res = r.render(f.K, 160, 120, f.objects, scenery=[("table", f.T_cam_from_world)], depth=True, label=True)
+            res = r.render(f.camera, f.objects, scenery=[("table", f.T_cam_from_world)], depth=True, label=True)
             for o in f.objects:
                 a, b = f.label == o.class_id, res.label == o.class_id
                 assert (a & b).sum() / (a | b).sum() >= 0.99, (key, o.name)

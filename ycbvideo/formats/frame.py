@@ -7,12 +7,13 @@ pixel centres at integer coordinates.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import project, transform_points
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import MAX_OBJECT_ID, ObjectSet
 
@@ -125,6 +126,11 @@ class Frame:
     @property
     def width(self) -> int:
         return int(self.rgb.shape[1])
+
+    @property
+    def camera(self) -> Camera:
+        """The frame's colour camera: K, the image size (of ``rgb``) and ``factor_depth``."""
+        return replace(Camera.from_K(self.K, self.width, self.height), factor_depth=self.factor_depth)
 
     @property
     def class_ids(self) -> np.ndarray:

@@ -355,6 +355,7 @@ def _write_previews(out: Path, objects: ObjectSet, imported: list[ImportedObject
     from PIL import Image
 
     from ycbvideo.geometry import axis_angle_to_matrix, make_pose
+    from ycbvideo.geometry.camera import Camera
     from ycbvideo.models.model_set import ModelSet
     from ycbvideo.render import Renderer
 
@@ -367,8 +368,8 @@ def _write_previews(out: Path, objects: ObjectSet, imported: list[ImportedObject
             R = axis_angle_to_matrix(np.array([0.9, 0.0, 0.0])) @ axis_angle_to_matrix(np.array([0.0, 0.0, 0.6]))
             dist = 1.6 * d
             f = size * 0.7 * dist / d
-            K = np.array([[f, 0, size / 2 - 0.5], [0, f, size / 2 - 0.5], [0, 0, 1.0]])
+            camera = Camera(f, f, size / 2 - 0.5, size / 2 - 0.5, size, size, "preview")
             T = make_pose(R, -R @ centre + np.array([0.0, 0.0, dist]))
-            res = renderer.render(K, size, size, [(o.info.name, T)], color=True, znear=max(0.01, dist - d), zfar=dist + d)
+            res = renderer.render(camera, [(o.info.name, T)], color=True, znear=max(0.01, dist - d), zfar=dist + d)
             Image.fromarray(res.color).save(out / o.info.name / "preview.png")
             o.files.append("preview.png")

@@ -7,12 +7,13 @@ OpenGL are imported only when the first Renderer is created (after the platform 
 from ycbvideo.render.gl_camera import opengl_camera
 from ycbvideo.render.gl_platform import choose_gl_platform, ensure_gl_platform, probe_gl_platform
 from ycbvideo.render.lights import Light, default_lights
-from ycbvideo.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, SHADINGS, Renderer, RenderResult, Shading
+from ycbvideo.render.renderer import DEFAULT_ZFAR, DEFAULT_ZNEAR, SHADINGS, Look, Renderer, RenderResult, Shading
 
 __all__ = [
     "DEFAULT_ZFAR",
     "DEFAULT_ZNEAR",
     "Light",
+    "Look",
     "RenderResult",
     "Renderer",
     "SHADINGS",

@@ -14,7 +14,7 @@ import numpy as np
 
 from ycbvideo.errors import BadInputError, ResourceError
 from ycbvideo.geometry import nearest_rotation
-from ycbvideo.geometry.camera import scale_intrinsics
+from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.classes import default_objects
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.render.gl_camera import opengl_camera
@@ -76,6 +76,66 @@ class RenderResult:
         return np.divide(vis, full, out=np.zeros_like(vis), where=full > 0)
 
 
+@dataclass(frozen=True)
+class Look:
+    """How a render is shaded: its pipeline, and the lights, background and highlights of its colour.
+
+    The defaults are the renderer's own: its pipeline, ``default_lights()``, a black background, no
+    highlight, no supersampling.
+
+    Attributes:
+        shading: "pbr" (two passes) or "phong" (one pass), see ``Renderer``; None: the renderer's ``shading``.
+        lights: the lights of ``color`` (camera frame); None: ``default_lights()``.
+        background: RGB in [0, 1] behind the objects in ``color``.
+        specular, shininess: "phong" only: strength of the extra white Blinn-Phong lobe (0 = none, the look
+            of "pbr") and its exponent.
+        antialias: "phong" only: colour supersampled antialias x antialias times per pixel (an odd number;
+            1 = off). The geometric outputs are the centre samples, i.e. exactly those of antialias = 1:
+            labels are never blended.
+    """
+
+    shading: Shading | None = None
+    lights: Sequence[Light] | None = None
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    specular: float = 0.0
+    shininess: float = 32.0
+    antialias: int = 1
+
+    def __post_init__(self) -> None:
+        if self.shading is not None:
+            _check_shading(self.shading)
+        if int(self.antialias) != self.antialias or self.antialias < 1 or self.antialias % 2 == 0:
+            raise BadInputError("antialias", f"must be an odd number >= 1, got {self.antialias}")
+        if self.lights is not None:
+            object.__setattr__(self, "lights", tuple(self.lights))
+
+    def resolved_lights(self) -> tuple[Light, ...]:
+        """The lights of the colour output: ``lights``, else ``default_lights()``."""
+        return default_lights() if self.lights is None else tuple(self.lights)
+
+
+@dataclass(frozen=True)
+class _Outputs:
+    """Which outputs one render produces (see RenderResult)."""
+
+    depth: bool
+    label: bool
+    visible_masks: bool
+    full_masks: bool
+    vertmap: bool
+    color: bool
+
+    @property
+    def geometry(self) -> bool:
+        """Whether any geometric output (all but colour) is asked for."""
+        return self.depth or self.label or self.visible_masks or self.full_masks or self.vertmap
+
+
+def _poses(placed: list[tuple[str, np.ndarray]]) -> np.ndarray:
+    """(N, 4, 4) float64 T_cam_from_obj of resolved (name, pose) pairs."""
+    return np.stack([T for _, T in placed]) if placed else np.zeros((0, 4, 4))
+
+
 def _as_meshes(models: "ModelSet | Mapping[str, trimesh.Trimesh]", objects: ObjectSet) -> dict[str, "trimesh.Trimesh"]:
     """name -> trimesh of a ModelSet (meshes loaded now) or of a mapping; names must be objects of ``objects``."""
     if isinstance(models, Mapping):
@@ -127,7 +187,10 @@ class Renderer:
     only moves nodes. The OpenGL platform is chosen on first construction (EGL, else OSMesa; a
     user-set ``PYOPENGL_PLATFORM`` is respected), see ``gl_platform.ensure_gl_platform``.
 
-    Two pipelines, chosen per render by ``shading``:
+    Each ``render`` takes the camera whole (a ``Camera``: K and image size) and its shading options in one
+    :class:`Look` record.
+
+    Two pipelines, chosen per render by ``Look.shading``:
 
     - "pbr" (two passes, pyrender): geometric outputs (depth, label, masks, vertex map) from one flat,
       non-multisampled pass that samples every pixel at its centre; colour from a separate physically
@@ -137,7 +200,7 @@ class Renderer:
       the vertex map from one draw into four render targets, every pixel sampled once at its centre, read
       back once. The geometric outputs agree with "pbr"'s (same pixel-centre sampling; depth and vertex
       map are interpolated exactly instead of read from the 24-bit depth buffer). Colour is not
-      antialiased unless ``antialias`` > 1 (supersampling; the geometric outputs keep the centre sample).
+      antialiased unless ``Look.antialias`` > 1 (supersampling; the geometric outputs keep the centre sample).
 
     In both, full masks add one geometric pass per object.
 
@@ -234,9 +297,7 @@ class Renderer:
 
     def render(
         self,
-        K: np.ndarray,
-        width: int,
-        height: int,
+        camera: Camera,
         objects: Iterable[Any],
         *,
         depth: bool = False,
@@ -245,38 +306,24 @@ class Renderer:
         full_masks: bool = False,
         vertmap: bool = False,
         color: bool = False,
-        lights: Sequence[Light] | None = None,
-        background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        scenery: Iterable[tuple[str, np.ndarray]] = (),
+        look: Look = Look(),
         znear: float | None = None,
         zfar: float | None = None,
-        scenery: Iterable[tuple[str, np.ndarray]] = (),
-        shading: Shading | None = None,
-        specular: float = 0.0,
-        shininess: float = 32.0,
-        antialias: int = 1,
     ) -> RenderResult:
         """Render objects seen by an OpenCV camera.
 
         Args:
-            K: 3x3 intrinsics (pixels).
-            width, height: image size in pixels.
+            camera: the camera (its K and image size; ycbvideo.geometry.camera.Camera).
             objects: each a (class name or 1-based id, T_cam_from_obj 4x4) pair, or an object with
                 ``.name`` and ``.T_cam_from_obj`` (a frame's ObjectAnnotation). A class may repeat. A
                 rotation block within rounding of a rotation (max |R R^T - I| <= 0.05, as released data
                 such as BOP's) is drawn as the nearest rotation (ycbvideo.geometry.nearest_rotation).
             depth, label, visible_masks, full_masks, vertmap, color: which outputs to produce (see
                 RenderResult); at least one.
-            lights: for ``color``: the lights (camera frame); ``default_lights()`` where None.
-            background: RGB in [0, 1] behind the objects in ``color``.
-            znear, zfar: clipping distances (m) for this render; the renderer's defaults where None.
             scenery: (key, T_cam_from_mesh) pairs of scenery meshes given at construction.
-            shading: "pbr" (two passes) or "phong" (one pass), see the class docstring; the renderer's
-                ``shading`` where None.
-            specular, shininess: "phong" only: strength of the extra white Blinn-Phong lobe (0 = none, the
-                look of "pbr") and its exponent.
-            antialias: "phong" only: colour supersampled antialias x antialias times per pixel (an odd
-                number; 1 = off). The geometric outputs are the centre samples, i.e. exactly those of
-                antialias = 1: labels are never blended.
+            look: the pipeline and the colour's lights, background and highlights (see :class:`Look`).
+            znear, zfar: clipping distances (m) for this render; the renderer's defaults where None.
         Returns:
             RenderResult.
         Raises:
@@ -285,107 +332,114 @@ class Renderer:
         """
         if self._gl is None:
             raise BadInputError("Renderer", "render() after close()")
-        shading = self.shading if shading is None else shading
-        _check_shading(shading)
-        geometry = depth or label or visible_masks or full_masks or vertmap
-        if not (geometry or color):
-            raise BadInputError("Renderer.render", "no output asked for (depth, label, masks, vertmap or color)")
-        if int(antialias) != antialias or antialias < 1 or antialias % 2 == 0:
-            raise BadInputError("antialias", f"must be an odd number >= 1, got {antialias}")
-        if antialias > 1 and shading != "phong":
-            raise BadInputError("antialias", 'supersampling is for shading="phong" ("pbr" colour is multisampled already)')
-        znear = self.znear if znear is None else float(znear)
-        zfar = self.zfar if zfar is None else float(zfar)
-        P, T_cv_from_gl = opengl_camera(K, width, height, znear, zfar)
-        K = np.asarray(K, dtype=np.float64)
-        width, height = int(width), int(height)
+        wanted = _Outputs(depth, label, visible_masks, full_masks, vertmap, color)
+        shading = self._check_request(wanted, look)
+        clip = (self.znear if znear is None else float(znear), self.zfar if zfar is None else float(zfar))
+        opengl_camera(camera.K, camera.width, camera.height, *clip)  # checks the camera and the clip range first
         placed = self._resolve_objects(objects)
         extra = self._resolve_scenery(scenery)
-        poses = np.stack([T for _, T in placed]) if placed else np.zeros((0, 4, 4))
         result = RenderResult(class_ids=np.array([self.objects.id_of(n) for n, _ in placed], dtype=np.int64))
-        phong_lights = None
-        if shading == "phong" and color:
-            phong_lights = PhongLights.from_lights(default_lights() if lights is None else tuple(lights), specular, shininess)
-
         with _gl_errors_as_resource_errors():
             if shading == "phong":
-                self._render_phong(result, K, width, height, znear, zfar, placed, extra, poses, antialias,
-                                   depth=depth, label=label, visible_masks=visible_masks, full_masks=full_masks,
-                                   vertmap=vertmap, color=color, lights=phong_lights, background=background)
-                return result
-            self._gl.set_camera(P, T_cv_from_gl, znear, zfar, width, height)
-            all_nodes = self._gl.place(placed + extra)
-            nodes = all_nodes[: len(placed)]
-            if geometry:
-                codes = instance_colors(len(all_nodes))
-                rgb, z = self._gl.render_geometry({node: codes[i] for i, node in enumerate(all_nodes)})
-                inst = self._set_instance(result, decode_instances(rgb), len(placed), label, visible_masks)
-                if depth:
-                    result.depth = z
-                if vertmap:
-                    result.vertmap = vertmap_from_depth(z, inst, K, poses)
-                if full_masks:
-                    white = np.array([255, 255, 255], dtype=np.uint8)
-                    result.full_masks = np.zeros((len(nodes), height, width), dtype=bool)
-                    for i, node in enumerate(nodes):
-                        alone, _ = self._gl.render_geometry({node: white})
-                        result.full_masks[i] = alone[..., 0] > 0
-            if color:
-                result.color = self._gl.render_color(default_lights() if lights is None else tuple(lights), background)
+                self._render_phong(result, camera, clip, placed, extra, wanted, look)
+            else:
+                self._render_pbr(result, camera, clip, placed, extra, wanted, look)
         return result
 
+    def _check_request(self, wanted: "_Outputs", look: Look) -> Shading:
+        """The pipeline of a render (``look.shading``, else the renderer's), after checking that some output
+        is asked for and that supersampling goes with "phong"."""
+        shading = self.shading if look.shading is None else look.shading
+        if not (wanted.geometry or wanted.color):
+            raise BadInputError("Renderer.render", "no output asked for (depth, label, masks, vertmap or color)")
+        if look.antialias > 1 and shading != "phong":
+            raise BadInputError("antialias", 'supersampling is for shading="phong" ("pbr" colour is multisampled already)')
+        return shading
+
+    def _render_pbr(self, result: RenderResult, camera: Camera, clip: tuple[float, float], placed: list, extra: list,
+                    wanted: "_Outputs", look: Look) -> None:
+        """The two-pass pipeline: the geometric outputs from one flat pass (full masks one more per object),
+        colour from pyrender's multisampled PBR pass."""
+        width, height = int(camera.width), int(camera.height)
+        P, T_cv_from_gl = opengl_camera(camera.K, width, height, *clip)
+        self._gl.set_camera(P, T_cv_from_gl, clip[0], clip[1], width, height)
+        all_nodes = self._gl.place(placed + extra)
+        nodes = all_nodes[: len(placed)]
+        if wanted.geometry:
+            codes = instance_colors(len(all_nodes))
+            rgb, z = self._gl.render_geometry({node: codes[i] for i, node in enumerate(all_nodes)})
+            inst = self._set_instance(result, decode_instances(rgb), len(placed), wanted)
+            if wanted.depth:
+                result.depth = z
+            if wanted.vertmap:
+                result.vertmap = vertmap_from_depth(z, inst, camera.K, _poses(placed))
+            if wanted.full_masks:
+                white = np.array([255, 255, 255], dtype=np.uint8)
+                result.full_masks = np.zeros((len(nodes), height, width), dtype=bool)
+                for i, node in enumerate(nodes):
+                    alone, _ = self._gl.render_geometry({node: white})
+                    result.full_masks[i] = alone[..., 0] > 0
+        if wanted.color:
+            result.color = self._gl.render_color(look.resolved_lights(), look.background)
+
     @staticmethod
-    def _set_instance(result: RenderResult, inst: np.ndarray, n_objects: int, label: bool, visible_masks: bool) -> np.ndarray:
+    def _set_instance(result: RenderResult, inst: np.ndarray, n_objects: int, wanted: "_Outputs") -> np.ndarray:
         """Store the instance image (scenery ids > n_objects become 0 and ``scenery_mask``), the label and
         the visible masks derived from it; returns the instance image."""
         result.scenery_mask = inst > n_objects
         inst[result.scenery_mask] = 0
         result.instance = inst
-        if label:
+        if wanted.label:
             result.label = label_from_instances(inst, result.class_ids)
-        if visible_masks:
+        if wanted.visible_masks:
             result.visible_masks = masks_from_instances(inst, n_objects)
         return inst
 
-    def _render_phong(self, result: RenderResult, K: np.ndarray, width: int, height: int, znear: float, zfar: float,
-                      placed: list, extra: list, poses: np.ndarray, antialias: int, *, depth: bool, label: bool,
-                      visible_masks: bool, full_masks: bool, vertmap: bool, color: bool,
-                      lights: PhongLights | None, background: tuple[float, float, float]) -> None:
+    def _render_phong(self, result: RenderResult, camera: Camera, clip: tuple[float, float], placed: list, extra: list,
+                      wanted: "_Outputs", look: Look) -> None:
         """The one-pass pipeline: every output but the full masks from one draw (see ``_gl_onepass``)."""
-        s = int(antialias)
-        # s x s samples per pixel: sample (i, j) of pixel (u, v) is pixel (s u + i, s v + j) of a camera with
-        # s times the focal lengths and principal point s c + (s - 1) / 2, so sample (s // 2, s // 2) is
-        # the pixel centre itself.
-        Ks = scale_intrinsics(K, s, s)
-        P, T_cv_from_gl = opengl_camera(Ks, s * width, s * height, znear, zfar)
+        s = int(look.antialias)
+        width, height = int(camera.width), int(camera.height)
+        # s x s samples per pixel: sample (i, j) of pixel (u, v) is pixel (s u + i, s v + j) of the camera of
+        # the image scaled s times (Camera.scaled: s times the focal lengths, principal point s c + (s - 1) / 2),
+        # so sample (s // 2, s // 2) is the pixel centre itself.
+        P, T_cv_from_gl = opengl_camera(camera.scaled(s, s).K, s * width, s * height, *clip)
         clip_from_cam = P @ T_cv_from_gl  # T_cv_from_gl is its own inverse
         draws = [(name, T, i + 1) for i, (name, T) in enumerate(placed + extra)]
-        out = self._gl.render_onepass(clip_from_cam, draws, s * width, s * height, color=color,
-                                      depth=depth, vertmap=vertmap, lights=lights, background=background)
+        lights = PhongLights.from_lights(look.resolved_lights(), look.specular, look.shininess) if wanted.color else None
+        out = self._gl.render_onepass(clip_from_cam, draws, s * width, s * height, color=wanted.color,
+                                      depth=wanted.depth, vertmap=wanted.vertmap, lights=lights, background=look.background)
         c = s // 2
 
         def centre(img: np.ndarray) -> np.ndarray:
             return img if s == 1 else np.ascontiguousarray(img[c::s, c::s])
 
-        inst = self._set_instance(result, centre(out.instance), len(placed), label, visible_masks)
-        if depth:
+        inst = self._set_instance(result, centre(out.instance), len(placed), wanted)
+        if wanted.depth:
             result.depth = centre(out.depth)
-        if vertmap:
+        if wanted.vertmap:
             vm = centre(out.vertmap)
             vm[inst == 0] = 0.0  # scenery counts as background
             result.vertmap = vm
-        if color:
+        if wanted.color:
             rgb = out.color
             if s > 1:
                 rgb = rgb.reshape(height, s, width, s, 3).mean(axis=(1, 3), dtype=np.float32)
                 rgb = (rgb + 0.5).astype(np.uint8)
             result.color = rgb
-        if full_masks:
-            P1, T1 = opengl_camera(K, width, height, znear, zfar)
-            result.full_masks = np.zeros((len(placed), height, width), dtype=bool)
-            for i, (name, T) in enumerate(placed):
-                alone = self._gl.render_onepass(P1 @ T1, [(name, T, 1)], width, height, color=False, depth=False, vertmap=False)
-                result.full_masks[i] = alone.instance > 0
+        if wanted.full_masks:
+            result.full_masks = self._full_masks_onepass(camera, clip, placed)
+
+    def _full_masks_onepass(self, camera: Camera, clip: tuple[float, float], placed: list) -> np.ndarray:
+        """N x H x W bool: each placed object's silhouette alone, one "phong" instance pass per object."""
+        width, height = int(camera.width), int(camera.height)
+        P, T_cv_from_gl = opengl_camera(camera.K, width, height, *clip)
+        masks = np.zeros((len(placed), height, width), dtype=bool)
+        for i, (name, T) in enumerate(placed):
+            alone = self._gl.render_onepass(P @ T_cv_from_gl, [(name, T, 1)], width, height, color=False, depth=False,
+                                            vertmap=False)
+            masks[i] = alone.instance > 0
+        return masks
 
     def _resolve_scenery(self, scenery: Iterable[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndarray]]:
         """[(scenery key, 4x4 float64 T_cam_from_mesh)], validated."""

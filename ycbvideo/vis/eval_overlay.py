@@ -236,9 +236,10 @@ def prediction_overlay(frame: "Frame", predictions: Sequence["PredictedObject"],
     errors = frame_errors_mm(frame, matched, points, objs)
     if not frame.objects:
         return draw_matches(frame.rgb, [], max_mm=max_mm, max_labels=max_labels)
-    gt = renderer.render(frame.K, frame.width, frame.height, frame.objects, visible_masks=True).visible_masks
+    camera = frame.camera
+    gt = renderer.render(camera, frame.objects, visible_masks=True).visible_masks
     pairs = [(objs.name_of(p.class_id), p.T_cam_from_obj) for p in matched if p is not None]
-    pred = renderer.render(frame.K, frame.width, frame.height, pairs, visible_masks=True).visible_masks if pairs else []
+    pred = renderer.render(camera, pairs, visible_masks=True).visible_masks if pairs else []
     pred_masks, k = [], 0
     for p in matched:
         pred_masks.append(None if p is None else pred[k])

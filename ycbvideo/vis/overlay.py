@@ -122,7 +122,7 @@ def annotation_overlay(
 
 def frame_overlay(frame: "Frame", renderer: "Renderer", style: OverlayStyle = "silhouette", names: bool = True) -> np.ndarray:
     """The frame's objects rendered at their annotated poses (visible masks) drawn over its RGB image."""
-    res = renderer.render(frame.K, frame.width, frame.height, frame.objects, visible_masks=True)
+    res = renderer.render(frame.camera, frame.objects, visible_masks=True)
     return annotation_overlay(frame.rgb, res.visible_masks, res.class_ids, style, names, renderer.objects)
 
 

@@ -133,7 +133,7 @@ def test_plain_bop_dataset_imports_renders_and_evaluates(tmp_path):
         for key, placed in zip(res.keys, poses):
             fr = index.read(key, vertmap=False)
             assert fr.depth[fr.label > 0].max() < 1.0 and fr.depth.max() > 0.4  # mm -> m
-            rendered = r.render(fr.K, fr.width, fr.height, fr.objects, label=True).label
+            rendered = r.render(fr.camera, fr.objects, label=True).label
             assert (rendered == fr.label).mean() > 0.995
             for o in fr.objects:
                 a, b = rendered == o.class_id, fr.label == o.class_id

@@ -56,14 +56,14 @@ def test_rounded_ground_truth_imports_as_released(tmp_path):
     T_near = T_stored.copy()
     T_near[:3, :3] = nearest_rotation(T_stored[:3, :3])[0]
     with Renderer(models) as r:
-        a = r.render(bop_scenes.K, bop_scenes.W, bop_scenes.H, [("obj_000001", T_stored)], depth=True).depth
-        b = r.render(bop_scenes.K, bop_scenes.W, bop_scenes.H, [("obj_000001", T_near)], depth=True).depth
+        a = r.render(bop_scenes.CAMERA, [("obj_000001", T_stored)], depth=True).depth
+        b = r.render(bop_scenes.CAMERA, [("obj_000001", T_near)], depth=True).depth
         np.testing.assert_array_equal(a, b)
         assert (a > 0).sum() > 500
         T_bad = T_stored.copy()
         T_bad[:3, :3] *= 1.1  # a scaled matrix: no rounding explains it
         with pytest.raises(BadInputError, match=r"objects\[0\] T_cam_from_obj.*not a rotation"):
-            r.render(bop_scenes.K, bop_scenes.W, bop_scenes.H, [("obj_000001", T_bad)], depth=True)
+            r.render(bop_scenes.CAMERA, [("obj_000001", T_bad)], depth=True)
     # beyond rounding: the error names the file, the image and the gt
     stored["1"][2]["cam_R_m2c"] = (np.reshape(stored["1"][2]["cam_R_m2c"], (3, 3)) * 1.2).reshape(-1).tolist()
     (tmp_path / "ds" / "test" / "000003" / "scene_gt.json").write_text(json.dumps(stored))

@@ -18,12 +18,15 @@ import trimesh
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
-from ycbvideo.render import Light, Renderer
+from ycbvideo.geometry.camera import Camera
+from ycbvideo.render import Light, Look, Renderer
 
 BOX = "003_cracker_box"
 CAN = "005_tomato_soup_can"
 QUAD = "040_large_marker"  # a textured square (2 triangles), 10 cm (a class not in the real sample)
 K640 = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
+CAM640 = Camera.from_K(K640, 640, 480)
+CAM320 = Camera.from_K(K640, 320, 240)  # the 640 x 480 intrinsics on a 320 x 240 image: a narrower view
 
 
 def quadrant_texture() -> np.ndarray:
@@ -111,8 +114,8 @@ def test_one_pass_agrees_with_two_passes_at_640x480(renderer):
     for _ in range(2):
         objects = random_scene(rng, names + [BOX])
         kw = dict(depth=True, label=True, vertmap=True, visible_masks=True, full_masks=True, scenery=[("table", T_table)])
-        two = renderer.render(K640, 640, 480, objects, shading="pbr", **kw)
-        one = renderer.render(K640, 640, 480, objects, shading="phong", **kw)
+        two = renderer.render(CAM640, objects, look=Look("pbr"), **kw)
+        one = renderer.render(CAM640, objects, look=Look("phong"), **kw)
         assert (two.label > 0).sum() > 20000 and two.scenery_mask.sum() > 20000  # the scene is not empty
         iou, depth_err, vert_err, close = agreement(one, two)
         assert iou >= 0.999 and depth_err <= 1e-5 and vert_err <= 1e-4 and close >= 0.9995, (iou, depth_err, vert_err, close)
@@ -131,8 +134,8 @@ def test_real_frame_in_one_pass_matches_two_passes(renderer, real_frame_prefix):
 
     frame = read_frame(real_frame_prefix)
     kw = dict(depth=True, label=True, vertmap=True)
-    two = renderer.render(frame.K, frame.width, frame.height, frame.objects, shading="pbr", **kw)
-    one = renderer.render(frame.K, frame.width, frame.height, frame.objects, shading="phong", **kw)
+    two = renderer.render(frame.camera, frame.objects, look=Look("pbr"), **kw)
+    one = renderer.render(frame.camera, frame.objects, look=Look("phong"), **kw)
     iou, depth_err, vert_err, close = agreement(one, two)
     assert iou >= 0.999 and depth_err <= 1e-5 and vert_err <= 1e-4 and close >= 0.9995, (iou, depth_err, vert_err, close)
 
@@ -142,7 +145,7 @@ def test_textures_face_the_same_way_as_in_pbr(renderer):
     quadrant, with the model's +y pointing up in the image, is the texture's top-left: red)."""
     T = pose([0, 0, 0.5], (np.pi, 0, 0))  # model +y -> camera -y (up), model +z towards the camera
     lights = [Light("ambient", 1.0)]
-    imgs = [renderer.render(K640, 640, 480, [(QUAD, T)], color=True, lights=lights, shading=s).color.astype(int)
+    imgs = [renderer.render(CAM640, [(QUAD, T)], color=True, look=Look(s, lights)).color.astype(int)
             for s in ("pbr", "phong")]
     half = 1066.778 * 0.05 / 0.5  # the quad's half-width in pixels
     cu, cv = 312.9869, 241.3109
@@ -157,8 +160,8 @@ def test_phong_looks_about_as_bright_as_pbr(renderer):
     rng = np.random.default_rng(5)
     objects = random_scene(rng, [BOX, CAN])
     lights = [Light("ambient", 0.3), Light("directional", 2.5), Light("point", 2.0, position=(0.3, -0.3, 0.0))]
-    a = renderer.render(K640, 640, 480, objects, color=True, label=True, lights=lights, shading="pbr")
-    b = renderer.render(K640, 640, 480, objects, color=True, label=True, lights=lights, shading="phong")
+    a = renderer.render(CAM640, objects, color=True, label=True, look=Look("pbr", lights))
+    b = renderer.render(CAM640, objects, color=True, label=True, look=Look("phong", lights))
     on = (a.label > 0) & (b.label > 0)
     mean_a, mean_b = a.color[on].mean(), b.color[on].mean()
     assert mean_a > 30 and abs(mean_b - mean_a) < 0.15 * mean_a, (mean_a, mean_b)
@@ -169,22 +172,22 @@ def test_phong_looks_about_as_bright_as_pbr(renderer):
 def test_specular_adds_a_highlight_where_light_mirrors_into_the_camera(renderer):
     T = pose([0, 0, 0.6])
     lights = [Light("directional", 2.0, direction=(0, 0, 1))]  # a headlight: the box face mirrors it back
-    matte = renderer.render(K640, 640, 480, [(BOX, T)], color=True, label=True, lights=lights)
-    shiny = renderer.render(K640, 640, 480, [(BOX, T)], color=True, label=True, lights=lights, specular=0.5, shininess=16)
+    matte = renderer.render(CAM640, [(BOX, T)], color=True, label=True, look=Look(lights=lights))
+    shiny = renderer.render(CAM640, [(BOX, T)], color=True, label=True, look=Look(lights=lights, specular=0.5, shininess=16))
     on = matte.label > 0
     centre = matte.color[240, 313].astype(int)  # the front face, seen head-on: n = h
     assert 60 < centre.min() and np.all(shiny.color[240, 313] >= centre + 80)
     assert np.all(shiny.color[on] >= matte.color[on])
     np.testing.assert_array_equal(shiny.label, matte.label)
     with pytest.raises(BadInputError, match="specular"):
-        renderer.render(K640, 640, 480, [(BOX, T)], color=True, specular=-1.0)
+        renderer.render(CAM640, [(BOX, T)], color=True, look=Look(specular=-1.0))
 
 
 def test_supersampling_blends_colour_edges_not_labels(renderer):
     objects = random_scene(np.random.default_rng(7), [BOX, CAN])
-    kw = dict(color=True, label=True, depth=True, vertmap=True, background=(0.0, 0.0, 1.0))
-    one = renderer.render(K640, 320, 240, objects, **kw)
-    aa = renderer.render(K640, 320, 240, objects, antialias=3, **kw)
+    kw = dict(color=True, label=True, depth=True, vertmap=True)
+    one = renderer.render(CAM320, objects, look=Look(background=(0.0, 0.0, 1.0)), **kw)
+    aa = renderer.render(CAM320, objects, look=Look(background=(0.0, 0.0, 1.0), antialias=3), **kw)
     assert np.mean(aa.label == one.label) >= 0.999  # the centre sample of each pixel: the same labels
     same = (aa.instance == one.instance) & (one.instance > 0)
     assert np.abs(aa.depth - one.depth)[same].max() <= 1e-5
@@ -198,28 +201,29 @@ def test_supersampling_blends_colour_edges_not_labels(renderer):
     away = binary_erosion(one.label == 0, iterations=2)  # background two pixels from any object: pure blue
     assert away.sum() > 1000 and np.all(aa.color[away] == [0, 0, 255])
     with pytest.raises(BadInputError, match="antialias"):
-        renderer.render(K640, 320, 240, objects, color=True, antialias=2)
+        renderer.render(CAM320, objects, color=True, look=Look(antialias=2))
     with pytest.raises(BadInputError, match="antialias"):
-        renderer.render(K640, 320, 240, objects, color=True, antialias=3, shading="pbr")
+        renderer.render(CAM320, objects, color=True, look=Look("pbr", antialias=3))
 
 
 def test_unknown_shading_is_refused(renderer):
     with pytest.raises(BadInputError, match="shading"):
-        renderer.render(K640, 64, 48, [(BOX, pose([0, 0, 1]))], label=True, shading="raytraced")
+        renderer.render(Camera.from_K(K640, 64, 48), [(BOX, pose([0, 0, 1]))], label=True, look=Look("raytraced"))
 
 
 _CHILD_CULL = textwrap.dedent(
     """
     import sys, numpy as np, trimesh
     from ycbvideo.geometry import axis_angle_to_matrix, make_pose
+    from ycbvideo.geometry.camera import Camera
     from ycbvideo.render import Renderer
-    K = np.array({K})
+    cam = Camera.from_K(np.array({K}), 160, 120)
     T = make_pose(axis_angle_to_matrix(np.array([0.4, 0.7, 0.1])), np.array([0.0, 0.0, 0.6]))
     out = []
     for cull in (False, True):
         with Renderer({{"003_cracker_box": trimesh.creation.box((0.1, 0.06, 0.04))}}, cull_back_faces=cull,
                       shading="phong") as r:
-            out.append(r.render(K, 160, 120, [("003_cracker_box", T)], depth=True, color=True).depth)
+            out.append(r.render(cam, [("003_cracker_box", T)], depth=True, color=True).depth)
     np.save(sys.argv[1], np.stack(out))
     """
 )
@@ -242,11 +246,11 @@ def test_reused_across_sizes_without_reupload(renderer):
     """Models are uploaded once; framebuffers follow the image size (the last two kept) and the same scene
     renders the same after other sizes."""
     objects = random_scene(np.random.default_rng(9), [BOX, CAN])
-    first = renderer.render(K640, 320, 240, objects, label=True, depth=True, color=True)
+    first = renderer.render(CAM320, objects, label=True, depth=True, color=True)
     vaos = {name: [p.vao for p in prims] for name, prims in renderer._gl._onepass._uploaded.items()}
     for w, h in ((160, 120), (320, 240), (64, 48), (200, 100)):
-        renderer.render(K640 * [[w / 320], [h / 240], [1]], w, h, objects, label=True, color=True)
-    again = renderer.render(K640, 320, 240, objects, label=True, depth=True, color=True)
+        renderer.render(Camera.from_K(K640 * [[w / 320], [h / 240], [1]], w, h), objects, label=True, color=True)
+    again = renderer.render(CAM320, objects, label=True, depth=True, color=True)
     np.testing.assert_array_equal(again.label, first.label)
     np.testing.assert_array_equal(again.depth, first.depth)
     np.testing.assert_array_equal(again.color, first.color)

@@ -20,7 +20,8 @@ import trimesh
 from ycbvideo.errors import BadInputError, ResourceError, UnknownObjectError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, project
 from ycbvideo.models.classes import class_id
-from ycbvideo.render import Light, Renderer, choose_gl_platform, opengl_camera, probe_gl_platform
+from ycbvideo.geometry.camera import Camera
+from ycbvideo.render import Light, Look, Renderer, choose_gl_platform, opengl_camera, probe_gl_platform
 from ycbvideo.render.maps import decode_instances, instance_colors
 
 PLANE = "036_wood_block"  # a 6 m x 6 m x 1 cm slab
@@ -32,6 +33,7 @@ PLANE_THICKNESS = 0.01
 W, H = 96, 72
 # Focal lengths and principal point chosen so that no silhouette edge below falls near a pixel centre.
 K_SMALL = np.array([[101.3, 0.0, 47.3], [0.0, 98.7, 35.6], [0.0, 0.0, 1.0]])
+CAM_SMALL = Camera.from_K(K_SMALL, W, H)
 
 
 def synthetic_meshes() -> dict[str, trimesh.Trimesh]:
@@ -134,7 +136,7 @@ def test_projection_rejects_bad_cameras():
 def test_plane_depth_reads_its_distance(renderer, shading, z, znear):
     # the slab's front face at distance z, filling the view (default znear 0.1 m, or closer)
     T = pose([0, 0, z + PLANE_THICKNESS / 2])
-    res = renderer.render(K_SMALL, W, H, [(PLANE, T)], depth=True, label=True, znear=znear, shading=shading)
+    res = renderer.render(CAM_SMALL, [(PLANE, T)], depth=True, label=True, znear=znear, look=Look(shading))
     assert res.depth.dtype == np.float32 and res.depth.shape == (H, W)
     assert np.all(res.label == class_id(PLANE))
     assert np.abs(res.depth - z).max() < 1e-5
@@ -142,15 +144,15 @@ def test_plane_depth_reads_its_distance(renderer, shading, z, znear):
 
 def test_depth_is_zero_where_empty_and_clipped_beyond_zfar(renderer, shading):
     T = pose([0, 0, 0.8])
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [(BOX, T)], depth=True, look=Look(shading))
     assert res.depth[0, 0] == 0 and res.depth[H // 2, W // 2] == pytest.approx(0.8 - BOX_SIZE[2] / 2, abs=1e-5)
-    far = renderer.render(K_SMALL, W, H, [(BOX, T)], depth=True, zfar=0.7, shading=shading)
+    far = renderer.render(CAM_SMALL, [(BOX, T)], depth=True, zfar=0.7, look=Look(shading))
     assert not far.depth.any()
 
 
 def test_box_silhouette_matches_pinhole_extent(renderer, shading):
     z = 0.6
-    res = renderer.render(K_SMALL, W, H, [(BOX, pose([0, 0, z]))], label=True, depth=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [(BOX, pose([0, 0, z]))], label=True, depth=True, look=Look(shading))
     (u0, u1), (v0, v1) = box_rect_prediction(K_SMALL, BOX_SIZE, z)
     cols = np.nonzero(res.label.any(axis=0))[0]
     rows = np.nonzero(res.label.any(axis=1))[0]
@@ -164,7 +166,7 @@ def test_rotated_box_silhouette_is_the_projected_hull_at_pixel_centres(renderer,
     from scipy.spatial import ConvexHull
 
     T = pose([0.02, -0.015, 0.4], rotvec=(0.5, -0.7, 0.3))
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], visible_masks=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [(BOX, T)], visible_masks=True, look=Look(shading))
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * BOX_SIZE / 2
     uv = project(K_SMALL, corners @ T[:3, :3].T + T[:3, 3])
     polygon = uv[ConvexHull(uv).vertices]
@@ -180,7 +182,7 @@ def test_rotated_box_silhouette_is_the_projected_hull_at_pixel_centres(renderer,
 
 def test_vertmap_points_lie_on_the_model_surface_in_its_frame(renderer, shading):
     T = pose([-0.01, 0.01, 0.45], rotvec=(0.4, 0.9, -0.2))
-    res = renderer.render(K_SMALL, W, H, [(BOX, T)], vertmap=True, depth=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [(BOX, T)], vertmap=True, depth=True, look=Look(shading))
     on = res.instance > 0
     assert on.sum() > 300 and res.vertmap.dtype == np.float32
     assert not res.vertmap[~on].any()
@@ -205,7 +207,8 @@ def two_box_scene():
 
 def test_label_occlusion_and_visible_vs_full_masks(renderer, shading):
     near, far = two_box_scene()
-    res = renderer.render(K_SMALL, W, H, [far, near], label=True, visible_masks=True, full_masks=True, depth=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [far, near], label=True, visible_masks=True, full_masks=True, depth=True,
+                          look=Look(shading))
     near_rect = rect_mask(*box_rect_prediction(K_SMALL, BOX_SIZE, 0.5))
     far_rect = rect_mask(*box_rect_prediction(K_SMALL, BOX2_SIZE, 0.8))
     assert far_rect.sum() > near_rect.sum() > 100 and np.all(far_rect[near_rect])  # the far box is partly hidden
@@ -221,14 +224,14 @@ def test_label_occlusion_and_visible_vs_full_masks(renderer, shading):
     assert np.allclose(res.depth[near_rect], 0.5 - BOX_SIZE[2] / 2, atol=1e-5)
     assert np.allclose(res.depth[far_rect & ~near_rect], 0.8 - BOX2_SIZE[2] / 2, atol=1e-5)
     # the caller's order changes the instance numbering, not the picture
-    swapped = renderer.render(K_SMALL, W, H, [near, far], label=True, shading=shading)
+    swapped = renderer.render(CAM_SMALL, [near, far], label=True, look=Look(shading))
     np.testing.assert_array_equal(swapped.label, res.label)
 
 
 def test_two_instances_of_one_class(renderer, shading):
     a = (BOX, pose([-0.07, 0.0, 0.6]))
     b = (BOX, pose([0.07, 0.0, 0.6]))
-    res = renderer.render(K_SMALL, W, H, [a, b], label=True, visible_masks=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [a, b], label=True, visible_masks=True, look=Look(shading))
     m0, m1 = res.visible_masks
     assert m0.sum() > 100 and m1.sum() > 100 and not (m0 & m1).any()
     assert np.nonzero(m0.any(axis=0))[0].max() < np.nonzero(m1.any(axis=0))[0].min()  # a left of b
@@ -244,20 +247,20 @@ def test_instance_codes_round_trip():
 
 def test_reused_across_frames_without_reupload(renderer):
     near, far = two_box_scene()
-    first = renderer.render(K_SMALL, W, H, [near, far], label=True, depth=True)
+    first = renderer.render(CAM_SMALL, [near, far], label=True, depth=True)
     buffers = {name: [p._vaid for p in mesh.primitives] for name, mesh in renderer._gl._meshes.items()}
     # frames with a different set of objects, more instances, another image size and camera
-    renderer.render(K_SMALL, W, H, [(BOX2, pose([0.05, 0, 0.7])), (BOX2, pose([-0.05, 0, 0.9]))], label=True)
-    renderer.render(K_SMALL * [[2], [2], [1]], 2 * W, 2 * H, [(PLANE, pose([0, 0, 1.0]))], depth=True, color=True)
-    renderer.render(K_SMALL, W, H, [], depth=True)
-    again = renderer.render(K_SMALL, W, H, [near, far], label=True, depth=True)
+    renderer.render(CAM_SMALL, [(BOX2, pose([0.05, 0, 0.7])), (BOX2, pose([-0.05, 0, 0.9]))], label=True)
+    renderer.render(CAM_SMALL.scaled(2, 2), [(PLANE, pose([0, 0, 1.0]))], depth=True, color=True)
+    renderer.render(CAM_SMALL, [], depth=True)
+    again = renderer.render(CAM_SMALL, [near, far], label=True, depth=True)
     np.testing.assert_array_equal(again.label, first.label)
     np.testing.assert_array_equal(again.depth, first.depth)
     assert {name: [p._vaid for p in mesh.primitives] for name, mesh in renderer._gl._meshes.items()} == buffers
 
 
 def test_empty_scene(renderer, shading):
-    res = renderer.render(K_SMALL, W, H, [], depth=True, label=True, vertmap=True, visible_masks=True, shading=shading)
+    res = renderer.render(CAM_SMALL, [], depth=True, label=True, vertmap=True, visible_masks=True, look=Look(shading))
     assert not res.depth.any() and not res.label.any() and not res.vertmap.any()
     assert res.visible_masks.shape == (0, H, W)
 
@@ -270,14 +273,14 @@ def test_color_follows_the_lights_and_background(renderer, shading):
     from scipy.ndimage import binary_erosion
 
     interior = binary_erosion(rect_mask(*box_rect_prediction(K_SMALL, BOX_SIZE, 0.6)))  # off the blended edge
-    dark = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[], background=(0.0, 0.0, 1.0), shading=shading)
+    dark = renderer.render(CAM_SMALL, [(BOX, T)], color=True, look=Look(shading, [], background=(0.0, 0.0, 1.0)))
     assert dark.color.shape == (H, W, 3) and dark.color.dtype == np.uint8
     assert not dark.color[interior].any()
     np.testing.assert_array_equal(dark.color[0, 0], [0, 0, 255])
-    lit = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 3.0)], shading=shading)
-    brighter = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("directional", 6.0)], shading=shading)
-    red = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, lights=[Light("ambient", 0.5, color=(1, 0, 0))], shading=shading)
-    default = renderer.render(K_SMALL, W, H, [(BOX, T)], color=True, shading=shading)
+    lit = renderer.render(CAM_SMALL, [(BOX, T)], color=True, look=Look(shading, [Light("directional", 3.0)]))
+    brighter = renderer.render(CAM_SMALL, [(BOX, T)], color=True, look=Look(shading, [Light("directional", 6.0)]))
+    red = renderer.render(CAM_SMALL, [(BOX, T)], color=True, look=Look(shading, [Light("ambient", 0.5, color=(1, 0, 0))]))
+    default = renderer.render(CAM_SMALL, [(BOX, T)], color=True, look=Look(shading))
     assert lit.color[interior].min() > 40 and not lit.color[0, 0].any()
     assert brighter.color[interior].mean() > lit.color[interior].mean() + 20
     assert red.color[interior][:, 0].min() > 40 and not red.color[interior][:, 1:].any()
@@ -299,18 +302,18 @@ def test_bad_light_specs():
 def test_render_errors_name_the_problem(renderer):
     T = pose([0, 0, 0.5])
     with pytest.raises(UnknownObjectError):
-        renderer.render(K_SMALL, W, H, [("999_nothing", T)], label=True)
+        renderer.render(CAM_SMALL, [("999_nothing", T)], label=True)
     with pytest.raises(BadInputError, match=r"objects\[1\].*no model"):
-        renderer.render(K_SMALL, W, H, [(BOX, T), ("011_banana", T)], label=True)
+        renderer.render(CAM_SMALL, [(BOX, T), ("011_banana", T)], label=True)
     with pytest.raises(BadInputError, match=r"objects\[0\] T_cam_from_obj.*rigid"):
-        renderer.render(K_SMALL, W, H, [(BOX, T * 2)], label=True)
+        renderer.render(CAM_SMALL, [(BOX, T * 2)], label=True)
     with pytest.raises(BadInputError, match=r"objects\[0\] T_cam_from_obj.*shape"):
-        renderer.render(K_SMALL, W, H, [(BOX, T[:3])], label=True)
+        renderer.render(CAM_SMALL, [(BOX, T[:3])], label=True)
     with pytest.raises(BadInputError, match="no output"):
-        renderer.render(K_SMALL, W, H, [(BOX, T)])
+        renderer.render(CAM_SMALL, [(BOX, T)])
     # a class id works like its name
-    by_id = renderer.render(K_SMALL, W, H, [(class_id(BOX), T)], label=True)
-    by_name = renderer.render(K_SMALL, W, H, [(BOX, T)], label=True)
+    by_id = renderer.render(CAM_SMALL, [(class_id(BOX), T)], label=True)
+    by_name = renderer.render(CAM_SMALL, [(BOX, T)], label=True)
     np.testing.assert_array_equal(by_id.label, by_name.label)
 
 
@@ -328,7 +331,7 @@ def test_real_frame_label_and_vertmap_match_the_dataset(renderer, shading, real_
     from ycbvideo.formats.native import read_frame
 
     frame = read_frame(real_frame_prefix)
-    res = renderer.render(frame.K, frame.width, frame.height, frame.objects, label=True, vertmap=True, shading=shading)
+    res = renderer.render(frame.camera, frame.objects, label=True, vertmap=True, look=Look(shading))
     assert len(frame.objects) == 3
     for obj in frame.objects:
         ours, theirs = res.label == obj.class_id, frame.label == obj.class_id
@@ -373,12 +376,13 @@ _CHILD_RENDER = textwrap.dedent(
     """
     import sys, numpy as np, trimesh
     from ycbvideo.geometry import make_pose
-    from ycbvideo.render import Renderer
-    K = np.array({K})
+    from ycbvideo.geometry.camera import Camera
+    from ycbvideo.render import Look, Renderer
+    cam = Camera.from_K(np.array({K}), {W}, {H})
     with Renderer({{"003_cracker_box": trimesh.creation.box({size})}}) as r:
         T = make_pose(np.eye(3), np.array([0.01, 0.0, 0.6]))
-        res = r.render(K, {W}, {H}, [("003_cracker_box", T)], label=True, depth=True)
-        phong = r.render(K, {W}, {H}, [("003_cracker_box", T)], depth=True, color=True, shading="phong")
+        res = r.render(cam, [("003_cracker_box", T)], label=True, depth=True)
+        phong = r.render(cam, [("003_cracker_box", T)], depth=True, color=True, look=Look("phong"))
         print(r.platform)
         np.save(sys.argv[1], res.depth)
         np.save(sys.argv[1] + ".phong.npy", phong.depth)
@@ -396,7 +400,7 @@ def test_osmesa_fallback_renders_like_egl(renderer, tmp_path):
     proc = run_child(code, env, str(tmp_path / "d.npy"))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "osmesa"
-    ours = renderer.render(K_SMALL, W, H, [(BOX, pose([0.01, 0.0, 0.6]))], depth=True).depth
+    ours = renderer.render(CAM_SMALL, [(BOX, pose([0.01, 0.0, 0.6]))], depth=True).depth
     theirs = np.load(tmp_path / "d.npy")
     np.testing.assert_array_equal(theirs > 0, ours > 0)
     assert np.abs(theirs - ours).max() < 1e-5
@@ -419,12 +423,12 @@ def test_automatic_choice_without_platform_set_and_clear_error_after_opengl_impo
 def _render_in_worker(z: float) -> np.ndarray:
     """Worker: its own renderer (created after the process started), one label image."""
     with Renderer(synthetic_meshes()) as r:
-        return r.render(K_SMALL, W, H, [(BOX, pose([0.0, 0.0, z])), (PLANE, pose([0, 0, 1.5]))], label=True).label
+        return r.render(CAM_SMALL, [(BOX, pose([0.0, 0.0, z])), (PLANE, pose([0, 0, 1.5]))], label=True).label
 
 
 def test_rendering_in_two_spawned_workers(renderer):
     zs = [0.5, 0.7, 0.9, 1.1]
-    expected = [renderer.render(K_SMALL, W, H, [(BOX, pose([0, 0, z])), (PLANE, pose([0, 0, 1.5]))], label=True).label
+    expected = [renderer.render(CAM_SMALL, [(BOX, pose([0, 0, z])), (PLANE, pose([0, 0, 1.5]))], label=True).label
                 for z in zs]
     # this process holds an EGL context: workers must be spawned, not forked
     with mp.get_context("spawn").Pool(2) as pool:

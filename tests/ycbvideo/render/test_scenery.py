@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from ycbvideo.errors import BadInputError
+from ycbvideo.geometry.camera import Camera
 
 
 @pytest.fixture(scope="module")
@@ -18,12 +19,12 @@ def renderer():
 
 
 def test_scenery_occludes_and_labels_as_background(renderer):
-    K = np.array([[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
+    cam = Camera(60.0, 60.0, 31.5, 23.5, 64, 48)
     T_obj = np.eye(4)
     T_obj[2, 3] = 1.0
     T_wall = np.eye(4)
     T_wall[:3, 3] = [0.25, 0.0, 0.8]  # covers the right half of the view, in front of the box
-    res = renderer.render(K, 64, 48, [("003_cracker_box", T_obj)], scenery=[("wall", T_wall)],
+    res = renderer.render(cam, [("003_cracker_box", T_obj)], scenery=[("wall", T_wall)],
                           depth=True, label=True, visible_masks=True, full_masks=True)
     # the wall's left edge at x = -0.25 m, z = 0.8 m projects to u = 31.5 - 60 * 0.25 / 0.8 = 12.75
     assert res.scenery_mask[24, 20] and not res.scenery_mask[24, 5]
@@ -34,6 +35,6 @@ def test_scenery_occludes_and_labels_as_background(renderer):
 
 
 def test_unknown_scenery_key(renderer):
-    K = np.array([[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
+    cam = Camera(60.0, 60.0, 31.5, 23.5, 64, 48)
     with pytest.raises(BadInputError, match="unknown scenery key 'table'"):
-        renderer.render(K, 64, 48, [], scenery=[("table", np.eye(4))], depth=True)
+        renderer.render(cam, [], scenery=[("table", np.eye(4))], depth=True)

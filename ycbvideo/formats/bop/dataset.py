@@ -450,7 +450,7 @@ def _image_records(ctx: _FrameExport, sdir: Path, im_id: int, fr: Frame) -> tupl
     writes its mask/ and mask_visib/ images."""
     gts = [gt_entry(pose_to_bop(o.T_cam_from_obj, ctx.offsets[o.class_id]) if ctx.frame == "bop"
                     else o.T_cam_from_obj, o.class_id) for o in fr.objects]
-    computed = gt_infos(ctx.renderer, fr.K, fr.width, fr.height, [(o.name, o.T_cam_from_obj) for o in fr.objects],
+    computed = gt_infos(ctx.renderer, fr.camera, [(o.name, o.T_cam_from_obj) for o in fr.objects],
                         ctx.vertices, fr.depth, ctx.delta)
     for gt_id, info in enumerate(computed):
         _write_mask(sdir / "mask" / f"{im_id:06d}_{gt_id:06d}.png", info.mask)

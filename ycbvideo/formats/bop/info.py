@@ -23,13 +23,14 @@ coordinates.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import pixel_rays, project, transform_points
+from ycbvideo.geometry.camera import Camera
 
 if TYPE_CHECKING:
     from ycbvideo.render import Renderer
@@ -79,27 +80,24 @@ def _inside_image(K: np.ndarray, T: np.ndarray, vertices: np.ndarray, width: int
     return bool(u.min() >= -0.5 and v.min() >= -0.5 and u.max() <= width - 0.5 and v.max() <= height - 0.5)
 
 
-def object_depth(renderer: "Renderer", K: np.ndarray, width: int, height: int, name: str, T: np.ndarray,
+def object_depth(renderer: "Renderer", camera: Camera, name: str, T: np.ndarray,
                  vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H x W depth (m) of the object alone in the image, its full silhouette on a 3W x 3H canvas
+    """(H x W depth (m) of the object alone in ``camera``'s image, its full silhouette on a 3W x 3H canvas
     centred on the image: the image is the canvas's middle block)."""
-    if _inside_image(K, T, vertices, width, height):
-        d = renderer.render(K, width, height, [(name, T)], depth=True).depth
+    width, height = camera.width, camera.height
+    if _inside_image(camera.K, T, vertices, width, height):
+        d = renderer.render(camera, [(name, T)], depth=True).depth
         big = np.zeros((3 * height, 3 * width), dtype=bool)
         big[height:2 * height, width:2 * width] = d > 0
         return d, big
-    K_big = np.array(K, dtype=np.float64)
-    K_big[0, 2] += width
-    K_big[1, 2] += height
-    d_big = renderer.render(K_big, 3 * width, 3 * height, [(name, T)], depth=True).depth
+    canvas = replace(camera, cx=camera.cx + width, cy=camera.cy + height, width=3 * width, height=3 * height)
+    d_big = renderer.render(canvas, [(name, T)], depth=True).depth
     return np.ascontiguousarray(d_big[height:2 * height, width:2 * width]), d_big > 0
 
 
 def gt_infos(
     renderer: "Renderer",
-    K: np.ndarray,
-    width: int,
-    height: int,
+    camera: Camera,
     objects: Sequence[tuple[str, np.ndarray]],
     vertices: dict[str, np.ndarray],
     depth: np.ndarray | None = None,
@@ -109,20 +107,20 @@ def gt_infos(
 
     Args:
         renderer: a Renderer holding every object's mesh.
-        K, width, height: the camera.
+        camera: the image's camera (K and size).
         vertices: name -> V x 3 mesh vertices (m), to tell whether a projection leaves the image.
         depth: H x W measured depth (m, 0 = none); None: the rendered depth of ``objects`` together.
         delta: visibility tolerance (m).
     """
-    K = np.asarray(K, dtype=np.float64)
+    K, width, height = camera.K, camera.width, camera.height
     if depth is None:
-        depth = renderer.render(K, width, height, list(objects), depth=True).depth if objects else np.zeros((height, width), np.float32)
+        depth = renderer.render(camera, list(objects), depth=True).depth if objects else np.zeros((height, width), np.float32)
     elif depth.shape != (height, width):
         raise BadInputError("depth", f"is {depth.shape[1]}x{depth.shape[0]}, the image {width}x{height}")
     dist_img = depth_to_distance(np.asarray(depth, dtype=np.float64), K)
     out = []
     for name, T in objects:
-        d_obj, big = object_depth(renderer, K, width, height, name, T, vertices[name])
+        d_obj, big = object_depth(renderer, camera, name, T, vertices[name])
         dist_obj = depth_to_distance(d_obj.astype(np.float64), K)
         mask = dist_obj > 0
         visib = visible_mask(dist_img, dist_obj, delta)
