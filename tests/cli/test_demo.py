@@ -22,6 +22,17 @@ def test_small_demo_run(tmp_path):
     # the training keeps the last checkpoint only (and the best validation's, where it validated: 10 frames
     # are too few to hold 10 out)
     assert sorted(p.name for p in (out / "training" / "checkpoints").iterdir()) == ["latest.pt"]
+    # what nothing in the demo reads is not written: no vertex maps (--vertmaps keeps them), the models'
+    # files of train_set/ and test_set/ are links of models_demo/'s
+    import scipy.io
+
+    metas = sorted((out / "sim" / "data" / "0000").glob("*-meta.mat")) + sorted((out / "annotation" / "data" / "0000").glob("*-meta.mat"))
+    assert len(metas) == 20
+    for m in metas:
+        names = {name for name, _, _ in scipy.io.whosmat(m)}
+        assert "poses" in names and "vertmap" not in names, m
+    points = out / "models_demo" / "025_mug" / "points.xyz"
+    assert (out / "train_set" / "models" / "025_mug" / "points.xyz").stat().st_ino == points.stat().st_ino
     summary = json.loads((out / "demo_summary.json").read_text())
     errors = summary["annotation_errors"]
     assert errors["global"]["mean_add_mm"] < errors["init"]["mean_add_mm"]
