@@ -70,14 +70,14 @@ def bbox_xywh(mask: np.ndarray, dx: int = 0, dy: int = 0) -> list[int]:
     return [int(u.min()) - dx, int(v.min()) - dy, int(u.max() - u.min()), int(v.max() - v.min())]
 
 
-def _inside_image(K: np.ndarray, T: np.ndarray, vertices: np.ndarray, width: int, height: int) -> bool:
-    """Whether every vertex lies in front of the camera and projects inside the image (then the whole
-    silhouette does too: it lies in the projections' convex hull)."""
+def _inside_image(camera: Camera, T: np.ndarray, vertices: np.ndarray) -> bool:
+    """Whether every vertex (V x 3, object frame, m) at pose T (T_cam_from_obj) lies in front of the camera and
+    projects inside its image (then the whole silhouette does too: it lies in the projections' convex hull)."""
     p = transform_points(T, vertices)
     if np.any(p[:, 2] <= 0):
         return False
-    u, v = project(K, p).T
-    return bool(u.min() >= -0.5 and v.min() >= -0.5 and u.max() <= width - 0.5 and v.max() <= height - 0.5)
+    u, v = project(camera.K, p).T
+    return bool(u.min() >= -0.5 and v.min() >= -0.5 and u.max() <= camera.width - 0.5 and v.max() <= camera.height - 0.5)
 
 
 def object_depth(renderer: "Renderer", camera: Camera, name: str, T: np.ndarray,
@@ -85,7 +85,7 @@ def object_depth(renderer: "Renderer", camera: Camera, name: str, T: np.ndarray,
     """(H x W depth (m) of the object alone in ``camera``'s image, its full silhouette on a 3W x 3H canvas
     centred on the image: the image is the canvas's middle block)."""
     width, height = camera.width, camera.height
-    if _inside_image(camera.K, T, vertices, width, height):
+    if _inside_image(camera, T, vertices):
         d = renderer.render(camera, [(name, T)], depth=True).depth
         big = np.zeros((3 * height, 3 * width), dtype=bool)
         big[height:2 * height, width:2 * width] = d > 0
