@@ -43,6 +43,21 @@ def test_real_frame_objects_poses_and_K_as_scipy_reads_them(real_frame_prefix):
     assert frame.objects[1].box == pytest.approx((334.73, 105.36, 503.28, 297.91))
 
 
+def test_real_frame_camera_is_its_K_size_and_depth_factor(real_frame_prefix):
+    """Frame.camera: the meta's intrinsics, the colour image's size and the depth factor, as one Camera (the
+    video 0000 camera of the dataset, asus-uw)."""
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW
+
+    frame = read_frame(real_frame_prefix)
+    cam = frame.camera
+    np.testing.assert_array_equal(cam.K, frame.K)
+    assert (cam.width, cam.height, cam.factor_depth) == (640, 480, 10000.0)
+    np.testing.assert_allclose(cam.K, YCBV_CAMERA_UW.K, atol=1e-3)
+    skewed = Frame(rgb=frame.rgb, depth=None, label=None, K=frame.K + [[0, 1.0, 0], [0, 0, 0], [0, 0, 0]])
+    with pytest.raises(BadInputError, match="zero-skew"):
+        skewed.camera
+
+
 def test_real_frame_centres_are_projected_pose_origins(real_frame_prefix):
     frame = read_frame(real_frame_prefix, vertmap=False)
     for o in frame.objects:

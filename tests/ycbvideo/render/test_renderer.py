@@ -21,7 +21,7 @@ from ycbvideo.errors import BadInputError, ResourceError, UnknownObjectError
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, project
 from ycbvideo.models.classes import class_id
 from ycbvideo.geometry.camera import Camera
-from ycbvideo.render import Light, Look, Renderer, choose_gl_platform, opengl_camera, probe_gl_platform
+from ycbvideo.render import Light, Look, Renderer, choose_gl_platform, default_lights, opengl_camera, probe_gl_platform
 from ycbvideo.render.maps import decode_instances, instance_colors
 
 PLANE = "036_wood_block"  # a 6 m x 6 m x 1 cm slab
@@ -237,6 +237,25 @@ def test_two_instances_of_one_class(renderer, shading):
     assert np.nonzero(m0.any(axis=0))[0].max() < np.nonzero(m1.any(axis=0))[0].min()  # a left of b
     np.testing.assert_array_equal(res.label > 0, m0 | m1)
     assert set(np.unique(res.label)) == {0, class_id(BOX)}
+
+
+def test_look_is_one_frozen_record_checked_when_made():
+    """Look: the renderer's defaults (its pipeline, default lights, black, no highlight, no supersampling),
+    its lights kept as a tuple, bad values refused at construction naming the field."""
+    look = Look()
+    assert (look.shading, look.lights, look.background, look.specular, look.shininess, look.antialias) == (
+        None, None, (0.0, 0.0, 0.0), 0.0, 32.0, 1)
+    assert look.resolved_lights() == default_lights()
+    lights = [Light("directional", 2.0)]
+    given = Look("phong", lights)
+    lights.append(Light("ambient", 0.3))  # the record keeps what it was given
+    assert given.lights == (Light("directional", 2.0),) and given.resolved_lights() == given.lights
+    with pytest.raises(BadInputError, match="antialias"):
+        Look(antialias=2)
+    with pytest.raises(BadInputError, match="shading"):
+        Look("raytraced")
+    with pytest.raises(AttributeError):
+        look.specular = 1.0  # type: ignore[misc]
 
 
 def test_instance_codes_round_trip():
