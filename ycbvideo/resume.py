@@ -17,7 +17,8 @@ A stage's run on an output folder ``OUT`` is, in this order:
    the new manifest before the first item is made.
 
 Stages whose items are pure functions of their sources (pack's shards, export-keyframes' copies) key
-each item itself on :func:`file_stamp` of its sources instead, and redo exactly the changed ones.
+each item itself on :class:`ContentStamps` of its sources instead (images by size and mtime, other files by
+content, cached in the output folder), and redo exactly the changed ones.
 """
 
 from __future__ import annotations
@@ -127,7 +128,14 @@ def digest(value: Any) -> str:
     """SHA-256 (hex) of a JSON-able value (dataclasses, paths and numpy values converted), keys sorted."""
     from ycbvideo.provenance import to_jsonable
 
-    text = json.dumps(to_jsonable(value), sort_keys=True, separators=(",", ":"))
+    return plain_digest(to_jsonable(value))
+
+
+def plain_digest(value: Any) -> str:
+    """:func:`digest` of a value already made of JSON's own types (str keys, str, int, float, bool, None,
+    lists, tuples), without its conversions: for large records (pack's 256 frames of file stamps, where
+    the conversions took two thirds of a resume check)."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -166,19 +174,96 @@ def tree_stamp(paths: Iterable[str | Path]) -> str:
     return digest(stamps)
 
 
-def folder_stamps(folder: str | Path) -> dict[str, list[int]]:
-    """{file name: :func:`file_stamp`} of every plain file directly in ``folder`` (one directory listing,
-    not one stat call per name looked up; temporary files left out); {} where it does not exist."""
-    out: dict[str, list[int]] = {}
+def plain_files(folder: str | Path) -> list[os.DirEntry]:
+    """The plain files directly in ``folder`` (symbolic links followed), temporary files left out, from
+    one directory listing (not one stat call per name looked up); [] where it does not exist."""
     try:
         entries = list(os.scandir(folder))
     except FileNotFoundError:
+        return []
+    return [e for e in entries if e.is_file() and not is_temporary(e.name)]
+
+
+def folder_stamps(folder: str | Path) -> dict[str, list[int]]:
+    """{file name: :func:`file_stamp`} of every :func:`plain_files` entry of ``folder``; {} where it does
+    not exist."""
+    return {e.name: [e.stat().st_size, e.stat().st_mtime_ns] for e in plain_files(folder)}
+
+
+#: Suffixes of image files, which :class:`ContentStamps` keys on size and modification time (reading every
+#: image of 80,000 frames on each resume would cost minutes); every other file on its content.
+IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".exr", ".ppm", ".pgm"})
+DIGESTS_NAME = ".ycbv-digests.json"
+DIGESTS_FORMAT = "ycbv-digests"
+
+
+class ContentStamps:
+    """Stamps of source files that a rewrite with its size and modification time restored cannot fool:
+    an image (:data:`IMAGE_SUFFIXES`) is ``[size, mtime (ns)]`` (:func:`file_stamp`), any other file (a
+    meta.mat, box.txt, JSON) ``[size, SHA-256 hex of its bytes]``.
+
+    Digests are cached in ``cache`` (an output folder's ``.ycbv-digests.json``, or None: no cache) under
+    the file's path with its size, mtime, ctime and inode; a file whose four agree is not read again.
+    ``os.utime`` sets mtime but not ctime (the kernel sets it on every write), so a file rewritten and its
+    mtime restored is read and digested again, while an unchanged 80,000-frame root costs one stat per
+    file. :meth:`save` keeps only the files looked up since the cache was read.
+    """
+
+    def __init__(self, cache: str | Path | None = None) -> None:
+        self.cache = None if cache is None else Path(cache)
+        self._kept: dict[str, list] = self._read_cache()
+        self._seen: dict[str, list] = {}
+
+    def _read_cache(self) -> dict[str, list]:
+        """The cached {path: [size, mtime, ctime, inode, digest]}; {} where none or unreadable (a cache
+        that cannot be read costs only reading the files again)."""
+        if self.cache is None:
+            return {}
+        try:
+            data = json.loads(self.cache.read_text())
+        except (OSError, ValueError):
+            return {}
+        files = data.get("files") if isinstance(data, dict) and data.get("format") == DIGESTS_FORMAT else None
+        return files if isinstance(files, dict) else {}
+
+    def stamp(self, path: str | Path, st: os.stat_result | None = None) -> list | None:
+        """The stamp of ``path`` (see the class; ``st``: its ``os.stat``, where the caller has it), or None
+        where it does not exist."""
+        path = str(path)
+        if st is None:
+            try:
+                st = os.stat(path)
+            except FileNotFoundError:
+                return None
+        if os.path.splitext(path)[1].lower() in IMAGE_SUFFIXES:
+            return [st.st_size, st.st_mtime_ns]
+        signature = [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino]
+        kept = self._kept.get(path)
+        if isinstance(kept, list) and len(kept) == 5 and kept[:4] == signature:
+            self._seen[path] = kept
+        else:
+            try:
+                with open(path, "rb") as f:
+                    self._seen[path] = [*signature, hashlib.file_digest(f, "sha256").hexdigest()]
+            except FileNotFoundError:
+                return None
+        return [st.st_size, self._seen[path][4]]
+
+    def folder(self, folder: str | Path) -> dict[str, list]:
+        """{file name: :meth:`stamp`} of every :func:`plain_files` entry of ``folder``; {} where it does
+        not exist."""
+        out: dict[str, list] = {}
+        for e in plain_files(folder):
+            stamp = self.stamp(e.path, e.stat())
+            if stamp is not None:
+                out[e.name] = stamp
         return out
-    for e in entries:
-        if e.is_file() and not is_temporary(e.name):
-            st = e.stat()
-            out[e.name] = [st.st_size, st.st_mtime_ns]
-    return out
+
+    def save(self) -> None:
+        """Write the cache (where there is one) with the files looked up since it was read."""
+        if self.cache is not None and self._seen != self._kept:
+            write_text_atomic(self.cache, json.dumps({"format": DIGESTS_FORMAT, "version": 1, "files": self._seen},
+                                                     separators=(",", ":")))
 
 
 def read_manifest(folder: str | Path) -> dict[str, str] | None:

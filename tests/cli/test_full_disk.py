@@ -71,7 +71,8 @@ def test_pack_checks_room_before_hdf5_writes(capsys, tmp_path, sample_root, monk
     code, _, err = run(["pack", str(sample_root), str(tmp_path / "p"), "--quiet"], capsys)
     line = one_line(err)
     assert code == 5 and f"{tmp_path / 'p' / 'shard_00000.h5'}: no space left" in line and "(500 kB free" in line
-    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [".ycbv.lock"]
+    # nothing but the lock and the (whole) digest cache of the source files: no shard, no temporary file
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [".ycbv-digests.json", ".ycbv.lock"]
     monkeypatch.undo()
     code, out, err = run(["pack", str(sample_root), str(tmp_path / "p"), "--quiet"], capsys)
     assert code == 0 and "packed 2 frames into 1 shards (1 written" in out, err

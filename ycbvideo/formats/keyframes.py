@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ycbvideo.atomic import atomic_path, write_text_atomic
+from ycbvideo.atomic import copy_atomic, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.image_sets import parse_key, read_frame_list, write_classes, write_frame_list
 from ycbvideo.formats.index import DatasetIndex
@@ -39,6 +39,7 @@ from ycbvideo.formats.native import frame_file, write_frame
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.geometry import rotation_angle
 from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
+from ycbvideo.resume import DIGESTS_NAME, ContentStamps
 from ycbvideo.validate import check_array, existing_file
 
 META_SUFFIX = "-meta.mat"
@@ -176,28 +177,23 @@ class KeyframeExport:
     n_train: int = 0  # frames in the DenseFusion train list (where written)
 
 
-def _copy_atomic(src: Path, dst: Path) -> None:
-    """Copy ``src`` to ``dst`` through a temporary name, keeping its modification time (the copy's
-    :func:`ycbvideo.resume.file_stamp` is then the source's: what a rerun compares)."""
-    with atomic_path(dst) as tmp:
-        shutil.copy2(src, tmp)
-
-
-def copy_frame(src_prefix: Path, dst_prefix: Path) -> bool:
-    """Copy every ``src_prefix-*`` file to ``dst_prefix-*``, the meta last; False where every copy is
-    already there with its source's size and modification time (a changed source file is copied again)."""
-    from ycbvideo.resume import file_stamp
-
+def copy_frame(src_prefix: Path, dst_prefix: Path, stamps: ContentStamps | None = None) -> bool:
+    """Copy every ``src_prefix-*`` file to ``dst_prefix-*``, the meta last (through temporary names, keeping
+    the modification times); False where every copy is already there with its source's stamp
+    (:class:`ycbvideo.resume.ContentStamps`: an image's size and mtime, a meta.mat's or box.txt's size and
+    content, so a pose rewritten with its mtime restored is copied again). ``stamps``: the digests' cache
+    (default: none)."""
+    stamps = ContentStamps() if stamps is None else stamps
     src_meta = src_prefix.with_name(src_prefix.name + META_SUFFIX)
     dst_meta = dst_prefix.with_name(dst_prefix.name + META_SUFFIX)
     existing_file(src_meta)
     files = [f for f in sorted(src_prefix.parent.glob(src_prefix.name + "-*")) if f != src_meta and f.is_file()]
-    if all(file_stamp(f) == file_stamp(dst_prefix.with_name(f.name)) for f in [*files, src_meta]):
+    if all(stamps.stamp(f) == stamps.stamp(dst_prefix.with_name(f.name)) for f in [*files, src_meta]):
         return False
     dst_meta.unlink(missing_ok=True)  # the frame is incomplete until its meta is copied again
     for f in files:
-        _copy_atomic(f, dst_prefix.with_name(f.name))
-    _copy_atomic(src_meta, dst_meta)
+        copy_atomic(f, dst_prefix.with_name(f.name))
+    copy_atomic(src_meta, dst_meta)
     return True
 
 
@@ -245,7 +241,8 @@ def export_keyframes(
 ) -> KeyframeExport:
     """Choose keyframes from ``root`` and export them (and their ground truth) to ``out``.
 
-    Resumable: a frame whose copies carry their sources' size and modification time is kept, any other
+    Resumable: a frame whose copies carry their sources' stamps (images: size and modification time;
+    meta.mat, box.txt: size and content, digests cached in ``out/.ycbv-digests.json``) is kept, any other
     copied again (a frame changed in ``root``, or another root exported into ``out``); the temporary files
     of a killed run are removed first. One export per ``out`` at a time (a second stops naming the PID).
 
@@ -301,13 +298,15 @@ def _export_locked(index: FrameIndex, out: Path, keys: list[str], selection: Key
     root = index.root
     remove_temporaries(out)
     n_copied, classes = 0, Counter()
+    stamps = ContentStamps(out / DIGESTS_NAME)  # unchanged meta.mat files (sources and copies) are not read again
     for key in keys:
         if isinstance(index, DatasetIndex):
-            n_copied += copy_frame(index.prefix(key), out / "data" / key)
+            n_copied += copy_frame(index.prefix(key), out / "data" / key, stamps)
         elif not frame_file(out / "data" / key, "meta.mat").is_file():  # a pack: its frames written out
             write_frame(out / "data" / key, index.read(key))
             n_copied += 1
         classes.update(int(c) for c in index.read_meta(key)["cls_indexes"])
+    stamps.save()
     remove_stale_frames(out / "data", set(keys))
     write_frame_list(out / "image_sets" / "keyframe.txt", keys)
     objects = index.objects

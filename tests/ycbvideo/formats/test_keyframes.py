@@ -127,6 +127,28 @@ def test_a_frame_changed_in_the_root_is_copied_again_and_leftovers_removed(tmp_p
     assert export_keyframes(tmp_path / "src2", tmp_path / "out", KeyframeSelection(every=2)).n_copied == 4
 
 
+def test_a_pose_rewritten_with_its_size_and_mtime_restored_is_copied_again(tmp_path):
+    """Issue 24 item 4: a copied meta.mat is compared by content, not only by size and mtime."""
+    import os
+
+    import scipy.io
+
+    make_root(tmp_path / "src")
+    meta = tmp_path / "src" / "data" / "0049" / "000003-meta.mat"
+    m = {k: v for k, v in scipy.io.loadmat(meta).items() if not k.startswith("__")}
+    scipy.io.savemat(meta, m, do_compression=False)  # uncompressed: a changed number keeps the size
+    export_keyframes(tmp_path / "src", tmp_path / "out", KeyframeSelection(every=2))
+    before = os.stat(meta)
+    m["poses"][2, 3] += 0.1
+    scipy.io.savemat(meta, m, do_compression=False)
+    os.utime(meta, ns=(before.st_atime_ns, before.st_mtime_ns))
+    assert [os.stat(meta).st_size, os.stat(meta).st_mtime_ns] == [before.st_size, before.st_mtime_ns]
+    again = export_keyframes(tmp_path / "src", tmp_path / "out", KeyframeSelection(every=2))
+    assert again.n_copied == 1
+    assert (tmp_path / "out" / "data" / "0049" / "000003-meta.mat").read_bytes() == meta.read_bytes()
+    assert export_keyframes(tmp_path / "src", tmp_path / "out", KeyframeSelection(every=2)).n_copied == 0
+
+
 def test_export_as_bop_test_split_with_targets(tmp_path):
     made = make_root(tmp_path / "src")
     kf = tmp_path / "src" / "image_sets" / "keyframe.txt"

@@ -24,7 +24,7 @@ from ycbvideo.formats.packed.reader import PackedIndex
 from ycbvideo.formats.packed.writer import PackConfig, pack_dataset, shard_name
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose
 from ycbvideo.models.classes import class_name
-from ycbvideo.resume import LOCK_NAME, output_lock
+from ycbvideo.resume import DIGESTS_NAME, LOCK_NAME, output_lock
 
 from tests.helpers.frames import assert_same_frame
 
@@ -221,7 +221,7 @@ def test_resume_packs_only_missing_or_changed_shards(small_root, tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         pack_dataset(cfg.__class__(small_root, other, frames_per_shard=2), progress=False)
     monkeypatch.setattr(DatasetIndex, "read", real_read)
-    assert sorted(p.name for p in other.iterdir() if p.name != LOCK_NAME) == [shard_name(0)]
+    assert sorted(p.name for p in other.iterdir() if p.name not in (LOCK_NAME, DIGESTS_NAME)) == [shard_name(0)]
     with pytest.raises(BadInputError, match="unfinished pack"):
         open_dataset(other)
     with pytest.raises(BadInputError, match="unfinished pack"):
@@ -256,6 +256,27 @@ def test_a_pose_changed_in_root_repacks_that_shard_and_the_new_pose_is_used(smal
     np.testing.assert_allclose(PackedIndex(out).read("0003/000001").objects[0].T_cam_from_obj, moved)
     assert {p.name for p in out.glob("shard_*.h5") if p.stat().st_mtime_ns != stamps[p.name]} == {shard_name(1)}
     assert_pack_equals_source(DatasetIndex(small_root), PackedIndex(out), vertmap=False)
+
+
+def test_a_pose_rewritten_with_its_size_and_mtime_restored_is_packed_fresh(small_root, tmp_path):
+    """Issue 24 item 4: a meta.mat is keyed on its content, not only its size and mtime (images still are)."""
+    import scipy.io
+
+    meta = small_root / "data" / "0003" / "000001-meta.mat"
+    m = {k: v for k, v in scipy.io.loadmat(meta).items() if not k.startswith("__")}
+    scipy.io.savemat(meta, m, do_compression=False)  # uncompressed: a changed number keeps the size
+    out = tmp_path / "pack"
+    cfg = PackConfig(small_root, out, frames_per_shard=2)
+    pack_dataset(cfg, progress=False)
+    before = os.stat(meta)
+    m["poses"][2, 3, 0] += 0.1  # 3 x 4 x N: the first object 10 cm further
+    scipy.io.savemat(meta, m, do_compression=False)
+    os.utime(meta, ns=(before.st_atime_ns, before.st_mtime_ns))
+    assert [os.stat(meta).st_size, os.stat(meta).st_mtime_ns] == [before.st_size, before.st_mtime_ns]
+    s = pack_dataset(cfg, progress=False)
+    assert (s.shards_written, s.shards_kept) == (1, 3)
+    np.testing.assert_allclose(PackedIndex(out).read("0003/000001").objects[0].T_cam_from_obj[:3], m["poses"][:, :, 0])
+    assert pack_dataset(cfg, progress=False).shards_written == 0  # and the rerun after it keeps every shard
 
 
 def test_another_root_packed_into_the_same_out_keeps_no_old_shard(small_root, tmp_path):

@@ -7,7 +7,9 @@ The layout is ``ycbvideo.formats.packed.layout``'s docstring.
 Resumable and atomic: each shard is written to a temporary name and renamed; ``index.json`` is
 removed at the start of a run that has shards to write and written last. Each shard records (attr
 ``inputs``) a digest of what it was made from: the source root's path, its object set, and the size and
-modification time of every source file of its frames (:func:`shard_inputs`). A rerun keeps every shard
+modification time of every source image of its frames, the size and content of the others (meta.mat,
+box.txt; :func:`shard_inputs`; the content digests are cached in ``OUT/.ycbv-digests.json``, so a rerun
+reads only the files whose size, mtime, ctime or inode changed). A rerun keeps every shard
 whose keys, settings and inputs match the plan and writes only the missing or different ones, so a
 frame changed in ROOT, or another root packed into the same OUT, re-packs exactly the shards it touches.
 A folder without ``index.json`` is an unfinished pack. One packer per OUT at a time: a second one stops
@@ -32,6 +34,7 @@ from ycbvideo.formats.index import DatasetIndex
 from ycbvideo.formats.native import depth_to_png_values
 from ycbvideo.formats.root import place_models
 from ycbvideo.formats.packed.layout import (PACK_FORMAT, PACK_VERSION, INDEX_NAME, SHARD_PATTERN, COMPRESSIONS, MODELS_MODES, GZIP_LEVEL, FLAGS, shard_name)
+from ycbvideo.resume import DIGESTS_NAME, ContentStamps
 
 @dataclass(frozen=True)
 class PackConfig:
@@ -260,20 +263,35 @@ def _attr_equal(stored: Any, wanted: Any) -> bool:
 # ----------------------------------------------------------------------------- the whole pack
 
 
-def shard_inputs(index: DatasetIndex, keys: list[str], listings: dict[Path, dict[str, list[int]]]) -> str:
-    """Digest of what the shard of ``keys`` is made from: the root (resolved), its object set, and
-    [size, mtime] of every ``<prefix>-*`` file of each key. ``listings`` caches each source folder's
-    :func:`ycbvideo.resume.folder_stamps` (filled here)."""
-    from ycbvideo.resume import digest, folder_stamps
+def shard_inputs(index: DatasetIndex, keys: list[str], listings: dict[Path, dict[str, list]],
+                 stamps: ContentStamps | None = None) -> str:
+    """Digest of what the shard of ``keys`` is made from: the root (resolved), its object set, and the
+    :class:`ycbvideo.resume.ContentStamps` stamp of every ``<prefix>-*`` file of each key (images: size and
+    mtime; meta.mat and box.txt: size and content, so a pose rewritten with its mtime restored counts as
+    changed). ``listings`` caches each source folder's stamps grouped by frame (filled here: one listing
+    per folder, so a data_syn folder of 80,000 frames is not scanned once per frame); ``stamps``: the
+    digests' cache (default: none, every non-image file read)."""
+    from ycbvideo.resume import plain_digest
 
+    stamps = ContentStamps() if stamps is None else stamps
     files = {}
     for key in keys:
         prefix = index.prefix(key)
         if prefix.parent not in listings:
-            listings[prefix.parent] = folder_stamps(prefix.parent)
-        start = prefix.name + "-"
-        files[key] = sorted((n, s) for n, s in listings[prefix.parent].items() if n.startswith(start))
-    return digest({"root": str(index.root.resolve()), "objects": index.objects.to_json(), "files": files})
+            listings[prefix.parent] = _stamps_by_frame(stamps.folder(prefix.parent))
+        files[key] = listings[prefix.parent].get(prefix.name, [])
+    return plain_digest({"root": str(index.root.resolve()), "objects": index.objects.to_json(), "files": files})
+
+
+def _stamps_by_frame(stamps: dict[str, list]) -> dict[str, list]:
+    """A folder's {file name: stamp} grouped by frame: {"000001": [(name, stamp), ...] sorted by name} for
+    the files ``000001-*``."""
+    out: dict[str, list] = {}
+    for name in sorted(stamps):
+        frame, dash, _ = name.partition("-")
+        if dash:
+            out.setdefault(frame, []).append((name, stamps[name]))
+    return out
 
 
 def _image_sets(root: Path) -> dict[str, list[str]]:
@@ -358,15 +376,16 @@ def _pack_locked(config: PackConfig, index: DatasetIndex, image_sets: dict[str, 
                  progress: bool) -> PackSummary:
     """pack_dataset's work on the checked source, with the lock of ``config.out`` held."""
     from ycbvideo.progress import progress_bar
-
     from ycbvideo.provenance import to_jsonable, versions
 
     root, out = Path(config.root), Path(config.out)
     n = config.frames_per_shard
     plan = [keys[i:i + n] for i in range(0, len(keys), n)]
     names = [shard_name(i) for i in range(len(plan))]
-    listings: dict[Path, dict[str, list[int]]] = {}
-    settings = [{**config.shard_settings(), "inputs": shard_inputs(index, part, listings)} for part in plan]
+    listings: dict[Path, dict[str, list]] = {}
+    stamps = ContentStamps(out / DIGESTS_NAME)  # unchanged meta.mat files are not read again
+    settings = [{**config.shard_settings(), "inputs": shard_inputs(index, part, listings, stamps)} for part in plan]
+    stamps.save()
     todo = [i for i, part in enumerate(plan) if not shard_matches(out / names[i], part, settings[i])]
     if todo and (out / INDEX_NAME).exists():
         (out / INDEX_NAME).unlink()  # the pack is unfinished until the new index is written
