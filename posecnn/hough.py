@@ -40,6 +40,15 @@ def _where(mask: torch.Tensor) -> torch.Tensor:
     return torch.nonzero(mask)[:, 0]
 
 
+def _stable_sort(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(sorted (N,) int64 ``keys``, the (N,) int64 order): torch.sort(keys, stable=True)'s result. On the CPU,
+    small keys (class ids) go through numpy's radix sort for 16-bit integers, about 5x faster."""
+    if keys.device.type == "cpu" and keys.numel() and -2**15 <= int(keys.min()) and int(keys.max()) < 2**15:
+        order = torch.from_numpy(np.argsort(keys.numpy().astype(np.int16), kind="stable"))
+        return _at(keys, order), order
+    return torch.sort(keys, stable=True)
+
+
 def _bounds(group: torch.Tensor, points: torch.Tensor, groups: int, big: float) -> tuple[torch.Tensor, torch.Tensor]:
     """((G, 2), (G, 2)) the least and the largest (x, y) of the (N, 2) ``points`` of each group (``group``:
     (N,) int64 0..G-1); ``big`` and ``-big`` where a group has none. Column by column (one 1-D scatter
@@ -680,15 +689,16 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
     ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
     # the labelled pixels grouped by class with one sort (not one full-image comparison per class)
-    flat = torch.nonzero(label.reshape(-1) > 0)[:, 0]
-    cls = label.reshape(-1)[flat].long()
+    flat = _where(label.reshape(-1) > 0)
+    cls = _at(label.reshape(-1), flat).long()
     keep = 3 * cls + 2 < center.shape[0]
     if classes is not None:
         keep &= torch.isin(cls, torch.as_tensor(list(classes), dtype=torch.long, device=cls.device))
-    cls, order = torch.sort(torch.where(keep, cls, -1), stable=True)
-    flat, cls = flat[order], cls
-    maps = center.reshape(center.shape[0], -1)
-    nx, ny = maps[3 * cls.clamp_min(0), flat], maps[3 * cls.clamp_min(0) + 1, flat]
+    cls, order = _stable_sort(torch.where(keep, cls, -1))
+    flat = _at(flat, order)
+    maps, hw = center.reshape(-1), label.numel()  # channel k of pixel i at k * hw + i
+    at_x = 3 * cls.clamp_min(0) * hw + flat
+    nx, ny = _at(maps, at_x), _at(maps, at_x + hw)
     # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
     # correctly rounded root (24x faster than that norm, and the same values)
     norm = torch.sqrt((nx * nx + ny * ny).double()).float()
@@ -697,13 +707,13 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     enough = ids[sizes >= cfg.min_pixels]
     if enough.numel() == 0:
         return None
-    pick = torch.nonzero(ok & torch.isin(cls, enough))[:, 0]
-    flat, cls, nx, ny, norm = flat[pick], cls[pick], nx[pick], ny[pick], norm[pick]
+    pick = _where(ok & torch.isin(cls, enough))
+    flat, cls, nx, ny, norm, at_x = (_at(x, pick) for x in (flat, cls, nx, ny, norm, at_x))
     slot = torch.searchsorted(enough, cls)
-    cells = torch.stack([flat % label.shape[1], flat // label.shape[1]], dim=1)
+    u, v = flat % label.shape[1], flat // label.shape[1]
     return _Classes(enough.tolist(), torch.bincount(slot, minlength=enough.numel()).tolist(),
-                    _Rays((flat % label.shape[1]).float(), (flat // label.shape[1]).float(), nx / norm, ny / norm),
-                    cells, slot, maps[3 * cls + 2, flat])
+                    _Rays(u.float(), v.float(), nx / norm, ny / norm),
+                    torch.stack([u, v], dim=1), slot, _at(maps, at_x + 2 * hw))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
