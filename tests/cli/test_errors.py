@@ -272,3 +272,22 @@ def test_class_id_40_in_a_meta_is_exit_4(capsys, tmp_path, sample_root):
                         "--keyframes", tmp_path / "kf.txt")
     line = one_error_line(err)
     assert code == 4 and "class id 40" in line and "000001-meta.mat" in line
+
+
+@pytest.mark.parametrize("command", [["pack", "--quiet"], ["bop", "export"], ["export-keyframes", "--every", "1"]])
+def test_a_broken_zlib_stream_under_recomputed_crcs_is_one_line_of_ours(capfd, tmp_path, sample_root, command):
+    """Issue 24 item 5: pack and bop export (which decode the PNG) and export-keyframes (which copies it)
+    refuse a depth PNG whose IDAT CRC is right but whose zlib stream is broken: exit 2, one line naming the
+    file, and no line of libpng's (captured at the file descriptor, where libpng writes)."""
+    import shutil
+
+    root = tmp_path / "root"
+    shutil.copytree(sample_root, root, ignore=shutil.ignore_patterns("data_syn"))
+    depth = root / "data" / "0000" / "000001-depth.png"
+    depth.write_bytes(_corrupt_idat(depth.read_bytes(), fix_crc=True))
+    capfd.readouterr()
+    code, err = run_cli(capfd, *command, root, tmp_path / "out")
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if not ln.startswith("ycbv: warning:")]  # bop: masks from hulls
+    assert lines == [f"ycbv: error: {depth}: corrupt PNG (image data: Error -3 while decompressing data: "
+                     "incorrect data check)"], err  # one line, no libpng

@@ -35,7 +35,7 @@ from ycbvideo.atomic import copy_atomic, write_text_atomic
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.formats.image_sets import parse_key, read_frame_list, write_classes, write_frame_list
 from ycbvideo.formats.index import DatasetIndex
-from ycbvideo.formats.native import frame_file, write_frame
+from ycbvideo.formats.native import frame_file, png_problem, write_frame
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.geometry import rotation_angle
 from ycbvideo.models.objects import MODELS_INFO_FILE, OBJECTS_FILE
@@ -182,7 +182,8 @@ def copy_frame(src_prefix: Path, dst_prefix: Path, stamps: ContentStamps | None 
     the modification times); False where every copy is already there with its source's stamp
     (:class:`ycbvideo.resume.ContentStamps`: an image's size and mtime, a meta.mat's or box.txt's size and
     content, so a pose rewritten with its mtime restored is copied again). ``stamps``: the digests' cache
-    (default: none)."""
+    (default: none). A PNG to copy that is not whole (:func:`ycbvideo.formats.native.png_problem` with its
+    image data inflated) is a BadInputError naming it, before anything of the frame is written."""
     stamps = ContentStamps() if stamps is None else stamps
     src_meta = src_prefix.with_name(src_prefix.name + META_SUFFIX)
     dst_meta = dst_prefix.with_name(dst_prefix.name + META_SUFFIX)
@@ -190,6 +191,9 @@ def copy_frame(src_prefix: Path, dst_prefix: Path, stamps: ContentStamps | None 
     files = [f for f in sorted(src_prefix.parent.glob(src_prefix.name + "-*")) if f != src_meta and f.is_file()]
     if all(stamps.stamp(f) == stamps.stamp(dst_prefix.with_name(f.name)) for f in [*files, src_meta]):
         return False
+    for f in files:  # a copy is never decoded: its PNGs are checked whole (chunks, CRCs, the inflated data)
+        if f.suffix == ".png" and (problem := png_problem(f.read_bytes(), inflate=True)):
+            raise BadInputError(f, problem)
     dst_meta.unlink(missing_ok=True)  # the frame is incomplete until its meta is copied again
     for f in files:
         copy_atomic(f, dst_prefix.with_name(f.name))

@@ -20,8 +20,9 @@ Depth is converted to float32 metres here and only here.
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 from io import BytesIO
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,55 +49,139 @@ def frame_file(prefix: str | Path, suffix: str) -> Path:
 # ----------------------------------------------------------------------------- images
 
 
-def png_problem(data: bytes, inflate: bool = False) -> str | None:
-    """What is wrong with a PNG file's bytes, or None: the signature, each chunk's length and CRC-32 (the
-    PNG specification's integrity check: a corrupt IDAT with its header and IEND intact fails it), IHDR first
-    and IEND last; with ``inflate``, also the image data's zlib stream (complete, of the size IHDR implies for
-    a non-interlaced image). Reads no pixels into an image; libpng is not involved, so it prints nothing."""
+#: Channels of each PNG colour type (grey, RGB, palette, grey + alpha, RGBA).
+PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+#: Adam7's passes: (first column, first row, column step, row step).
+_ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2), (0, 1, 1, 2))
+#: Bytes inflated at a time by png_problem: the image itself is never held.
+_INFLATE_BLOCK = 1 << 16
+
+
+def png_image_bytes(width: int, height: int, channels: int, bits: int, interlaced: bool) -> int:
+    """Bytes of a PNG's inflated image data: per row (of each Adam7 pass where ``interlaced``) one filter
+    byte and ceil(width x channels x bits / 8) bytes of pixels."""
+    passes = _ADAM7 if interlaced else ((0, 0, 1, 1),)
+    total = 0
+    for x0, y0, dx, dy in passes:
+        w, h = -(-(width - x0) // dx), -(-(height - y0) // dy)
+        if w > 0 and h > 0:
+            total += h * (1 + (w * channels * bits + 7) // 8)
+    return total
+
+
+def _png_chunks(data: bytes) -> tuple[str | None, bytes, list[memoryview]]:
+    """(problem or None, the IHDR chunk's 13 bytes, the IDAT chunks' data in order) of a PNG file's bytes:
+    the signature, each chunk's length and CRC-32, IHDR first and IEND last."""
     import zlib
 
     if len(data) < 8 or data[:8] != b"\x89PNG\r\n\x1a\n":
-        return "not a PNG file"
-    pos, n, idat, ihdr = 8, len(data), [], None
+        return "not a PNG file", b"", []
+    view, pos, n, idat, ihdr = memoryview(data), 8, len(data), [], None
     while pos + 12 <= n:
         length = int.from_bytes(data[pos:pos + 4], "big")
         kind = data[pos + 4:pos + 8]
         end = pos + 8 + length
         if end + 4 > n:  # a chunk runs past the end
-            return "truncated PNG (no IEND chunk at the end)"
-        if zlib.crc32(data[pos + 4:end]) != int.from_bytes(data[end:end + 4], "big"):
-            return f"corrupt PNG ({kind.decode('latin-1')} chunk at byte {pos} fails its CRC)"
+            return "truncated PNG (no IEND chunk at the end)", b"", []
+        if zlib.crc32(view[pos + 4:end]) != int.from_bytes(data[end:end + 4], "big"):
+            return f"corrupt PNG ({kind.decode('latin-1')} chunk at byte {pos} fails its CRC)", b"", []
         if pos == 8:
             if kind != b"IHDR" or length != 13:
-                return "not a PNG file (no IHDR chunk first)"
+                return "not a PNG file (no IHDR chunk first)", b"", []
             ihdr = data[pos + 8:end]
         if kind == b"IDAT":
-            idat.append(data[pos + 8:end])
+            idat.append(view[pos + 8:end])
         pos = end + 4
         if kind == b"IEND":
             break
     if ihdr is None or data[pos - 8:pos - 4] != b"IEND":
-        return "truncated PNG (no IEND chunk at the end)"
-    if inflate:
-        width, height = int.from_bytes(ihdr[0:4], "big"), int.from_bytes(ihdr[4:8], "big")
-        bits, colour, interlaced = ihdr[8], ihdr[9], ihdr[12]
-        channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(colour)
-        stream = zlib.decompressobj()
-        try:
-            raw = stream.decompress(b"".join(idat))
-        except zlib.error as e:
-            return f"corrupt PNG (image data: {e})"
-        if not stream.eof:
-            return "corrupt PNG (the image data's zlib stream ends early)"
-        if channels and not interlaced and len(raw) != height * (1 + (width * channels * bits + 7) // 8):
-            return f"corrupt PNG (image data of {len(raw)} bytes, {width} x {height} needs another size)"
+        return "truncated PNG (no IEND chunk at the end)", b"", []
+    return None, ihdr, idat
+
+
+def _inflated_size(idat: list[memoryview], limit: int) -> tuple[str | None, int]:
+    """(problem or None, bytes) of the zlib stream of ``idat`` inflated block by block (never more than
+    ``_INFLATE_BLOCK`` bytes held, and no further than ``limit`` + 1 bytes)."""
+    import zlib
+
+    stream, size = zlib.decompressobj(), 0
+    try:
+        for chunk in idat:
+            pending = chunk
+            while pending and not stream.eof:
+                size += len(stream.decompress(pending, _INFLATE_BLOCK))
+                pending = stream.unconsumed_tail
+                if size > limit:
+                    return None, size
+        while not stream.eof and size <= limit:  # what the last input still holds
+            out = stream.decompress(b"", _INFLATE_BLOCK)
+            if not out:
+                break
+            size += len(out)
+    except zlib.error as e:
+        return f"corrupt PNG (image data: {e})", size
+    if not stream.eof:
+        return "corrupt PNG (the image data's zlib stream ends early)", size
+    return None, size
+
+
+def png_problem(data: bytes, inflate: bool = False) -> str | None:
+    """What is wrong with a PNG file's bytes, or None: the signature, each chunk's length and CRC-32 (the
+    PNG specification's integrity check: a corrupt IDAT with its header and IEND intact fails it), IHDR first
+    and IEND last; with ``inflate``, also the image data's zlib stream: inflated block by block (the image
+    is never held), complete, adler-checked and of the size IHDR implies (:func:`png_image_bytes`; a CRC
+    recomputed over a broken stream passes the chunk checks). libpng is not involved, so it prints nothing."""
+    problem, ihdr, idat = _png_chunks(data)
+    if problem or not inflate:
+        return problem
+    width, height = int.from_bytes(ihdr[0:4], "big"), int.from_bytes(ihdr[4:8], "big")
+    bits, colour, interlaced = ihdr[8], ihdr[9], ihdr[12]
+    if colour not in PNG_CHANNELS or bits not in (1, 2, 4, 8, 16) or interlaced not in (0, 1):
+        return f"corrupt PNG (IHDR: colour type {colour}, bit depth {bits}, interlace {interlaced})"
+    need = png_image_bytes(width, height, PNG_CHANNELS[colour], bits, bool(interlaced))
+    problem, size = _inflated_size(idat, need)
+    if problem:
+        return problem
+    if size > need:
+        return f"corrupt PNG (image data longer than the {need} bytes {width} x {height} needs)"
+    if size < need:
+        return f"corrupt PNG (image data of {size} bytes, {width} x {height} needs {need})"
     return None
 
 
-def _read_png(path: Path) -> np.ndarray:
-    """Decode a PNG with every channel and bit depth as stored; clear errors for missing/corrupt files."""
+def _imdecode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode`` (every channel and bit depth as stored) with file descriptor 2 sent to a temporary
+    file for the call: libpng prints its errors there itself ("libpng error: ..."), beside our one line.
+    Returns (the image or None, what was printed); where the image decodes, what was printed (a libpng
+    warning, or another thread's output in that moment) is passed on to descriptor 2."""
+    import sys
+    import tempfile
+
     import cv2
 
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), 2)
+        try:
+            img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        capture.seek(0)
+        printed = capture.read()
+    if img is not None and printed:
+        os.write(2, printed)
+    return img, "; ".join(printed.decode(errors="replace").split("\n")).strip("; ")
+
+
+def _read_png(path: Path) -> np.ndarray:
+    """Decode a PNG with every channel and bit depth as stored; clear errors for missing/corrupt files.
+
+    The chunks' CRCs are checked first (:func:`png_problem`, a twentieth of a decode); a file that still
+    fails to decode (a broken zlib stream under recomputed CRCs) is then inflated by :func:`png_problem`
+    for the error, and libpng's own line is not shown. Inflating every file before decoding would add about
+    two thirds of a decode (11 ms beside cv2.imread's 17 ms for a 640 x 480 colour frame, measured)."""
     existing_file(path)
     data = np.fromfile(path, dtype=np.uint8)
     if data.size < 8 or data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
@@ -104,9 +189,10 @@ def _read_png(path: Path) -> np.ndarray:
     problem = png_problem(data.tobytes())  # before libpng, which would print its own line
     if problem:
         raise BadInputError(path, problem)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    img, printed = _imdecode_quietly(data)
     if img is None:
-        raise BadInputError(path, "corrupt PNG (cannot be decoded)")
+        raise BadInputError(path, png_problem(data.tobytes(), inflate=True)
+                            or f"corrupt PNG (cannot be decoded: {printed or 'no image'})")
     return img
 
 

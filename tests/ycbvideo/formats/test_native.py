@@ -348,3 +348,23 @@ def test_depth_png_is_exact_and_smaller_than_level_one(tmp_path):
     np.testing.assert_array_equal(raw, np.rint(depth * 10000.0).astype(np.uint16))
     level_one = len(cv2.imencode(".png", raw, [cv2.IMWRITE_PNG_COMPRESSION, 1])[1])
     assert path.stat().st_size < 0.9 * level_one
+
+
+def test_png_image_bytes_and_an_image_stream_of_the_wrong_size(tmp_path):
+    """The inflated size IHDR implies (filter byte per row; Adam7's seven passes of an 8 x 8 image: 2 + 2 + 3
+    + 6 + 10 + 20 + 36 bytes), and a stream longer than a (re-CRC'd) IHDR says is named."""
+    import zlib
+
+    import cv2
+
+    from ycbvideo.formats.native import png_image_bytes, png_problem
+
+    assert png_image_bytes(48, 32, 1, 16, False) == 32 * (1 + 96)
+    assert png_image_bytes(8, 8, 1, 8, True) == 79
+    assert png_image_bytes(3, 1, 1, 1, False) == 2
+    ok, buf = cv2.imencode(".png", np.zeros((32, 48), np.uint16))
+    data = bytearray(buf.tobytes())
+    data[20:24] = (16).to_bytes(4, "big")  # IHDR height 32 -> 16, its CRC recomputed
+    data[29:33] = zlib.crc32(bytes(data[12:29])).to_bytes(4, "big")
+    assert png_problem(bytes(data)) is None
+    assert png_problem(bytes(data), inflate=True) == "corrupt PNG (image data longer than the 1552 bytes 48 x 16 needs)"
