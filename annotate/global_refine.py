@@ -33,6 +33,7 @@ import numpy as np
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import inverse
 from ycbvideo.models.sdf import sdf_lookup
+from ycbvideo.progress import progress_bar
 from ycbvideo.validate import check_array
 
 from .free_space import SurfaceSamples, resting_above, support_terms, surface_samples
@@ -157,6 +158,7 @@ def global_refine(
     scene: SceneModel,
     T_world_from_cam: np.ndarray,
     config: GlobalConfig = GlobalConfig(),
+    progress: bool = False,
 ) -> GlobalResult:
     """Refine camera poses and object world poses together over the given frames.
 
@@ -166,6 +168,7 @@ def global_refine(
         scene: the objects (grids, initial T_world_from_obj) and optional support plane (world frame).
         T_world_from_cam: (F, 4, 4) initial camera poses (e.g. from tracking).
         config: solver settings.
+        progress: show a bar "global refinement", one step per re-association, with the cost.
     Returns:
         GlobalResult with the refined poses.
     """
@@ -185,6 +188,7 @@ def global_refine(
     plane = scene.plane_world
     lam = config.damping
     costs: list[float] = []
+    bar = progress_bar(total=config.outer_iterations, desc="global refinement", unit="round", disable=not progress)
     for _ in range(config.outer_iterations):
         data = _associate_all(pts, scene, cams, objs, config, use_plane)
         system = _normal_equations(data, scene, cams, objs, config)
@@ -215,6 +219,9 @@ def global_refine(
             if lam > 1e6:
                 lam = config.damping
                 break
+        bar.set_postfix(cost=f"{costs[-1]:.4g}")
+        bar.update(1)
+    bar.close()
     rms, inliers = _frame_stats(pts, scene, cams, objs, config)
     return GlobalResult(cams, np.stack([inverse(T) for T in objs]), rms, inliers, costs)
 

@@ -26,6 +26,7 @@ from ycbvideo.geometry.symmetry import hold_spin
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.models.objects import ObjectSet
 from ycbvideo.models.sdf import model_sdf
+from ycbvideo.progress import progress_bar
 from ycbvideo.provenance import write_provenance
 
 from .capture import CaptureScene, capture
@@ -38,6 +39,8 @@ from .tracking import SceneModel, predict_pose, track_frame
 from .video import VideoInput
 
 if TYPE_CHECKING:
+    from tqdm import tqdm
+
     from .pipeline import AnnotateConfig
 
 #: A stage hook: called with a stage's name, returns the context manager entered around that stage.
@@ -157,7 +160,9 @@ def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> t
     cam = video.camera
     plane = frame_plane(depth, cam.K, cfg.refine)
     keys = list(init)
+    bar = progress_bar(total=len(keys), desc="refine", unit="object", disable=not run.progress)
     results = refine_frame(depth, cam.K, {k: grids[instance_model_name(k)] for k in keys}, init, cfg.refine, plane_cam=plane)
+    bar.update(len(keys))  # the local fit refines all objects together
     observed = Observed(depth, plane, video.rgb(f0))
     before, _ = render_support(run.renderer, cam, [(instance_model_name(k), init[k]) for k in keys], observed, cfg.support)
     after, _ = render_support(run.renderer, cam, [(instance_model_name(k), results[k].T_cam_from_obj) for k in keys], observed,
@@ -173,26 +178,30 @@ def stage_refine(run: RunContext, grids: dict, init: dict[str, np.ndarray]) -> t
                       "how": "local" if ok else "manual"}
     if cfg.capture.enabled:
         weak = [k for j, k in enumerate(keys) if not records[k]["accepted"] or not after[j].strong(cfg.support)]
-        _capture_objects(run, grids, init, poses, records, observed, weak)
+        _capture_objects(run, grids, init, poses, records, observed, weak, bar)
+    bar.close()
     data = {"frame": f0, "objects": records, "plane": np.asarray(plane, dtype=np.float64).tolist()}
     write_text_atomic(path, json.dumps(data, indent=1))
     return poses, np.asarray(plane, dtype=np.float64), records
 
 
 def _capture_objects(run: RunContext, grids: dict, init: dict[str, np.ndarray], poses: dict[str, np.ndarray],
-                     records: dict, observed: Observed, weak: list[str]) -> None:
+                     records: dict, observed: Observed, weak: list[str], bar: tqdm) -> None:
     """The global stage, in place on ``poses`` and ``records``: each object of ``weak`` (its local fit
     refused, or not strongly supported) is captured from its manual pose (:func:`annotate.capture.capture`)
     with the objects whose poses the frame supports owning their pixels, best seen first, in
     ``capture.rounds`` passes (a later pass for those a pass did not capture). A refused object takes a
     supported capture that :func:`_accept` allows; a supported one only a capture that scores higher by
     ``capture.replace_margin``. Each record gets ``search`` (what the search found) and ``how``
-    ("local", "search" or "manual")."""
+    ("local", "search" or "manual"). ``bar`` (the refinement's progress bar) counts each capture."""
     cfg = run.cfg
     order = sorted(weak, key=lambda k: -records[k]["support_manual"]["visible_fraction"])
     for _ in range(max(cfg.capture.rounds, 1)):
         pending = [k for k in order if not records[k]["accepted"] or "search" not in records[k]]
+        bar.total += len(pending)
+        bar.set_description("refine: global search")
         for k in pending:
+            bar.update(1)
             name = instance_model_name(k)
             others = tuple((instance_model_name(o), poses[o]) for o in run.keys if o != k and records[o]["accepted"])
             scene = CaptureScene(observed, run.video.camera, run.renderer, others)
@@ -236,8 +245,6 @@ def _track_frames(run: RunContext, scene: SceneModel, folder: Path, order: list[
     """Track the frames in ``order`` into ``folder`` (one JSON each); ``start_pose(i, done)`` gives the
     starting camera pose of frame i from the records done so far ({index: record}). Resumes after the
     last frame written in that order. Returns the records in frame order."""
-    from ycbvideo.progress import progress_bar
-
     cfg, video = run.cfg, run.video
     done: dict[int, dict] = {}
     for i in order:
@@ -292,7 +299,7 @@ def stage_global(run: RunContext, scene: SceneModel, tracked: list[dict]) -> tup
     sampler = DepthSampler.of_camera(video.camera, cfg.tracking.pixel_stride)
     points = [sampler.points(video.depth(video.frame_ids[k])) for k in keys]
     init = np.stack([np.array(tracked[k]["T_world_from_cam"]) for k in keys])
-    res = global_refine(points, scene, init, replace(cfg.global_refine, fixed_frame=keys.index(i0)))
+    res = global_refine(points, scene, init, replace(cfg.global_refine, fixed_frame=keys.index(i0)), progress=run.progress)
     objs = np.array(res.T_world_from_obj)
     records = _check_global_moves(run, scene, keys, res.T_world_from_cam, objs)
     for j, k in enumerate(run.keys):

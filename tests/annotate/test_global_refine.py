@@ -112,3 +112,16 @@ def test_bad_input(video):
         global_refine(pts[:3], scene, truth_cams)
     with pytest.raises(BadInputError, match="fixed_frame"):
         global_refine(pts, scene, truth_cams, GlobalConfig(fixed_frame=99))
+
+
+def test_progress_bar_names_the_stage_and_leaves_the_result_alone(video, capsys):
+    """With progress on, one named line per re-association round (off a terminal) and the same poses."""
+    sc, _, pts, plane, truth_cams, truth_objs = video
+    cfg = GlobalConfig(outer_iterations=2, inner_iterations=1)
+    scene = SceneModel(sc.grids, list(truth_objs), plane)
+    quiet = global_refine(pts[:6], scene, truth_cams[:6], cfg)
+    capsys.readouterr()
+    shown = global_refine(pts[:6], scene, truth_cams[:6], cfg, progress=True)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("global refinement")]
+    assert lines[-1].startswith("global refinement: 100% 2/2") and "cost=" in lines[-1], lines
+    np.testing.assert_array_equal(shown.T_world_from_cam, quiet.T_world_from_cam)

@@ -256,3 +256,23 @@ def test_a_run_follows_the_stage_table_and_its_hook_sees_every_stage(annotated):
     assert FIRST_STAGE == {"frames": "1_init", "camera": "1_init", "init": "1_init", "models": "2_sdf", "sdf": "2_sdf",
                            "refine": "3_refine", "tracking": "4_track", "global": "5_global", "labels": "7_support"}
     np.testing.assert_array_equal(again.T_world_from_obj, res.T_world_from_obj)
+
+
+def test_refinement_and_global_refinement_show_named_progress(annotated, tmp_path, capsys):
+    """Rerun from the refinement (its record and the global stage's removed, in a copy of the output): both
+    stages show a named bar (whole lines off a terminal), and the poses come out as before."""
+    import shutil
+    from dataclasses import replace
+
+    cfg, res = annotated
+    out = tmp_path / "out"
+    shutil.copytree(cfg.out, out)
+    (out / "stages" / "3_refine" / "refine.json").unlink()
+    shutil.rmtree(out / "stages" / "5_global")
+    capsys.readouterr()
+    again = run_annotate(replace(cfg, out=str(out)), progress=True)
+    err = capsys.readouterr().err.splitlines()
+    refine = [ln for ln in err if re.match(r"refine(: global search)?: \d+% ", ln)]
+    assert refine and re.match(r"refine(: global search)?: 100% ", refine[-1]), err
+    assert any(ln.startswith("global refinement: 100% ") for ln in err), err
+    np.testing.assert_allclose(again.T_world_from_obj, res.T_world_from_obj, atol=1e-9)
