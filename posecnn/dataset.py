@@ -194,7 +194,7 @@ class PoseCNNDataset(torch.utils.data.Dataset):
         class_ids = frame.class_ids
         poses = np.stack([o.T_cam_from_obj for o in frame.objects]) if N else np.zeros((0, 4, 4))
         inst_full = frame_instances(frame, poses)
-        inst = resize_nearest(inst_full, H, W)
+        inst = resize_nearest(inst_full, width=W, height=H)
         K = resize_intrinsics(frame.K, W / frame.width, H / frame.height)
         label = np.where(inst >= 0, class_ids[np.maximum(inst, 0)] if N else 0, 0)
 
@@ -203,7 +203,7 @@ class PoseCNNDataset(torch.utils.data.Dataset):
             if frame.background_mask is not None:
                 rgb = np.where(frame.background_mask[..., None], random_background(rgb.shape[:2], rng), rgb)
             rgb = colour_jitter(rgb, rng, cfg)
-        depth = np.zeros((H, W), np.float32) if frame.depth is None else resize_nearest(frame.depth, H, W)
+        depth = np.zeros((H, W), np.float32) if frame.depth is None else resize_nearest(frame.depth, width=W, height=H)
 
         centres = project(K, poses[:, :3, 3]) if N else np.zeros((0, 2))
         target, weight = center_targets(inst, class_ids, centres, poses[:, 2, 3], net.num_classes)

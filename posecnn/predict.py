@@ -155,7 +155,7 @@ def refine_objects(objects: list[PredictedObject], frame: Frame, instances_net: 
     """
     if frame.depth is None:
         return objects
-    inst = resize_nearest(instances_net, frame.height, frame.width)
+    inst = resize_nearest(instances_net, width=frame.width, height=frame.height)
     out = []
     for i, o in enumerate(objects):
         rc = raycasters.get(o.class_id)

@@ -26,9 +26,10 @@ def resize_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
     return scale_intrinsics(K, sx, sy)
 
 
-def resize_nearest(image: np.ndarray, height: int, width: int) -> np.ndarray:
-    """``image`` (H, W, ...) resized to (height, width) by taking, for each output pixel, the input pixel
-    holding its centre (the same mapping as ``resize_intrinsics``)."""
+def resize_nearest(image: np.ndarray, *, width: int, height: int) -> np.ndarray:
+    """``image`` (H, W, ...) resized to ``width`` x ``height`` pixels by taking, for each output pixel, the input
+    pixel holding its centre (the same mapping as ``resize_intrinsics``). The size is keyword-only: two ints
+    in the wrong order would give a silently wrong image."""
     H, W = image.shape[:2]
     rows = np.minimum(((np.arange(height) + 0.5) * H / height).astype(np.int64), H - 1)
     cols = np.minimum(((np.arange(width) + 0.5) * W / width).astype(np.int64), W - 1)

@@ -31,8 +31,8 @@ def test_resize_intrinsics_and_nearest_share_the_half_pixel_convention():
     K2 = resize_intrinsics(K, 0.5, 0.25)
     assert np.allclose(K2, [[250, 0, 159.5], [0, 125, 59.5], [0, 0, 1]])  # still at the centre
     img = np.arange(12).reshape(3, 4)
-    assert resize_nearest(img, 6, 8).tolist()[0] == [0, 0, 1, 1, 2, 2, 3, 3]
-    assert resize_nearest(img, 3, 2).tolist() == [[1, 3], [5, 7], [9, 11]]  # pixel holding each centre
+    assert resize_nearest(img, width=8, height=6).tolist()[0] == [0, 0, 1, 1, 2, 2, 3, 3]
+    assert resize_nearest(img, width=2, height=3).tolist() == [[1, 3], [5, 7], [9, 11]]  # pixel holding each centre
 
 
 def test_center_targets_hand_worked():
