@@ -153,14 +153,22 @@ def _imdecode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
     """``cv2.imdecode`` (every channel and bit depth as stored) with file descriptor 2 sent to a temporary
     file for the call: libpng prints its errors there itself ("libpng error: ..."), beside our one line.
     Returns (the image or None, what was printed); where the image decodes, what was printed (a libpng
-    warning, or another thread's output in that moment) is passed on to descriptor 2."""
+    warning, or another thread's output in that moment) is passed on to descriptor 2. Only the main thread
+    swaps the descriptor (it is the whole process's); other threads decode as cv2 does."""
     import sys
     import tempfile
+    import threading
 
     import cv2
 
-    sys.stderr.flush()
-    saved = os.dup(2)
+    if threading.current_thread() is not threading.main_thread():
+        # descriptor 2 is the process's: two threads swapping it at once could leave it on a temporary file
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED), ""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no descriptor 2 (a daemon) or no sys.stderr: nothing to guard
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED), ""
     with tempfile.TemporaryFile() as capture:
         os.dup2(capture.fileno(), 2)
         try:

@@ -368,3 +368,32 @@ def test_png_image_bytes_and_an_image_stream_of_the_wrong_size(tmp_path):
     data[29:33] = zlib.crc32(bytes(data[12:29])).to_bytes(4, "big")
     assert png_problem(bytes(data)) is None
     assert png_problem(bytes(data), inflate=True) == "corrupt PNG (image data longer than the 1552 bytes 48 x 16 needs)"
+
+
+def test_png_reads_from_threads_leave_descriptor_2_where_it_was(tmp_path):
+    """Frames read from many threads at once (the pose tool's server does): stderr's descriptor still
+    points at the same file afterwards, and every read gives the pixels written."""
+    import os
+    import threading
+
+    from ycbvideo.formats import native
+
+    img = (np.arange(48 * 64 * 3) % 251).astype(np.uint8).reshape(48, 64, 3)
+    path = tmp_path / "000001-color.png"
+    native._write_png(path, img, colour=True)
+    before = os.fstat(2)
+    results: list[bool] = []
+
+    def read_many() -> None:
+        for _ in range(20):
+            results.append(bool(np.array_equal(native._read_png(path), native._read_png(path))))
+
+    threads = [threading.Thread(target=read_many) for _ in range(4)]
+    for t in threads:
+        t.start()
+    read_many()
+    for t in threads:
+        t.join()
+    after = os.fstat(2)
+    assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)
+    assert len(results) == 100 and all(results)
