@@ -197,6 +197,15 @@ DIGESTS_NAME = ".ycbv-digests.json"
 DIGESTS_FORMAT = "ycbv-digests"
 
 
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes, read 1 MiB at a time (hashlib.file_digest is Python 3.11's)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 class ContentStamps:
     """Stamps of source files that a rewrite with its size and modification time restored cannot fool:
     an image (:data:`IMAGE_SUFFIXES`) is ``[size, mtime (ns)]`` (:func:`file_stamp`), any other file (a
@@ -243,8 +252,7 @@ class ContentStamps:
             self._seen[path] = kept
         else:
             try:
-                with open(path, "rb") as f:
-                    self._seen[path] = [*signature, hashlib.file_digest(f, "sha256").hexdigest()]
+                self._seen[path] = [*signature, file_sha256(path)]
             except FileNotFoundError:
                 return None
         return [st.st_size, self._seen[path][4]]
