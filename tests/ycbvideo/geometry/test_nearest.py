@@ -99,3 +99,31 @@ def test_few_queries_and_bad_shapes():
         nearest_distances(np.zeros((0, 3)), q)
     with pytest.raises(ValueError, match="queries"):
         nearest_distances(pts, np.zeros((4, 2)))
+
+
+@needs_numba
+def test_a_fresh_process_shows_no_numba_warning():
+    """numba's start-up notes (the old TBB that open3d loads, which numba cannot use) would reach `ycbv eval`'s
+    output as warnings (the demo imports open3d before it evaluates)."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("open3d")
+    code = ("import open3d, numpy as np; from ycbvideo.geometry.nearest import nearest_distances; "
+            "p = np.random.default_rng(0).normal(size=(500, 3)); q = np.random.default_rng(1).normal(size=(60000, 3)); "
+            "print(nearest_distances(p, q).shape)")
+    run = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.strip() == "(60000,)", run.stderr
+    assert "Warning" not in run.stderr, run.stderr
+
+
+def test_spatial_order_is_a_permutation_that_keeps_neighbours_close():
+    from ycbvideo.geometry.nearest import spatial_order
+
+    rng = np.random.default_rng(2)
+    pts = _box_surface(rng, 3000, np.array([0.05, 0.03, 0.02]))
+    order = spatial_order(pts)
+    assert np.array_equal(np.sort(order), np.arange(len(pts)))
+    step = np.linalg.norm(np.diff(pts[order], axis=0), axis=1)
+    assert np.median(step) < 0.25 * np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1))
+    assert spatial_order(np.zeros((0, 3))).shape == (0,) and spatial_order(np.ones((4, 3))).tolist() == [0, 1, 2, 3]
