@@ -355,13 +355,14 @@ def _window_counts(cells: torch.Tensor, tile: torch.Tensor, tiles: int, window: 
     return out
 
 
-def _lower_medians(values: torch.Tensor, group: torch.Tensor, groups: int) -> list[float]:
-    """The lower median (``torch.median``'s) of the (n,) float32 ``values`` in [0, 1] of each group
-    (``group``: (n,) int64 0..groups-1, every group non-empty), in one sort."""
+def _lower_medians(values: torch.Tensor, group: torch.Tensor, groups: int) -> tuple[list[float], list[float]]:
+    """(the lower median (``torch.median``'s), the least) of the (n,) float32 ``values`` in [0, 1] of each
+    group (``group``: (n,) int64 0..groups-1, every group non-empty), in one sort."""
     ordered = torch.sort(group.double() * 2 + values.double()).values
     sizes = torch.bincount(group, minlength=groups)
-    at = torch.cumsum(sizes, 0) - sizes + (sizes - 1) // 2
-    return (ordered[at] - 2 * torch.arange(groups, device=values.device, dtype=torch.float64)).tolist()
+    first = torch.cumsum(sizes, 0) - sizes
+    offset = 2 * torch.arange(groups, device=values.device, dtype=torch.float64)
+    return (ordered[first + (sizes - 1) // 2] - offset).tolist(), (ordered[first] - offset).tolist()
 
 
 @dataclass
@@ -376,6 +377,10 @@ class _Search:
             class in each pixel's window (``all_counts`` at the start).
         found: per class its (centre (2,), votes) in the order found; rejected: (C,) peaks rejected in a row.
         live: the classes still searching.
+        settled: class -> the (n,) pixels (indices) of its first instance's inliers, where its refinement
+            ended at a fixed point and none of them is a stray (each has ``min_agreement`` in its window):
+            for a class with that one instance the joint refinement would repeat the search (the same
+            inliers, the same ray intersection), so it takes these as they are.
     """
 
     classes: _Classes
@@ -390,6 +395,7 @@ class _Search:
     found: list[list[tuple[torch.Tensor, torch.Tensor]]]
     rejected: list[int]
     live: list[int]
+    settled: dict[int, torch.Tensor]
 
     def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
         """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
@@ -410,7 +416,7 @@ def _start_search(classes: _Classes, all_counts: torch.Tensor, height: int, widt
     # a peak is worth a look where its votes could come from min_inliers pixels (at the voting rate)
     min_score = [max(cfg.min_vote_fraction * k, cfg.min_inliers * k / n) for n, k in zip(classes.sizes, m)]
     st = _Search(classes, cfg, height, width, torch.zeros(0), is_voter, min_score, torch.ones_like(is_voter),
-                 all_counts.clone(), [[] for _ in range(C)], [0] * C, list(range(C)))
+                 all_counts.clone(), [[] for _ in range(C)], [0] * C, list(range(C)), {})
     st.acc = st.votes_of(voters)
     return st
 
@@ -450,29 +456,46 @@ def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.cat([cell for _, cell, _ in peaks]), torch.cat([score for _, _, score in peaks])
 
 
-def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[bool]]:
     """The live classes' candidate centres (one per class, at the accumulator ``cells`` (L, 2)), each
     refined ``refine_iterations`` times with its class's free pixels: ((M,) those pixels, (M,) the
-    candidate each is an inlier of or -1, (L, 2) the centres). Once a round keeps the inliers, the rest
-    would repeat it (the intersection is a function of the inliers): they are skipped."""
+    candidate each is an inlier of or -1, (L, 2) the centres, (L,) whether each reached a fixed point, all
+    True without rounds).
+    Once a round keeps a candidate's inliers, its further rounds would repeat it (the intersection is a
+    function of the inliers): the candidate leaves the rounds (a fixed point), and the rounds go on over
+    the pixels of the others only (a class's free pixels are one stretch of ``idx``)."""
     cfg, classes = st.cfg, st.classes
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
     idx = _where(st.free & (_at(cand_of, classes.slot) >= 0))
     sub, mine = classes.rays.take(idx), _at(cand_of, _at(classes.slot, idx))
 
-    def owners(c: torch.Tensor) -> torch.Tensor:
-        cm = _at(c, mine)
-        return _assign(sub, [(idx.numel(), cm[:, 0], cm[:, 1], mine)], cfg.inlier_cos)
+    def owners(rays: _Rays, cand: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        cm = _at(c, cand)
+        return _assign(rays, [(cand.numel(), cm[:, 0], cm[:, 1], cand)], cfg.inlier_cos)
 
     c = _cell_centres(cells, cfg, sub.u.dtype)
-    owner = owners(c)
+    owner = owners(sub, mine, c)
+    moving = torch.ones(len(st.live), dtype=torch.bool, device=cells.device)
+    at = rays = cand = None  # the pixels of the moving candidates (all of them in the first round)
     for _ in range(cfg.refine_iterations):
-        c = _ray_intersection(c, owner, sub)
-        before, owner = owner, owners(c)
-        if torch.equal(owner, before):
+        if at is None:
+            rays, cand, before = sub, mine, owner
+        else:
+            rays, cand, before = sub.take(at), _at(mine, at), _at(owner, at)
+        c = _ray_intersection(c, before, rays)  # the others have no rays here: kept
+        after = owners(rays, cand, c)
+        changed = _where(after != before)
+        if at is None:
+            owner = after
+        else:
+            owner.index_copy_(0, at, after)
+        moving = torch.zeros_like(moving)
+        moving[_at(cand, changed)] = True
+        if changed.numel() == 0:
             break
-    return idx, owner, c
+        at = _where(_at(moving, mine))
+    return idx, owner, c, (~moving).tolist() if cfg.refine_iterations else [True] * len(st.live)
 
 
 def _apart(st: _Search, c: torch.Tensor) -> list[bool]:
@@ -486,10 +509,11 @@ def _apart(st: _Search, c: torch.Tensor) -> list[bool]:
             for i, live in enumerate(st.live)]
 
 
-def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[int]) -> dict[int, float]:
-    """For the candidates ``ask`` (indices into the live classes), each with inliers: the median over
-    its inliers of the share of the free pixels in their windows that are its inliers too (high for an
-    object, not lowered by a few stray inliers far from it). ``idx``, ``owner``: ``_refine_candidates``'."""
+def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[int]) -> dict[int, tuple[float, float]]:
+    """For the candidates ``ask`` (indices into the live classes), each with inliers: (the median, the
+    least) over its inliers of the share of the free pixels in their windows that are its inliers too
+    (the median high for an object, not lowered by a few stray inliers far from it). ``idx``, ``owner``:
+    ``_refine_candidates``'."""
     dev = idx.device
     tile_of = torch.full((len(st.live),), -1, dtype=torch.long, device=dev)
     tile_of[ask] = torch.arange(len(ask), device=dev)
@@ -499,7 +523,7 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     tile[_at(idx, inl)] = _at(tile_of, _at(owner, inl))
     on = _where(tile >= 0)
     mine = _at(_window_counts(st.classes.cells, tile, len(ask), st.cfg.agreement_window), on)
-    return dict(zip(ask, _lower_medians(mine.float() / _at(st.free_counts, on).float(), _at(tile, on), len(ask))))
+    return dict(zip(ask, zip(*_lower_medians(mine.float() / _at(st.free_counts, on).float(), _at(tile, on), len(ask)))))
 
 
 def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
@@ -529,8 +553,9 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
 
 
 def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int,
-            cfg: HoughConfig) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
-    """The (centre (2,), votes) of each class's instances in the order found, all classes searched at once.
+            cfg: HoughConfig) -> tuple[list[list[tuple[torch.Tensor, torch.Tensor]]], dict[int, torch.Tensor]]:
+    """The (centre (2,), votes) of each class's instances in the order found, all classes searched at once,
+    and ``settled`` (see ``_Search``).
 
     Per class, instances are taken one at a time, best first: the accumulator's highest peak is refined
     with the class's pixels not yet claimed; it is an instance where it has ``min_inliers`` inliers, its
@@ -545,16 +570,18 @@ def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int
         cells, scores = _next_peaks(st)
         if not st.live:
             break
-        idx, owner, c = _refine_candidates(st, cells)
+        idx, owner, c, fixed = _refine_candidates(st, cells)
         n_in = torch.bincount(owner[owner >= 0], minlength=len(st.live)).tolist()
         far = _apart(st, c)
         ask = [i for i in range(len(st.live)) if far[i] and n_in[i] >= cfg.min_inliers and n_in[i] > 0]
-        agree = _agreements(st, idx, owner, ask) if ask else {}  # 0 without inliers
-        good = [far[i] and n_in[i] >= cfg.min_inliers and agree.get(i, 0.0) >= cfg.min_agreement
+        agree = _agreements(st, idx, owner, ask) if ask else {}  # (0, 0) without inliers
+        good = [far[i] and n_in[i] >= cfg.min_inliers and agree.get(i, (0.0, 0.0))[0] >= cfg.min_agreement
                 for i in range(len(st.live))]
         for i, s in enumerate(st.live):
             if good[i]:
                 st.rejected[s] = 0
+                if not st.found[s] and fixed[i] and agree[i][1] >= cfg.min_agreement:
+                    st.settled[s] = _at(idx, _where(owner == i))
                 st.found[s].append((c[i], scores[i]))
             else:
                 ci, cj = cells[i].tolist()
@@ -564,7 +591,7 @@ def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int
             claimed = torch.zeros_like(st.free)
             claimed[idx[(owner >= 0) & torch.tensor(good, device=idx.device)[owner.clamp_min(0)]]] = True
             _claim(st, [s for i, s in enumerate(st.live) if good[i]], claimed)
-    return st.found
+    return st.found, st.settled
 
 
 def _cell_centres(cells: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:
@@ -572,8 +599,8 @@ def _cell_centres(cells: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> 
     return (cells.flip(1).to(dtype) + 0.5) * cfg.cell - 0.5 - cfg.margin
 
 
-def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.Tensor,
-                    center_slot: torch.Tensor, cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
+def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.Tensor, center_slot: torch.Tensor,
+                    settled: dict[int, torch.Tensor], cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """(R, 2) centres and (P,) owner (the centre of each pixel, -1 for none) of the R centres found
     (``center_slot``: (R,) their classes, in the order found), every class's refined together: every
     pixel goes to the nearest centre of its class it points at, less the strays (inliers where less than
@@ -581,7 +608,8 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     happen to cross it), then the centres move to their inliers' ray intersection; one round for a class
     with one centre, 2 ``refine_iterations`` with several (rays of two instances in line with each other
     go to the first found until the second is placed), fewer where a round keeps its inliers (a fixed
-    point). The classes still refining in each array operation."""
+    point). The classes still refining in each array operation. A class with one centre that the search
+    ``settled`` keeps its centre and the search's inliers (what these rounds would give)."""
     C, slot, rays, dev = len(classes.ids), classes.slot, classes.rays, classes.slot.device
     k = torch.bincount(center_slot, minlength=C).tolist()
     choices = [[] for _ in range(C)]  # the ids of each class's centres
@@ -618,8 +646,13 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
         share = _at(_window_counts(classes.cells, tile, c.shape[0], cfg.agreement_window), pix).float() / _at(all_counts, pix).float()
         return pix, torch.where(mine & (share < cfg.min_agreement), -1, owner)
 
-    busy = [sl for sl in range(C) if k[sl] > 0]
     owner = torch.full_like(slot, -1)
+    for sl in range(C):
+        if k[sl] == 1 and sl in settled:
+            owner[settled[sl]] = choices[sl][0]
+    busy = [sl for sl in range(C) if k[sl] > 1 or k[sl] == 1 and sl not in settled]
+    if not busy:
+        return centers, owner
     pix, first = owners(busy, centers)
     owner.index_copy_(0, pix, first)
     for step in range(max(rounds)):
@@ -663,13 +696,13 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         if found is None:
             return HoughDetections.empty(device)
         all_counts = _window_counts(found.cells, found.slot, len(found.ids), cfg.agreement_window)
-        instances = _search(found, all_counts, H, W, cfg)
+        instances, settled = _search(found, all_counts, H, W, cfg)
         if not any(instances):
             return HoughDetections.empty(device)
         centers = torch.stack([c for part in instances for c, _ in part])
         votes = torch.stack([v for part in instances for _, v in part])
         center_slot = torch.tensor([s for s, part in enumerate(instances) for _ in part], device=device)
-        centers, owner = _refine_jointly(found, all_counts, centers, center_slot, cfg)
+        centers, owner = _refine_jointly(found, all_counts, centers, center_slot, settled, cfg)
         k, sel = centers.shape[0], _where(owner >= 0)
         mine, pixels = _at(owner, sel), _at(found.rays.pixels(), sel)
         n_in = torch.bincount(mine, minlength=k)

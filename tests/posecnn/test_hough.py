@@ -297,14 +297,16 @@ def test_vote_accumulator_walks_only_the_steps_inside():
 
 
 def test_lower_medians_are_torch_medians():
-    """The agreement's medians of many candidates in one sort: torch.median's value (the lower of the
-    two middle ones) of each group, groups of even and odd sizes, ties and shares of 0 and 1 included."""
+    """The agreement's medians and least shares of many candidates in one sort: torch.median's value (the
+    lower of the two middle ones) and the minimum of each group, groups of even and odd sizes, ties and
+    shares of 0 and 1 included."""
     from posecnn.hough import _lower_medians
 
     g = torch.Generator().manual_seed(2)
     group = torch.sort(torch.randint(0, 9, (400,), generator=g)).values
     values = (torch.randint(0, 26, (400,), generator=g).float() / 25).float()
-    medians = _lower_medians(values, group, 9)
+    medians, least = _lower_medians(values, group, 9)
     assert medians == [float(values[group == k].median()) for k in range(9)]
+    assert least == [float(values[group == k].min()) for k in range(9)]
     assert set(torch.bincount(group).remainder(2).tolist()) == {0, 1}  # groups of even and of odd sizes
 
