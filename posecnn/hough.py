@@ -216,13 +216,15 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     starts = list(range(0, M, size))
     walked = steps[[min(a + size, M) - 1 for a in starts]].tolist() if M else []
     shapes = [(min(size, M - a), n) for a, n in zip(starts, walked)]
-    flat = torch.empty(sum(rows * n for rows, n in shapes), dtype=torch.long, device=pixels.device)
-    off_grid = torch.tensor(outside, device=pixels.device)
+    # cell numbers in 32 bits where they fit (half the memory traffic of int64)
+    index = torch.int32 if outside < 2**31 - 1 else torch.long
+    flat = torch.empty(sum(rows * n for rows, n in shapes), dtype=index, device=pixels.device)
+    off_grid, base = torch.tensor(outside, dtype=index, device=pixels.device), base.to(index)
     at = 0
     for a, (rows, n) in zip(starts, shapes):  # each chunk's cells written into its stretch of ``flat``
         tt = t[:n][None]
-        x = (sx[a: a + size, None] + tt * nx[a: a + size, None]).long()  # truncation = floor inside the grid
-        y = (sy[a: a + size, None] + tt * ny[a: a + size, None]).long()
+        x = (sx[a: a + size, None] + tt * nx[a: a + size, None]).to(index)  # truncation = floor inside the grid
+        y = (sy[a: a + size, None] + tt * ny[a: a + size, None]).to(index)
         torch.where(tt < t_exit[a: a + size, None], y.mul_(Wc).add_(x).add_(base[a: a + size, None]), off_grid,
                     out=flat[at: at + rows * n].view(rows, n))
         at += rows * n
@@ -307,52 +309,78 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -
 
 
 @dataclass(frozen=True)
+class _Canvas:
+    """Where the window counts lay out a frame's labelled pixels: each class's bounding box in one uint8
+    grid of ``height`` x (``width`` + 2 r) cells, the boxes stacked with r zero rows above, between and
+    below them and r zero columns left and right (r = the window's half-size), so that one box sum over
+    the grid counts each pixel's window without reaching another class.
+
+    Attributes:
+        r: the window's half-size; height, width: the grid's rows and its columns inside the margins.
+        pos: (P,) int64 each pixel's cell in the flat grid; at_box: (P,) int64 its window's entry in the
+            flat (height - 2 r) x width box sum.
+    """
+
+    r: int
+    height: int
+    width: int
+    pos: torch.Tensor
+    at_box: torch.Tensor
+
+    @classmethod
+    def of(cls, cells: torch.Tensor, slot: torch.Tensor, classes: int, r: int) -> "_Canvas":
+        """From the (P, 2) int64 (u, v) pixels and their (P,) classes 0..classes-1 (every class non-empty)."""
+        lo, hi = _bounds(slot, cells, classes, 1 << 40)
+        h = hi[:, 1] - lo[:, 1] + 1
+        first = torch.cumsum(h + r, 0) - h  # each class's first row; r zero rows before each
+        width = int((hi[:, 0] - lo[:, 0] + 1).max())
+        lo_p = _at(lo, slot)
+        rows, cols = _at(first, slot) + cells[:, 1] - lo_p[:, 1], cells[:, 0] - lo_p[:, 0]
+        return cls(r, int(first[-1] + h[-1]) + r, width, rows * (width + 2 * r) + cols + r, (rows - r) * width + cols)
+
+
+@dataclass(frozen=True)
 class _Classes:
     """The labelled pixels of the C classes searched in one image, class after class (P in all).
 
     Attributes:
         ids: (C,) their class ids; sizes: (C,) pixels of each; rays: the P pixels and unit directions;
-        cells: (P, 2) int64 the pixels (u, v); slot: (P,) int64 the class of each pixel, 0..C-1
+        canvas: the pixels laid out for window counts; slot: (P,) int64 the class of each pixel, 0..C-1
         (non-decreasing); depth: (P,) predicted Tz, m.
     """
 
     ids: list[int]
     sizes: list[int]
     rays: _Rays
-    cells: torch.Tensor
+    canvas: _Canvas
     slot: torch.Tensor
     depth: torch.Tensor
 
 
-def _window_counts(cells: torch.Tensor, tile: torch.Tensor, tiles: int, window: int) -> torch.Tensor:
-    """(N,) int64: for each of N pixels on a tile (``tile``: (N,) int64 in 0..tiles-1, -1 = on none), the
-    number of pixels of its tile in its ``window`` x ``window`` neighbourhood, itself included; 0 off
-    the tiles. ``cells``: (N, 2) int64 (u, v) pixels. Each tile is laid over its pixels' bounding box
-    and the boxes are stacked r = window // 2 zero rows apart in one grid: one separable box sum over
-    it and one gather."""
-    r, dev = window // 2, tile.device
-    out = torch.zeros(tile.shape[0], dtype=torch.int64, device=dev)
-    sel = _where(tile >= 0)
-    if sel.numel() == 0:
-        return out
-    t, at = _at(tile, sel), _at(cells, sel)
-    lo, hi = _bounds(t, at, tiles, 1 << 40)
-    h = (hi[:, 1] - lo[:, 1] + 1).clamp_min(0)  # 0 for a tile without pixels
-    first = torch.cumsum(h + r, 0) - h  # each tile's first row; r zero rows before each
-    lo_t = _at(lo, t)
-    rows, cols = _at(first, t) + at[:, 1] - lo_t[:, 1], at[:, 0] - lo_t[:, 0]
-    width, height = int((hi[:, 0] - lo[:, 0] + 1).max()), int(first[-1] + h[-1]) + r
-    small = torch.uint8 if window * window < 2**8 else torch.int16 if window * window < 2**15 else torch.int32
-    grid = torch.zeros(height, width + 2 * r, device=dev, dtype=small)
-    grid.view(-1)[rows * (width + 2 * r) + cols + r] = 1
-    across = grid[:, :width].clone()  # across[i, j]: the window's row i, centred on column j
+def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tensor | None = None) -> torch.Tensor:
+    """(M,) int64: for each of the M pixels ``sel`` ((M,) indices; None: all P), the number of pixels of
+    ``sel`` in its class and layer in its window (2 r + 1 pixels square), itself included. ``layer``: (M,)
+    int64 0..n-1 or None (all 0): the pixels of one class in different layers do not count each other
+    (several instances of a class). One separable box sum over the canvas, a copy per layer."""
+    pos, at_box = (canvas.pos, canvas.at_box) if sel is None else (_at(canvas.pos, sel), _at(canvas.at_box, sel))
+    r, height, width, dev = canvas.r, canvas.height, canvas.width, canvas.pos.device
+    layers = 1
+    if layer is not None and layer.numel():
+        layers = int(layer.max()) + 1
+        if layers > 1:
+            pos = pos + layer * (height * (width + 2 * r))
+            at_box = at_box + layer * (height * width)  # each layer's r zero rows above and below
+    small = torch.uint8 if (2 * r + 1) ** 2 < 2**8 else torch.int16 if (2 * r + 1) ** 2 < 2**15 else torch.int32
+    grid = torch.zeros(layers * height * (width + 2 * r), device=dev, dtype=small)
+    grid.index_fill_(0, pos, 1)
+    grid = grid.view(layers * height, width + 2 * r)
+    across = grid[:, :width].clone()  # across[i, j]: the window's row i, centred on column j + r
     for k in range(1, 2 * r + 1):
         across += grid[:, k: k + width]
-    box = across[: height - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j)
+    box = across[: layers * height - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j + r)
     for k in range(1, 2 * r + 1):
         box += across[k: k + box.shape[0]]
-    out[sel] = _at(box.view(-1), (rows - r) * width + cols).long()
-    return out
+    return _at(box.view(-1), at_box).long()
 
 
 def _lower_medians(values: torch.Tensor, group: torch.Tensor, groups: int) -> tuple[list[float], list[float]]:
@@ -517,13 +545,12 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     dev = idx.device
     tile_of = torch.full((len(st.live),), -1, dtype=torch.long, device=dev)
     tile_of[ask] = torch.arange(len(ask), device=dev)
-    tile = torch.full_like(st.classes.slot, -1)
-    inl = owner >= 0
-    inl = _where(inl)
-    tile[_at(idx, inl)] = _at(tile_of, _at(owner, inl))
-    on = _where(tile >= 0)
-    mine = _at(_window_counts(st.classes.cells, tile, len(ask), st.cfg.agreement_window), on)
-    return dict(zip(ask, zip(*_lower_medians(mine.float() / _at(st.free_counts, on).float(), _at(tile, on), len(ask)))))
+    inl = _where(owner >= 0)
+    tile = _at(tile_of, _at(owner, inl))
+    asked = _where(tile >= 0)
+    on, tile = _at(idx, _at(inl, asked)), _at(tile, asked)
+    mine = _window_counts(st.classes.canvas, on)  # one candidate per class
+    return dict(zip(ask, zip(*_lower_medians(mine.float() / _at(st.free_counts, on).float(), tile, len(ask)))))
 
 
 def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
@@ -548,8 +575,9 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
     st.acc[anew] = votes[anew]
     again = which_of > 0
-    st.free_counts[again] = _window_counts(st.classes.cells, torch.where(again & st.free, slot, -1), C,
-                                           st.cfg.agreement_window)[again]
+    sel = _where(again & st.free)
+    st.free_counts.masked_fill_(again, 0)
+    st.free_counts.index_copy_(0, sel, _window_counts(st.classes.canvas, sel))
 
 
 def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int,
@@ -615,6 +643,9 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     choices = [[] for _ in range(C)]  # the ids of each class's centres
     for i, sl in enumerate(center_slot.tolist()):
         choices[sl].append(i)
+    rank = torch.zeros(center_slot.shape[0], dtype=torch.long, device=dev)  # each centre's place in its class
+    for ids in choices:
+        rank[ids] = torch.arange(len(ids), device=dev)
     starts = np.cumsum([0] + classes.sizes)
     rounds = [0 if n == 0 else min(cfg.refine_iterations, 1) if n == 1 else 2 * cfg.refine_iterations for n in k]
 
@@ -640,11 +671,10 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
         """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
         pix, sub, ids = layout(which)
         owner = _assign(sub, [(i.numel(), *_at(c, i).T, i) for i in ids], cfg.inlier_cos)
-        mine = owner >= 0
-        tile, m = torch.full_like(slot, -1), _where(mine)
-        tile.index_copy_(0, _at(pix, m), _at(owner, m))
-        share = _at(_window_counts(classes.cells, tile, c.shape[0], cfg.agreement_window), pix).float() / _at(all_counts, pix).float()
-        return pix, torch.where(mine & (share < cfg.min_agreement), -1, owner)
+        m = _where(owner >= 0)
+        on = _at(pix, m)
+        share = _window_counts(classes.canvas, on, _at(rank, _at(owner, m))).float() / _at(all_counts, on).float()
+        return pix, owner.index_fill_(0, _at(m, _where(share < cfg.min_agreement)), -1)
 
     owner = torch.full_like(slot, -1)
     for sl in range(C):
@@ -695,7 +725,7 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         found = _labelled_classes(label, center.float(), classes, cfg)
         if found is None:
             return HoughDetections.empty(device)
-        all_counts = _window_counts(found.cells, found.slot, len(found.ids), cfg.agreement_window)
+        all_counts = _window_counts(found.canvas, None)
         instances, settled = _search(found, all_counts, H, W, cfg)
         if not any(instances):
             return HoughDetections.empty(device)
@@ -721,13 +751,17 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
                       cfg: HoughConfig) -> _Classes | None:
     """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
     ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
-    # the labelled pixels grouped by class with one sort (not one full-image comparison per class)
+    # the labelled pixels grouped by class with one sort (not one full-image comparison per class); which
+    # ids to search, their pixel counts and slots as tables indexed by the id (no isin, unique, searchsorted)
     flat = _where(label.reshape(-1) > 0)
+    if flat.numel() == 0:
+        return None
     cls = _at(label.reshape(-1), flat).long()
-    keep = 3 * cls + 2 < center.shape[0]
+    n_ids, dev = int(cls.max()) + 1, cls.device
+    wanted = 3 * torch.arange(n_ids, device=dev) + 2 < center.shape[0]
     if classes is not None:
-        keep &= torch.isin(cls, torch.as_tensor(list(classes), dtype=torch.long, device=cls.device))
-    cls, order = _stable_sort(torch.where(keep, cls, -1))
+        wanted &= torch.isin(torch.arange(n_ids, device=dev), torch.as_tensor(list(classes), dtype=torch.long, device=dev))
+    cls, order = _stable_sort(torch.where(_at(wanted, cls), cls, -1))
     flat = _at(flat, order)
     maps, hw = center.reshape(-1), label.numel()  # channel k of pixel i at k * hw + i
     at_x = 3 * cls.clamp_min(0) * hw + flat
@@ -736,17 +770,22 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     # correctly rounded root (24x faster than that norm, and the same values)
     norm = torch.sqrt((nx * nx + ny * ny).double()).float()
     ok = (norm > 1e-3) & (cls >= 0)
-    ids, sizes = torch.unique_consecutive(cls[ok], return_counts=True)
-    enough = ids[sizes >= cfg.min_pixels]
-    if enough.numel() == 0:
+    sizes = torch.bincount(torch.where(ok, cls, n_ids), minlength=n_ids + 1)[:n_ids]
+    enough = (sizes >= cfg.min_pixels) & (sizes > 0)
+    ids = _where(enough)
+    if ids.numel() == 0:
         return None
-    pick = _where(ok & torch.isin(cls, enough))
-    flat, cls, nx, ny, norm, at_x = (_at(x, pick) for x in (flat, cls, nx, ny, norm, at_x))
-    slot = torch.searchsorted(enough, cls)
+    keep = ok & _at(enough, cls.clamp_min(0))
+    if not bool(keep.all()):
+        pick = _where(keep)
+        flat, cls, nx, ny, norm, at_x = (_at(x, pick) for x in (flat, cls, nx, ny, norm, at_x))
+    slot_of = torch.full((n_ids,), -1, dtype=torch.long, device=dev)
+    slot_of[ids] = torch.arange(ids.numel(), device=dev)
+    slot = _at(slot_of, cls)
     u, v = flat % label.shape[1], flat // label.shape[1]
-    return _Classes(enough.tolist(), torch.bincount(slot, minlength=enough.numel()).tolist(),
-                    _Rays(u.float(), v.float(), nx / norm, ny / norm),
-                    torch.stack([u, v], dim=1), slot, _at(maps, at_x + 2 * hw))
+    canvas = _Canvas.of(torch.stack([u, v], dim=1), slot, ids.numel(), cfg.agreement_window // 2)
+    return _Classes(ids.tolist(), _at(sizes, ids).tolist(), _Rays(u.float(), v.float(), nx / norm, ny / norm),
+                    canvas, slot, _at(maps, at_x + 2 * hw))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
