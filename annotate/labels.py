@@ -5,7 +5,9 @@ For frame f and object i: ``T_cam_from_obj = T_cam_from_world[f] @ T_world_from_
 the instance image (``-instance.png``: i + 1 where object i is seen, so that two copies of one object stay
 apart) and vertex map come from a render at those poses, ``center`` from the projected origins and the
 boxes from the projected model points (as the dataset's box.txt). Class ids are the object set's. Colour
-and depth are copied unchanged. The same render gives the support of every object by the frame's depth
+and depth are the recording's files unchanged: hard links of them where the output is on the same file
+system (no bytes written; this project's writers replace files and never write into them, so neither name
+can change the other), copies elsewhere. The same render gives the support of every object by the frame's depth
 (:mod:`annotate.support`), stored as ``support_dir/FFFFFF.json``. Frames whose meta.mat and support
 record exist are skipped (meta last: a frame with meta is complete).
 """
@@ -13,14 +15,13 @@ record exist are skipped (meta last: a frame with meta is complete).
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from ycbvideo.atomic import write_text_atomic
+from ycbvideo.atomic import link_or_copy_atomic, write_text_atomic
 from ycbvideo.formats.frame import Frame, ObjectAnnotation, instance_model_name, projected_box
 from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 from ycbvideo.geometry.camera import Camera
@@ -106,7 +107,7 @@ def write_annotated_video(
         src, dst = video.prefix(f), out_dir / f
         for s in ("color.png", "depth.png"):
             if frame_file(src, s).resolve() != frame_file(dst, s).resolve():
-                shutil.copyfile(frame_file(src, s), frame_file(dst, s))
+                link_or_copy_atomic(frame_file(src, s), frame_file(dst, s))  # a hard link where it can: no bytes
         write_label(frame_file(dst, "label.png"), ann.label, models.objects)
         write_instance_label(frame_file(dst, "instance.png"), ann.instance_label, len(keys))
         write_boxes(frame_file(dst, "box.txt"), ann.objects)

@@ -276,3 +276,13 @@ def test_refinement_and_global_refinement_show_named_progress(annotated, tmp_pat
     assert refine and re.match(r"refine(: global search)?: 100% ", refine[-1]), err
     assert any(ln.startswith("global refinement: 100% ") for ln in err), err
     np.testing.assert_allclose(again.T_world_from_obj, res.T_world_from_obj, atol=1e-9)
+
+
+def test_colour_and_depth_are_the_videos_own_files(annotated):
+    """On one file system the annotation's colour and depth are hard links of the video's (no bytes twice)."""
+    cfg, _ = annotated
+    video = Path(cfg.video)
+    for frame in ("000001", "000024"):
+        for kind in ("color.png", "depth.png"):
+            made = next(Path(cfg.out).rglob(f"{frame}-{kind}"))
+            assert made.stat().st_ino == (video / f"{frame}-{kind}").stat().st_ino, made
