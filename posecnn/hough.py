@@ -241,21 +241,34 @@ def _best_of(acc: torch.Tensor, is_peak: torch.Tensor, k: int) -> tuple[torch.Te
 
 @dataclass(frozen=True)
 class _Rays:
-    """N pixels with their unit directions, as contiguous (N,) float columns: (u, v) and (nx, ny)."""
+    """N pixels with their unit directions, as contiguous (N,) float columns: (u, v) and (nx, ny); and
+    where the ray intersection needs them, each line's terms of it (``with_lines``).
+
+    Attributes:
+        lines: (N, 5) float (a, b, d, a u + b v, b u + d v) with [[a, b], [b, d]] = I - n n^T, or None.
+    """
 
     u: torch.Tensor
     v: torch.Tensor
     nx: torch.Tensor
     ny: torch.Tensor
+    lines: torch.Tensor | None = None
 
     @classmethod
     def of(cls, pixels: torch.Tensor, directions: torch.Tensor) -> "_Rays":
         """From (N, 2) (u, v) pixels and (N, 2) unit directions."""
         return cls(*(x.contiguous() for x in (pixels[:, 0], pixels[:, 1], directions[:, 0], directions[:, 1])))
 
-    def take(self, idx: torch.Tensor) -> "_Rays":
-        """The rays ``idx`` ((M,) indices)."""
-        return _Rays(_at(self.u, idx), _at(self.v, idx), _at(self.nx, idx), _at(self.ny, idx))
+    def with_lines(self) -> "_Rays":
+        """These rays with their ``lines``."""
+        a, b, d = 1.0 - self.nx * self.nx, -self.nx * self.ny, 1.0 - self.ny * self.ny
+        lines = torch.stack([a, b, d, a * self.u + b * self.v, b * self.u + d * self.v], dim=1)
+        return _Rays(self.u, self.v, self.nx, self.ny, lines)
+
+    def take(self, idx: torch.Tensor, lines: bool = True) -> "_Rays":
+        """The rays ``idx`` ((M,) indices), with their lines where these have them and ``lines``."""
+        return _Rays(_at(self.u, idx), _at(self.v, idx), _at(self.nx, idx), _at(self.ny, idx),
+                     _at(self.lines, idx) if lines and self.lines is not None else None)
 
     def pixels(self) -> torch.Tensor:
         """(N, 2) (u, v)."""
@@ -294,14 +307,13 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -
     """(K, 2) least-squares intersection of each centre's inlier rays (``owner`` (N,): the centre of each
     ray, -1 for none): the point minimising the summed squared distances to the lines (p, n), i.e.
     sum (I - n n^T) c = sum (I - n n^T) p. A centre whose rays are (near) parallel, or that has none,
-    keeps its position."""
-    sel = _where(owner >= 0)
-    nx, ny, px, py = _at(rays.nx, sel), _at(rays.ny, sel), _at(rays.u, sel), _at(rays.v, sel)
-    a, b, d = 1.0 - nx * nx, -nx * ny, 1.0 - ny * ny  # I - n n^T = [[a, b], [b, d]]
-    to, zero = _at(owner, sel), torch.zeros(centers.shape[0], device=px.device, dtype=px.dtype)
-    S = torch.stack([zero.index_add(0, to, x) for x in (a, b, d, a * px + b * py, b * px + d * py, torch.ones_like(a))], dim=1)
+    keeps its position. ``rays`` with their lines; the sums in ray order (index_add over the lines' rows)."""
+    sel, K = _where(owner >= 0), centers.shape[0]
+    to = _at(owner, sel)
+    S = torch.zeros(K, 5, device=centers.device, dtype=rays.lines.dtype).index_add_(0, to, _at(rays.lines, sel))
+    n = torch.bincount(to, minlength=K).to(S.dtype)  # the sum of ones, exact
     det = S[:, 0] * S[:, 2] - S[:, 1] ** 2
-    good = det > 1e-3 * S[:, 5].clamp_min(1) ** 2
+    good = det > 1e-3 * n.clamp_min(1) ** 2
     safe = torch.where(good, det, torch.ones_like(det))
     u = (S[:, 2] * S[:, 3] - S[:, 1] * S[:, 4]) / safe
     v = (S[:, 0] * S[:, 4] - S[:, 1] * S[:, 3]) / safe
@@ -383,14 +395,29 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     return _at(box.view(-1), at_box).long()
 
 
-def _lower_medians(values: torch.Tensor, group: torch.Tensor, groups: int) -> tuple[list[float], list[float]]:
-    """(the lower median (``torch.median``'s), the least) of the (n,) float32 ``values`` in [0, 1] of each
-    group (``group``: (n,) int64 0..groups-1, every group non-empty), in one sort."""
-    ordered = torch.sort(group.double() * 2 + values.double()).values
+def _lower_medians(part: torch.Tensor, whole: torch.Tensor, most: int, group: torch.Tensor,
+                   groups: int) -> tuple[list[float], list[float]]:
+    """(the lower median (``torch.median``'s), the least) of the (n,) float32 shares ``part / whole`` of
+    each group (``part``, ``whole``: (n,) int64 counts, 0 <= part <= whole, 1 <= whole <= ``most``;
+    ``group``: (n,) int64 0..groups-1, every group non-empty). The shares take few values (a window's
+    counts): a histogram of each group's over their sorted values finds both; one sort where there are
+    too many values to count."""
+    values = part.float() / whole.float()
     sizes = torch.bincount(group, minlength=groups)
-    first = torch.cumsum(sizes, 0) - sizes
-    offset = 2 * torch.arange(groups, device=values.device, dtype=torch.float64)
-    return (ordered[first + (sizes - 1) // 2] - offset).tolist(), (ordered[first] - offset).tolist()
+    if groups * (most + 1) * most > 2**20:
+        ordered = torch.sort(group.double() * 2 + values.double()).values
+        first = torch.cumsum(sizes, 0) - sizes
+        offset = 2 * torch.arange(groups, device=values.device, dtype=torch.float64)
+        return (ordered[first + (sizes - 1) // 2] - offset).tolist(), (ordered[first] - offset).tolist()
+    every = torch.arange(most + 1, device=values.device)
+    # every share a / b (the same float32 division), its rank among their distinct values
+    distinct, rank = torch.unique(every[:, None].float() / every[None, 1:].float(), return_inverse=True)
+    R = distinct.numel()
+    key = _at(rank.view(-1), part * most + whole - 1)
+    below = torch.bincount(group * R + key, minlength=groups * R).view(groups, R).cumsum(1)  # shares <= each value
+    median = (below <= ((sizes - 1) // 2)[:, None]).sum(1)  # the first value past (n - 1) // 2 of them
+    least = (below == 0).sum(1)
+    return _at(distinct, median).tolist(), _at(distinct, least).tolist()
 
 
 @dataclass
@@ -427,7 +454,7 @@ class _Search:
 
     def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
         """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
-        rays = self.classes.rays.take(sel)
+        rays = self.classes.rays.take(sel, lines=False)
         return _vote_grids(rays.pixels(), rays.directions(), _at(self.classes.slot, sel), len(self.classes.ids),
                            self.height, self.width, self.cfg.cell, self.cfg.margin, self.cfg.max_ray_length)
 
@@ -496,7 +523,8 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
     idx = _where(st.free & (_at(cand_of, classes.slot) >= 0))
-    sub, mine = classes.rays.take(idx), _at(cand_of, _at(classes.slot, idx))
+    sub = classes.rays if idx.numel() == classes.slot.numel() else classes.rays.take(idx)
+    mine = _at(cand_of, _at(classes.slot, idx))
 
     def owners(rays: _Rays, cand: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         cm = _at(c, cand)
@@ -550,7 +578,8 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     asked = _where(tile >= 0)
     on, tile = _at(idx, _at(inl, asked)), _at(tile, asked)
     mine = _window_counts(st.classes.canvas, on)  # one candidate per class
-    return dict(zip(ask, zip(*_lower_medians(mine.float() / _at(st.free_counts, on).float(), tile, len(ask)))))
+    shares = _lower_medians(mine, _at(st.free_counts, on), st.cfg.agreement_window ** 2, tile, len(ask))
+    return dict(zip(ask, zip(*shares)))
 
 
 def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
@@ -784,8 +813,8 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     slot = _at(slot_of, cls)
     u, v = flat % label.shape[1], flat // label.shape[1]
     canvas = _Canvas.of(torch.stack([u, v], dim=1), slot, ids.numel(), cfg.agreement_window // 2)
-    return _Classes(ids.tolist(), _at(sizes, ids).tolist(), _Rays(u.float(), v.float(), nx / norm, ny / norm),
-                    canvas, slot, _at(maps, at_x + 2 * hw))
+    rays = _Rays(u.float(), v.float(), nx / norm, ny / norm).with_lines()
+    return _Classes(ids.tolist(), _at(sizes, ids).tolist(), rays, canvas, slot, _at(maps, at_x + 2 * hw))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,

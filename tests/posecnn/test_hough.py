@@ -296,17 +296,22 @@ def test_vote_accumulator_walks_only_the_steps_inside():
                            walked_votes(pixels, directions, 120, 160, 4, margin, length))
 
 
-def test_lower_medians_are_torch_medians():
-    """The agreement's medians and least shares of many candidates in one sort: torch.median's value (the
-    lower of the two middle ones) and the minimum of each group, groups of even and odd sizes, ties and
-    shares of 0 and 1 included."""
+@pytest.mark.parametrize("most", [25, 1100])  # counted in a histogram; sorted (too many values to count)
+def test_lower_medians_are_torch_medians(most):
+    """The agreement's medians and least shares of many candidates at once: torch.median's value (the
+    lower of the two middle ones) and the minimum of each group's float32 shares part / whole, groups of
+    even and odd sizes, ties and shares of 0 and 1 included."""
     from posecnn.hough import _lower_medians
 
     g = torch.Generator().manual_seed(2)
     group = torch.sort(torch.randint(0, 9, (400,), generator=g)).values
-    values = (torch.randint(0, 26, (400,), generator=g).float() / 25).float()
-    medians, least = _lower_medians(values, group, 9)
+    whole = torch.randint(1, 26, (400,), generator=g)
+    whole[:40] = torch.randint(most - 3, most + 1, (40,), generator=g)
+    part = (torch.rand(400, generator=g) * (whole + 1)).long().clamp_max(whole)
+    part[-30:] = whole[-30:]
+    values = part.float() / whole.float()
+    medians, least = _lower_medians(part, whole, most, group, 9)
     assert medians == [float(values[group == k].median()) for k in range(9)]
     assert least == [float(values[group == k].min()) for k in range(9)]
     assert set(torch.bincount(group).remainder(2).tolist()) == {0, 1}  # groups of even and of odd sizes
-
+    assert float(values.min()) == 0.0 and float(values.max()) == 1.0
