@@ -15,7 +15,7 @@ import numpy as np
 from ycbvideo.geometry import axis_angle_to_matrix, inverse
 from ycbvideo.render.lights import Light
 
-from .collision import CollisionShape, penetration
+from .collision import CollisionShape, Slide, penetrates
 
 SceneMode = Literal["clutter", "flying"]
 
@@ -153,7 +153,7 @@ def _collides(shape, T, placed, shapes_of, limit, dense: bool = False) -> bool:
         other = shapes_of(p)
         if np.linalg.norm(p.T_world_from_obj[:3, 3] - T[:3, 3]) > shape.radius + other.radius:
             continue  # bounding spheres apart
-        if penetration(shape, T, other, p.T_world_from_obj, dense, limit) > limit:
+        if penetrates(shape, T, other, p.T_world_from_obj, limit, dense):
             if k:
                 placed.insert(0, placed.pop(k))
             return True
@@ -173,7 +173,8 @@ def place_touching(
 
     Bisection on the distance along the direction between a free and a colliding position, then steps
     out until a check with dense samples is free too; returns the free pose closest to contact, or None
-    where even the start collides.
+    where even the start collides. The checks are collision.Slide's (penetration()'s answers, with the
+    samples of each pair transformed once per slide instead of once per check).
     """
     angle = rng.uniform(0, 2 * np.pi)
     direction = np.array([np.cos(angle), np.sin(angle), 0.0])
@@ -188,20 +189,20 @@ def place_touching(
 
     if not placed:
         return at(0.0)
-    placed = list(placed)  # reordered by _collides: the last shape hit first
+    slide = Slide(shape, at(0.0), direction, [(shapes_of(p), p.T_world_from_obj) for p in placed])
     lo, hi = 0.0, far  # lo: colliding (or the centre), hi: free
-    if _collides(shape, at(hi), placed, shapes_of, cfg.max_penetration):
+    if slide.collides(hi, cfg.max_penetration):
         return None
-    if not _collides(shape, at(0.0), placed, shapes_of, cfg.max_penetration):
+    if not slide.collides(0.0, cfg.max_penetration):
         return at(0.0)
     while hi - lo > 0.001:
         mid = (lo + hi) / 2
-        if _collides(shape, at(mid), placed, shapes_of, cfg.max_penetration):
+        if slide.collides(mid, cfg.max_penetration):
             lo = mid
         else:
             hi = mid
     r = hi + cfg.contact_gap
-    while _collides(shape, at(r), placed, shapes_of, cfg.max_penetration, dense=True):
+    while slide.collides(r, cfg.max_penetration, dense=True):
         r += 0.001
         if r > far:
             return None
