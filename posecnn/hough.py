@@ -49,15 +49,14 @@ def _stable_sort(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.sort(keys, stable=True)
 
 
-def _bounds(group: torch.Tensor, points: torch.Tensor, groups: int, big: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """((G, 2), (G, 2)) the least and the largest (x, y) of the (N, 2) ``points`` of each group (``group``:
-    (N,) int64 0..G-1); ``big`` and ``-big`` where a group has none. Column by column (one 1-D scatter
-    each: 4x faster than one over the expanded (N, 2) index)."""
-    lo = torch.full((groups,), big, dtype=points.dtype, device=points.device)
-    hi = torch.full((groups,), -big, dtype=points.dtype, device=points.device)
-    cols = [points[:, i].contiguous() for i in range(2)]
-    return (torch.stack([lo.scatter_reduce(0, group, x, "amin") for x in cols], dim=1),
-            torch.stack([hi.scatter_reduce(0, group, x, "amax") for x in cols], dim=1))
+def _bounds(group: torch.Tensor, columns: list[torch.Tensor], groups: int, big: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """((G, D), (G, D)) the least and the largest of each of the D (N,) ``columns`` (coordinates) in each
+    group (``group``: (N,) int64 0..G-1); ``big`` and ``-big`` where a group has none. Column by column
+    (one 1-D scatter each: 4x faster than one over an expanded (N, D) index)."""
+    lo = torch.full((groups,), big, dtype=columns[0].dtype, device=group.device)
+    hi = torch.full((groups,), -big, dtype=columns[0].dtype, device=group.device)
+    return (torch.stack([lo.scatter_reduce(0, group, x, "amin") for x in columns], dim=1),
+            torch.stack([hi.scatter_reduce(0, group, x, "amax") for x in columns], dim=1))
 
 
 def _at(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -340,15 +339,17 @@ class _Canvas:
     at_box: torch.Tensor
 
     @classmethod
-    def of(cls, cells: torch.Tensor, slot: torch.Tensor, classes: int, r: int) -> "_Canvas":
-        """From the (P, 2) int64 (u, v) pixels and their (P,) classes 0..classes-1 (every class non-empty)."""
-        lo, hi = _bounds(slot, cells, classes, 1 << 40)
-        h = hi[:, 1] - lo[:, 1] + 1
+    def of(cls, u: torch.Tensor, v: torch.Tensor, slot: torch.Tensor, sizes: list[int], r: int) -> "_Canvas":
+        """From the P pixels' (P,) int64 columns ``u`` and rows ``v`` and their (P,) classes 0..C-1, class
+        after class in raster order (``sizes``: (C,) pixels of each, none empty)."""
+        ends = torch.cumsum(torch.tensor(sizes, device=u.device), 0)
+        top, bottom = _at(v, ends - torch.tensor(sizes, device=u.device)), _at(v, ends - 1)  # raster order
+        (left,), (right,) = (x.T for x in _bounds(slot, [u], len(sizes), 1 << 40))
+        h = bottom - top + 1
         first = torch.cumsum(h + r, 0) - h  # each class's first row; r zero rows before each
-        width = int((hi[:, 0] - lo[:, 0] + 1).max())
-        lo_p = _at(lo, slot)
-        rows, cols = _at(first, slot) + cells[:, 1] - lo_p[:, 1], cells[:, 0] - lo_p[:, 0]
-        return cls(r, int(first[-1] + h[-1]) + r, width, rows * (width + 2 * r) + cols + r, (rows - r) * width + cols)
+        width = int((right - left + 1).max())
+        rows, cols = v + _at(first - top, slot), u + _at(r - left, slot)  # cols inside the r-column margins
+        return cls(r, int(first[-1] + h[-1]) + r, width, rows * (width + 2 * r) + cols, (rows - r) * width + (cols - r))
 
 
 @dataclass(frozen=True)
@@ -763,10 +764,10 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         center_slot = torch.tensor([s for s, part in enumerate(instances) for _ in part], device=device)
         centers, owner = _refine_jointly(found, all_counts, centers, center_slot, settled, cfg)
         k, sel = centers.shape[0], _where(owner >= 0)
-        mine, pixels = _at(owner, sel), _at(found.rays.pixels(), sel)
+        mine = _at(owner, sel)
         n_in = torch.bincount(mine, minlength=k)
         depths = torch.zeros(k, device=device).index_add_(0, mine, _at(found.depth, sel)) / n_in.clamp_min(1)
-        lo, hi = _bounds(mine, pixels, k, float("inf"))
+        lo, hi = _bounds(mine, [_at(found.rays.u, sel), _at(found.rays.v, sel)], k, float("inf"))
         good = n_in > 0
         ids = torch.tensor(found.ids, dtype=torch.long, device=device)
         return HoughDetections(
@@ -787,34 +788,37 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
         return None
     cls = _at(label.reshape(-1), flat).long()
     n_ids, dev = int(cls.max()) + 1, cls.device
-    wanted = 3 * torch.arange(n_ids, device=dev) + 2 < center.shape[0]
+    sizes = torch.bincount(cls, minlength=n_ids)
+    # too few labelled pixels: too few with a direction too
+    wanted = (3 * torch.arange(n_ids, device=dev) + 2 < center.shape[0]) & (sizes >= max(cfg.min_pixels, 1))
     if classes is not None:
         wanted &= torch.isin(torch.arange(n_ids, device=dev), torch.as_tensor(list(classes), dtype=torch.long, device=dev))
     cls, order = _stable_sort(torch.where(_at(wanted, cls), cls, -1))
-    flat = _at(flat, order)
+    unwanted = int(sizes[~wanted].sum())  # sorted first: cut off
+    cls, flat = cls[unwanted:], _at(flat, order[unwanted:])
     maps, hw = center.reshape(-1), label.numel()  # channel k of pixel i at k * hw + i
-    at_x = 3 * cls.clamp_min(0) * hw + flat
+    at_x = 3 * cls * hw + flat
     nx, ny = _at(maps, at_x), _at(maps, at_x + hw)
     # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
     # correctly rounded root (24x faster than that norm, and the same values)
     norm = torch.sqrt((nx * nx + ny * ny).double()).float()
-    ok = (norm > 1e-3) & (cls >= 0)
-    sizes = torch.bincount(torch.where(ok, cls, n_ids), minlength=n_ids + 1)[:n_ids]
-    enough = (sizes >= cfg.min_pixels) & (sizes > 0)
-    ids = _where(enough)
+    ok = norm > 1e-3
+    if not bool(ok.all()):  # pixels without a direction: counted again, then dropped
+        sizes = torch.bincount(torch.where(ok, cls, n_ids), minlength=n_ids + 1)[:n_ids]
+        wanted &= sizes >= max(cfg.min_pixels, 1)
+        pick = _where(ok & _at(wanted, cls))
+        flat, cls, nx, ny, norm, at_x = (_at(x, pick) for x in (flat, cls, nx, ny, norm, at_x))
+    ids = _where(wanted)
     if ids.numel() == 0:
         return None
-    keep = ok & _at(enough, cls.clamp_min(0))
-    if not bool(keep.all()):
-        pick = _where(keep)
-        flat, cls, nx, ny, norm, at_x = (_at(x, pick) for x in (flat, cls, nx, ny, norm, at_x))
     slot_of = torch.full((n_ids,), -1, dtype=torch.long, device=dev)
     slot_of[ids] = torch.arange(ids.numel(), device=dev)
-    slot = _at(slot_of, cls)
-    u, v = flat % label.shape[1], flat // label.shape[1]
-    canvas = _Canvas.of(torch.stack([u, v], dim=1), slot, ids.numel(), cfg.agreement_window // 2)
+    slot, counts = _at(slot_of, cls), _at(sizes, ids).tolist()
+    v = flat // label.shape[1]
+    u = flat - v * label.shape[1]
     rays = _Rays(u.float(), v.float(), nx / norm, ny / norm).with_lines()
-    return _Classes(ids.tolist(), _at(sizes, ids).tolist(), rays, canvas, slot, _at(maps, at_x + 2 * hw))
+    return _Classes(ids.tolist(), counts, rays, _Canvas.of(u, v, slot, counts, cfg.agreement_window // 2), slot,
+                    _at(maps, at_x + 2 * hw))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
