@@ -276,6 +276,9 @@ def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
     import cv2
 
     params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
+    if img.dtype == np.uint8 and img.ndim == 2 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # labels, instance masks:
+        # no filter and run-length deflate: synthetic 640x480 labels 2.5 -> 0.6 ms, 5.6 -> 3.1 kB (2026-12-23)
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
     if img.dtype == np.uint16 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # depth: the Sub filter at level 4 is as fast
         # as level 1 and smaller: noisy simulated 640x480 depth 225 -> 169 kB, synthetic 320x240 19 -> 16 kB,
         # real YCB-Video 87 -> 74 kB (2026-12-23, OpenCV 4.14)
@@ -311,18 +314,24 @@ def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray |
 
 def depth_to_png_values(depth_m: np.ndarray, factor_depth: float, where: str = "depth") -> np.ndarray:
     """H x W float metres -> uint16 PNG values ``round(depth * factor)``; errors out of range."""
-    d = np.asarray(depth_m, dtype=np.float64)
+    d = np.asarray(depth_m)
     if d.ndim != 2:
         raise BadInputError(where, f"depth must be H x W, got shape {d.shape}")
-    d = np.where(np.isfinite(d), d, 0.0)
-    if d.min(initial=0) < 0:
+    if d.dtype not in (np.float32, np.float64):
+        d = d.astype(np.float64)
+    lo, hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+    if not (np.isfinite(lo) and np.isfinite(hi)):  # NaN or inf somewhere (min and max show both): 0 there
+        d = np.where(np.isfinite(d), d, 0.0)
+        lo, hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+    if min(lo, 0.0) < 0:
         raise BadInputError(where, "negative depth")
-    v = np.rint(d * factor_depth)
-    if v.max(initial=0) > 65535:
+    if max(np.rint(hi * float(factor_depth)), 0.0) > 65535:  # rint(d * factor) grows with d: its largest
         raise BadInputError(
-            where, f"depth up to {d.max():.2f} m does not fit 16 bits at factor {factor_depth:g} (max {65535 / factor_depth:.4f} m)"
+            where, f"depth up to {hi:.2f} m does not fit 16 bits at factor {factor_depth:g} (max {65535 / factor_depth:.4f} m)"
         )
-    return v.astype(np.uint16)
+    # rint(float64(d) * factor) straight into uint16: the values of rint(...).astype(uint16), one pass fewer
+    v = np.multiply(d, float(factor_depth), dtype=np.float64)
+    return np.rint(v, out=np.empty(d.shape, np.uint16), casting="unsafe")
 
 
 def write_depth(path: str | Path, depth_m: np.ndarray, factor_depth: float = DEFAULT_FACTOR_DEPTH) -> None:
@@ -571,13 +580,39 @@ def meta_dict(frame: Frame) -> dict[str, np.ndarray]:
     return meta
 
 
+#: zlib level of meta.mat's compressed variables: 1 deflates a 640x480 vertex map in 36 ms instead of the
+#: 63 ms of scipy's level (6), 4 % larger (1.11 against 1.06 MB; a synthetic frame, 2026-12-23)
+META_ZLIB_LEVEL = 1
+
+
+def _compressed_mat(plain: bytes, level: int = META_ZLIB_LEVEL) -> bytes:
+    """A MAT v5 file of uncompressed top-level variables (scipy.io.savemat, do_compression False) with
+    each variable deflated at zlib ``level`` into a miCOMPRESSED element, as savemat's do_compression
+    writes them (it deflates the same element bytes at level 6): the file reads back the same fields."""
+    import struct
+    import zlib
+
+    endian = "<" if plain[126:128] == b"IM" else ">"
+    out, pos = [plain[:128]], 128
+    while pos < len(plain):
+        mtype, nbytes = struct.unpack(endian + "II", plain[pos : pos + 8])
+        if mtype != 14:  # savemat writes only miMATRIX elements at the top
+            raise ValueError(f"unexpected MAT element type {mtype} at byte {pos}")
+        packed = zlib.compress(plain[pos : pos + 8 + nbytes], level)
+        out += [struct.pack(endian + "II", 15, len(packed)), packed]
+        pos += 8 + nbytes
+    return b"".join(out)
+
+
 def write_meta(path: str | Path, frame: Frame) -> None:
-    """Write ``-meta.mat`` (compressed MAT v5, as the dataset's files) atomically."""
+    """Write ``-meta.mat`` (compressed MAT v5, as the dataset's files; :data:`META_ZLIB_LEVEL`) atomically."""
     import scipy.io
 
-    meta = meta_dict(frame)
+    plain = BytesIO()
+    scipy.io.savemat(plain, meta_dict(frame), do_compression=False, oned_as="column")
+    data = _compressed_mat(plain.getvalue())
     with atomic_path(path) as tmp:
-        scipy.io.savemat(tmp, meta, do_compression=True, oned_as="column")
+        tmp.write_bytes(data)
 
 
 # ----------------------------------------------------------------------------- frames
