@@ -40,6 +40,15 @@ def _where(mask: torch.Tensor) -> torch.Tensor:
     return torch.nonzero(mask)[:, 0]
 
 
+def _rounded_root(x: torch.Tensor) -> torch.Tensor:
+    """(N,) float32 the correctly rounded square roots of the (N,) float32 ``x`` (a double root rounded
+    to float32 is the same value). On the CPU through numpy's float32 root, which is correctly rounded
+    (torch's vectorised float32 root is not: 1 in 6 differ by an ulp), about 25x faster than the double."""
+    if x.device.type == "cpu":
+        return torch.from_numpy(np.sqrt(x.numpy()))
+    return torch.sqrt(x.double()).float()
+
+
 def _stable_sort(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(sorted (N,) int64 ``keys``, the (N,) int64 order): torch.sort(keys, stable=True)'s result. On the CPU,
     small keys (class ids) go through numpy's radix sort for 16-bit integers, about 5x faster."""
@@ -523,13 +532,16 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     cfg, classes = st.cfg, st.classes
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
-    idx = _where(st.free & (_at(cand_of, classes.slot) >= 0))
-    sub = classes.rays if idx.numel() == classes.slot.numel() else classes.rays.take(idx)
-    mine = _at(cand_of, _at(classes.slot, idx))
+    cand_at = _at(cand_of, classes.slot)
+    idx = _where(st.free & (cand_at >= 0))
+    if idx.numel() == classes.slot.numel():  # every pixel (the first round): no copies
+        sub, mine = classes.rays, cand_at
+    else:
+        sub, mine = classes.rays.take(idx), _at(cand_at, idx)
 
     def owners(rays: _Rays, cand: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        cm = _at(c, cand)
-        return _assign(rays, [(cand.numel(), cm[:, 0], cm[:, 1], cand)], cfg.inlier_cos)
+        cx, cy = (_at(x.contiguous(), cand) for x in c.T)
+        return _assign(rays, [(cand.numel(), cx, cy, cand)], cfg.inlier_cos)
 
     c = _cell_centres(cells, cfg, sub.u.dtype)
     owner = owners(sub, mine, c)
@@ -589,8 +601,8 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     the cheaper); a class with too few free voters left for another peak stops searching."""
     slot, C, dev = st.classes.slot, len(st.classes.ids), claimed.device
     st.free &= ~claimed
-    left = torch.bincount(slot[st.free & st.is_voter], minlength=C).tolist()
-    n_claimed = torch.bincount(slot[claimed & st.is_voter], minlength=C).tolist()
+    left, n_claimed = (torch.bincount(torch.where(x & st.is_voter, slot, C), minlength=C + 1)[:C].tolist()
+                       for x in (st.free, claimed))
     done = [s for s in taken if left[s] < st.min_score[s]]
     st.live = [s for s in st.live if s not in done]
     taken = [s for s in taken if s not in done]
@@ -629,25 +641,27 @@ def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int
         if not st.live:
             break
         idx, owner, c, fixed = _refine_candidates(st, cells)
-        n_in = torch.bincount(owner[owner >= 0], minlength=len(st.live)).tolist()
+        n_in = torch.bincount(owner + 1, minlength=len(st.live) + 1)[1:].tolist()
         far = _apart(st, c)
         ask = [i for i in range(len(st.live)) if far[i] and n_in[i] >= cfg.min_inliers and n_in[i] > 0]
         agree = _agreements(st, idx, owner, ask) if ask else {}  # (0, 0) without inliers
         good = [far[i] and n_in[i] >= cfg.min_inliers and agree.get(i, (0.0, 0.0))[0] >= cfg.min_agreement
                 for i in range(len(st.live))]
+        # each candidate's inliers, in order: its class's pixels are one stretch of idx
+        inliers = _at(idx, _where(owner >= 0)).split(n_in)
         for i, s in enumerate(st.live):
             if good[i]:
                 st.rejected[s] = 0
                 if not st.found[s] and fixed[i] and agree[i][1] >= cfg.min_agreement:
-                    st.settled[s] = _at(idx, _where(owner == i))
+                    st.settled[s] = inliers[i]
                 st.found[s].append((c[i], scores[i]))
             else:
                 ci, cj = cells[i].tolist()
                 st.acc[s, max(ci - r, 0): ci + r + 1, max(cj - r, 0): cj + r + 1] = 0
                 st.rejected[s] += 1
         if any(good):
-            claimed = torch.zeros_like(st.free)
-            claimed[idx[(owner >= 0) & torch.tensor(good, device=idx.device)[owner.clamp_min(0)]]] = True
+            claims = _at(torch.tensor([False] + good, device=idx.device), owner + 1)  # -1: no one's
+            claimed = claims if idx.numel() == st.free.numel() else torch.zeros_like(st.free).index_copy_(0, idx, claims)
             _claim(st, [s for i, s in enumerate(st.live) if good[i]], claimed)
     return st.found, st.settled
 
@@ -801,7 +815,7 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     nx, ny = _at(maps, at_x), _at(maps, at_x + hw)
     # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
     # correctly rounded root (24x faster than that norm, and the same values)
-    norm = torch.sqrt((nx * nx + ny * ny).double()).float()
+    norm = _rounded_root(nx * nx + ny * ny)
     ok = norm > 1e-3
     if not bool(ok.all()):  # pixels without a direction: counted again, then dropped
         sizes = torch.bincount(torch.where(ok, cls, n_ids), minlength=n_ids + 1)[:n_ids]

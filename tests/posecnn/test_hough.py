@@ -315,3 +315,14 @@ def test_lower_medians_are_torch_medians(most):
     assert least == [float(values[group == k].min()) for k in range(9)]
     assert set(torch.bincount(group).remainder(2).tolist()) == {0, 1}  # groups of even and of odd sizes
     assert float(values.min()) == 0.0 and float(values.max()) == 1.0
+
+
+def test_rounded_root_is_the_double_root_rounded():
+    """The directions' lengths: float32 roots correctly rounded, as the double root rounded to float32
+    (torch's own float32 root on the CPU differs from it in about 1 of 6 of these)."""
+    from posecnn.hough import _rounded_root
+
+    g = torch.Generator().manual_seed(4)
+    n = torch.randn(100_000, 2, generator=g)
+    x = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]
+    assert torch.equal(_rounded_root(x), torch.sqrt(x.double()).float())
