@@ -485,7 +485,11 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     out["rotation_translation_matrix"] = rt
     vm = m.get("vertmap") if vertmap else None
     if vm is not None:
-        vm = _numeric(path, m, "vertmap").astype(np.float32)
+        raw = _numeric(path, m, "vertmap")
+        with np.errstate(invalid="ignore"):
+            if raw.dtype.kind == "f" and raw.dtype.itemsize > 4 and np.any(np.abs(raw) > np.finfo(np.float32).max):
+                raise BadInputError(f"{path}: vertmap", "values beyond float32's range (model coordinates in metres)")
+        vm = raw.astype(np.float32)
         if vm.ndim != 3 or vm.shape[2] != 3:
             raise BadInputError(f"{path}: vertmap", f"expected H x W x 3, got {vm.shape}")
     out["vertmap"] = vm
