@@ -1,7 +1,8 @@
 """Benchmark `ycbv synth`: end to end against the one-pass render bound and the old two-pass bound, in one run.
 
   python benchmarks/synth.py [--frames 200] [--e2e-frames 400] [--workers 2] [--memory-frames 2000]
-  python benchmarks/synth.py --baseline-root DIR [--rounds 2] [--e2e-frames 400]   (DIR: git worktree add DIR REV)
+  python benchmarks/synth.py --baseline-root DIR [--rounds 2] [--e2e-frames 400] [--cpu-frames N]
+                                                          (DIR: git worktree add DIR REV)
 
 All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 distractors on a table.
 
@@ -128,35 +129,107 @@ def end_to_end(models_dir: str, n: int, workers: int, out: str) -> tuple[float, 
 
 
 def end_to_end_in(root: str | None, models_dir: str, n: int, workers: int, out: str) -> tuple[float, float]:
-    """``end_to_end`` in a fresh interpreter with the checkout ``root`` first on its path (None: this tree),
-    so that a baseline revision's synth/ and ycbvideo/ make the frames."""
-    import json
-    import subprocess
-
-    tree = root or str(Path(__file__).resolve().parents[1])
-    code = (f"import sys; sys.path.insert(0, {tree!r}); import json, runpy; "
-            f"m = runpy.run_path({str(Path(__file__).resolve())!r}, run_name='bench'); "
-            f"print(json.dumps(m['end_to_end']({models_dir!r}, {n}, {workers}, {out!r})))")
-    res = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd="/")
-    return tuple(json.loads(res.stdout.strip().splitlines()[-1]))
+    """``end_to_end`` in the checkout ``root`` (None: this tree): :func:`in_tree`."""
+    return tuple(in_tree(root, f"end_to_end({models_dir!r}, {n}, {workers}, {out!r})"))
 
 
-def same_frames(a: str, b: str) -> tuple[int, list[str]]:
-    """(frames compared, the files that differ) between two synth outputs: PNGs and boxes byte for byte,
-    meta.mat field by field (its header holds a creation time)."""
+def same_frames(a: str, b: str) -> tuple[int, list[str], dict[str, list[int]]]:
+    """(frames compared, the files that differ, {file suffix: [bytes in a, bytes in b] summed}) between two
+    synth outputs: PNGs pixel for pixel (decoded: the encoder's settings may differ) and box.txt byte for
+    byte; meta.mat field by field (names, dtypes, values: its header holds a creation time)."""
+    import cv2
     import numpy as np
     from scipy.io import loadmat
 
     differ, keys = [], sorted(p.name[:6] for p in (Path(a) / "data_syn").glob("*-meta.mat"))
+    sizes = {s: [0, 0] for s in ("color.png", "depth.png", "label.png", "box.txt", "meta.mat")}
     for k in keys:
         pa, pb = Path(a) / "data_syn" / k, Path(b) / "data_syn" / k
-        for s in ("color.png", "depth.png", "label.png", "box.txt"):
-            if Path(f"{pa}-{s}").read_bytes() != Path(f"{pb}-{s}").read_bytes():
+        for s in sizes:
+            sizes[s][0] += Path(f"{pa}-{s}").stat().st_size
+            sizes[s][1] += Path(f"{pb}-{s}").stat().st_size
+        for s in ("color.png", "depth.png", "label.png"):
+            ia, ib = (cv2.imread(f"{p}-{s}", cv2.IMREAD_UNCHANGED) for p in (pa, pb))
+            if ia is None or ib is None or ia.dtype != ib.dtype or not np.array_equal(ia, ib):
                 differ.append(f"{k}-{s}")
+        if Path(f"{pa}-box.txt").read_bytes() != Path(f"{pb}-box.txt").read_bytes():
+            differ.append(f"{k}-box.txt")
         ma, mb = loadmat(f"{pa}-meta.mat"), loadmat(f"{pb}-meta.mat")
-        if any(not np.array_equal(ma[f], mb.get(f)) for f in ma if not f.startswith("__")):
+        fields = {f for f in ma if not f.startswith("__")}
+        if fields != {f for f in mb if not f.startswith("__")} or any(
+                ma[f].dtype != mb[f].dtype or not np.array_equal(ma[f], mb[f]) for f in fields):
             differ.append(f"{k}-meta.mat")
-    return len(keys), differ
+    return len(keys), differ, sizes
+
+
+#: the stages of cpu_split, in the order they run for a frame (write_frame's files last)
+STAGES = ("scene sampling", "render", "compositing", "color.png", "depth.png", "label.png", "box.txt", "meta.mat")
+
+
+def cpu_split(models_dir: str, cache: str, n: int, vertmap: bool = False) -> dict[str, float]:
+    """CPU ms per frame of each of STAGES over ``n`` frames made and written by one process (as one of
+    run_synth's workers on a machine they fill: one llvmpipe raster thread), after 5 untimed frames.
+    "render" is the Renderer.render call (llvmpipe's threads included: time.process_time), "compositing"
+    the rest of render_scene (background, annotation); each file's writer is timed in write_frame, its
+    checks and conversions with it (depth.png: what write_frame spends beyond the other four)."""
+    import numpy as np
+
+    import ycbvideo.formats.native as native
+    from synth.compose import FrameConfig, SceneRenderer, frame_seed
+    from ycbvideo.geometry.camera import YCBV_CAMERA_UW
+    from ycbvideo.models.model_set import ModelSet
+
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    sr = SceneRenderer(ModelSet.load(models_dir), FrameConfig(YCBV_CAMERA_UW, vertmap=vertmap), cache_dir=cache)
+    sr.warm_up()
+    cpu = dict.fromkeys(STAGES + ("write_frame", "render_scene"), 0.0)
+
+    def timed(fn, key):
+        def run(*a, **k):
+            t = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                cpu[key] += time.process_time() - t
+        return run
+
+    sr.renderer.render = timed(sr.renderer.render, "render")
+    for fn, key in (("write_color", "color.png"), ("write_label", "label.png"), ("write_boxes", "box.txt"),
+                    ("write_meta", "meta.mat")):
+        setattr(native, fn, timed(getattr(native, fn), key))  # write_frame looks them up in its module
+    with tempfile.TemporaryDirectory() as tmp:
+        prefix = Path(tmp) / "data_syn" / "000000"
+        for i in range(n + 5):
+            if i == 5:
+                cpu = dict.fromkeys(cpu, 0.0)
+            seed = frame_seed(1, i)
+            scene = timed(sr.scene, "scene sampling")(seed)
+            frame = timed(sr.render_scene, "render_scene")(scene, np.random.default_rng([seed, 1]))
+            timed(native.write_frame, "write_frame")(prefix, frame)
+    sr.close()
+    cpu["compositing"] = cpu.pop("render_scene") - cpu["render"]
+    cpu["depth.png"] = cpu.pop("write_frame") - sum(cpu[k] for k in ("color.png", "label.png", "box.txt", "meta.mat"))
+    return {k: 1000 * v / n for k, v in cpu.items()}
+
+
+def in_tree(root: str | None, call: str):
+    """The JSON result of ``call`` (an expression over this script's functions, e.g. "cpu_split(...)") in a
+    fresh interpreter with the checkout ``root`` first on its path (None: this tree), so that a baseline
+    revision's synth/ and ycbvideo/ do the work."""
+    import json
+    import subprocess
+
+    tree = str(Path(root or Path(__file__).resolve().parents[1]).resolve())
+    # the tree goes first after run_path, which puts this script's own checkout first (before 2026-12-23 the
+    # "baseline" ran this tree's code); the answer names the synth package that did the work
+    code = (f"import sys, json, runpy; m = runpy.run_path({str(Path(__file__).resolve())!r}, run_name='bench'); "
+            f"sys.path.insert(0, {tree!r}); out = eval({call!r}, m); import synth; "
+            f"print(json.dumps([out, synth.__file__]))")
+    res = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd="/")
+    out, used = json.loads(res.stdout.strip().splitlines()[-1])
+    if not Path(used).resolve().is_relative_to(tree):
+        raise RuntimeError(f"the run for {tree} imported {used}")
+    return out
 
 
 def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
@@ -203,6 +276,9 @@ def main() -> None:
                     help="a checkout of the previous revision (git worktree add DIR REV): only the end-to-end run, "
                          "this tree and DIR in turns (--rounds each), and their frames compared")
     ap.add_argument("--rounds", type=int, default=2, help="end-to-end runs of each tree with --baseline-root")
+    ap.add_argument("--cpu-frames", type=int, default=0,
+                    help="with --baseline-root: also the CPU per frame of each stage and file (cpu_split) in one "
+                         "process, this many frames, each tree --rounds times in turns")
     args = ap.parse_args()
     from synth.compose import warm_caches
     from ycbvideo.models.model_set import ModelSet
@@ -224,8 +300,24 @@ def main() -> None:
                 steady = [x[0] for x in rates[name]]
                 print(f"end to end, {name:8s} steady {', '.join(f'{x:.2f}' for x in steady)} frames/s "
                       f"({args.e2e_frames} frames each)")
-            n, differ = same_frames(str(Path(tmp) / "now0"), str(Path(tmp) / "baseline0"))
-            print(f"frames compared with the baseline's: {n}, files that differ: {len(differ)} {differ[:5]}")
+            n, differ, sizes = same_frames(str(Path(tmp) / "now0"), str(Path(tmp) / "baseline0"))
+            print(f"frames compared with the baseline's: {n}, files that differ: {len(differ)} {differ[:5]} (PNGs pixel "
+                  "for pixel, box.txt byte for byte, meta.mat field by field)")
+            print("kB per frame, this tree / baseline: " + ", ".join(
+                f"{s} {a / n / 1000:.1f} / {b / n / 1000:.1f}" for s, (a, b) in sizes.items()))
+            if args.cpu_frames:
+                split = {"now": [], "baseline": []}
+                for r in range(args.rounds):
+                    for name, root in (("now", None), ("baseline", args.baseline_root)):
+                        split[name].append(in_tree(root, f"cpu_split({models_dir!r}, {cache!r}, {args.cpu_frames})"))
+                print(f"one process, CPU ms per frame ({args.cpu_frames} frames, {args.rounds} rounds in turns; "
+                      "this tree / baseline, mean of the rounds):")
+                for k in STAGES:
+                    a, b = (sum(x[k] for x in split[name]) / args.rounds for name in ("now", "baseline"))
+                    print(f"  {k:15s} {a:6.1f} / {b:6.1f}")
+                a, b = (sum(sum(x.values()) for x in split[name]) / args.rounds for name in ("now", "baseline"))
+                print(f"  {'total':15s} {a:6.1f} / {b:6.1f}   (at most {1000 * (os.cpu_count() or 1) / a:.1f} / "
+                      f"{1000 * (os.cpu_count() or 1) / b:.1f} frames/s on {os.cpu_count()} idle cores)")
             print(f"load average at the end {os.getloadavg()[0]:.1f}")
             return
         one, one_alone = bound_fps(models_dir, cache, args.frames, args.workers, "phong")
