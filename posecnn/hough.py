@@ -207,8 +207,9 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     # in cell units, the grid is [0, Wc) x [0, Hc)
     start = (pixels + 0.5 + margin) / cell
     t = torch.arange(0.5, length / cell, 1.0, device=pixels.device, dtype=pixels.dtype)
-    # each ray leaves the grid at t_exit (it starts inside): one comparison per step replaces four bound
-    # checks. The rays go by their number of steps inside, in chunks, each walked as far as its longest.
+    # each ray leaves the grid at t_exit (it starts inside): its steps inside are the t < t_exit. The rays
+    # go by that number, in chunks, each walked as far as its longest; the steps walked past a ray's exit
+    # are sent off the grid afterwards, by their places (no comparison per step).
     eps = 1e-4
     hi = torch.tensor([Wc, Hc], device=pixels.device, dtype=pixels.dtype) - eps
     to_hi = (hi - start) / directions.clamp_min(1e-12)
@@ -227,15 +228,23 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     # cell numbers in 32 bits where they fit (half the memory traffic of int64)
     index = torch.int32 if outside < 2**31 - 1 else torch.long
     flat = torch.empty(sum(rows * n for rows, n in shapes), dtype=index, device=pixels.device)
-    off_grid, base = torch.tensor(outside, dtype=index, device=pixels.device), base.to(index)
-    at = 0
+    base, at = base.to(index), 0
     for a, (rows, n) in zip(starts, shapes):  # each chunk's cells written into its stretch of ``flat``
         tt = t[:n][None]
         x = (sx[a: a + size, None] + tt * nx[a: a + size, None]).to(index)  # truncation = floor inside the grid
         y = (sy[a: a + size, None] + tt * ny[a: a + size, None]).to(index)
-        torch.where(tt < t_exit[a: a + size, None], y.mul_(Wc).add_(x).add_(base[a: a + size, None]), off_grid,
-                    out=flat[at: at + rows * n].view(rows, n))
+        torch.add(x, y, alpha=Wc, out=flat[at: at + rows * n].view(rows, n)).add_(base[a: a + size, None])
         at += rows * n
+    # the places in ``flat`` of each ray's steps past its exit (k >= steps[i]: a few percent), ray by ray:
+    # ray i ends at row_end[i] in its chunk's stretch, its last past[i] places are cut
+    first = torch.tensor([0] + [rows * n for rows, n in shapes[:-1]], dtype=torch.long, device=steps.device).cumsum(0)
+    width = torch.tensor([n for _, n in shapes], dtype=torch.long, device=steps.device)
+    chunk = torch.arange(M, device=steps.device) // size
+    row_end = _at(first, chunk) + (torch.arange(M, device=steps.device) - chunk * size + 1) * _at(width, chunk)
+    past = _at(width, chunk) - steps  # (M,) steps walked past the exit
+    cut = torch.repeat_interleave(row_end - past, past)
+    cut += torch.arange(cut.numel(), device=steps.device) - torch.repeat_interleave(torch.cumsum(past, 0) - past, past)
+    flat.index_fill_(0, cut, outside)
     counts = torch.bincount(flat, minlength=outside + 1)[:outside]
     return counts.to(torch.float32).view(groups, Hc, Wc)
 
