@@ -277,9 +277,14 @@ class _Rays:
         return cls(*(x.contiguous() for x in (pixels[:, 0], pixels[:, 1], directions[:, 0], directions[:, 1])))
 
     def with_lines(self) -> "_Rays":
-        """These rays with their ``lines``."""
-        a, b, d = 1.0 - self.nx * self.nx, -self.nx * self.ny, 1.0 - self.ny * self.ny
-        lines = torch.stack([a, b, d, a * self.u + b * self.v, b * self.u + d * self.v], dim=1)
+        """These rays with their ``lines`` (each column computed in its place: 1 - x as -x + 1, the same)."""
+        lines = torch.empty(self.u.shape[0], 5, dtype=self.u.dtype, device=self.u.device)
+        a, b, d, e, f = lines.unbind(1)
+        torch.mul(self.nx, self.nx, out=a).neg_().add_(1.0)
+        torch.mul(-self.nx, self.ny, out=b)
+        torch.mul(self.ny, self.ny, out=d).neg_().add_(1.0)
+        torch.mul(a, self.u, out=e).add_(b * self.v)
+        torch.mul(b, self.u, out=f).add_(d * self.v)
         return _Rays(self.u, self.v, self.nx, self.ny, lines)
 
     def take(self, idx: torch.Tensor, lines: bool = True) -> "_Rays":
@@ -305,8 +310,8 @@ def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, to
     best = near = None
     for j, (n, cx, cy, ids) in enumerate(options):
         dx, dy = cx - rays.u[:n], cy - rays.v[:n]
-        dist = (dx * dx + dy * dy).sqrt_()
-        cos = (dx * rays.nx[:n] + dy * rays.ny[:n]).div_(dist.clamp_min(1e-6))
+        dist = (dx * dx).add_(dy * dy).sqrt_()
+        cos = dx.mul_(rays.nx[:n]).add_(dy.mul_(rays.ny[:n])).div_(dist.clamp_min(1e-6))  # dx, dy spent
         ok = (cos > inlier_cos).logical_or_(dist < 0.5)
         if j == 0:  # every ray may take the first
             best = torch.where(ok, ids, -1)
