@@ -225,7 +225,7 @@ def penetration(
 def penetrates(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray,
                limit: float, dense: bool = False) -> bool:
     """Whether ``penetration(a, T_world_from_a, b, T_world_from_b, dense) > limit`` (m, >= 0): the same
-    answer, most sample points decided by the grids' cell bounds without interpolating."""
+    answer, the second way looked at only where the first is not deeper than ``limit``."""
     return any(_deeper_in(t, pts, limit, dense) for t, pts in _samples_in_boxes(a, T_world_from_a, b, T_world_from_b, dense))
 
 
@@ -233,12 +233,15 @@ def penetrates(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape,
 class _Track:
     """One shape's surface samples seen from another shape (the target) while one of the two slides:
     sample i is at ``start[:, i] + r * step`` (target frame, m) at slide distance r (m), and inside the
-    target's widened box for r in [enter[i], leave[i]]; only the samples that enter it are kept."""
+    target's widened box for r in [enter[i], leave[i]]; only the samples that enter it are kept, and
+    some is inside only for r in [first, last]."""
 
     start: np.ndarray  # 3 x K
     step: np.ndarray  # (3, 1)
     enter: np.ndarray  # (K,)
     leave: np.ndarray  # (K,)
+    first: float
+    last: float
 
     @classmethod
     def of(cls, samples: np.ndarray, T_target_from_s: np.ndarray, step: np.ndarray, box) -> "_Track":
@@ -258,10 +261,14 @@ class _Track:
             np.maximum(enter, a, out=enter)
             np.minimum(leave, b, out=leave)
         keep = np.flatnonzero(enter <= leave)
-        return cls(start[:, keep], np.asarray(step, dtype=np.float64).reshape(3, 1), enter[keep], leave[keep])
+        enter, leave = enter[keep], leave[keep]
+        first, last = (float(enter.min()), float(leave.max())) if len(keep) else (np.inf, -np.inf)
+        return cls(start[:, keep], np.asarray(step, dtype=np.float64).reshape(3, 1), enter, leave, first, last)
 
     def at(self, r: float) -> np.ndarray:
         """3 x K' the samples inside the target's box at slide distance ``r`` (target frame, m)."""
+        if not self.first <= r <= self.last:
+            return self.start[:, :0]
         return self.start[:, (self.enter <= r) & (self.leave >= r)] + r * self.step
 
 
@@ -292,19 +299,22 @@ class Slide:
         half = np.sqrt(np.maximum(disc, 0.0))
         self.near = np.where(disc >= 0, (along - half) / dd, np.inf), np.where(disc >= 0, (along + half) / dd, -np.inf)
         self.order = list(range(len(fixed)))  # the last fixed shape hit first (faster; same answers)
-        self.tracks: dict[int, tuple[_Track, _Track]] = {}
+        self.tracks: dict[tuple[int, bool], _Track] = {}
 
-    def _tracks(self, k: int) -> tuple[_Track, _Track]:
-        """(fixed shape k's samples in the sliding shape's frame, the sliding shape's in fixed shape k's)."""
-        if k not in self.tracks:
+    def _track(self, k: int, into_shape: bool) -> _Track:
+        """Fixed shape k's samples in the sliding shape's frame (``into_shape``), or the sliding shape's in
+        fixed shape k's; made on first use."""
+        if (k, into_shape) not in self.tracks:
             other, T_world_from_other = self.fixed[k]
             T_shape_from_other = self.T_shape_from_world @ T_world_from_other
-            self.tracks[k] = (
-                _Track.of(other.sample_columns, T_shape_from_other, -(self.T_shape_from_world[:3, :3] @ self.direction),
-                          self.shape.box),
-                _Track.of(self.shape.sample_columns, np.linalg.inv(T_shape_from_other),
-                          np.linalg.inv(T_world_from_other)[:3, :3] @ self.direction, other.box))
-        return self.tracks[k]
+            if into_shape:
+                track = _Track.of(other.sample_columns, T_shape_from_other,
+                                  -(self.T_shape_from_world[:3, :3] @ self.direction), self.shape.box)
+            else:
+                track = _Track.of(self.shape.sample_columns, np.linalg.inv(T_shape_from_other),
+                                  np.linalg.inv(T_world_from_other)[:3, :3] @ self.direction, other.box)
+            self.tracks[k, into_shape] = track
+        return self.tracks[k, into_shape]
 
     def pose(self, r: float) -> np.ndarray:
         """4 x 4 T_world_from_shape at slide distance ``r``."""
@@ -322,9 +332,8 @@ class Slide:
                 other, T_world_from_other = self.fixed[k]
                 hit = penetrates(self.shape, self.pose(r), other, T_world_from_other, limit, True)
             else:
-                into_shape, into_other = self._tracks(k)
-                hit = _deeper_in(self.shape, into_shape.at(r), limit, False) or \
-                    _deeper_in(self.fixed[k][0], into_other.at(r), limit, False)
+                hit = _deeper_in(self.shape, self._track(k, True).at(r), limit, False) or \
+                    _deeper_in(self.fixed[k][0], self._track(k, False).at(r), limit, False)
             if hit:
                 if pos:
                     self.order.insert(0, self.order.pop(pos))
