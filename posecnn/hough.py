@@ -508,7 +508,7 @@ def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
     if not live:
         st.live = []
         return torch.zeros(0, 2, dtype=torch.long), torch.zeros(0)
-    a = st.acc[live]
+    a = st.acc if len(live) == st.acc.shape[0] else st.acc[live]
     # the best peak is the accumulator's maximum (a maximum is the largest of its window): where it is
     # the only cell of its value, it is the answer without the suppression; where it ties, the best of
     # the peaks is whichever the unstable sort of their scores puts first, so those classes take that path
@@ -542,7 +542,8 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     True without rounds).
     Once a round keeps a candidate's inliers, its further rounds would repeat it (the intersection is a
     function of the inliers): the candidate leaves the rounds (a fixed point), and the rounds go on over
-    the pixels of the others only (a class's free pixels are one stretch of ``idx``)."""
+    the pixels of the others only (a class's free pixels are one stretch of ``idx``), or over all where
+    the others hold most of them (cheaper than copying them out; the fixed points repeat themselves)."""
     cfg, classes = st.cfg, st.classes
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
@@ -560,13 +561,13 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     c = _cell_centres(cells, cfg, sub.u.dtype)
     owner = owners(sub, mine, c)
     moving = torch.ones(len(st.live), dtype=torch.bool, device=cells.device)
-    at = rays = cand = None  # the pixels of the moving candidates (all of them in the first round)
+    at = rays = cand = None  # the pixels of the moving candidates (None: all the pixels)
     for _ in range(cfg.refine_iterations):
         if at is None:
             rays, cand, before = sub, mine, owner
         else:
             rays, cand, before = sub.take(at), _at(mine, at), _at(owner, at)
-        c = _ray_intersection(c, before, rays)  # the others have no rays here: kept
+        c = _ray_intersection(c, before, rays)  # the others: no rays here, or at their fixed point
         after = owners(rays, cand, c)
         changed = _where(after != before)
         if at is None:
@@ -578,6 +579,7 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
         if changed.numel() == 0:
             break
         at = _where(_at(moving, mine))
+        at = None if 2 * at.numel() > idx.numel() else at
     return idx, owner, c, (~moving).tolist() if cfg.refine_iterations else [True] * len(st.live)
 
 
