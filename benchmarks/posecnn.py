@@ -11,10 +11,11 @@
   weights seeded: the same draw every run). The ratio is CPU configuration / paper configuration.
 
 With ``--baseline REV`` the Hough timing runs that revision's posecnn/hough.py beside this tree's, in turns,
-and says whether the detections are identical.
+and says whether the detections are identical; so does the inference timing (the same network, with
+either module's Hough voting). ``--skip-grid`` leaves out the grid baseline (about 30 s on 2 cores).
 
 Run: python benchmarks/posecnn.py [--repeats 5] [--iters 3] [--skip-paper] [--device cpu] [--threads N]
-     [--baseline REV] [--hough-only]
+     [--baseline REV] [--hough-only] [--skip-grid]
 """
 
 from __future__ import annotations
@@ -96,6 +97,7 @@ def baseline_hough(rev: str, into: Path):
     module = importlib.util.module_from_spec(spec)
     sys.modules["baseline_hough"] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
+    module.REVISION = rev
     return module
 
 
@@ -112,39 +114,44 @@ def time_alternating(calls: dict, repeats: int) -> dict[str, tuple[float, object
     return {name: (float(np.median(times[name])), out[name]) for name in calls}
 
 
-def bench_hough(repeats: int, baseline: str | None) -> None:
-    import tempfile
+def same_detections(a, b) -> tuple[bool, float]:
+    """(every field equal, the largest centre difference in px; inf where the counts differ)."""
+    same = len(a) == len(b) and all(torch.equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
+    shift = float((a.centers - b.centers).abs().max()) if len(a) == len(b) and len(a) else 0.0 if len(a) == len(b) else float("inf")
+    return same, shift
 
+
+def bench_hough(repeats: int, old, skip_grid: bool) -> None:
+    """Hough voting on the 21-disc frame; ``old``: a baseline posecnn.hough module or None."""
     rng = np.random.default_rng(0)
     label, center, truth = hough_frame(rng)
     cfg = HoughConfig()
-    with tempfile.TemporaryDirectory() as tmp:
-        calls = {"now": lambda: hough_voting(label, center, K, cfg)}
-        if baseline:
-            old = baseline_hough(baseline, Path(tmp))
-            old_cfg = old.HoughConfig()
-            calls["baseline"] = lambda: old.hough_voting(label, center, K, old_cfg)
-        timed = time_alternating(calls, repeats)
+    calls = {"now": lambda: hough_voting(label, center, K, cfg)}
+    if old is not None:
+        old_cfg = old.HoughConfig()
+        calls["baseline"] = lambda: old.hough_voting(label, center, K, old_cfg)
+    timed = time_alternating(calls, repeats)
     ms, det = 1000 * timed["now"][0], timed["now"][1]
-    if baseline:
-        old_ms, old_det = 1000 * timed["baseline"][0], timed["baseline"][1]
-        same = all(torch.equal(getattr(det, f), getattr(old_det, f)) for f in det.__dataclass_fields__)
-        shift = float((det.centers - old_det.centers).abs().max()) if len(det) == len(old_det) else float("inf")
-        print(f"  posecnn.hough at {baseline} (same run, alternating): {old_ms:.1f} ms/frame; this tree {ms:.1f} ms/frame "
+    if old is not None:
+        old_ms = 1000 * timed["baseline"][0]
+        same, shift = same_detections(det, timed["baseline"][1])
+        print(f"  posecnn.hough at {old.REVISION} (same run, alternating): {old_ms:.1f} ms/frame; this tree {ms:.1f} ms/frame "
               f"({old_ms / ms:.2f}x); detections identical: {same} (largest centre difference {shift:.3g} px)")
-    t = time.perf_counter()
-    base = grid_baseline(label, center, cfg.cell, cfg.inlier_cos, cfg.max_voting_pixels)
-    base_ms = 1000 * (time.perf_counter() - t)
     visible = {c: int((label == c).sum()) for c in range(1, 22)}
     detectable = sum(v >= cfg.min_pixels for v in visible.values())
     found = {int(c): det.centers[k].numpy() for k, c in enumerate(det.class_ids)}
-    base = {c: xy for c, xy in base.items() if visible[c] >= cfg.min_pixels}
     err = [np.linalg.norm(found[c] - truth[c - 1]) for c in found]
-    base_err = [np.linalg.norm(base[c] - truth[c - 1]) for c in base]
     print(f"hough voting 640x480, {sum(v > 0 for v in visible.values())} classes visible, "
           f"{int((label > 0).sum())} labelled pixels, {detectable} classes with >= {cfg.min_pixels} pixels:")
     print(f"  ray voting (posecnn.hough): {ms:.1f} ms/frame (median of {repeats}); {len(det)} detections; "
           f"centre error median {np.median(err):.2f} px, max {np.max(err):.2f} px")
+    if skip_grid:
+        return
+    t = time.perf_counter()
+    base = grid_baseline(label, center, cfg.cell, cfg.inlier_cos, cfg.max_voting_pixels)
+    base_ms = 1000 * (time.perf_counter() - t)
+    base = {c: xy for c, xy in base.items() if visible[c] >= cfg.min_pixels}
+    base_err = [np.linalg.norm(base[c] - truth[c - 1]) for c in base]
     print(f"  baseline, every 4x4 cell scored by the same {cfg.max_voting_pixels} voters per class: "
           f"{base_ms:.0f} ms/frame (1 run); "
           f"centre error median {np.median(base_err):.2f} px, max {np.max(base_err):.2f} px")
@@ -173,7 +180,9 @@ def sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def bench_network(name: str, net: NetworkConfig, iters: int, device: str) -> tuple[float, float]:
+def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=None) -> tuple[float, float]:
+    """Training it/s and inference frames/s of ``net``; with ``old`` (a baseline posecnn.hough module) the
+    inference also with its Hough voting, in turns with this tree's."""
     rng = np.random.default_rng(1)
     # the same random network and inputs every run: random weights label every class everywhere, and how
     # many instances Hough voting then searches (so the inference rate) depends on the draw
@@ -209,11 +218,38 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str) -> tup
     sync(device)
     fps = iters / (time.perf_counter() - t)
     classes = len(torch.unique(pred.detections.class_ids))
+    if old is not None:
+        import posecnn.predict as predict
+
+        def with_hough(voting):
+            def call():
+                predict.hough_voting_batch, mine = voting, predict.hough_voting_batch
+                try:
+                    out = run_network(model, one, K_net[None])
+                finally:
+                    predict.hough_voting_batch = mine
+                sync(device)
+                return out
+            return call
+        def dense():
+            out = model.dense(one)
+            sync(device)
+            return out
+        timed = time_alternating({"now": with_hough(predict.hough_voting_batch),
+                                  "baseline": with_hough(old.hough_voting_batch), "network": dense}, max(iters, 3))
+        same, shift = same_detections(timed["now"][1].detections, timed["baseline"][1].detections)
+        compared = (f"  {name} inference, the same network with posecnn.hough at {old.REVISION} and this tree's "
+                    f"(alternating, median of {max(iters, 3)}): {1 / timed['baseline'][0]:.3f} and "
+                    f"{1 / timed['now'][0]:.3f} frames/s ({1000 * timed['baseline'][0]:.0f} and {1000 * timed['now'][0]:.0f} "
+                    f"ms, of which the network's dense part {1000 * timed['network'][0]:.0f} ms); detections identical: "
+                    f"{same} (largest centre difference {shift:.3g} px)")
     params = sum(p.numel() for p in model.parameters())
     print(f"{name} configuration ({net.input_width}x{net.input_height}, width x{net.width_multiplier}, "
           f"fc {net.fc_width}, {params / 1e6:.1f} M parameters): training {train_its:.3f} it/s (batch 2), "
           f"inference {fps:.3f} frames/s (batch 1, random weights: {len(pred.detections)} detections of {classes} "
           f"classes)")
+    if old is not None:
+        print(compared)
     return train_its, fps
 
 
@@ -226,17 +262,22 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--baseline", default=None, help="git revision whose posecnn/hough.py the Hough timing compares against")
     ap.add_argument("--hough-only", action="store_true", help="time Hough voting only")
+    ap.add_argument("--skip-grid", action="store_true", help="leave out the grid baseline of the Hough timing")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}, "
           f"load average {os.getloadavg()[0]:.1f}")
-    bench_hough(args.repeats, args.baseline)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old = baseline_hough(args.baseline, Path(tmp)) if args.baseline else None
+    bench_hough(args.repeats, old, args.skip_grid)
     if args.hough_only:
         return
-    cpu = bench_network("cpu", NetworkConfig.cpu(), args.iters, args.device)
+    cpu = bench_network("cpu", NetworkConfig.cpu(), args.iters, args.device, old)
     if not args.skip_paper:
-        paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device)
+        paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device, old)
         print(f"ratio cpu / paper configuration: training {cpu[0] / paper[0]:.1f}x, inference {cpu[1] / paper[1]:.1f}x")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 

@@ -14,9 +14,11 @@ Tz is the mean predicted depth of the inliers, the box bounds the inliers, and `
 
 The classes of a frame are searched together: each round takes the next peak of every class still
 searching, and their refinement, inlier counts and neighbourhood shares are single array operations over
-all of them (window counts as box sums over the pixels' bounding boxes); the joint refinement after the
-search is batched the same way. The result is the one class after class would give, bit for bit
-(tests/posecnn/hough_reference.py is that computation).
+all of them (window counts as box sums over the classes' bounding boxes, laid out once a frame); the joint
+refinement after the search is batched the same way. Work that would repeat itself is skipped: a candidate
+leaves the refinement rounds at its fixed point, and a class whose one instance the search settled (a fixed
+point, no stray inliers) keeps it without the joint refinement, which would give it again. The result is
+the one class after class would give, bit for bit (tests/posecnn/hough_reference.py is that computation).
 
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
 The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout).
