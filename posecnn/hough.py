@@ -399,23 +399,32 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     """(M,) int64: for each of the M pixels ``sel`` ((M,) indices; None: all P), the number of pixels of
     ``sel`` in its class and layer in its window (2 r + 1 pixels square), itself included. ``layer``: (M,)
     int64 0..n-1 or None (all 0): the pixels of one class in different layers do not count each other
-    (several instances of a class). One separable box sum over the canvas, a copy per layer."""
+    (several instances of a class). One separable box sum over the canvas rows that hold the pixels of a
+    layer (with r rows more above and below, empty of that layer), the layers' rows stacked."""
     pos, at_box = (canvas.pos, canvas.at_box) if sel is None else (_at(canvas.pos, sel), _at(canvas.at_box, sel))
-    r, height, width, dev = canvas.r, canvas.height, canvas.width, canvas.pos.device
-    layers = 1
-    if layer is not None and layer.numel():
-        layers = int(layer.max()) + 1
-        if layers > 1:
-            pos = pos + layer * (height * (width + 2 * r))
-            at_box = at_box + layer * (height * width)  # each layer's r zero rows above and below
+    r, width, dev = canvas.r, canvas.width, canvas.pos.device
+    full = width + 2 * r
+    if pos.numel() == 0:
+        return torch.zeros(0, dtype=torch.long, device=dev)
+    if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
+        first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
+        pos, at_box, rows = pos - first * full, at_box - first * width, last - first + 1
+    else:
+        n = int(layer.max()) + 1
+        ends = [torch.full((n,), lim, dtype=pos.dtype, device=dev).scatter_reduce(0, layer, pos, how)
+                for lim, how in ((1 << 62, "amin"), (-1, "amax"))]
+        first, last = ends[0] // full - r, ends[1] // full + r
+        h = torch.where(ends[1] >= 0, last - first + 1, 0)  # 0 for a layer without pixels
+        shift = _at(torch.cumsum(h, 0) - h - first, layer)  # each layer's rows moved to their place
+        pos, at_box, rows = pos + shift * full, at_box + shift * width, int(h.sum())
     small = torch.uint8 if (2 * r + 1) ** 2 < 2**8 else torch.int16 if (2 * r + 1) ** 2 < 2**15 else torch.int32
-    grid = torch.zeros(layers * height * (width + 2 * r), device=dev, dtype=small)
+    grid = torch.zeros(rows * full, device=dev, dtype=small)
     grid.index_fill_(0, pos, 1)
-    grid = grid.view(layers * height, width + 2 * r)
+    grid = grid.view(rows, full)
     across = grid[:, :width].clone()  # across[i, j]: the window's row i, centred on column j + r
     for k in range(1, 2 * r + 1):
         across += grid[:, k: k + width]
-    box = across[: layers * height - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j + r)
+    box = across[: rows - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j + r)
     for k in range(1, 2 * r + 1):
         box += across[k: k + box.shape[0]]
     return _at(box.view(-1), at_box).long()
