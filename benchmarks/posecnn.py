@@ -101,17 +101,19 @@ def baseline_hough(rev: str, into: Path):
     return module
 
 
-def time_alternating(calls: dict, repeats: int) -> dict[str, tuple[float, object]]:
-    """{name: (median seconds, last result)} of each no-argument call, run in turns ``repeats`` times
-    (after one warm-up each), so that the machine's load falls on all of them alike."""
-    times: dict[str, list[float]] = {name: [] for name in calls}
+def time_alternating(calls: dict, repeats: int) -> dict[str, tuple[float, object, float]]:
+    """{name: (median seconds, last result, median CPU seconds of this process)} of each no-argument call,
+    run in turns ``repeats`` times (after one warm-up each), so that the machine's load falls on all of
+    them alike (the CPU time is the steadier figure on a shared machine)."""
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in calls}
     out = {name: f() for name, f in calls.items()}
     for _ in range(repeats):
         for name, f in calls.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             out[name] = f()
-            times[name].append(time.perf_counter() - t)
-    return {name: (float(np.median(times[name])), out[name]) for name in calls}
+            times[name].append((time.perf_counter() - t, time.process_time() - c))
+    return {name: (float(np.median([w for w, _ in times[name]])), out[name],
+                   float(np.median([c for _, c in times[name]]))) for name in calls}
 
 
 def same_detections(a, b) -> tuple[bool, float]:
@@ -135,8 +137,10 @@ def bench_hough(repeats: int, old, skip_grid: bool) -> None:
     if old is not None:
         old_ms = 1000 * timed["baseline"][0]
         same, shift = same_detections(det, timed["baseline"][1])
+        old_cpu, cpu = 1000 * timed["baseline"][2], 1000 * timed["now"][2]
         print(f"  posecnn.hough at {old.REVISION} (same run, alternating): {old_ms:.1f} ms/frame; this tree {ms:.1f} ms/frame "
-              f"({old_ms / ms:.2f}x); detections identical: {same} (largest centre difference {shift:.3g} px)")
+              f"({old_ms / ms:.2f}x); CPU {old_cpu:.1f} and {cpu:.1f} ms ({old_cpu / cpu:.2f}x); detections identical: "
+              f"{same} (largest centre difference {shift:.3g} px)")
     visible = {c: int((label == c).sum()) for c in range(1, 22)}
     detectable = sum(v >= cfg.min_pixels for v in visible.values())
     found = {int(c): det.centers[k].numpy() for k, c in enumerate(det.class_ids)}
@@ -241,7 +245,8 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=No
         compared = (f"  {name} inference, the same network with posecnn.hough at {old.REVISION} and this tree's "
                     f"(alternating, median of {max(iters, 3)}): {1 / timed['baseline'][0]:.3f} and "
                     f"{1 / timed['now'][0]:.3f} frames/s ({1000 * timed['baseline'][0]:.0f} and {1000 * timed['now'][0]:.0f} "
-                    f"ms, of which the network's dense part {1000 * timed['network'][0]:.0f} ms); detections identical: "
+                    f"ms; CPU {1000 * timed['baseline'][2]:.0f} and {1000 * timed['now'][2]:.0f} ms), of which the network's "
+                    f"dense part {1000 * timed['network'][0]:.0f} ms (CPU {1000 * timed['network'][2]:.0f}); detections identical: "
                     f"{same} (largest centre difference {shift:.3g} px)")
     params = sum(p.numel() for p in model.parameters())
     print(f"{name} configuration ({net.input_width}x{net.input_height}, width x{net.width_multiplier}, "
