@@ -437,14 +437,14 @@ def _lower_medians(part: torch.Tensor, whole: torch.Tensor, most: int, group: to
     ``group``: (n,) int64 0..groups-1, every group non-empty). The shares take few values (a window's
     counts): a histogram of each group's over their sorted values finds both; one sort where there are
     too many values to count."""
-    values = part.float() / whole.float()
     sizes = torch.bincount(group, minlength=groups)
     if groups * (most + 1) * most > 2**20:
+        values = part.float() / whole.float()
         ordered = torch.sort(group.double() * 2 + values.double()).values
         first = torch.cumsum(sizes, 0) - sizes
         offset = 2 * torch.arange(groups, device=values.device, dtype=torch.float64)
         return (ordered[first + (sizes - 1) // 2] - offset).tolist(), (ordered[first] - offset).tolist()
-    every = torch.arange(most + 1, device=values.device)
+    every = torch.arange(most + 1, device=part.device)
     # every share a / b (the same float32 division), its rank among their distinct values
     distinct, rank = torch.unique(every[:, None].float() / every[None, 1:].float(), return_inverse=True)
     R = distinct.numel()
