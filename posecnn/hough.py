@@ -741,7 +741,8 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     def owners(which: list[int], c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
         pix, sub, ids = layout(which)
-        owner = _assign(sub, [(i.numel(), *_at(c, i).T, i) for i in ids], cfg.inlier_cos)
+        cx, cy = (x.contiguous() for x in c.T)
+        owner = _assign(sub, [(i.numel(), _at(cx, i), _at(cy, i), i) for i in ids], cfg.inlier_cos)
         m = _where(owner >= 0)
         on = _at(pix, m)
         share = _window_counts(classes.canvas, on, _at(rank, _at(owner, m))).float() / _at(all_counts, on).float()
