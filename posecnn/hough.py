@@ -217,10 +217,9 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     to_hi = (hi - start) / directions.clamp_min(1e-12)
     to_lo = (start - eps) / (-directions).clamp_min(1e-12)
     t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
-    steps, order = torch.sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
-    start, directions = _at(start, order), _at(directions, order)
-    sx, sy, nx, ny = start[:, 0], start[:, 1], directions[:, 0], directions[:, 1]
-    t_exit, base = _at(t_exit, order), _at(group, order) * (Hc * Wc)
+    steps, order = _stable_sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
+    sx, sy, nx, ny = (_at(x.contiguous(), order) for x in (*start.T, *directions.T))
+    base = _at(group, order) * (Hc * Wc)
     outside = groups * Hc * Wc  # the steps past t_exit are counted here, then dropped
     size = max(256, -(-pixels.shape[0] // 16))
     M = pixels.shape[0]
