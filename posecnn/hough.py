@@ -352,15 +352,13 @@ class _Canvas:
 
     Attributes:
         r: the window's half-size; height, width: the grid's rows and its columns inside the margins.
-        pos: (P,) int64 each pixel's cell in the flat grid; at_box: (P,) int64 its window's entry in the
-            flat (height - 2 r) x width box sum.
+        pos: (P,) int64 each pixel's cell in the flat grid.
     """
 
     r: int
     height: int
     width: int
     pos: torch.Tensor
-    at_box: torch.Tensor
 
     @classmethod
     def of(cls, u: torch.Tensor, v: torch.Tensor, slot: torch.Tensor, sizes: list[int], r: int) -> "_Canvas":
@@ -373,7 +371,7 @@ class _Canvas:
         first = torch.cumsum(h + r, 0) - h  # each class's first row; r zero rows before each
         width = int((right - left + 1).max())
         rows, cols = v + _at(first - top, slot), u + _at(r - left, slot)  # cols inside the r-column margins
-        return cls(r, int(first[-1] + h[-1]) + r, width, rows * (width + 2 * r) + cols, (rows - r) * width + (cols - r))
+        return cls(r, int(first[-1] + h[-1]) + r, width, rows * (width + 2 * r) + cols)
 
 
 @dataclass(frozen=True)
@@ -400,33 +398,35 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     int64 0..n-1 or None (all 0): the pixels of one class in different layers do not count each other
     (several instances of a class). One separable box sum over the canvas rows that hold the pixels of a
     layer (with r rows more above and below, empty of that layer), the layers' rows stacked."""
-    pos, at_box = (canvas.pos, canvas.at_box) if sel is None else (_at(canvas.pos, sel), _at(canvas.at_box, sel))
+    pos = canvas.pos if sel is None else _at(canvas.pos, sel)
     r, width, dev = canvas.r, canvas.width, canvas.pos.device
     full = width + 2 * r
     if pos.numel() == 0:
         return torch.zeros(0, dtype=torch.long, device=dev)
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
-        pos, at_box, rows = pos - first * full, at_box - first * width, last - first + 1
+        pos, rows = pos - first * full, last - first + 1
     else:
         n = int(layer.max()) + 1
         ends = [torch.full((n,), lim, dtype=pos.dtype, device=dev).scatter_reduce(0, layer, pos, how)
                 for lim, how in ((1 << 62, "amin"), (-1, "amax"))]
         first, last = ends[0] // full - r, ends[1] // full + r
         h = torch.where(ends[1] >= 0, last - first + 1, 0)  # 0 for a layer without pixels
-        shift = _at(torch.cumsum(h, 0) - h - first, layer)  # each layer's rows moved to their place
-        pos, at_box, rows = pos + shift * full, at_box + shift * width, int(h.sum())
+        pos, rows = pos + _at(torch.cumsum(h, 0) - h - first, layer) * full, int(h.sum())  # each layer's rows in place
     small = torch.uint8 if (2 * r + 1) ** 2 < 2**8 else torch.int16 if (2 * r + 1) ** 2 < 2**15 else torch.int32
     grid = torch.zeros(rows * full, device=dev, dtype=small)
     grid.index_fill_(0, pos, 1)
     grid = grid.view(rows, full)
-    across = grid[:, :width].clone()  # across[i, j]: the window's row i, centred on column j + r
+    # the sums keep the grid's row length, so that a pixel's window is at a fixed offset from its cell
+    across = torch.empty(rows, full, device=dev, dtype=small)
+    row_sums = across[:, :width].copy_(grid[:, :width])  # row_sums[i, j]: the window's row i, centred on column j + r
     for k in range(1, 2 * r + 1):
-        across += grid[:, k: k + width]
-    box = across[: rows - 2 * r].clone()  # box[i, j]: the window centred on (i + r, j + r)
+        row_sums += grid[:, k: k + width]
+    box = torch.empty(rows - 2 * r, full, device=dev, dtype=small)
+    sums = box[:, :width].copy_(row_sums[: rows - 2 * r])  # sums[i, j]: the window centred on (i + r, j + r)
     for k in range(1, 2 * r + 1):
-        box += across[k: k + box.shape[0]]
-    return _at(box.view(-1), at_box).long()
+        sums += row_sums[k: k + rows - 2 * r]
+    return _at(box.view(-1), pos - (r * full + r)).long()
 
 
 def _lower_medians(part: torch.Tensor, whole: torch.Tensor, most: int, group: torch.Tensor,
