@@ -150,37 +150,56 @@ def png_problem(data: bytes, inflate: bool = False) -> str | None:
 
 
 def _imdecode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """``cv2.imdecode`` (every channel and bit depth as stored) with file descriptor 2 sent to a temporary
-    file for the call: libpng prints its errors there itself ("libpng error: ..."), beside our one line.
-    Returns (the image or None, what was printed); where the image decodes, what was printed (a libpng
-    warning, or another thread's output in that moment) is passed on to descriptor 2. Only the main thread
-    swaps the descriptor (it is the whole process's); other threads decode as cv2 does."""
+    """``cv2.imdecode`` (every channel and bit depth as stored) with file descriptor 2 sent into a pipe for
+    the call: libpng prints its errors there itself ("libpng error: ..."), beside our one line. Returns
+    (the image or None, what was printed); where the image decodes, what was printed (a libpng warning, or
+    another thread's output in that moment) is passed on to descriptor 2. Only the main thread swaps the
+    descriptor (it is the whole process's); other threads decode as cv2 does. The pipe's ends do not block:
+    text beyond its buffer (64 kB) is lost rather than stopping the decode."""
     import sys
-    import tempfile
     import threading
 
     import cv2
 
     if threading.current_thread() is not threading.main_thread():
-        # descriptor 2 is the process's: two threads swapping it at once could leave it on a temporary file
+        # descriptor 2 is the process's: two threads swapping it at once could leave it on the pipe
         return cv2.imdecode(data, cv2.IMREAD_UNCHANGED), ""
     try:
         sys.stderr.flush()
         saved = os.dup(2)
     except (OSError, ValueError, AttributeError):  # no descriptor 2 (a daemon) or no sys.stderr: nothing to guard
         return cv2.imdecode(data, cv2.IMREAD_UNCHANGED), ""
-    with tempfile.TemporaryFile() as capture:
-        os.dup2(capture.fileno(), 2)
+    read_end, write_end = os.pipe()
+    os.set_blocking(read_end, False)
+    os.set_blocking(write_end, False)
+    try:
+        os.dup2(write_end, 2)
         try:
             img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         finally:
             os.dup2(saved, 2)
             os.close(saved)
-        capture.seek(0)
-        printed = capture.read()
+            os.close(write_end)
+        printed = _drain(read_end)
+    finally:
+        os.close(read_end)
     if img is not None and printed:
         os.write(2, printed)
     return img, "; ".join(printed.decode(errors="replace").split("\n")).strip("; ")
+
+
+def _drain(fd: int) -> bytes:
+    """Everything waiting in the non-blocking pipe end ``fd`` (its write end closed)."""
+    parts = []
+    while True:
+        try:
+            block = os.read(fd, 1 << 16)
+        except BlockingIOError:
+            break
+        if not block:
+            break
+        parts.append(block)
+    return b"".join(parts)
 
 
 def _read_png(path: Path) -> np.ndarray:
