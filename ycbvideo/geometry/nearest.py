@@ -115,7 +115,7 @@ class _Grid:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         extent = float((hi - lo).max())
         margin = 0.25 * extent if margin is None else float(margin)
-        side = _cell_side(pts, extent)
+        side = _cell_side(hi - lo, len(pts))
         span = hi - lo + 2 * margin
         coarse = np.maximum(np.ceil(span / (side * COARSE_FACTOR)), 1)
         while np.prod(coarse * COARSE_FACTOR) > MAX_CELLS:  # very thin spacing in a large box: coarser cells
@@ -124,16 +124,16 @@ class _Grid:
         return cls(lo - margin, side, (coarse * COARSE_FACTOR).astype(np.int64))
 
 
-def _cell_side(pts: np.ndarray, extent: float) -> float:
-    """Fine cell side: 1.5 x the points' typical spacing (area per point on the surface of their box).
+def _cell_side(size: np.ndarray, n_points: int) -> float:
+    """Fine cell side: 1.5 x the typical spacing of ``n_points`` points on the surface of a box of ``size``
+    (3,) (its sides at least a thousandth of the largest).
 
     1.5 was the fastest of 0.7-2.8 x on the YCB-Video models' 2,620 points (benchmarks/eval.py's poses):
     smaller cells make more lists, larger ones longer lists.
     """
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    d = np.maximum(hi - lo, 1e-3 * max(extent, 1e-12))
+    d = np.maximum(size, 1e-3 * max(float(size.max()), 1e-12))
     area = 2.0 * (d[0] * d[1] + d[1] * d[2] + d[0] * d[2])
-    return 1.5 * float(np.sqrt(area / len(pts)))
+    return 1.5 * float(np.sqrt(area / n_points))
 
 
 def _answer_in_grid(grid: _Grid, pts: np.ndarray, q: np.ndarray, kernels, out: np.ndarray) -> np.ndarray:
