@@ -818,6 +818,18 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
             boxes=torch.cat([lo, hi], dim=1)[good], inliers=n_in[good], votes=votes[good])
 
 
+def _flat_maps(center: torch.Tensor) -> tuple[torch.Tensor, int, int]:
+    """(maps, k_step, i_step): the (3n, H, W) ``center`` as one (3n H W,) tensor in which channel k of
+    pixel i (raster order) is at ``k * k_step + i * i_step``: a view of a map laid out channels last
+    (pixel after pixel, the network's inference layout), else of the channel-after-channel layout
+    (copied into it where the map is neither)."""
+    n, hw = center.shape[0], center.shape[1] * center.shape[2]
+    pixel_major = center.permute(1, 2, 0)
+    if n > 1 and pixel_major.is_contiguous():
+        return pixel_major.view(-1), 1, n
+    return center.reshape(-1), hw, 1
+
+
 def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[int] | None,
                       cfg: HoughConfig) -> _Classes | None:
     """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
@@ -837,9 +849,9 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     cls, order = _stable_sort(torch.where(_at(wanted, cls), cls, -1))
     unwanted = int(sizes[~wanted].sum())  # sorted first: cut off
     cls, flat = cls[unwanted:], _at(flat, order[unwanted:])
-    maps, hw = center.reshape(-1), label.numel()  # channel k of pixel i at k * hw + i
-    at_x = 3 * cls * hw + flat
-    nx, ny = _at(maps, at_x), _at(maps, at_x + hw)
+    maps, k_step, i_step = _flat_maps(center)  # channel k of pixel i at k * k_step + i * i_step
+    at_x = 3 * cls * k_step + flat * i_step
+    nx, ny = _at(maps, at_x), _at(maps, at_x + k_step)
     # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
     # correctly rounded root (24x faster than that norm, and the same values)
     norm = _rounded_root(nx * nx + ny * ny)
@@ -859,7 +871,7 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     u = flat - v * label.shape[1]
     rays = _Rays(u.float(), v.float(), nx / norm, ny / norm).with_lines()
     return _Classes(ids.tolist(), counts, rays, _Canvas.of(u, v, slot, counts, cfg.agreement_window // 2), slot,
-                    _at(maps, at_x + 2 * hw))
+                    _at(maps, at_x + 2 * k_step))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,

@@ -101,7 +101,9 @@ def run_network(model: PoseCNN, images: torch.Tensor, Ks: torch.Tensor, hough: H
         masks_cos: where given, also each detection's instance mask (``hough.instance_masks`` at this
             cosine) in ``instances``.
     """
-    semantic, center, f8, f16 = model.dense(images)
+    # channels last (pixel after pixel): the convolutions and poolings run faster on a CPU, the labels'
+    # argmax reduces contiguous scores, and Hough voting gathers each pixel's centre channels from one place
+    semantic, center, f8, f16 = model.dense(images.contiguous(memory_format=torch.channels_last))
     labels = allowed_labels(semantic, classes)
     det = hough_voting_batch(labels, center, Ks, hough, classes)
     if len(det):

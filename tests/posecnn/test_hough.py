@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from posecnn.hough import (HoughConfig, HoughDetections, hough_voting, hough_voting_batch, translation_from_center,
-                           vote_accumulator)
+from posecnn.hough import (HoughConfig, HoughDetections, _flat_maps, hough_voting, hough_voting_batch,
+                           translation_from_center, vote_accumulator)
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import backproject, project
 
@@ -270,6 +270,25 @@ def test_batched_search_matches_the_straightforward_computation(seed, name):
     same_detections(det, straightforward_hough(label, center, K, cfg))
     # the frames make what the search must get right: classes with several instances, and rejected peaks
     assert len(det) >= 3 and int(torch.unique_consecutive(det.class_ids, return_counts=True)[1].max()) >= 2
+
+
+def test_a_channels_last_centre_map_gives_the_same_detections():
+    """The network's inference layout (channels last: a view of an (H, W, 3n) tensor) is read in place,
+    the same values as the channel-after-channel map's; a strided map that is neither is read too."""
+    label, center = random_frame(8)
+    det = hough_voting(label, center, K)
+    assert len(det) >= 3
+    pixel_major = center.permute(1, 2, 0).contiguous().permute(2, 0, 1)  # same values, channels last
+    assert not pixel_major.is_contiguous()
+    maps, k_step, i_step = _flat_maps(pixel_major)
+    assert maps.data_ptr() == pixel_major.data_ptr() and (k_step, i_step) == (1, center.shape[0])  # no copy
+    assert maps[5 * k_step + (7 * center.shape[2] + 9) * i_step] == center[5, 7, 9]
+    same_detections(hough_voting(label, pixel_major, K), det)
+    batch = center[None].contiguous(memory_format=torch.channels_last)
+    same_detections(hough_voting_batch(label[None], batch, K), det)
+    wider = torch.zeros(center.shape[0], H, center.shape[2] + 3)
+    wider[:, :, 3:] = center
+    same_detections(hough_voting(label, wider[:, :, 3:], K), det)  # neither layout: copied
 
 
 def test_several_instances_and_one_off_the_image():
