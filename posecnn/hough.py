@@ -307,12 +307,14 @@ def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, to
     """(N,) the centre each ray's pixel is an inlier of, -1 for none: of the centres it may take, the
     nearest that its direction points at within ``inlier_cos`` (or that lies within 0.5 px), the first
     of equals. ``options``: per rank j, (n_j, cx, cy, id): the j-th centre the first n_j rays may take
-    (n_j non-increasing), its (n_j,) coordinates and ids (scalars broadcast)."""
+    (n_j = N for j = 0, non-increasing), its (n_j,) coordinates and ids (scalars broadcast). On the CPU
+    the tests and the choice go through numpy (its float32 comparisons about 8x faster than torch's, and
+    a masked copy in place of two selects: the same answers)."""
+    if rays.u.device.type == "cpu":
+        return _assign_cpu(rays, options, inlier_cos)
     best = near = None
     for j, (n, cx, cy, ids) in enumerate(options):
-        dx, dy = cx - rays.u[:n], cy - rays.v[:n]
-        dist = (dx * dx).add_(dy * dy).sqrt_()
-        cos = dx.mul_(rays.nx[:n]).add_(dy.mul_(rays.ny[:n])).div_(dist.clamp_min(1e-6))  # dx, dy spent
+        dist, cos = _distances_cosines(rays, n, cx, cy)
         ok = (cos > inlier_cos).logical_or_(dist < 0.5)
         if j == 0:  # every ray may take the first
             best = torch.where(ok, ids, -1)
@@ -324,6 +326,31 @@ def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, to
         best[:n] = torch.where(closer, ids, best[:n])
         near[:n] = torch.where(closer, dist, near[:n])
     return best
+
+
+def _assign_cpu(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, torch.Tensor]],
+                inlier_cos: float) -> torch.Tensor:
+    """``_assign`` on the CPU: the distances and cosines in torch (its roots), the rest in numpy."""
+    best = np.full(rays.u.shape[0], -1, dtype=np.int64)
+    near = np.full(rays.u.shape[0], np.inf, dtype=np.float32) if len(options) > 1 else None
+    for j, (n, cx, cy, ids) in enumerate(options):
+        dist, cos = (x.numpy() for x in _distances_cosines(rays, n, cx, cy))
+        ok = np.greater(cos, inlier_cos)
+        ok |= dist < 0.5
+        if j:
+            ok &= dist < near[:n]  # the nearer of equals: the first
+        np.copyto(best[:n], ids.numpy(), where=ok)
+        if near is not None:
+            np.copyto(near[:n], dist, where=ok)
+    return torch.from_numpy(best)
+
+
+def _distances_cosines(rays: _Rays, n: int, cx: torch.Tensor, cy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """((n,) distance from each of the first n rays' pixels to the centres (cx, cy) ((n,) or scalars),
+    (n,) the cosine between its direction and the direction to them)."""
+    dx, dy = cx - rays.u[:n], cy - rays.v[:n]
+    dist = (dx * dx).add_(dy * dy).sqrt_()
+    return dist, dx.mul_(rays.nx[:n]).add_(dy.mul_(rays.ny[:n])).div_(dist.clamp_min(1e-6))  # dx, dy spent
 
 
 def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -> torch.Tensor:
