@@ -11,8 +11,9 @@
   weights seeded: the same draw every run). The ratio is CPU configuration / paper configuration.
 
 With ``--baseline REV`` the Hough timing runs that revision's posecnn/hough.py beside this tree's, in turns,
-and says whether the detections are identical; so does the inference timing (the same network, with
-either module's Hough voting). ``--skip-grid`` leaves out the grid baseline (about 30 s on 2 cores).
+and says whether the detections are identical; the inference timing runs, in turns, this tree's inference,
+the same with REV's Hough voting, and REV's whole inference (its posecnn package: its network with the same
+weights, its run_network), and compares their labels, detections and quaternions. ``--skip-grid`` leaves out the grid baseline (about 30 s on 2 cores).
 
 Run: python benchmarks/posecnn.py [--repeats 5] [--iters 3] [--skip-paper] [--device cpu] [--threads N]
      [--baseline REV] [--hough-only] [--skip-grid]
@@ -84,21 +85,27 @@ def grid_baseline(label: torch.Tensor, center: torch.Tensor, cell: int, cos: flo
     return out
 
 
-def baseline_hough(rev: str, into: Path):
-    """The module posecnn/hough.py of git revision ``rev`` (it imports only numpy, torch and
-    ycbvideo.errors), loaded under another name beside the working tree's."""
-    import importlib.util
+def baseline_posecnn(rev: str, into: Path):
+    """The package posecnn/ of git revision ``rev``, imported as ``baseline_posecnn`` beside the working
+    tree's (its own modules relative to it; ycbvideo the working tree's), with ``REVISION`` set."""
+    import importlib
     import subprocess
+    import tarfile
 
-    path = into / "baseline_hough.py"
-    path.write_bytes(subprocess.run(["git", "-C", str(_HERE.parent), "show", f"{rev}:posecnn/hough.py"], check=True,
-                                    capture_output=True).stdout)
-    spec = importlib.util.spec_from_file_location("baseline_hough", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["baseline_hough"] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    module.REVISION = rev
-    return module
+    archive = subprocess.run(["git", "-C", str(_HERE.parent), "archive", rev, "posecnn"], check=True,
+                             capture_output=True).stdout
+    with tarfile.open(fileobj=__import__("io").BytesIO(archive)) as tar:
+        tar.extractall(into, filter="data")
+    (into / "posecnn").rename(into / "baseline_posecnn")
+    sys.path.insert(0, str(into))
+    try:
+        package = importlib.import_module("baseline_posecnn")
+        for name in ("hough", "network", "predict"):
+            importlib.import_module(f"baseline_posecnn.{name}")
+    finally:
+        sys.path.remove(str(into))
+    package.REVISION = rev
+    return package
 
 
 def time_alternating(calls: dict, repeats: int) -> dict[str, tuple[float, object, float]]:
@@ -124,14 +131,14 @@ def same_detections(a, b) -> tuple[bool, float]:
 
 
 def bench_hough(repeats: int, old, skip_grid: bool) -> None:
-    """Hough voting on the 21-disc frame; ``old``: a baseline posecnn.hough module or None."""
+    """Hough voting on the 21-disc frame; ``old``: a baseline posecnn package or None."""
     rng = np.random.default_rng(0)
     label, center, truth = hough_frame(rng)
     cfg = HoughConfig()
     calls = {"now": lambda: hough_voting(label, center, K, cfg)}
     if old is not None:
-        old_cfg = old.HoughConfig()
-        calls["baseline"] = lambda: old.hough_voting(label, center, K, old_cfg)
+        old_cfg = old.hough.HoughConfig()
+        calls["baseline"] = lambda: old.hough.hough_voting(label, center, K, old_cfg)
     timed = time_alternating(calls, repeats)
     ms, det = 1000 * timed["now"][0], timed["now"][1]
     if old is not None:
@@ -185,8 +192,8 @@ def sync(device: str) -> None:
 
 
 def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=None) -> tuple[float, float]:
-    """Training it/s and inference frames/s of ``net``; with ``old`` (a baseline posecnn.hough module) the
-    inference also with its Hough voting, in turns with this tree's."""
+    """Training it/s and inference frames/s of ``net``; with ``old`` (a baseline posecnn package) also the
+    comparisons of ``compare_inference``."""
     rng = np.random.default_rng(1)
     # the same random network and inputs every run: random weights label every class everywhere, and how
     # many instances Hough voting then searches (so the inference rate) depends on the draw
@@ -223,31 +230,7 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=No
     fps = iters / (time.perf_counter() - t)
     classes = len(torch.unique(pred.detections.class_ids))
     if old is not None:
-        import posecnn.predict as predict
-
-        def with_hough(voting):
-            def call():
-                predict.hough_voting_batch, mine = voting, predict.hough_voting_batch
-                try:
-                    out = run_network(model, one, K_net[None])
-                finally:
-                    predict.hough_voting_batch = mine
-                sync(device)
-                return out
-            return call
-        def dense():
-            out = model.dense(one)
-            sync(device)
-            return out
-        timed = time_alternating({"now": with_hough(predict.hough_voting_batch),
-                                  "baseline": with_hough(old.hough_voting_batch), "network": dense}, max(iters, 3))
-        same, shift = same_detections(timed["now"][1].detections, timed["baseline"][1].detections)
-        compared = (f"  {name} inference, the same network with posecnn.hough at {old.REVISION} and this tree's "
-                    f"(alternating, median of {max(iters, 3)}): {1 / timed['baseline'][0]:.3f} and "
-                    f"{1 / timed['now'][0]:.3f} frames/s ({1000 * timed['baseline'][0]:.0f} and {1000 * timed['now'][0]:.0f} "
-                    f"ms; CPU {1000 * timed['baseline'][2]:.0f} and {1000 * timed['now'][2]:.0f} ms), of which the network's "
-                    f"dense part {1000 * timed['network'][0]:.0f} ms (CPU {1000 * timed['network'][2]:.0f}); detections identical: "
-                    f"{same} (largest centre difference {shift:.3g} px)")
+        compared = compare_inference(name, model, one, K_net[None], device, old, max(iters, 3))
     params = sum(p.numel() for p in model.parameters())
     print(f"{name} configuration ({net.input_width}x{net.input_height}, width x{net.width_multiplier}, "
           f"fc {net.fc_width}, {params / 1e6:.1f} M parameters): training {train_its:.3f} it/s (batch 2), "
@@ -256,6 +239,57 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=No
     if old is not None:
         print(compared)
     return train_its, fps
+
+
+def compare_inference(name: str, model: PoseCNN, one: torch.Tensor, Ks: torch.Tensor, device: str, old,
+                      repeats: int) -> str:
+    """A line: the inference of ``model`` on the (1, 3, H, W) image ``one`` timed in turns (``repeats``
+    times) as this tree runs it, with the Hough voting of ``old`` (a baseline posecnn package), and as
+    ``old`` runs it whole (its network with the same weights, its run_network), with the network's dense
+    part; the detections compared (this tree's and its with old's Hough voting, then the two trees')."""
+    import posecnn.predict as predict
+
+    old_model = old.network.PoseCNN(old.network.NetworkConfig.from_dict(model.config.to_dict())).to(device)
+    old_model.load_state_dict(model.state_dict())
+    old_model.eval()
+
+    def synced(f):
+        def call():
+            out = f()
+            sync(device)
+            return out
+        return call
+
+    def with_hough(voting):
+        def call():
+            predict.hough_voting_batch, mine = voting, predict.hough_voting_batch
+            try:
+                return run_network(model, one, Ks)
+            finally:
+                predict.hough_voting_batch = mine
+        return call
+
+    # the dense part as run_network feeds it (channels last)
+    dense = synced(lambda: model.dense(one.contiguous(memory_format=torch.channels_last)))
+    timed = time_alternating({"now": synced(lambda: run_network(model, one, Ks)),
+                              "old hough": synced(with_hough(old.hough.hough_voting_batch)),
+                              "baseline": synced(lambda: old.predict.run_network(old_model, one, Ks)),
+                              "network": dense}, repeats)
+    now, base = timed["now"][1], timed["baseline"][1]
+    same, shift = same_detections(now.detections, timed["old hough"][1].detections)
+    same_tree, shift_tree = same_detections(now.detections, base.detections)
+    quats = (f"{float((now.quaternions - base.quaternions).abs().max()):.2g}"
+             if now.quaternions.shape == base.quaternions.shape and len(now.detections) else "-")
+    ms = {k: (1000 * v[0], 1000 * v[2]) for k, v in timed.items()}
+    return (f"  {name} inference at {old.REVISION} (its network with the same weights and its run_network) and this tree's "
+            f"(alternating, median of {repeats}): {1000 / ms['baseline'][0]:.3f} and {1000 / ms['now'][0]:.3f} frames/s "
+            f"({ms['baseline'][0]:.0f} and {ms['now'][0]:.0f} ms, {ms['baseline'][0] / ms['now'][0]:.2f}x; CPU "
+            f"{ms['baseline'][1]:.0f} and {ms['now'][1]:.0f} ms, {ms['baseline'][1] / ms['now'][1]:.2f}x); labels identical: "
+            f"{torch.equal(now.labels, base.labels)}; detections {len(base.detections)} and {len(now.detections)}, identical: "
+            f"{same_tree} (largest centre difference {shift_tree:.3g} px, quaternions {quats})\n"
+            f"  of which this tree's network's dense part {ms['network'][0]:.0f} ms (CPU {ms['network'][1]:.0f}); this tree with "
+            f"posecnn.hough at {old.REVISION}: {ms['old hough'][0]:.0f} ms (CPU {ms['old hough'][1]:.0f}), detections "
+            f"identical: {same} (largest centre difference {shift:.3g} px)")
 
 
 def main() -> None:
@@ -276,7 +310,7 @@ def main() -> None:
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        old = baseline_hough(args.baseline, Path(tmp)) if args.baseline else None
+        old = baseline_posecnn(args.baseline, Path(tmp)) if args.baseline else None
     bench_hough(args.repeats, old, args.skip_grid)
     if args.hough_only:
         return
