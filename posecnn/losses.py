@@ -56,10 +56,13 @@ def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor, 
             object, 0 elsewhere.
         beta: where the smooth L1 turns from quadratic to linear.
     Returns:
-        scalar (0 where no weight is set).
+        scalar (0 where no weight is set). Only the entries with a weight are computed (the gradient is
+        0 elsewhere): the same value as the dense weighted mean up to float summation order.
     """
-    per = F.smooth_l1_loss(pred, target, reduction="none", beta=beta)
-    return (per * weight).sum() / weight.sum().clamp_min(1.0)
+    at = weight.nonzero(as_tuple=True)  # the weighted entries only: a pixel's 3 of the 3n channels
+    w = weight[at]
+    per = F.smooth_l1_loss(pred[at], target[at], reduction="none", beta=beta)
+    return (per * w).sum() / w.sum().clamp_min(1.0)
 
 
 def pose_loss(q_pred: torch.Tensor, q_true: torch.Tensor, points: torch.Tensor) -> torch.Tensor:

@@ -4,8 +4,12 @@ the RoIs of a batch. See ``posecnn.training`` for which sample a step holds."""
 
 from __future__ import annotations
 
+import queue
+import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -22,6 +26,8 @@ from ..objectsets import checkpoint_objects, data_objects, require_same
 from .config import TrainConfig
 from .distributed import Distributed
 from .run_state import Start
+
+_Item = TypeVar("_Item")
 
 
 @dataclass(frozen=True)
@@ -125,13 +131,63 @@ def open_data(start: Start) -> RunData:
     return RunData(index, objects, models, split, net, symmetric_classes(objects, net.num_classes))
 
 
-def loader(start: Start, data: RunData, ddp: Distributed, end: int) -> torch.utils.data.DataLoader:
-    """This rank's samples of steps ``start.step`` .. ``end`` - 1, in order (its slice of each step's batch)."""
+def loader(start: Start, data: RunData, ddp: Distributed, end: int) -> Iterator[dict]:
+    """This rank's samples of steps ``start.step`` .. ``end`` - 1, in order (its slice of each step's batch).
+    Without worker processes (``num_workers`` 0) the next batch is read in a background thread
+    (``prefetched``) while the network runs on this one: the same batches in the same order. Close the
+    iterator where the caller stops early (``contextlib.closing``)."""
     cfg = start.cfg
     share = cfg.batch_size // ddp.world
     lo, hi = ddp.rank * share, (ddp.rank + 1) * share
     sampler = [s * cfg.batch_size + i for s in range(start.step, end) for i in range(lo, hi)]
-    return torch.utils.data.DataLoader(SampleStream(data.index, data.split, data.models, cfg, data.net),
-                                       batch_size=share, sampler=sampler, num_workers=cfg.num_workers,
-                                       persistent_workers=False,
-                                       generator=torch.Generator().manual_seed(cfg.seed))  # not the global RNG
+    batches = torch.utils.data.DataLoader(SampleStream(data.index, data.split, data.models, cfg, data.net),
+                                          batch_size=share, sampler=sampler, num_workers=cfg.num_workers,
+                                          persistent_workers=False,
+                                          generator=torch.Generator().manual_seed(cfg.seed))  # not the global RNG
+    return prefetched(batches) if cfg.num_workers == 0 else (batch for batch in batches)
+
+
+_END = object()  # what the reading thread puts after the last item
+
+
+def prefetched(items: Iterable[_Item], ahead: int = 1) -> Iterator[_Item]:
+    """``items`` in their order, read in a background thread ahead of the caller (at most ``ahead`` items
+    waiting and one being read: decoding and augmenting, in cv2 and numpy, which release the GIL, run
+    beside the caller's torch work). An exception raised reading an item is raised here, at that item. Closing the generator (the
+    caller's loop ends early or fails) stops the thread after the item it is reading."""
+    ready: queue.Queue = queue.Queue(maxsize=max(1, ahead))
+    stop = threading.Event()
+
+    def offer(item: object) -> bool:
+        """Put ``item`` in ``ready`` unless the caller has gone; True where it was put."""
+        while not stop.is_set():
+            try:
+                ready.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def read() -> None:
+        try:
+            for item in items:
+                if not offer((item, None)):
+                    return
+        except BaseException as e:  # handed to the caller, raised there
+            offer((None, e))
+            return
+        offer((_END, None))
+
+    reader = threading.Thread(target=read, name="ycbv-prefetch", daemon=True)
+    reader.start()
+    try:
+        while True:
+            item, error = ready.get()
+            if error is not None:
+                raise error
+            if item is _END:
+                return
+            yield item
+    finally:
+        stop.set()
+        reader.join()

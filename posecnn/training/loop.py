@@ -3,6 +3,7 @@ set up or restored, one optimisation step, and the schedule of logs, checkpoints
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -60,8 +61,6 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
     Returns:
         TrainResult (on every rank, read from rank 0's logs).
     """
-    import contextlib
-
     from ycbvideo.resume import output_lock
 
     ddp, device = start_distributed(cfg)
@@ -187,7 +186,6 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | st
     if start.step == 0 and start.state is None:
         _validate_into_log(run, 0)  # the untrained model's scores
     end = cfg.steps if stop_after is None else min(cfg.steps, start.step + stop_after)
-    batches = loader(start, data, ddp, end)
     parts.model.train()
     step = start.step
     latest_step: int | None = None  # the step latest.pt was written at in this run
@@ -197,20 +195,21 @@ def _train(cfg: TrainConfig, ddp: Distributed, device: str, *, resume: bool | st
         from ycbvideo.progress import progress_bar
 
         bar = progress_bar(total=end - start.step, initial=0, desc="train", unit="step")
-    for batch in batches:
-        done = _train_step(run, batch, step)
-        step += 1
-        if ddp.main:
-            append_row(run.folder.losses, {"step": step, "lr": done.lr, "rois": done.rois, **done.losses,
-                                           "time_s": round(time.perf_counter() - t0, 3)})
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(loss=f"{done.losses['total']:.4f}")
-        if step % cfg.checkpoint_every == 0 or step == end:
-            save_checkpoints(run.folder.checkpoints, parts, step, cfg, ddp)
-            latest_step = step
-        if (cfg.val_every and step % cfg.val_every == 0) or step == cfg.steps:
-            _validate_into_log(run, step, latest_step)
+    with contextlib.closing(loader(start, data, ddp, end)) as batches:  # its reading thread ends with the loop
+        for batch in batches:
+            done = _train_step(run, batch, step)
+            step += 1
+            if ddp.main:
+                append_row(run.folder.losses, {"step": step, "lr": done.lr, "rois": done.rois, **done.losses,
+                                               "time_s": round(time.perf_counter() - t0, 3)})
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{done.losses['total']:.4f}")
+            if step % cfg.checkpoint_every == 0 or step == end:
+                save_checkpoints(run.folder.checkpoints, parts, step, cfg, ddp)
+                latest_step = step
+            if (cfg.val_every and step % cfg.val_every == 0) or step == cfg.steps:
+                _validate_into_log(run, step, latest_step)
     if bar is not None:
         bar.close()
     barrier(ddp)  # rank 0's logs and checkpoints are complete

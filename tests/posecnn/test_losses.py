@@ -164,3 +164,19 @@ def test_balanced_class_weights_hand_worked():
     none = torch.zeros(0, dtype=torch.long)
     balanced = posecnn_losses(out, tgt, none, torch.zeros(0, 4), torch.zeros(0, 5, 3), LossConfig(balance_classes=True))
     assert balanced["semantic"].item() == pytest.approx(loss.item(), rel=1e-6)
+
+
+def test_center_loss_equals_the_dense_weighted_mean_and_ignores_unweighted_entries():
+    torch.manual_seed(3)
+    pred = torch.randn(2, 9, 5, 6, dtype=torch.float64, requires_grad=True)
+    target = torch.randn(2, 9, 5, 6, dtype=torch.float64) * 2
+    weight = (torch.rand(2, 9, 5, 6) > 0.7).double() * torch.rand(2, 9, 5, 6).double() * 2
+    dense = (torch.nn.functional.smooth_l1_loss(pred, target, reduction="none", beta=0.5) * weight).sum() / weight.sum()
+    (want,) = torch.autograd.grad(dense, pred)
+    got = center_loss(pred, target, weight, beta=0.5)
+    (grad,) = torch.autograd.grad(got, pred)
+    assert got.item() == pytest.approx(dense.item(), rel=1e-12)
+    assert torch.allclose(grad, want, rtol=1e-12, atol=0) and (grad[weight == 0] == 0).all()
+    # a target that is not finite where nothing weighs it (outside every mask) does not reach the loss
+    target[weight == 0] = float("nan")
+    assert center_loss(pred, target, weight, beta=0.5).item() == pytest.approx(dense.item(), rel=1e-12)
