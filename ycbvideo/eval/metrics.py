@@ -121,7 +121,7 @@ def add_and_adds(
     Returns:
         (ADD, ADD-S): two (N,) float64 arrays in metres (inf for a miss).
     """
-    from ycbvideo.geometry.nearest import nearest_distances, spatial_order
+    from ycbvideo.geometry.nearest import NearestIndex
 
     est, gt = _pose_pair(T_est, T_gt)
     pts = _model_points(points)
@@ -133,17 +133,10 @@ def add_and_adds(
     R_est_T = np.transpose(est[ok, :3, :3], (0, 2, 1))
     A = R_est_T @ gt[ok, :3, :3]
     b = np.einsum("nij,nj->ni", R_est_T, gt[ok, :3, 3] - est[ok, :3, 3])
-    # the points in a spatial order for the search (faster), each pose's distances back in the points' own
-    # order before the means (the same sums to the last bit)
-    order = spatial_order(pts)
-    ordered = pts[order]
+    index = NearestIndex(pts)
     for s in _chunk_slices(len(ok), len(pts)):
-        q = _rotate(A[s], ordered) + b[s, None, :]
-        own = np.empty((q.shape[0], len(pts)))
-        own[:, order] = np.linalg.norm(q - ordered[None], axis=-1)
-        add[ok[s]] = own.mean(axis=1)
-        nearest = np.empty_like(own)
-        nearest[:, order] = nearest_distances(pts, q.reshape(-1, 3), workers=workers).reshape(own.shape)
+        moved, nearest = index.moved_distances(A[s], b[s], workers=workers)
+        add[ok[s]] = moved.mean(axis=1)
         adds[ok[s]] = nearest.mean(axis=1)
     return add, adds
 

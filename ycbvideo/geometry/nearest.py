@@ -1,17 +1,17 @@
 """Exact nearest-point distances from many query points to one fixed point set (ADD-S's inner search).
 
-``nearest_distances(points, queries)`` returns, for each query, the Euclidean distance to the closest of
-``points``: the same float64 values as ``scipy.spatial.cKDTree(points).query(queries)[0]``, bit for bit
-(the squared distance summed x, y, z in that order, then one square root).
+``NearestIndex(points)`` prepares a point set once; ``distances(queries)`` returns, for each query, the
+Euclidean distance to the closest of the points: the same float64 values as
+``scipy.spatial.cKDTree(points).query(queries)[0]``, bit for bit (the squared distance summed x, y, z in that
+order, then one square root). ``moved_distances(A, b)`` answers ADD and ADD-S's question in one pass: how far
+each point moves under each of n motions, and how far its moved position is from the set.
 
-With numba installed (the ``fast`` extra) a grid of candidate lists answers the queries that lie within a
-margin of the points' bounding box; the rest, and every query without numba, go to scipy's cKDTree.
-The grid: cubic cells of side ``s`` over the box grown by the margin; for each cell that holds a query,
-its candidates are the points ``p`` whose distance to the cell is at most ``U``, the smallest distance
-from any point to the cell's farthest corner. Every query in the cell is at most ``U`` from some point,
-so its nearest point is a candidate: the answer is exact. Lists are made only for cells that hold
-queries, in two levels: coarse cells (side ``4 s``) from all points, fine cells from their coarse
-cell's list (a fine cell's candidates are always among its coarse cell's).
+With numba installed (the ``fast`` extra) the search is compiled (``_nearest_kernels``): a grid of sorted
+candidate lists over the points' box grown by a margin (cubic cells of side ``s``; a cell's candidates are the
+points within ``U`` of it, ``U`` the smallest distance from any point to the cell's farthest corner, so every
+query in the cell has its nearest point among them), and a KD-tree for the queries outside the grid. Both
+are built once per point set, in two levels for the grid (coarse cells of side ``4 s`` from all points, fine
+cells from their coarse cell's list). Without numba, scipy's cKDTree answers, with the same numbers.
 """
 
 from __future__ import annotations
@@ -21,8 +21,9 @@ from typing import Iterator
 
 import numpy as np
 
-MIN_GRID_QUERIES = 50_000  # fewer queries go to the KD-tree: building lists would cost more than it saves
-COARSE_FACTOR = 4  # fine cells per coarse cell along each axis
+MIN_GRID_QUERIES = 50_000  # fewer queries go to the KD-tree: building the grid would cost more than it saves
+COARSE_FACTOR = 4  # fine cells per coarsest cell along each axis (a power of 2: levels of 4, 2 and 1 fine sides)
+BLOCKERS = 12  # candidates near a fine cell's centre that the others are tested against (0: no test)
 MAX_CELLS = 2_000_000  # fine cells in the grid at most (its two dense index arrays: 16 bytes a cell)
 
 
@@ -38,24 +39,119 @@ def nearest_distances(
             farther out go to the KD-tree. Default: a quarter of the box's largest side.
         workers: threads (-1: all cores).
     """
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    q = np.ascontiguousarray(queries, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
-        raise ValueError(f"points: expected N x 3 with N >= 1, got shape {pts.shape}")
-    if q.ndim != 2 or q.shape[1] != 3:
-        raise ValueError(f"queries: expected Q x 3, got shape {q.shape}")
-    for name, a in (("points", pts), ("queries", q)):
-        if not np.isfinite(a).all():
-            raise ValueError(f"{name}: must be finite, without NaN or inf")
-    kernels = _kernels()
-    if kernels is None or len(q) < MIN_GRID_QUERIES:
-        return _kd_tree_distances(pts, q, workers)
-    out = np.empty(len(q))
-    with _numba_threads(workers):
-        inside = _answer_in_grid(_Grid.around(pts, margin), pts, q, kernels, out)
-    if not inside.all():
-        out[~inside] = _kd_tree_distances(pts, q[~inside], workers)
-    return out
+    q = _finite_rows("queries", queries)
+    if _kernels() is None or len(q) < MIN_GRID_QUERIES:
+        return _kd_tree_distances(_finite_rows("points", points, at_least_one=True), q, workers)
+    return NearestIndex(points, margin).distances(q, workers)
+
+
+class NearestIndex:
+    """One point set prepared for exact nearest-point queries (built once, queried many times).
+
+    Args:
+        points: N x 3 finite points (any unit; metres in this project), N >= 1.
+        margin: how far beyond the points' bounding box the grid reaches (same unit); the KD-tree answers
+            queries farther out. Default: a quarter of the box's largest side.
+    """
+
+    def __init__(self, points: np.ndarray, margin: float | None = None):
+        self.points = _finite_rows("points", points, at_least_one=True)
+        #: (N,) the points' Morton order: queries made from points in this order fall in runs of nearby cells
+        self.order = spatial_order(self.points)
+        self._ordered = np.ascontiguousarray(self.points[self.order])
+        self._kernels = _kernels()
+        self._kd = None
+        self._lists, self._built = None, None  # the grid's candidate lists so far, and which cells they cover
+        if self._kernels is not None:
+            self._grid = _Grid.around(self.points, margin)
+            self._tree = self._kernels.build_kd_tree(self.points, self._kernels.LEAF_SIZE)
+
+    def distances(self, queries: np.ndarray, workers: int = -1) -> np.ndarray:
+        """(Q,) float64 distance from each of Q x 3 ``queries`` to its nearest point (cKDTree's, bit for bit)."""
+        q = _finite_rows("queries", queries)
+        if self._kernels is None:
+            return self._kd_tree().query(q, k=1, workers=workers)[0] if len(q) else np.empty(0)
+        out = np.empty(len(q))
+        g = self._grid
+        with _numba_threads(workers) as threads:
+            used = np.zeros(g.n_cells, dtype=np.bool_)
+            self._kernels.mark_cells(q, g.origin, g.side, g.dims, used)
+            self._kernels.answer(q, self._lists_for(used), self._tree, out, max(1, min(len(q) // 4096, 8 * threads)))
+        return out
+
+    def moved_distances(self, A: np.ndarray, b: np.ndarray, workers: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """How far each point moves under n motions ``q = A_k p_i + b_k`` and how far it lands from the set.
+
+        Args:
+            A: n x 3 x 3 matrices, b: n x 3 offsets (same unit as the points); q's coordinates are computed as
+                ``(a0 p0 + a1 p1) + a2 p2 + b`` without fused multiply-adds on either path.
+        Returns:
+            (moved, nearest): two n x N float64 arrays, ``|q_ki - p_i|`` and the distance from q_ki to its
+            nearest point (cKDTree's for that q, bit for bit), in the points' order.
+        """
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        if A.ndim != 3 or A.shape[1:] != (3, 3) or b.shape != (A.shape[0], 3):
+            raise ValueError(f"A, b: expected n x 3 x 3 and n x 3, got shapes {A.shape} and {b.shape}")
+        n, m = A.shape[0], len(self.points)
+        if self._kernels is None:
+            q = moved_points(A, b, self.points)
+            d = q - self.points[None]
+            moved = np.sqrt((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2])
+            near = self._kd_tree().query(q.reshape(-1, 3), k=1, workers=workers)[0] if n else np.empty(0)
+            return moved, near.reshape(n, m)
+        moved, near = np.empty((n, m)), np.empty((n, m))
+        g = self._grid
+        with _numba_threads(workers):
+            used = np.zeros(g.n_cells, dtype=np.bool_)
+            self._kernels.mark_moved_cells(A, b, self.points, g.origin, g.side, g.dims, used)
+            self._kernels.moved_distances(A, b, self._ordered, self.order, self._lists_for(used), self._tree, moved, near)
+        return moved, near
+
+    def _lists_for(self, used: np.ndarray) -> tuple:
+        """The grid with candidate lists for (at least) the cells marked in ``used``, as the kernels take it:
+        (origin, side, dims, start, length, candidates); the lists are kept, and a later call builds only
+        the cells it adds."""
+        g = self._grid
+        if self._lists is None:
+            start, length, cand = g.candidate_lists(used, self._ordered, self._kernels)
+            self._lists = (g.origin, float(g.side), g.dims, start, length, cand)
+            self._built = used
+            return self._lists
+        new = used & ~self._built
+        if new.any():
+            origin, side, dims, start, length, cand = self._lists
+            n_start, n_length, n_cand = g.candidate_lists(new, self._ordered, self._kernels)
+            start, length = start.copy(), length.copy()
+            start[new], length[new] = n_start[new] + len(cand), n_length[new]
+            self._lists = (origin, side, dims, start, length, np.concatenate([cand, n_cand]))
+            self._built = self._built | new
+        return self._lists
+
+    def _kd_tree(self):
+        from scipy.spatial import cKDTree
+
+        if self._kd is None:
+            self._kd = cKDTree(self.points)
+        return self._kd
+
+
+def moved_points(A: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n, N, 3) ``A_k p_i + b_k`` for n x 3 x 3 ``A``, n x 3 ``b`` and N x 3 ``points``, each coordinate
+    ``(a0 p0 + a1 p1) + a2 p2 + b`` (the arithmetic of NearestIndex.moved_distances, without FMA)."""
+    p = points[None, :, None, :]
+    a = A[:, None, :, :]
+    return (a[..., 0] * p[..., 0] + a[..., 1] * p[..., 1]) + a[..., 2] * p[..., 2] + b[:, None, :]
+
+
+def _finite_rows(name: str, a: np.ndarray, at_least_one: bool = False) -> np.ndarray:
+    """``a`` as a contiguous float64 K x 3 array; ValueError naming ``name`` for another shape or NaN/inf."""
+    arr = np.ascontiguousarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3 or (at_least_one and len(arr) == 0):
+        raise ValueError(f"{name}: expected {'N x 3 with N >= 1' if at_least_one else 'Q x 3'}, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: must be finite, without NaN or inf")
+    return arr
 
 
 def spatial_order(points: np.ndarray, bits: int = 10) -> np.ndarray:
@@ -85,8 +181,9 @@ def _kd_tree_distances(pts: np.ndarray, q: np.ndarray, workers: int) -> np.ndarr
 
 
 @contextmanager
-def _numba_threads(workers: int) -> Iterator[None]:
+def _numba_threads(workers: int) -> Iterator[int]:
     """numba's thread count for this thread set to ``workers`` (-1: leave it at all cores), then restored;
+    yields the count;
     numba's note that an old TBB cannot be its threading layer (it then uses OpenMP) is not shown: it says
     nothing about the answers, and ``ycbv eval`` would print it as a warning on every run."""
     import warnings
@@ -99,7 +196,7 @@ def _numba_threads(workers: int) -> Iterator[None]:
         if workers > 0:
             numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
         try:
-            yield
+            yield numba.get_num_threads()
         finally:
             numba.set_num_threads(before)
 
@@ -121,7 +218,48 @@ class _Grid:
         while np.prod(coarse * COARSE_FACTOR) > MAX_CELLS:  # very thin spacing in a large box: coarser cells
             side *= 1.25
             coarse = np.maximum(np.ceil(span / (side * COARSE_FACTOR)), 1)
-        return cls(lo - margin, side, (coarse * COARSE_FACTOR).astype(np.int64))
+        return cls(np.ascontiguousarray(lo - margin, dtype=np.float64), side, (coarse * COARSE_FACTOR).astype(np.int64))
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.dims))
+
+    def candidate_lists(self, used: np.ndarray, pts: np.ndarray, kernels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(start, length, candidates): the candidate lists of the fine cells marked in ``used`` (flat bool),
+        cell c's the rows start[c] : start[c] + length[c] of ``candidates`` (copies of points of ``pts``);
+        the other cells' lists are empty. Built coarse to fine: cells of COARSE_FACTOR fine
+        sides from all points, then each level's cells of half the side from their parent's list, each
+        level's lists without their dominated points (``drop_dominated``)."""
+        fine = np.flatnonzero(used)
+        fine_xyz = np.stack(np.unravel_index(fine, tuple(self.dims)), axis=1)
+        start, length = np.zeros(1, np.int64), np.full(1, len(pts), np.int64)
+        rows = np.arange(len(pts), dtype=np.int32)
+        parent_flat, parent_dims = None, None
+        factor = COARSE_FACTOR
+        while factor >= 1:
+            dims = self.dims // factor
+            flat, xyz = (fine, fine_xyz) if factor == 1 else _cells_holding(fine_xyz // factor, dims)
+            if parent_flat is None:
+                parent = np.zeros(len(flat), np.int64)
+            else:
+                parent = np.searchsorted(parent_flat, np.ravel_multi_index(tuple((xyz // 2).T), tuple(parent_dims)))
+            side = self.side * factor
+            start, length, rows, limit = kernels.candidates(xyz, self.origin, side, pts, rows, start[parent], length[parent])
+            if BLOCKERS:
+                start, length, rows = kernels.drop_dominated(xyz, self.origin, side, pts, start, length, rows, limit, BLOCKERS)
+            parent_flat, parent_dims = flat, dims
+            factor //= 2
+        full_start = np.zeros(len(used), np.int64)
+        full_length = np.zeros(len(used), np.int64)
+        full_start[fine], full_length[fine] = start, length
+        return full_start, full_length, pts[rows]
+
+
+def _cells_holding(xyz: np.ndarray, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct cells among C x 3 integer cell coordinates in a grid of ``dims``: (flat indices sorted,
+    their K x 3 coordinates)."""
+    flat = np.unique(np.ravel_multi_index(tuple(xyz.T), tuple(dims)))
+    return flat, np.stack(np.unravel_index(flat, tuple(dims)), axis=1)
 
 
 def _cell_side(size: np.ndarray, n_points: int) -> float:
@@ -134,29 +272,6 @@ def _cell_side(size: np.ndarray, n_points: int) -> float:
     d = np.maximum(size, 1e-3 * max(float(size.max()), 1e-12))
     area = 2.0 * (d[0] * d[1] + d[1] * d[2] + d[0] * d[2])
     return 1.5 * float(np.sqrt(area / n_points))
-
-
-def _answer_in_grid(grid: _Grid, pts: np.ndarray, q: np.ndarray, kernels, out: np.ndarray) -> np.ndarray:
-    """Write the distance of each query inside ``grid`` into ``out``; returns the (Q,) bool inside mask."""
-    used = np.zeros(int(np.prod(grid.dims)), dtype=np.bool_)
-    cell = kernels.cell_of(q, grid.origin, grid.side, grid.dims, used)
-    fine = np.flatnonzero(used)
-    fine_xyz = np.stack(np.unravel_index(fine, tuple(grid.dims)), axis=1)
-    coarse_dims = grid.dims // COARSE_FACTOR
-    coarse_of_fine = np.ravel_multi_index(tuple((fine_xyz // COARSE_FACTOR).T), tuple(coarse_dims))
-    coarse, parent = np.unique(coarse_of_fine, return_inverse=True)
-    coarse_xyz = np.stack(np.unravel_index(coarse, tuple(coarse_dims)), axis=1)
-    n = len(pts)
-    c_start, c_len, c_pts = kernels.candidates(
-        coarse_xyz, grid.origin, grid.side * COARSE_FACTOR, pts,
-        np.zeros(len(coarse), np.int64), np.full(len(coarse), n, np.int64),
-    )
-    f_start, f_len, f_pts = kernels.candidates(fine_xyz, grid.origin, grid.side, c_pts, c_start[parent], c_len[parent])
-    start = np.zeros(len(used), np.int64)
-    length = np.zeros(len(used), np.int64)
-    start[fine], length[fine] = f_start, f_len
-    kernels.answer(q, cell, start, length, f_pts, out)
-    return cell >= 0
 
 
 def _kernels():

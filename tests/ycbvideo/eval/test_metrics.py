@@ -292,9 +292,12 @@ def test_linemod_diameter_share_and_set_symmetries():
 
 
 def test_adds_of_many_poses_is_the_kd_tree_answer_to_the_bit():
-    """Enough poses for the grid search (ycbvideo.geometry.nearest): ADD-S equals the per-class cKDTree
-    computation it replaced (the same model-frame queries) bit for bit, and the brute force to 1e-15 m."""
+    """Enough poses for the grid search (ycbvideo.geometry.nearest): ADD and ADD-S equal the per-class cKDTree
+    computation on the same model-frame points (moved as nearest.moved_points documents) bit for bit, and
+    the brute force to 1e-15 m."""
     from scipy.spatial import cKDTree
+
+    from ycbvideo.geometry.nearest import moved_points
 
     rng = np.random.default_rng(11)
     pts = rng.uniform(-1, 1, size=(1500, 3)) * [0.04, 0.06, 0.02]
@@ -304,10 +307,11 @@ def test_adds_of_many_poses_is_the_kd_tree_answer_to_the_bit():
     for i in range(n):
         est[i, :3, :3] = axis_angle_to_matrix(rng.normal(size=3) * (1.0 if i % 10 == 0 else 0.08)) @ gt[i, :3, :3]
         est[i, :3, 3] += rng.normal(size=3) * (0.1 if i % 10 == 0 else 0.01)
-    _, adds = M.add_and_adds(est, gt, pts)
+    add, adds = M.add_and_adds(est, gt, pts)
     R_est_T = np.transpose(est[:, :3, :3], (0, 2, 1))
-    q = np.matmul(pts[None], np.transpose(R_est_T @ gt[:, :3, :3], (0, 2, 1)))
-    q += np.einsum("nij,nj->ni", R_est_T, gt[:, :3, 3] - est[:, :3, 3])[:, None, :]
+    q = moved_points(R_est_T @ gt[:, :3, :3], np.einsum("nij,nj->ni", R_est_T, gt[:, :3, 3] - est[:, :3, 3]), pts)
     kd = cKDTree(pts).query(q.reshape(-1, 3))[0].reshape(n, -1).mean(axis=1)
     assert np.array_equal(adds, kd)
+    assert np.array_equal(add, np.linalg.norm(q - pts[None], axis=-1).mean(axis=1))
     assert np.allclose(adds[:5], brute_adds(est[:5], gt[:5], pts), rtol=0, atol=1e-15)
+    assert np.allclose(add, M.add_distance(est, gt, pts), rtol=0, atol=1e-15)

@@ -7,7 +7,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from ycbvideo.geometry import axis_angle_to_matrix
-from ycbvideo.geometry.nearest import MIN_GRID_QUERIES, _kernels, nearest_distances
+from ycbvideo.geometry import nearest
+from ycbvideo.geometry.nearest import MIN_GRID_QUERIES, NearestIndex, _kernels, moved_points, nearest_distances
 
 needs_numba = pytest.mark.skipif(_kernels() is None, reason="numba not installed: only the KD-tree path exists")
 
@@ -47,6 +48,10 @@ SHAPES = {
         p := _box_surface(rng, 8000, np.array([400.0, 250.0, 30.0])),
         _rigid_queries(rng, p, 10, 0.05, 20.0),
     ),
+    "sphere, queries near its centre (every point nearly as near)": lambda rng: (
+        p := (lambda v: v / np.linalg.norm(v, axis=1, keepdims=True))(rng.normal(size=(2000, 3))),
+        rng.normal(scale=1e-3, size=(60_000, 3)),
+    ),
     "clustered points with exact ties": lambda rng: (
         p := np.repeat(rng.integers(0, 5, size=(300, 3)).astype(np.float64) * 0.01, 3, axis=0),
         np.round(rng.uniform(-0.01, 0.05, size=(80_000, 3)), 3),
@@ -73,6 +78,57 @@ def test_margin_and_threads_do_not_change_the_answer():
     expected = cKDTree(pts).query(q)[0]
     for margin, workers in ((0.0, -1), (0.01, 1), (0.5, 2)):
         assert np.array_equal(nearest_distances(pts, q, margin=margin, workers=workers), expected)
+
+
+def _motions(rng: np.random.Generator, n: int, rot: float, shift: float) -> tuple[np.ndarray, np.ndarray]:
+    return np.stack([axis_angle_to_matrix(rng.normal(size=3) * rot) for _ in range(n)]), rng.normal(size=(n, 3)) * shift
+
+
+def test_moved_distances_are_the_kd_tree_answer_with_or_without_numba(monkeypatch):
+    """ADD's and ADD-S's per-point distances for 30 motions: |q - p| and cKDTree's distance from q, bit for bit,
+    where q = moved_points(A, b, p); the path without numba gives the same arrays."""
+    rng = np.random.default_rng(4)
+    pts = _box_surface(rng, 1500, np.array([0.04, 0.02, 0.06]))
+    A, b = _motions(rng, 30, 0.3, 0.03)
+    A[:3], b[:3] = _motions(rng, 3, 2.0, 0.5)  # three far off: their queries leave the grid for the KD-tree
+    q = moved_points(A, b, pts)
+    expected_near = cKDTree(pts).query(q.reshape(-1, 3))[0].reshape(30, -1)
+    d = q - pts[None]
+    expected_moved = np.sqrt((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2])
+    moved, near = NearestIndex(pts).moved_distances(A, b)
+    assert np.array_equal(near, expected_near) and np.array_equal(moved, expected_moved)
+    np.testing.assert_allclose(moved, np.linalg.norm(pts @ np.transpose(A, (0, 2, 1)) + b[:, None] - pts, axis=-1), atol=1e-15)
+    monkeypatch.setattr(nearest, "_kernels", lambda: None)
+    moved_kd, near_kd = NearestIndex(pts).moved_distances(A, b)
+    assert np.array_equal(near_kd, expected_near) and np.array_equal(moved_kd, expected_moved)
+
+
+@needs_numba
+def test_an_index_answers_later_queries_in_new_cells_exactly():
+    """The grid's lists are built for the cells the queries use and kept: later queries elsewhere add cells."""
+    rng = np.random.default_rng(9)
+    pts = _box_surface(rng, 2000, np.array([0.05, 0.03, 0.02]))
+    index = NearestIndex(pts)
+    for shift in (0.002, 0.02, 0.002, 0.2):
+        q = _rigid_queries(rng, pts, 5, 0.2, shift)
+        assert np.array_equal(index.distances(q), cKDTree(pts).query(q)[0]), shift
+
+
+@needs_numba
+def test_dominated_candidates_are_dropped(monkeypatch):
+    """A cell keeps few candidates: the points another candidate beats everywhere in the cell are dropped
+    (on a box's surface, about a sixth of the points within U remain)."""
+    rng = np.random.default_rng(6)
+    pts = _box_surface(rng, 2620, np.array([0.045, 0.035, 0.015]))
+    index = NearestIndex(pts)
+    q = _rigid_queries(rng, pts, 20, 0.05, 0.01)
+    used = np.zeros(index._grid.n_cells, dtype=bool)
+    _kernels().mark_cells(np.ascontiguousarray(q), index._grid.origin, index._grid.side, index._grid.dims, used)
+    kept = index._grid.candidate_lists(used, index._ordered, _kernels())[1][used].mean()
+    monkeypatch.setattr(nearest, "BLOCKERS", 0)
+    within_u = index._grid.candidate_lists(used, index._ordered, _kernels())[1][used].mean()
+    assert kept < 0.35 * within_u, (kept, within_u)
+    assert np.array_equal(index.distances(q), cKDTree(pts).query(q)[0])
 
 
 def test_non_finite_input_is_refused_as_the_kd_tree_refuses_it():
