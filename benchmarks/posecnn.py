@@ -13,10 +13,12 @@
 With ``--baseline REV`` the Hough timing runs that revision's posecnn/hough.py beside this tree's, in turns,
 and says whether the detections are identical; the inference timing runs, in turns, this tree's inference,
 the same with REV's Hough voting, and REV's whole inference (its posecnn package: its network with the same
-weights, its run_network), and compares their labels, detections and quaternions. ``--skip-grid`` leaves out the grid baseline (about 30 s on 2 cores).
+weights, its run_network), and compares their labels, detections and quaternions. ``--checkpoint PT --data
+ROOT`` first times a trained network's inference as ``ycbv predict`` runs it on ROOT's first frames (with
+``--baseline``, REV's too, in turns). ``--skip-grid`` leaves out the grid baseline (about 30 s on 2 cores).
 
 Run: python benchmarks/posecnn.py [--repeats 5] [--iters 3] [--skip-paper] [--device cpu] [--threads N]
-     [--baseline REV] [--hough-only] [--skip-grid]
+     [--baseline REV] [--hough-only] [--skip-grid] [--checkpoint PT --data ROOT [--frames 20]]
 """
 
 from __future__ import annotations
@@ -292,6 +294,46 @@ def compare_inference(name: str, model: PoseCNN, one: torch.Tensor, Ks: torch.Te
             f"identical: {same} (largest centre difference {shift:.3g} px)")
 
 
+def bench_trained(checkpoint: Path, data: Path, n_frames: int, repeats: int, old=None) -> None:
+    """Inference of a trained checkpoint on the first ``n_frames`` frames of the dataset ``data`` (read once
+    before timing), as ``ycbv predict`` runs it (posecnn.predict.predict_frames, its default batch size, no
+    ICP): ms per frame, median of ``repeats`` passes; with ``old`` (a baseline posecnn package) its
+    inference in turns, and the two trees' predictions compared."""
+    from posecnn.predict import PredictConfig, load_checkpoint, predict_frames
+    from ycbvideo.formats.open import open_dataset
+
+    index = open_dataset(data)
+    keys = index.keys()[:n_frames]
+    frames = [index.read(k, vertmap=False) for k in keys]
+    step = PredictConfig().batch_size
+
+    def runner(predict, loaded):
+        model, objects = loaded
+        return lambda: [o for s in range(0, len(frames), step)
+                        for o in predict.predict_frames(model, frames[s: s + step], objects=objects)]
+
+    import posecnn.predict as predict
+
+    calls = {"now": runner(predict, load_checkpoint(checkpoint))}
+    if old is not None:
+        calls["baseline"] = runner(old.predict, old.predict.load_checkpoint(checkpoint))
+    timed = time_alternating(calls, repeats)
+    ms, cpu = (1000 * timed["now"][i] / len(frames) for i in (0, 2))
+    preds = timed["now"][1]
+    print(f"trained network {checkpoint} on {len(frames)} frames of {data} (batch {step}, no ICP, median of {repeats} "
+          f"passes): {ms:.1f} ms/frame, {1000 / ms:.2f} frames/s (CPU {cpu:.1f} ms/frame); "
+          f"{sum(len(p) for p in preds)} objects predicted")
+    if old is not None:
+        base_ms, base_cpu = (1000 * timed["baseline"][i] / len(frames) for i in (0, 2))
+        base = timed["baseline"][1]
+        same_count = [len(a) == len(b) for a, b in zip(preds, base)]
+        shift = max((float(np.abs(a.T_cam_from_obj - b.T_cam_from_obj).max()) for pa, pb in zip(preds, base)
+                     if len(pa) == len(pb) for a, b in zip(pa, pb)), default=0.0)
+        print(f"  at {old.REVISION} (same run, alternating): {base_ms:.1f} ms/frame, {1000 / base_ms:.2f} frames/s (CPU "
+              f"{base_cpu:.1f}); ratio {base_ms / ms:.2f}x (CPU {base_cpu / cpu:.2f}x); frames with the same objects: "
+              f"{sum(same_count)}/{len(frames)}, largest pose entry difference {shift:.2g}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="Hough voting repetitions")
@@ -302,7 +344,13 @@ def main() -> None:
     ap.add_argument("--baseline", default=None, help="git revision whose posecnn/hough.py the Hough timing compares against")
     ap.add_argument("--hough-only", action="store_true", help="time Hough voting only")
     ap.add_argument("--skip-grid", action="store_true", help="leave out the grid baseline of the Hough timing")
+    ap.add_argument("--checkpoint", type=Path, default=None, help="also time this trained checkpoint's inference")
+    ap.add_argument("--data", type=Path, default=None, help="the dataset root whose frames --checkpoint predicts")
+    ap.add_argument("--frames", type=int, default=20, help="frames of --data predicted per pass")
+    ap.add_argument("--trained-only", action="store_true", help="time the --checkpoint inference only")
     args = ap.parse_args()
+    if (args.checkpoint is None) != (args.data is None) or args.trained_only and args.checkpoint is None:
+        ap.error("--checkpoint and --data go together (and --trained-only needs them)")
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}, "
@@ -311,6 +359,10 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         old = baseline_posecnn(args.baseline, Path(tmp)) if args.baseline else None
+    if args.checkpoint is not None:
+        bench_trained(args.checkpoint, args.data, args.frames, args.repeats, old)
+        if args.trained_only:
+            return
     bench_hough(args.repeats, old, args.skip_grid)
     if args.hough_only:
         return

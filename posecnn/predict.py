@@ -86,7 +86,9 @@ def allowed_labels(semantic: torch.Tensor, classes: list[int] | None) -> torch.T
         raise BadInputError("classes", f"ids {classes} do not fit a network of {semantic.shape[1]} class outputs")
     allowed[0] = True
     allowed[ids] = True
-    return semantic.masked_fill(~allowed[None, :, None, None], float("-inf")).argmax(dim=1)
+    # over the class scores of each pixel as the last dimension: contiguous where the scores are laid out
+    # channels last (run_network's), so the masked copy keeps that layout and the argmax reduces it in place
+    return semantic.permute(0, 2, 3, 1).masked_fill(~allowed, float("-inf")).argmax(dim=-1)
 
 
 @torch.no_grad()

@@ -10,7 +10,8 @@ import trimesh
 
 from posecnn.hough import HoughDetections
 from posecnn.icp import MeshRaycaster
-from posecnn.predict import NetworkPrediction, PredictConfig, load_model, poses_of, refine_objects, run_predict
+from posecnn.predict import (NetworkPrediction, PredictConfig, allowed_labels, load_model, poses_of, refine_objects,
+                             run_predict)
 from posecnn.train import train
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.eval.metrics import add_distance
@@ -18,6 +19,21 @@ from ycbvideo.eval.predictions import PredictedObject, read_predictions
 from ycbvideo.formats.frame import Frame
 from ycbvideo.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat
 from tests.helpers.posecnn_tiny import own_objects
+
+
+def test_allowed_labels_in_either_layout_hand_worked():
+    """The argmax over the background and the set's ids only, the first of equal scores, the same for
+    scores laid out channel after channel or channels last (run_network's); ids outside the outputs refused."""
+    scores = torch.zeros(1, 5, 1, 4)
+    scores[0, :, 0, 0] = torch.tensor([0.0, 1.0, 3.0, 2.0, 2.0])  # 2 is the best, but not in the set
+    scores[0, :, 0, 1] = torch.tensor([0.0, 2.0, 0.0, 2.0, 1.0])  # 1 and 3 equal: the first
+    scores[0, :, 0, 2] = torch.tensor([5.0, 1.0, 1.0, 1.0, 9.0])  # 4 is not in the set: background
+    scores[0, :, 0, 3] = torch.tensor([0.0, 0.0, 9.0, 1.0, 0.0])
+    for s in (scores, scores.contiguous(memory_format=torch.channels_last)):
+        assert allowed_labels(s, [1, 3]).tolist() == [[[3, 1, 0, 3]]]
+        assert allowed_labels(s, None).tolist() == [[[2, 1, 4, 2]]]
+    with pytest.raises(BadInputError, match="do not fit"):
+        allowed_labels(scores, [1, 5])
 
 
 def test_poses_of_hand_worked():
