@@ -338,20 +338,24 @@ def plot_curves(path: str | Path, errors: InstanceErrors, max_distance: float = 
 
 
 def _save_curves(path: Path, errors: InstanceErrors, max_distance: float, objects: ObjectSet | None) -> None:
-    """Draw plot_curves' figure into the PNG ``path`` (written in place)."""
-    import matplotlib
+    """Draw plot_curves' figure into the PNG ``path`` (written in place).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn on a bare matplotlib Figure (no pyplot, whose import alone costs about as much as the drawing) with
+    fixed margins (``tight_layout`` would draw the whole figure once more to measure it).
+    """
+    import matplotlib
+    from matplotlib.figure import Figure
 
     from ycbvideo.eval.metrics import auc
 
     objects = objects or default_objects()
     curves = [e for e in ERRORS if e.curve and e.key in errors]
     t = np.linspace(0.0, max_distance, 201)
-    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 6), sharey=True, squeeze=False)
+    fig = Figure(figsize=(6 * len(curves), 6))
+    axes = fig.subplots(1, len(curves), sharey=True, squeeze=False)
+    fig.subplots_adjust(left=0.06 / len(curves), right=1 - 0.02 / len(curves), bottom=0.1, top=0.93, wspace=0.1)
     classes = np.unique(errors.class_ids)
-    cmap = plt.get_cmap("tab20", max(len(classes), 1))
+    cmap = matplotlib.colormaps["tab20"].resampled(max(len(classes), 1))
     for ax, spec in zip(axes[0], curves):
         title, d_all = spec.label, errors.errors[spec.key]
         for j, c in enumerate(classes):
@@ -368,9 +372,7 @@ def _save_curves(path: Path, errors: InstanceErrors, max_distance: float, object
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("accuracy")
-    fig.tight_layout()
     fig.savefig(path, dpi=100, format="png")
-    plt.close(fig)
 
 
 def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:

@@ -25,7 +25,7 @@ import numpy as np
 LEAF_SIZE = 8
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def candidates(cells, origin, side, points, pool, pool_start, pool_len):
     """Candidate lists of cells (C x 3 integer coordinates of side ``side``) as rows of ``points`` (N x 3).
 
@@ -39,7 +39,7 @@ def candidates(cells, origin, side, points, pool, pool_start, pool_len):
     h = 0.5 * side * (1.0 + 1e-9) + 1e-15
     limit = np.empty(n)
     count = np.empty(n, np.int64)
-    for i in nb.prange(n):
+    for i in range(n):
         m0 = origin[0] + (cells[i, 0] + 0.5) * side
         m1 = origin[1] + (cells[i, 1] + 0.5) * side
         m2 = origin[2] + (cells[i, 2] + 0.5) * side
@@ -60,7 +60,7 @@ def candidates(cells, origin, side, points, pool, pool_start, pool_len):
         count[i] = k
     start, total = _offsets(count)
     rows = np.empty(total, np.int32)
-    for i in nb.prange(n):
+    for i in range(n):
         m0 = origin[0] + (cells[i, 0] + 0.5) * side
         m1 = origin[1] + (cells[i, 1] + 0.5) * side
         m2 = origin[2] + (cells[i, 2] + 0.5) * side
@@ -73,7 +73,7 @@ def candidates(cells, origin, side, points, pool, pool_start, pool_len):
     return start, count, rows, limit
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def drop_dominated(cells, origin, side, points, start, length, rows, limit, n_blockers):
     """The candidate lists of ``candidates`` without the points that cannot be nearest anywhere in their cell.
 
@@ -87,7 +87,7 @@ def drop_dominated(cells, origin, side, points, start, length, rows, limit, n_bl
     n = cells.shape[0]
     h = 0.5 * side * (1.0 + 1e-9) + 1e-15
     kept = np.empty(n, np.int64)
-    for i in nb.prange(n):
+    for i in range(n):
         m = np.empty(3)
         for d in range(3):
             m[d] = origin[d] + (cells[i, d] + 0.5) * side
@@ -131,7 +131,7 @@ def drop_dominated(cells, origin, side, points, start, length, rows, limit, n_bl
         kept[i] = k - a
     new_start, total = _offsets(kept)
     out = np.empty(total, np.int32)
-    for i in nb.prange(n):
+    for i in range(n):
         out[new_start[i]:new_start[i] + kept[i]] = rows[start[i]:start[i] + kept[i]]
     return new_start, kept, out
 
