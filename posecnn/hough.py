@@ -26,12 +26,30 @@ The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (th
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ycbvideo.errors import BadInputError
+
+
+@contextmanager
+def _one_thread(device: torch.device):
+    """On the CPU, torch's operations on one thread inside (its setting restored after). Hough voting's
+    are small (10^3-10^5 elements, a few microseconds each): split over threads they gained nothing on
+    the idle 2-core machine (37.5 ms on one, 38.2 on two), and where the cores are busy with other work
+    each operation waits for its threads to be scheduled (a random-weight frame 5-7x slower on two)."""
+    threads = torch.get_num_threads()
+    if device.type != "cpu" or threads == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _where(mask: torch.Tensor) -> torch.Tensor:
@@ -819,7 +837,7 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
     device = center.device
     K = torch.as_tensor(np.asarray(K) if not torch.is_tensor(K) else K, dtype=torch.float32, device=device)
     H, W = label.shape
-    with torch.no_grad():
+    with torch.no_grad(), _one_thread(device):
         found = _labelled_classes(label, center.float(), classes, cfg)
         if found is None:
             return HoughDetections.empty(device)

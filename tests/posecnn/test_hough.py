@@ -291,6 +291,32 @@ def test_a_channels_last_centre_map_gives_the_same_detections():
     same_detections(hough_voting(label, wider[:, :, 3:], K), det)  # neither layout: copied
 
 
+def test_the_callers_thread_setting_is_restored(monkeypatch):
+    """Hough voting runs its small operations on one thread and gives the caller's setting back, also
+    where it raises inside; the detections are those it gives on one thread."""
+    import posecnn.hough as hough
+
+    label, center = random_frame(4)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        alone = hough_voting(label, center, K)
+        torch.set_num_threads(2)
+        same_detections(hough_voting(label, center, K), alone)
+        assert torch.get_num_threads() == 2
+
+        def inside(*args):
+            assert torch.get_num_threads() == 1
+            raise RuntimeError("stop")
+
+        monkeypatch.setattr(hough, "_search", inside)
+        with pytest.raises(RuntimeError, match="stop"):
+            hough_voting(label, center, K)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_several_instances_and_one_off_the_image():
     """An ideal frame whose search takes several rounds: three instances of one class (one centred off
     the image) beside a class with one; found exactly as class after class does."""
