@@ -193,9 +193,11 @@ def sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=None) -> tuple[float, float]:
+def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=None,
+                  repeats: int = 3) -> tuple[float, float]:
     """Training it/s and inference frames/s of ``net``; with ``old`` (a baseline posecnn package) also the
-    comparisons of ``compare_inference``."""
+    comparisons of ``compare_inference`` (``repeats`` turns; ``iters`` also sets the training steps taken
+    before the inference, so the network's weights: keep it the same for figures to be compared)."""
     rng = np.random.default_rng(1)
     # the same random network and inputs every run: random weights label every class everywhere, and how
     # many instances Hough voting then searches (so the inference rate) depends on the draw
@@ -232,7 +234,7 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=No
     fps = iters / (time.perf_counter() - t)
     classes = len(torch.unique(pred.detections.class_ids))
     if old is not None:
-        compared = compare_inference(name, model, one, K_net[None], device, old, max(iters, 3))
+        compared = compare_inference(name, model, one, K_net[None], device, old, max(repeats, 3))
     params = sum(p.numel() for p in model.parameters())
     print(f"{name} configuration ({net.input_width}x{net.input_height}, width x{net.width_multiplier}, "
           f"fc {net.fc_width}, {params / 1e6:.1f} M parameters): training {train_its:.3f} it/s (batch 2), "
@@ -336,7 +338,7 @@ def bench_trained(checkpoint: Path, data: Path, n_frames: int, repeats: int, old
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5, help="Hough voting repetitions")
+    ap.add_argument("--repeats", type=int, default=5, help="Hough voting repetitions, and turns of the --baseline comparisons")
     ap.add_argument("--iters", type=int, default=3, help="timed training steps / inference frames per configuration")
     ap.add_argument("--skip-paper", action="store_true", help="leave out the paper configuration")
     ap.add_argument("--device", default="cpu")
@@ -366,9 +368,9 @@ def main() -> None:
     bench_hough(args.repeats, old, args.skip_grid)
     if args.hough_only:
         return
-    cpu = bench_network("cpu", NetworkConfig.cpu(), args.iters, args.device, old)
+    cpu = bench_network("cpu", NetworkConfig.cpu(), args.iters, args.device, old, args.repeats)
     if not args.skip_paper:
-        paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device, old)
+        paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device, old, args.repeats)
         print(f"ratio cpu / paper configuration: training {cpu[0] / paper[0]:.1f}x, inference {cpu[1] / paper[1]:.1f}x")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
