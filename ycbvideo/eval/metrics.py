@@ -109,10 +109,11 @@ def add_and_adds(
     """ADD and ADD-S (m) of each pose pair, from one transform of the points.
 
     ADD-S is ``mean_i min_j |T_gt x_i - T_est x_j|`` (closest point). Both are computed on
-    ``q_i = T_est^-1 T_gt x_i`` (the ground-truth-posed points in the estimate's model frame): ADD's
-    per-point distance is ``|q_i - x_i|`` and ADD-S's is the distance from ``q_i`` to the nearest model
-    point, found exactly for every pose at once (ycbvideo.geometry.nearest: scipy's cKDTree distances, bit
-    for bit, from a grid of candidate lists where numba is installed).
+    ``q_i = T_est^-1 T_gt x_i`` (the ground-truth-posed points in the estimate's model frame, as
+    ycbvideo.geometry.nearest.moved_points computes them): ADD's per-point distance is ``|q_i - x_i|`` and
+    ADD-S's is the distance from ``q_i`` to the nearest model point, found exactly (scipy's cKDTree
+    distances, bit for bit) by one NearestIndex over the points for every pose, in one compiled pass where
+    numba is installed.
 
     Args:
         T_est, T_gt: 4x4 or N x 4 x 4 poses ``T_cam_from_obj`` (metres); a non-finite T_est is a miss.
