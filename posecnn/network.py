@@ -190,8 +190,20 @@ class DenseBranch(nn.Module):
         self.score = nn.Conv2d(channels, out_channels, 1)
 
     def forward(self, f8: torch.Tensor, f16: torch.Tensor) -> torch.Tensor:
-        x = torch.relu(self.embed8(f8)) + self.up2(torch.relu(self.embed16(f16)))
-        return self.score(self.up8(x))
+        x = torch.relu(pointwise(self.embed8, f8)) + self.up2(torch.relu(pointwise(self.embed16, f16)))
+        return pointwise(self.score, self.up8(x))
+
+
+def pointwise(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """``conv(x)`` for a 1x1 convolution (stride 1, no padding, one group). Inference on the CPU with
+    channels-last float32 features (run_network's) goes to oneDNN's convolution directly: torch sends a
+    1x1 kernel to its im2col path, which took 13.7 ms for the centre branch's 32 -> 66 channels at
+    320 x 240 where oneDNN took 7.3 (one thread); the outputs are the same within float32 rounding."""
+    if (x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled() and x.ndim == 4
+            and torch.backends.mkldnn.is_available() and x.is_contiguous(memory_format=torch.channels_last)
+            and not x.is_contiguous()):
+        return torch.ops.aten.mkldnn_convolution(x, conv.weight, conv.bias, [0, 0], [1, 1], [1, 1], 1)
+    return conv(x)
 
 
 class RotationHead(nn.Module):

@@ -13,6 +13,7 @@ from posecnn.network import (
     PoseCNN,
     _upsample,
     count_parameters,
+    pointwise,
     load_vgg16_weights,
     normalize_image,
 )
@@ -99,6 +100,28 @@ def test_upsampling_is_pixel_aligned_bilinear(depthwise):
     up2 = _upsample(3, 2, depthwise)(ramp)[0, :, 6]
     u = torch.arange(2, 10, dtype=torch.float32)
     assert torch.allclose(up2[:, 2:10], ((u - 0.5) / 2).expand(3, -1), atol=1e-5)
+
+
+def test_channels_last_inference_gives_the_dense_outputs():
+    """run_network's layout (channels-last images, no gradient; the 1x1 convolutions through oneDNN):
+    the dense outputs of the plain forward within float32 rounding, the labels the same, and so a 1x1
+    convolution's; with gradients the plain convolution (and its gradient)."""
+    torch.manual_seed(3)
+    model = PoseCNN(tiny_config(num_classes=6)).eval()
+    images = torch.randn(2, 3, 48, 64)
+    with torch.no_grad():
+        plain = model.dense(images)
+        fast = model.dense(images.contiguous(memory_format=torch.channels_last))
+    for a, b in zip(plain, fast):
+        assert a.shape == b.shape and torch.allclose(a, b, rtol=1e-4, atol=1e-5)
+    assert torch.equal(plain[0].argmax(1), fast[0].argmax(1))
+    conv = torch.nn.Conv2d(8, 5, 1)
+    x = torch.randn(2, 8, 12, 16).contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        assert torch.allclose(pointwise(conv, x), conv(x), rtol=1e-5, atol=1e-6)
+    x.requires_grad_(True)
+    pointwise(conv, x).sum().backward()
+    assert x.grad is not None and conv.weight.grad is not None
 
 
 def test_normalize_image():
