@@ -138,10 +138,13 @@ class NearestIndex:
 
 def moved_points(A: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(n, N, 3) ``A_k p_i + b_k`` for n x 3 x 3 ``A``, n x 3 ``b`` and N x 3 ``points``, each coordinate
-    ``(a0 p0 + a1 p1) + a2 p2 + b`` (the arithmetic of NearestIndex.moved_distances, without FMA)."""
-    p = points[None, :, None, :]
-    a = A[:, None, :, :]
-    return (a[..., 0] * p[..., 0] + a[..., 1] * p[..., 1]) + a[..., 2] * p[..., 2] + b[:, None, :]
+    ``(a0 p0 + a1 p1) + a2 p2 + b`` (the arithmetic of NearestIndex.moved_distances, without FMA); one
+    coordinate at a time, so the temporaries are n x N."""
+    p0, p1, p2 = (points[None, :, d] for d in range(3))
+    out = np.empty((A.shape[0], points.shape[0], 3))
+    for r in range(3):
+        out[..., r] = (A[:, r, 0, None] * p0 + A[:, r, 1, None] * p1) + A[:, r, 2, None] * p2 + b[:, r, None]
+    return out
 
 
 def _finite_rows(name: str, a: np.ndarray, at_least_one: bool = False) -> np.ndarray:
