@@ -74,6 +74,13 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
             dist.destroy_process_group()
 
 
+def conv_layout(device: str) -> torch.memory_format:
+    """The memory format the training step's network weights and images take: channels-last on a CPU
+    (oneDNN's convolutions and their backward run faster on it: the demo's step about 20 % shorter on the
+    2-core machine; the same losses to float rounding), torch's default elsewhere (not measured there)."""
+    return torch.channels_last if torch.device(device).type == "cpu" else torch.contiguous_format
+
+
 def _training_parts(start: Start, data: RunData, ddp: Distributed, device: str) -> tuple[TrainingParts, torch.nn.Module]:
     """(the network, optimiser and schedule, restored from the checkpoint where resuming, with every
     rank's random state; what the steps run: the network, or its DistributedDataParallel wrapper)."""
@@ -81,7 +88,7 @@ def _training_parts(start: Start, data: RunData, ddp: Distributed, device: str) 
     model = PoseCNN(data.net)
     if cfg.vgg_weights and start.state is None:
         load_vgg16_weights(model, cfg.vgg_weights, fc=data.net.fc_width == 4096)
-    model.to(device)
+    model.to(device, memory_format=conv_layout(device))
     opt = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, cfg))
     if start.state is not None:
@@ -148,7 +155,8 @@ def _train_step(run: _Run, batch: dict, step: int) -> _Stepped:
         counts = rank_counts(batch, targets, ddp, device)
         first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
     b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
-    outputs = run.stepped(batch["image"].to(device), b.to(device), boxes.to(device), cls.to(device))
+    images = batch["image"].to(device).contiguous(memory_format=conv_layout(device))
+    outputs = run.stepped(images, b.to(device), boxes.to(device), cls.to(device))
     losses = posecnn_losses(outputs, targets, cls.to(device), quats.to(device), points.to(device), cfg.loss,
                             run.data.symmetric)
     rois = len(cls)
