@@ -323,12 +323,32 @@ def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray |
         raise BadInputError(f"{path} (colour)", f"expected H x W x 3 uint8, got {rgb.dtype} {rgb.shape}")
     import cv2
 
+    from ycbvideo.formats import png_writer
+
+    fast = png_writer.available()  # numba's Paeth + literal-only deflate: the same pixels, 2x faster than cv2's
     if background_mask is None:
-        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+        img = np.ascontiguousarray(rgb) if fast else cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
     else:
-        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGRA)  # alpha 255
-        np.copyto(bgr[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
-    _write_png(Path(path), bgr, colour=True)
+        img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2RGBA if fast else cv2.COLOR_RGB2BGRA)  # alpha 255
+        np.copyto(img[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
+    if fast:
+        _write_bytes(Path(path), png_writer.encode_png(img))
+    else:
+        _write_png(Path(path), img, colour=True)
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically; a full disk is the ResourceError of disk_full_error (exit 5)
+    naming ``path``, with nothing left under either name."""
+    import errno
+
+    try:
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(data)
+    except OSError as e:
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise disk_full_error(path, len(data)) from e
+        raise
 
 
 def depth_to_png_values(depth_m: np.ndarray, factor_depth: float, where: str = "depth") -> np.ndarray:

@@ -1,0 +1,135 @@
+"""ycbvideo.formats.png_writer: the numba PNG writer of write_color (Paeth + literal-only deflate) gives
+files that cv2 (libpng) and PIL decode to the same pixels, with valid chunks; without numba write_color keeps
+OpenCV's writer; a full disk is exit 5 naming the file, with nothing left behind."""
+
+from __future__ import annotations
+
+import errno
+import io
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ycbvideo.errors import ResourceError
+from ycbvideo.formats import native, png_writer
+
+needs_numba = pytest.mark.skipif(not png_writer.available(), reason="numba (the `fast` extra) is not installed")
+
+
+def frame_like(h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(H x W x 3 uint8 RGB, H x W bool background mask) like a synthetic frame: a smooth gradient with
+    sensor noise, a flat block, a saturated block, pure noise in one corner; the background a disc's outside."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w]
+    base = np.stack([x * 200 / max(w, 1), y * 180 / max(h, 1), (x + y) % 256], axis=-1)
+    rgb = np.clip(base + rng.normal(0, 3, (h, w, 3)), 0, 255).astype(np.uint8)
+    rgb[h // 4: h // 2, w // 4: w // 2] = (90, 140, 30)
+    rgb[h // 2:, w // 2:] = 255
+    rgb[: h // 5, : w // 5] = rng.integers(0, 256, (h // 5, w // 5, 3), dtype=np.uint8)
+    mask = (y - h / 2) ** 2 + (x - w / 2) ** 2 > (min(h, w) / 3) ** 2
+    return rgb, mask
+
+
+def decode_pil(data: bytes) -> np.ndarray:
+    """The pixels PIL decodes from PNG ``data`` (H x W x C, PNG order)."""
+    image = pytest.importorskip("PIL.Image")
+    with image.open(io.BytesIO(data)) as im:
+        return np.asarray(im)
+
+
+@needs_numba
+@pytest.mark.parametrize("h, w", [(1, 1), (3, 5), (5, 3), (479, 641)])
+@pytest.mark.parametrize("alpha", [False, True])
+def test_write_color_round_trips_through_libpng_and_pil(tmp_path, h, w, alpha):
+    rgb, mask = frame_like(h, w, seed=h * w)
+    path = tmp_path / "000000-color.png"
+    native.write_color(path, rgb, mask if alpha else None)
+    data = path.read_bytes()
+    assert data.startswith(png_writer.PNG_SIGNATURE) and native.png_problem(data, inflate=True) is None
+    back = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert back.shape == (h, w, 4 if alpha else 3)
+    np.testing.assert_array_equal(back[:, :, 2::-1], rgb)
+    read_rgb, read_mask = native.read_color(path)
+    np.testing.assert_array_equal(read_rgb, rgb)
+    if alpha:
+        np.testing.assert_array_equal(back[:, :, 3], np.where(mask, 0, 255))
+        np.testing.assert_array_equal(read_mask, mask)
+    else:
+        assert read_mask is None
+    expected = np.dstack([rgb, np.where(mask, 0, 255).astype(np.uint8)]) if alpha else rgb
+    np.testing.assert_array_equal(decode_pil(data), expected)
+
+
+@needs_numba
+def test_the_stream_is_paeth_rows_in_literal_blocks_no_larger_than_libpngs():
+    rgb, mask = frame_like(96, 128, seed=3)
+    rgba = np.dstack([rgb, np.where(mask, 0, 255).astype(np.uint8)])
+    data = png_writer.encode_png(rgba)
+    assert data[12:16] == b"IHDR" and data[16:29] == bytes.fromhex("00000080 00000060 08 06 000000".replace(" ", ""))
+    idat_len = int.from_bytes(data[33:37], "big")
+    assert data[37:41] == b"IDAT" and data.endswith(b"\x00\x00\x00\x00IEND\xaeB`\x82")
+    raw = np.frombuffer(zlib.decompress(data[41:41 + idat_len]), np.uint8).reshape(96, 1 + 128 * 4)
+    assert (raw[:, 0] == 4).all()  # every row Paeth-filtered
+    # more rows than one block: several blocks, each final bit 0 but the last (zlib inflated it all above)
+    assert 96 > png_writer.ROWS_PER_BLOCK
+    ok, libpng = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA), [
+        cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+        cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_PAETH])
+    assert ok and len(data) <= 1.05 * len(libpng)
+
+
+@needs_numba
+def test_huffman_codes_against_rfc1951():
+    k = png_writer._kernels()
+    lengths = np.array([3, 3, 3, 3, 3, 2, 4, 4])  # RFC 1951 3.2.2's example: A-H
+    expected = ["010", "011", "100", "101", "110", "00", "1110", "1111"]
+    codes = k.canonical_codes(lengths)
+    assert [format(int(c), f"0{n}b")[::-1] for c, n in zip(codes, lengths)] == expected
+    np.testing.assert_array_equal(k.huffman_lengths(np.array([1, 1, 2, 4, 0]), 15), [3, 3, 2, 1, 0])
+    np.testing.assert_array_equal(k.huffman_lengths(np.array([0, 0, 7, 0]), 15), [1, 0, 1, 0])  # a lone symbol
+    fib = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55, 89, 144, 233, 377, 610, 987, 1597, 2584, 4181])
+    unlimited = k.huffman_lengths(fib, 64)
+    limited = k.huffman_lengths(fib, 7)
+    assert unlimited.max() == 18 and limited.max() <= 7
+    assert (2.0 ** -limited.astype(float)).sum() == 1.0  # complete, as inflaters expect
+
+
+def test_without_numba_write_color_keeps_opencvs_writer(tmp_path, monkeypatch):
+    rgb, mask = frame_like(7, 9, seed=1)
+    monkeypatch.setattr(png_writer, "_kernels", lambda: None)
+    assert not png_writer.available()
+    with pytest.raises(ValueError, match="numba"):
+        png_writer.encode_png(np.dstack([rgb, rgb[..., :1]]))
+    for m in (None, mask):
+        native.write_color(tmp_path / "c.png", rgb, m)
+        back, back_mask = native.read_color(tmp_path / "c.png")
+        np.testing.assert_array_equal(back, rgb)
+        assert (back_mask is None) if m is None else np.array_equal(back_mask, m)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_full_disk_is_exit_5_naming_the_file_and_leaves_nothing(tmp_path, monkeypatch, fast):
+    if fast and not png_writer.available():
+        pytest.skip("numba (the `fast` extra) is not installed")
+    if not fast:
+        monkeypatch.setattr(png_writer, "_kernels", lambda: None)
+        monkeypatch.setattr(native, "free_bytes", lambda p: 1000)  # OpenCV only says False: the free space decides
+    path = tmp_path / "000000-color.png"
+    path.write_bytes(b"the frame before")  # a rerun over an old file must not truncate it
+
+    def full(self, data):
+        with open(self, "wb") as f:
+            f.write(data[: len(data) // 2])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    monkeypatch.setattr(cv2, "imwrite", lambda *a: False)
+    rgb, mask = frame_like(20, 30, seed=2)
+    with pytest.raises(ResourceError, match="000000-color.png: no space left") as e:
+        native.write_color(path, rgb, mask)
+    assert e.value.exit_code == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000000-color.png"]
+    assert path.read_bytes() == b"the frame before"

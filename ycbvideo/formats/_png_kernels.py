@@ -1,0 +1,238 @@
+"""numba kernels of ycbvideo.formats.png_writer (imported only where numba is installed).
+
+Compiled on first use with ``cache=True`` (the machine code is kept in __pycache__ beside this file, or in
+numba's user cache where that folder is read-only):
+
+- :func:`paeth_rows`: the PNG Paeth filter (PNG specification, section 9.4) of every scanline;
+- :func:`deflate_literals`: deflate blocks (RFC 1951) of literals only, each with its own dynamic Huffman
+  code: the code lengths (a Huffman tree, limited to 15 bits), the canonical codes (section 3.2.2), the
+  block header (section 3.2.7; code lengths without run-length codes) and the bit packing (section 3.1.1:
+  bits fill each byte from its least significant end, a Huffman code goes most significant bit first).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+MAX_LITERAL_BITS = 15  # deflate's longest literal/length code
+MAX_CODE_LENGTH_BITS = 7  # deflate's longest code of the code-length alphabet
+#: the order in which a dynamic block's header gives the code-length alphabet's code lengths (RFC 1951 3.2.7)
+CODE_LENGTH_ORDER = np.array([16, 17, 18, 0, 8, 7, 9, 6, 10, 5, 11, 4, 12, 3, 13, 2, 14, 1, 15], np.int64)
+END_OF_BLOCK = 256
+
+
+@nb.njit(cache=True)
+def paeth_rows(img, bpp):
+    """The Paeth-filtered scanlines of ``img`` (H x N uint8, N = width x ``bpp`` bytes per row): H x (N + 1)
+    uint8, each row the filter type byte 4 then the filtered bytes, as a PNG's IDAT data holds them before
+    deflate. The predictor of a byte from its left a, upper b and upper-left c neighbours (0 outside the
+    image) is the one of a, b, c nearest to a + b - c, ties to a, then b."""
+    h, n = img.shape
+    out = np.empty((h, n + 1), np.uint8)
+    for y in range(h):
+        out[y, 0] = 4
+        for x in range(min(bpp, n)):  # a = c = 0: the predictor is b
+            out[y, x + 1] = (np.int32(img[y, x]) - (np.int32(img[y - 1, x]) if y > 0 else 0)) & 255
+        if y == 0:  # b = c = 0: the predictor is a
+            for x in range(bpp, n):
+                out[0, x + 1] = (np.int32(img[0, x]) - np.int32(img[0, x - bpp])) & 255
+            continue
+        for x in range(bpp, n):
+            a = np.int32(img[y, x - bpp])
+            b = np.int32(img[y - 1, x])
+            c = np.int32(img[y - 1, x - bpp])
+            pa = abs(b - c)  # |p - a| with p = a + b - c
+            pb = abs(a - c)
+            pc = abs(a + b - 2 * c)
+            pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            out[y, x + 1] = np.uint8((np.int32(img[y, x]) - pred) & 255)
+    return out
+
+
+@nb.njit(cache=True)
+def block_counts(data, block_starts):
+    """Byte counts of each block data[block_starts[b] : block_starts[b + 1]] (uint8): B x 257 int64, the last
+    column (the end-of-block symbol) 1. Four interleaved tables, so that runs of one byte do not wait on
+    each other's increments."""
+    nb_ = block_starts.shape[0] - 1
+    counts = np.zeros((nb_, END_OF_BLOCK + 1), np.int64)
+    for b in range(nb_):
+        part = np.zeros((4, 256), np.int64)
+        s, e = block_starts[b], block_starts[b + 1]
+        i = s
+        while i + 4 <= e:
+            part[0, data[i]] += 1
+            part[1, data[i + 1]] += 1
+            part[2, data[i + 2]] += 1
+            part[3, data[i + 3]] += 1
+            i += 4
+        while i < e:
+            part[0, data[i]] += 1
+            i += 1
+        for v in range(256):
+            counts[b, v] = part[0, v] + part[1, v] + part[2, v] + part[3, v]
+        counts[b, END_OF_BLOCK] = 1
+    return counts
+
+
+@nb.njit(cache=True)
+def _tree_depths(freq):
+    """Leaf depths of a Huffman tree over the symbols with ``freq`` > 0, 0 for the others (int64 (n,)); a
+    lone symbol gets the lowest other symbol as a partner, so that the code is complete (two symbols of one
+    bit). Leaves sorted by count and the inner nodes, made in order of weight, form two sorted queues."""
+    n = freq.shape[0]
+    used = np.flatnonzero(freq > 0)
+    if used.shape[0] == 0:
+        used = np.array([0, 1], np.int64)
+    elif used.shape[0] == 1:
+        used = np.sort(np.array([used[0], 1 if used[0] == 0 else 0], np.int64))
+    m = used.shape[0]
+    order = used[np.argsort(freq[used], kind="mergesort")]
+    weight = np.empty(2 * m - 1, np.int64)
+    for i in range(m):
+        weight[i] = max(freq[order[i]], 1)
+    parent = np.empty(2 * m - 1, np.int64)
+    leaf, inner = 0, m
+    for node in range(m, 2 * m - 1):
+        w = 0
+        for _ in range(2):  # the two lightest of the queues' heads
+            if leaf < m and (inner >= node or weight[leaf] <= weight[inner]):
+                parent[leaf] = node
+                w += weight[leaf]
+                leaf += 1
+            else:
+                parent[inner] = node
+                w += weight[inner]
+                inner += 1
+        weight[node] = w
+    depth = np.zeros(2 * m - 1, np.int64)
+    for node in range(2 * m - 3, -1, -1):  # parents come after their children
+        depth[node] = depth[parent[node]] + 1
+    lengths = np.zeros(n, np.int64)
+    for i in range(m):
+        lengths[order[i]] = depth[i]
+    return lengths
+
+
+@nb.njit(cache=True)
+def huffman_lengths(freq, limit):
+    """Code lengths (bits, int64 (n,), 0 unused) of a Huffman code for the symbol counts ``freq`` (n,), none
+    longer than ``limit``: while the optimal code is longer, the counts are halved (kept >= 1)."""
+    f = freq.copy()
+    while True:
+        lengths = _tree_depths(f)
+        if lengths.max() <= limit:
+            return lengths
+        for i in range(f.shape[0]):
+            if f[i] > 0:
+                f[i] = max(f[i] >> 1, 1)
+
+
+@nb.njit(cache=True)
+def canonical_codes(lengths):
+    """Deflate's canonical Huffman codes (RFC 1951 3.2.2) for the code ``lengths`` (n,), each bit-reversed
+    for the least-significant-bit-first stream: int64 (n,), 0 for unused symbols."""
+    bl_count = np.zeros(MAX_LITERAL_BITS + 2, np.int64)
+    for n in lengths:
+        bl_count[n] += 1
+    bl_count[0] = 0
+    next_code = np.zeros(MAX_LITERAL_BITS + 2, np.int64)
+    code = 0
+    for bits in range(1, MAX_LITERAL_BITS + 1):
+        code = (code + bl_count[bits - 1]) << 1
+        next_code[bits] = code
+    codes = np.zeros(lengths.shape[0], np.int64)
+    for s in range(lengths.shape[0]):
+        n = lengths[s]
+        if n:
+            c, r = next_code[n], 0
+            next_code[n] += 1
+            for _ in range(n):
+                r = (r << 1) | (c & 1)
+                c >>= 1
+            codes[s] = r
+    return codes
+
+
+@nb.njit(cache=True)
+def block_header(literal_lengths, final):
+    """The header of a dynamic-Huffman block whose literal/length code has the 257 ``literal_lengths``
+    (literals and the end of block; no length codes) as fields (values int64 (k,), bits int64 (k,)) in the
+    order they are sent. The distance code is two codes of one bit: no distances are used, and zlib writes
+    the same (some inflaters refuse an empty distance code)."""
+    lengths = np.empty(literal_lengths.shape[0] + 2, np.int64)
+    lengths[:-2] = literal_lengths
+    lengths[-2:] = 1
+    cl_counts = np.zeros(CODE_LENGTH_ORDER.shape[0], np.int64)
+    for n in lengths:
+        cl_counts[n] += 1
+    cl_lengths = huffman_lengths(cl_counts, MAX_CODE_LENGTH_BITS)
+    cl_codes = canonical_codes(cl_lengths)
+    hclen = 4
+    for i in range(CODE_LENGTH_ORDER.shape[0]):
+        if cl_lengths[CODE_LENGTH_ORDER[i]]:
+            hclen = max(hclen, i + 1)
+    k = 5 + hclen + lengths.shape[0]
+    values = np.empty(k, np.int64)
+    bits = np.empty(k, np.int64)
+    values[:5] = (1 if final else 0, 2, literal_lengths.shape[0] - 257, 2 - 1, hclen - 4)
+    bits[:5] = (1, 2, 5, 5, 4)  # BFINAL, BTYPE (2: dynamic), HLIT, HDIST, HCLEN
+    for i in range(hclen):
+        values[5 + i] = cl_lengths[CODE_LENGTH_ORDER[i]]
+        bits[5 + i] = 3
+    for i in range(lengths.shape[0]):
+        values[5 + hclen + i] = cl_codes[lengths[i]]
+        bits[5 + hclen + i] = cl_lengths[lengths[i]]
+    return values, bits
+
+
+@nb.njit(cache=True, inline="always")
+def _put_bits(out, pos, acc, nbits, value, bits):
+    """Append the low ``bits`` bits of ``value`` to the bit buffer ``acc`` (uint64 holding ``nbits`` bits;
+    nbits + bits <= 64) and move its whole bytes to out[pos:]; returns the new (pos, acc, nbits < 8)."""
+    acc |= np.uint64(value) << np.uint64(nbits)
+    nbits += bits
+    while nbits >= 8:
+        out[pos] = acc & np.uint64(255)
+        pos += 1
+        acc >>= np.uint64(8)
+        nbits -= 8
+    return pos, acc, nbits
+
+
+@nb.njit(cache=True)
+def deflate_literals(data, block_starts, out):
+    """Deflate ``data`` (uint8) into ``out`` (uint8, at least 2 x data.size + 256 x blocks bytes:
+    a literal takes at most 15 bits, a block's header at most 1,870) as one
+    dynamic-Huffman block of literals for each data[block_starts[b] : block_starts[b + 1]], the last one
+    final; the last byte padded with zero bits. Returns the bytes written."""
+    counts = block_counts(data, block_starts)
+    nb_ = block_starts.shape[0] - 1
+    acc = np.uint64(0)
+    nbits = 0
+    pos = 0
+    for b in range(nb_):
+        lengths = huffman_lengths(counts[b], MAX_LITERAL_BITS)
+        codes = canonical_codes(lengths)
+        values, bits = block_header(lengths, b == nb_ - 1)
+        for k in range(values.shape[0]):
+            pos, acc, nbits = _put_bits(out, pos, acc, nbits, values[k], bits[k])
+        code32 = codes.astype(np.uint64)
+        for i in range(block_starts[b], block_starts[b + 1]):
+            v = data[i]
+            acc |= code32[v] << np.uint64(nbits)
+            nbits += lengths[v]
+            if nbits >= 32:  # at most 31 + 15 bits are held
+                out[pos] = acc & np.uint64(255)
+                out[pos + 1] = (acc >> np.uint64(8)) & np.uint64(255)
+                out[pos + 2] = (acc >> np.uint64(16)) & np.uint64(255)
+                out[pos + 3] = (acc >> np.uint64(24)) & np.uint64(255)
+                pos += 4
+                acc >>= np.uint64(32)
+                nbits -= 32
+        pos, acc, nbits = _put_bits(out, pos, acc, nbits, codes[END_OF_BLOCK], lengths[END_OF_BLOCK])
+    if nbits > 0:
+        out[pos] = acc & np.uint64(255)
+        pos += 1
+    return pos
