@@ -31,22 +31,25 @@ def paeth_rows(img, bpp):
     h, n = img.shape
     out = np.empty((h, n + 1), np.uint8)
     for y in range(h):
-        out[y, 0] = 4
-        for x in range(min(bpp, n)):  # a = c = 0: the predictor is b
-            out[y, x + 1] = (np.int32(img[y, x]) - (np.int32(img[y - 1, x]) if y > 0 else 0)) & 255
+        row, cur = out[y], img[y]
+        row[0] = 4
         if y == 0:  # b = c = 0: the predictor is a
+            for x in range(min(bpp, n)):
+                row[x + 1] = cur[x]
             for x in range(bpp, n):
-                out[0, x + 1] = (np.int32(img[0, x]) - np.int32(img[0, x - bpp])) & 255
+                row[x + 1] = cur[x] - cur[x - bpp]
             continue
+        up = img[y - 1]
+        for x in range(min(bpp, n)):  # a = c = 0: the predictor is b
+            row[x + 1] = cur[x] - up[x]
         for x in range(bpp, n):
-            a = np.int32(img[y, x - bpp])
-            b = np.int32(img[y - 1, x])
-            c = np.int32(img[y - 1, x - bpp])
+            a, b, c = np.int16(cur[x - bpp]), np.int16(up[x]), np.int16(up[x - bpp])
             pa = abs(b - c)  # |p - a| with p = a + b - c
             pb = abs(a - c)
-            pc = abs(a + b - 2 * c)
-            pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-            out[y, x + 1] = np.uint8((np.int32(img[y, x]) - pred) & 255)
+            pc = abs(a + b - c - c)
+            pred = b if pb <= pc else c
+            pred = a if (pa <= pb) & (pa <= pc) else pred
+            row[x + 1] = np.uint8(cur[x] - pred)  # modulo 256
     return out
 
 
@@ -202,6 +205,37 @@ def _put_bits(out, pos, acc, nbits, value, bits):
 
 
 @nb.njit(cache=True)
+def _put_literals(data, codes, lengths, out, pos, acc, nbits):
+    """Append each byte v of ``data`` as codes[v] of lengths[v] bits (bit-reversed codes, at most 15 bits)
+    to the bit buffer ``acc`` (uint64 holding ``nbits`` < 8 bits), moving 4 whole bytes to out[pos:] whenever
+    32 bits are held; returns the new (pos, acc, nbits < 32). One table of code | length << 32 per byte
+    value, two bytes per test: 31 + 2 x 15 bits fit the buffer."""
+    table = np.empty(256, np.uint64)
+    for v in range(256):
+        table[v] = np.uint64(codes[v]) | (np.uint64(lengths[v]) << np.uint64(32))
+    low, n32, n = np.uint64(0xFFFFFFFF), np.uint64(32), np.uint64(nbits)
+    i = 0
+    while i < data.shape[0]:
+        e = table[data[i]]
+        acc |= (e & low) << n
+        n += e >> n32
+        if i + 1 < data.shape[0]:
+            e = table[data[i + 1]]
+            acc |= (e & low) << n
+            n += e >> n32
+        i += 2
+        if n >= n32:
+            out[pos] = acc & np.uint64(255)
+            out[pos + 1] = (acc >> np.uint64(8)) & np.uint64(255)
+            out[pos + 2] = (acc >> np.uint64(16)) & np.uint64(255)
+            out[pos + 3] = (acc >> np.uint64(24)) & np.uint64(255)
+            pos += 4
+            acc >>= n32
+            n -= n32
+    return pos, acc, np.int64(n)
+
+
+@nb.njit(cache=True)
 def deflate_literals(data, block_starts, out):
     """Deflate ``data`` (uint8) into ``out`` (uint8, at least 2 x data.size + 256 x blocks bytes:
     a literal takes at most 15 bits, a block's header at most 1,870) as one
@@ -218,19 +252,7 @@ def deflate_literals(data, block_starts, out):
         values, bits = block_header(lengths, b == nb_ - 1)
         for k in range(values.shape[0]):
             pos, acc, nbits = _put_bits(out, pos, acc, nbits, values[k], bits[k])
-        code32 = codes.astype(np.uint64)
-        for i in range(block_starts[b], block_starts[b + 1]):
-            v = data[i]
-            acc |= code32[v] << np.uint64(nbits)
-            nbits += lengths[v]
-            if nbits >= 32:  # at most 31 + 15 bits are held
-                out[pos] = acc & np.uint64(255)
-                out[pos + 1] = (acc >> np.uint64(8)) & np.uint64(255)
-                out[pos + 2] = (acc >> np.uint64(16)) & np.uint64(255)
-                out[pos + 3] = (acc >> np.uint64(24)) & np.uint64(255)
-                pos += 4
-                acc >>= np.uint64(32)
-                nbits -= 32
+        pos, acc, nbits = _put_literals(data[block_starts[b]:block_starts[b + 1]], codes, lengths, out, pos, acc, nbits)
         pos, acc, nbits = _put_bits(out, pos, acc, nbits, codes[END_OF_BLOCK], lengths[END_OF_BLOCK])
     if nbits > 0:
         out[pos] = acc & np.uint64(255)

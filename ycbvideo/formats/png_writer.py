@@ -5,8 +5,9 @@ or 6 RGBA, no interlace), one IDAT chunk holding a zlib stream (RFC 1950) and IE
 CRC-32. Every scanline has the Paeth filter (type 4). The deflate stream (RFC 1951) holds dynamic-Huffman
 blocks of literals only, one block per ``ROWS_PER_BLOCK`` scanlines with its own code, as zlib writes with
 its ``Z_HUFFMAN_ONLY`` strategy: the synthetic frames' sensor noise defeats string matching, so matches
-cost time and bits (ISA-L's deflate, which always matches, made these files 12-16 % larger: see
-benchmarks/RESULTS.md, "Colour PNG writer"). The kernels are in ``_png_kernels``.
+cost time and bits (ISA-L's deflate, which always matches, made these files 17-32 % larger; the Sub, Up
+and Average filters 17-33 % larger: see benchmarks/RESULTS.md, "Colour PNG writer"). The kernels are in
+``_png_kernels``.
 
 Where numba is not installed (the ``fast`` extra), :func:`available` is False and the caller keeps its
 OpenCV path (the same pixels).
@@ -21,9 +22,10 @@ from types import ModuleType
 import numpy as np
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-#: scanlines per deflate block: 16 rows of a 640-wide RGBA frame are 41 kB, so each block's code follows
-#: the image's local statistics (files ~1.5 % smaller than with one block per image) for ~140 header bytes
-ROWS_PER_BLOCK = 16
+#: scanlines per deflate block: 32 rows of a 640-wide RGBA frame are 82 kB, and each block's code follows
+#: the image's local statistics: on 8 synth frames 340.3 kB with one block per image, 335.6 with 64 rows,
+#: 335.3 with 32, 335.9 with 16, 337.2 with 8 (more blocks: more headers of ~200 bytes)
+ROWS_PER_BLOCK = 32
 _COLOUR_TYPE = {3: 2, 4: 6}  # channels -> IHDR colour type (RGB, RGBA)
 
 
