@@ -42,9 +42,18 @@ def balanced_class_weights(label: torch.Tensor, num_classes: int) -> torch.Tenso
     return torch.where(present, counts.sum() / (present.sum() * counts.clamp_min(1)), torch.zeros_like(counts))
 
 
+def _channels_last(x: torch.Tensor) -> bool:
+    """Whether (B, C, H, W) ``x`` is laid out channels-last (and not also plain contiguous): its permute to
+    (B, H, W, C) is then contiguous, and a gradient made in that order needs no copy into ``x``'s layout."""
+    return x.dim() == 4 and not x.is_contiguous() and x.is_contiguous(memory_format=torch.channels_last)
+
+
 def semantic_loss(logits: torch.Tensor, label: torch.Tensor, class_weights: torch.Tensor | None = None) -> torch.Tensor:
     """Mean softmax cross-entropy of (B, n, H, W) logits against (B, H, W) int64 class ids (weighted
-    mean with ``class_weights`` (n,))."""
+    mean with ``class_weights`` (n,)). Channels-last logits are taken as (B H W, n) rows in place."""
+    if _channels_last(logits):
+        rows = logits.permute(0, 2, 3, 1).reshape(-1, logits.shape[1])
+        return F.cross_entropy(rows, label.long().reshape(-1), weight=class_weights)
     return F.cross_entropy(logits, label.long(), weight=class_weights)
 
 
@@ -61,7 +70,12 @@ def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor, 
     """
     at = weight.nonzero(as_tuple=True)  # the weighted entries only: a pixel's 3 of the 3n channels
     w = weight[at]
-    per = F.smooth_l1_loss(pred[at], target[at], reduction="none", beta=beta)
+    if _channels_last(pred):  # picked from the (B, H, W, 3n) view: the gradient comes back channels-last
+        b, c, y, x = at
+        picked = pred.permute(0, 2, 3, 1)[b, y, x, c]
+    else:
+        picked = pred[at]
+    per = F.smooth_l1_loss(picked, target[at], reduction="none", beta=beta)
     return (per * w).sum() / w.sum().clamp_min(1.0)
 
 

@@ -180,3 +180,18 @@ def test_center_loss_equals_the_dense_weighted_mean_and_ignores_unweighted_entri
     # a target that is not finite where nothing weighs it (outside every mask) does not reach the loss
     target[weight == 0] = float("nan")
     assert center_loss(pred, target, weight, beta=0.5).item() == pytest.approx(dense.item(), rel=1e-12)
+
+
+def test_channels_last_outputs_give_the_same_losses_and_gradients():
+    # the training step's network runs channels-last on a CPU: its outputs are read in that layout
+    torch.manual_seed(4)
+    pred = torch.randn(2, 9, 5, 6, dtype=torch.float64)
+    target, label = torch.randn(2, 9, 5, 6, dtype=torch.float64), torch.randint(0, 9, (2, 5, 6))
+    weight, classes = (torch.rand(2, 9, 5, 6) > 0.6).double(), torch.rand(9, dtype=torch.float64)
+    got = []
+    for layout in (torch.contiguous_format, torch.channels_last):
+        x = pred.clone(memory_format=layout).requires_grad_()
+        loss = center_loss(x, target, weight) + 0.5 * semantic_loss(x, label, classes)
+        got.append((loss.item(), *torch.autograd.grad(loss, x)))
+    assert got[1][0] == pytest.approx(got[0][0], rel=1e-12)
+    assert torch.allclose(got[1][1], got[0][1], rtol=1e-12, atol=1e-15)
