@@ -3,9 +3,9 @@
 Compiled on first use with ``cache=True`` (the machine code is kept in __pycache__ beside this file, or in
 numba's user cache where that folder is read-only):
 
-- :func:`paeth_rows`: the PNG Paeth filter (PNG specification, section 9.4) of every scanline;
-- :func:`deflate_literals`: deflate blocks (RFC 1951) of literals only, each with its own dynamic Huffman
-  code: the code lengths (a Huffman tree, limited to 15 bits), the canonical codes (section 3.2.2), the
+- :func:`paeth_block`: a block of scanlines of an RGB image (with alpha from a background mask) with the
+  PNG Paeth filter (PNG specification, section 9.4);
+- :func:`deflate_block`: a deflate block (RFC 1951) of literals only with its own dynamic Huffman code: the code lengths (a Huffman tree, limited to 15 bits), the canonical codes (section 3.2.2), the
   block header (section 3.2.7; code lengths without run-length codes) and the bit packing (section 3.1.1:
   bits fill each byte from its least significant end, a Huffman code goes most significant bit first).
 """
@@ -23,25 +23,35 @@ END_OF_BLOCK = 256
 
 
 @nb.njit(cache=True)
-def paeth_rows(img, bpp):
-    """The Paeth-filtered scanlines of ``img`` (H x N uint8, N = width x ``bpp`` bytes per row): H x (N + 1)
-    uint8, each row the filter type byte 4 then the filtered bytes, as a PNG's IDAT data holds them before
-    deflate. The predictor of a byte from its left a, upper b and upper-left c neighbours (0 outside the
-    image) is the one of a, b, c nearest to a + b - c, ties to a, then b."""
-    h, n = img.shape
-    out = np.empty((h, n + 1), np.uint8)
-    for y in range(h):
-        row, cur = out[y], img[y]
-        row[0] = 4
-        if y == 0:  # b = c = 0: the predictor is a
-            for x in range(min(bpp, n)):
-                row[x + 1] = cur[x]
-            for x in range(bpp, n):
-                row[x + 1] = cur[x] - cur[x - bpp]
-            continue
-        up = img[y - 1]
+def paeth_block(rgb, background, y0, raw, filtered):
+    """The Paeth-filtered scanlines y0 .. y0 + R - 1 of an image into ``filtered`` (R x (N + 1) uint8: each
+    row the filter type byte 4, then the row's N filtered bytes, as a PNG's IDAT data holds them before
+    deflate).
+
+    The image is ``rgb`` (H x W x 3 uint8, RGB) with, where ``background`` has rows (H x W uint8, 1 marks
+    the background), alpha 0 on the background and 255 elsewhere (RGBA: N = 4 W; else RGB: N = 3 W).
+    ``raw`` (at least R + 1 rows of N bytes) holds in its row 0 the unfiltered scanline y0 - 1 (zeros
+    above the image) and is left holding scanline y0 + R - 1 there, for the next block. The predictor of a
+    byte from its left a, upper b and upper-left c neighbours (0 outside the image) is the one of a, b, c
+    nearest to a + b - c, ties to a, then b (PNG specification, section 9.4).
+    """
+    r, w = filtered.shape[0], rgb.shape[1]
+    bpp = 4 if background.shape[0] > 0 else 3
+    n = w * bpp
+    for i in range(r):  # the scanlines in PNG's byte order
+        y, row = y0 + i, raw[i + 1]
+        for x in range(w):
+            row[x * bpp] = rgb[y, x, 0]
+            row[x * bpp + 1] = rgb[y, x, 1]
+            row[x * bpp + 2] = rgb[y, x, 2]
+        if bpp == 4:
+            for x in range(w):
+                row[x * 4 + 3] = 0 if background[y, x] else 255
+    for i in range(r):
+        out, cur, up = filtered[i], raw[i + 1], raw[i]
+        out[0] = 4
         for x in range(min(bpp, n)):  # a = c = 0: the predictor is b
-            row[x + 1] = cur[x] - up[x]
+            out[x + 1] = cur[x] - up[x]
         for x in range(bpp, n):
             a, b, c = np.int16(cur[x - bpp]), np.int16(up[x]), np.int16(up[x - bpp])
             pa = abs(b - c)  # |p - a| with p = a + b - c
@@ -49,33 +59,28 @@ def paeth_rows(img, bpp):
             pc = abs(a + b - c - c)
             pred = b if pb <= pc else c
             pred = a if (pa <= pb) & (pa <= pc) else pred
-            row[x + 1] = np.uint8(cur[x] - pred)  # modulo 256
-    return out
+            out[x + 1] = np.uint8(cur[x] - pred)  # modulo 256
+    raw[0, :n] = raw[r, :n]
 
 
 @nb.njit(cache=True)
-def block_counts(data, block_starts):
-    """Byte counts of each block data[block_starts[b] : block_starts[b + 1]] (uint8): B x 257 int64, the last
-    column (the end-of-block symbol) 1. Four interleaved tables, so that runs of one byte do not wait on
-    each other's increments."""
-    nb_ = block_starts.shape[0] - 1
-    counts = np.zeros((nb_, END_OF_BLOCK + 1), np.int64)
-    for b in range(nb_):
-        part = np.zeros((4, 256), np.int64)
-        s, e = block_starts[b], block_starts[b + 1]
-        i = s
-        while i + 4 <= e:
-            part[0, data[i]] += 1
-            part[1, data[i + 1]] += 1
-            part[2, data[i + 2]] += 1
-            part[3, data[i + 3]] += 1
-            i += 4
-        while i < e:
-            part[0, data[i]] += 1
-            i += 1
-        for v in range(256):
-            counts[b, v] = part[0, v] + part[1, v] + part[2, v] + part[3, v]
-        counts[b, END_OF_BLOCK] = 1
+def literal_counts(data):
+    """The count of each byte value in ``data`` (uint8) and 1 for the end-of-block symbol: int64 (257,).
+    Four interleaved tables, so that runs of one byte do not wait on each other's increments."""
+    part = np.zeros((4, 256), np.int64)
+    n = data.shape[0]
+    i = 0
+    while i + 4 <= n:
+        part[0, data[i]] += 1
+        part[1, data[i + 1]] += 1
+        part[2, data[i + 2]] += 1
+        part[3, data[i + 3]] += 1
+        i += 4
+    for j in range(i, n):
+        part[0, data[j]] += 1
+    counts = np.ones(END_OF_BLOCK + 1, np.int64)
+    for v in range(256):
+        counts[v] = part[0, v] + part[1, v] + part[2, v] + part[3, v]
     return counts
 
 
@@ -236,25 +241,21 @@ def _put_literals(data, codes, lengths, out, pos, acc, nbits):
 
 
 @nb.njit(cache=True)
-def deflate_literals(data, block_starts, out):
-    """Deflate ``data`` (uint8) into ``out`` (uint8, at least 2 x data.size + 256 x blocks bytes:
-    a literal takes at most 15 bits, a block's header at most 1,870) as one
-    dynamic-Huffman block of literals for each data[block_starts[b] : block_starts[b + 1]], the last one
-    final; the last byte padded with zero bits. Returns the bytes written."""
-    counts = block_counts(data, block_starts)
-    nb_ = block_starts.shape[0] - 1
-    acc = np.uint64(0)
-    nbits = 0
-    pos = 0
-    for b in range(nb_):
-        lengths = huffman_lengths(counts[b], MAX_LITERAL_BITS)
-        codes = canonical_codes(lengths)
-        values, bits = block_header(lengths, b == nb_ - 1)
-        for k in range(values.shape[0]):
-            pos, acc, nbits = _put_bits(out, pos, acc, nbits, values[k], bits[k])
-        pos, acc, nbits = _put_literals(data[block_starts[b]:block_starts[b + 1]], codes, lengths, out, pos, acc, nbits)
-        pos, acc, nbits = _put_bits(out, pos, acc, nbits, codes[END_OF_BLOCK], lengths[END_OF_BLOCK])
-    if nbits > 0:
+def deflate_block(data, final, out, state):
+    """Append ``data`` (uint8) to the deflate stream in ``out`` (uint8, room for 2 x data.size + 256 more
+    bytes: a literal takes at most 15 bits, a header at most 1,870) as one dynamic-Huffman block of
+    literals; ``final``: the stream's last block, its last byte padded with zero bits. ``state`` (uint64 (3,):
+    bytes written, the bit buffer, its bit count < 8; zeros for a new stream) is updated."""
+    pos, acc, nbits = np.int64(state[0]), state[1], np.int64(state[2])
+    counts = literal_counts(data)
+    lengths = huffman_lengths(counts, MAX_LITERAL_BITS)
+    codes = canonical_codes(lengths)
+    values, bits = block_header(lengths, final)
+    for k in range(values.shape[0]):
+        pos, acc, nbits = _put_bits(out, pos, acc, nbits, values[k], bits[k])
+    pos, acc, nbits = _put_literals(data, codes, lengths, out, pos, acc, nbits)
+    pos, acc, nbits = _put_bits(out, pos, acc, nbits, codes[END_OF_BLOCK], lengths[END_OF_BLOCK])
+    if final and nbits > 0:
         out[pos] = acc & np.uint64(255)
-        pos += 1
-    return pos
+        pos, acc, nbits = pos + 1, np.uint64(0), 0
+    state[0], state[1], state[2] = pos, acc, nbits

@@ -325,29 +325,30 @@ def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray |
 
     from ycbvideo.formats import png_writer
 
-    fast = png_writer.available()  # numba's Paeth + literal-only deflate: the same pixels, 2x faster than cv2's
+    if png_writer.available():  # numba's Paeth + literal-only deflate: the same pixels, about 2.3x less CPU
+        if background_mask is not None and np.shape(background_mask) != rgb.shape[:2]:
+            raise BadInputError(f"{path} (background mask)", f"shape {np.shape(background_mask)}, the image {rgb.shape[:2]}")
+        _write_parts(Path(path), png_writer.png_parts(rgb, background_mask))
+        return
     if background_mask is None:
-        img = np.ascontiguousarray(rgb) if fast else cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
     else:
-        img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2RGBA if fast else cv2.COLOR_RGB2BGRA)  # alpha 255
-        np.copyto(img[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
-    if fast:
-        _write_bytes(Path(path), png_writer.encode_png(img))
-    else:
-        _write_png(Path(path), img, colour=True)
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGRA)  # alpha 255
+        np.copyto(bgr[..., 3], 0, where=np.asarray(background_mask, dtype=bool))
+    _write_png(Path(path), bgr, colour=True)
 
 
-def _write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically; a full disk is the ResourceError of disk_full_error (exit 5)
-    naming ``path``, with nothing left under either name."""
+def _write_parts(path: Path, parts: list) -> None:
+    """Write the bytes-like ``parts`` in order to ``path`` atomically; a full disk is the ResourceError of
+    disk_full_error (exit 5) naming ``path``, with nothing left under either name."""
     import errno
 
     try:
-        with atomic_path(path) as tmp:
-            tmp.write_bytes(data)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            f.writelines(parts)
     except OSError as e:
         if e.errno in (errno.ENOSPC, errno.EDQUOT):
-            raise disk_full_error(path, len(data)) from e
+            raise disk_full_error(path, sum(memoryview(p).nbytes for p in parts)) from e
         raise
 
 

@@ -26,7 +26,6 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: the image's local statistics: on 8 synth frames 340.3 kB with one block per image, 335.6 with 64 rows,
 #: 335.3 with 32, 335.9 with 16, 337.2 with 8 (more blocks: more headers of ~200 bytes)
 ROWS_PER_BLOCK = 32
-_COLOUR_TYPE = {3: 2, 4: 6}  # channels -> IHDR colour type (RGB, RGBA)
 
 
 def _kernels() -> ModuleType | None:
@@ -43,32 +42,59 @@ def available() -> bool:
     return _kernels() is not None
 
 
-def _chunk(kind: bytes, data: bytes) -> bytes:
-    """A PNG chunk: length, type, data, CRC-32 of type and data (big-endian)."""
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(data, zlib.crc32(kind)))
+def _chunk(kind: bytes, parts: list) -> list:
+    """A PNG chunk as pieces to write in order: length, type, the data ``parts`` (bytes-like), CRC-32 of the
+    type and data (big-endian)."""
+    crc = zlib.crc32(kind)
+    for part in parts:
+        crc = zlib.crc32(part, crc)
+    size = sum(memoryview(part).nbytes for part in parts)
+    return [struct.pack(">I", size) + kind, *parts, struct.pack(">I", crc)]
 
 
-def zlib_literals(data: np.ndarray, block_bytes: int, kernels: ModuleType) -> bytes:
-    """The zlib stream (RFC 1950: 32 K window, "fastest" flag, Adler-32) of ``data`` (uint8 (n,)) deflated as
-    literal-only dynamic-Huffman blocks of ``block_bytes`` bytes (the last may be shorter)."""
-    starts = np.append(np.arange(0, data.size, block_bytes, dtype=np.int64), data.size)
-    out = np.empty(2 * data.size + 256 * len(starts), np.uint8)  # deflate_literals' bound
-    n = kernels.deflate_literals(data, starts, out)
-    return b"\x78\x01" + out[:n].tobytes() + struct.pack(">I", zlib.adler32(data))
+def _idat_stream(rgb: np.ndarray, background: np.ndarray, kernels: ModuleType) -> list:
+    """The zlib stream (RFC 1950: 32 K window, "fastest" flag, Adler-32) of the Paeth-filtered scanlines of
+    ``rgb`` (H x W x 3 uint8) with alpha from ``background`` (H x W uint8, or 0 x 0 for RGB), ROWS_PER_BLOCK
+    scanlines to a literal-only deflate block, as pieces (bytes-like). The blocks are filtered into one
+    small buffer in turn: fresh memory costs page faults (about 4 us a page here)."""
+    h, w = rgb.shape[:2]
+    line = w * (4 if background.shape[0] else 3)
+    rows = min(ROWS_PER_BLOCK, h)
+    raw = np.zeros((rows + 1, line), np.uint8)
+    filtered = np.empty((rows, line + 1), np.uint8)
+    out = np.empty(2 * h * (line + 1) + 256 * (h // rows + 1), np.uint8)  # deflate_block's bound
+    state = np.zeros(3, np.uint64)
+    adler = zlib.adler32(b"")
+    for y0 in range(0, h, rows):
+        block = filtered[: min(rows, h - y0)]
+        kernels.paeth_block(rgb, background, y0, raw, block)
+        adler = zlib.adler32(block, adler)
+        kernels.deflate_block(block.reshape(-1), y0 + rows >= h, out, state)
+    return [b"\x78\x01", out[: int(state[0])], struct.pack(">I", adler)]
 
 
-def encode_png(img: np.ndarray) -> bytes:
-    """The PNG file of ``img``: H x W x 3 (RGB) or H x W x 4 (RGBA) uint8, channels in PNG's order (not
-    OpenCV's BGR). ValueError where numba is not installed (see :func:`available`) or ``img`` is not such
-    an array."""
+def png_parts(rgb: np.ndarray, background: np.ndarray | None = None) -> list:
+    """The PNG file of ``rgb`` (H x W x 3 uint8, RGB) as pieces (bytes-like) to write in order: RGB, or
+    with ``background`` (H x W bool) RGBA with alpha 0 there and 255 elsewhere. ValueError where numba is
+    not installed (see :func:`available`) or the arrays are not such."""
     kernels = _kernels()
     if kernels is None:
         raise ValueError("the fast PNG writer needs numba (the `fast` extra)")
-    img = np.asarray(img)
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in _COLOUR_TYPE or 0 in img.shape:
-        raise ValueError(f"expected H x W x 3 or 4 uint8 with H, W > 0, got {img.dtype} {img.shape}")
-    h, w, c = img.shape
-    rows = kernels.paeth_rows(np.ascontiguousarray(img).reshape(h, w * c), c)
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, _COLOUR_TYPE[c], 0, 0, 0)  # 8-bit, deflate, adaptive filters, no interlace
-    idat = zlib_literals(rows.reshape(-1), ROWS_PER_BLOCK * rows.shape[1], kernels)
-    return PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
+    rgb = np.ascontiguousarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or 0 in rgb.shape:
+        raise ValueError(f"expected H x W x 3 uint8 with H, W > 0, got {rgb.dtype} {rgb.shape}")
+    h, w = rgb.shape[:2]
+    if background is None:
+        alpha, colour_type = np.zeros((0, 0), np.uint8), 2  # RGB
+    else:
+        if np.shape(background) != (h, w):
+            raise ValueError(f"the background mask is {np.shape(background)}, the image {h} x {w}")
+        alpha, colour_type = np.ascontiguousarray(background, dtype=bool).view(np.uint8), 6  # RGBA
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, colour_type, 0, 0, 0)  # 8-bit, deflate, adaptive filters, no interlace
+    return [PNG_SIGNATURE, *_chunk(b"IHDR", [ihdr]), *_chunk(b"IDAT", _idat_stream(rgb, alpha, kernels)),
+            *_chunk(b"IEND", [])]
+
+
+def encode_png(rgb: np.ndarray, background: np.ndarray | None = None) -> bytes:
+    """The PNG file of :func:`png_parts` as one bytes object."""
+    return b"".join(png_parts(rgb, background))

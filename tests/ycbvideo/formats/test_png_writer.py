@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ycbvideo.errors import ResourceError
+from ycbvideo.errors import ResourceError, format_bytes
 from ycbvideo.formats import native, png_writer
 
 needs_numba = pytest.mark.skipif(not png_writer.available(), reason="numba (the `fast` extra) is not installed")
@@ -67,7 +67,7 @@ def test_write_color_round_trips_through_libpng_and_pil(tmp_path, h, w, alpha):
 def test_the_stream_is_paeth_rows_in_literal_blocks_no_larger_than_libpngs():
     rgb, mask = frame_like(96, 128, seed=3)
     rgba = np.dstack([rgb, np.where(mask, 0, 255).astype(np.uint8)])
-    data = png_writer.encode_png(rgba)
+    data = png_writer.encode_png(rgb, mask)
     assert data[12:16] == b"IHDR" and data[16:29] == bytes.fromhex("00000080 00000060 08 06 000000".replace(" ", ""))
     idat_len = int.from_bytes(data[33:37], "big")
     assert data[37:41] == b"IDAT" and data.endswith(b"\x00\x00\x00\x00IEND\xaeB`\x82")
@@ -102,7 +102,7 @@ def test_without_numba_write_color_keeps_opencvs_writer(tmp_path, monkeypatch):
     monkeypatch.setattr(png_writer, "_kernels", lambda: None)
     assert not png_writer.available()
     with pytest.raises(ValueError, match="numba"):
-        png_writer.encode_png(np.dstack([rgb, rgb[..., :1]]))
+        png_writer.encode_png(rgb)
     for m in (None, mask):
         native.write_color(tmp_path / "c.png", rgb, m)
         back, back_mask = native.read_color(tmp_path / "c.png")
@@ -120,16 +120,18 @@ def test_a_full_disk_is_exit_5_naming_the_file_and_leaves_nothing(tmp_path, monk
     path = tmp_path / "000000-color.png"
     path.write_bytes(b"the frame before")  # a rerun over an old file must not truncate it
 
-    def full(self, data):
-        with open(self, "wb") as f:
-            f.write(data[: len(data) // 2])
-        raise OSError(errno.ENOSPC, "No space left on device")
+    class FullDisk(io.FileIO):
+        def write(self, data):  # as a write on a full disk: part of the data, then ENOSPC
+            super().write(memoryview(data)[: len(memoryview(data)) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(Path, "write_bytes", full)
+    monkeypatch.setattr(native, "open", FullDisk, raising=False)  # the name write_color's writer opens with
     monkeypatch.setattr(cv2, "imwrite", lambda *a: False)
     rgb, mask = frame_like(20, 30, seed=2)
     with pytest.raises(ResourceError, match="000000-color.png: no space left") as e:
         native.write_color(path, rgb, mask)
     assert e.value.exit_code == 5
+    if fast:  # the file's size is known before writing
+        assert f"about {format_bytes(len(png_writer.encode_png(rgb, mask)))} needed" in str(e.value)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["000000-color.png"]
     assert path.read_bytes() == b"the frame before"
