@@ -33,11 +33,44 @@ def frame_like(h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return rgb, mask
 
 
-def decode_pil(data: bytes) -> np.ndarray:
-    """The pixels PIL decodes from PNG ``data`` (H x W x C, PNG order)."""
-    image = pytest.importorskip("PIL.Image")
-    with image.open(io.BytesIO(data)) as im:
+def decode_pil(data: bytes) -> np.ndarray | None:
+    """The pixels PIL decodes from PNG ``data`` (H x W x C, PNG order); None where PIL is not installed."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return None
+    with Image.open(io.BytesIO(data)) as im:
         return np.asarray(im)
+
+
+def decode_by_hand(data: bytes) -> np.ndarray:
+    """A third decoder, after the PNG specification: the chunks (CRCs checked), IHDR, the inflated IDAT and
+    the Paeth filter undone byte by byte (the only filter the writer uses). H x W x C uint8, PNG order."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    chunks, at = {}, 8
+    while at < len(data):
+        n = int.from_bytes(data[at:at + 4], "big")
+        kind, body = data[at + 4:at + 8], data[at + 8:at + 8 + n]
+        assert int.from_bytes(data[at + 8 + n:at + 12 + n], "big") == zlib.crc32(kind + body)
+        chunks.setdefault(kind, b"")
+        chunks[kind] += body
+        at += 12 + n
+    w, h = int.from_bytes(chunks[b"IHDR"][:4], "big"), int.from_bytes(chunks[b"IHDR"][4:8], "big")
+    assert chunks[b"IHDR"][8:] in (bytes([8, 2, 0, 0, 0]), bytes([8, 6, 0, 0, 0])) and chunks[b"IEND"] == b""
+    c = 3 if chunks[b"IHDR"][9] == 2 else 4
+    raw = zlib.decompress(chunks[b"IDAT"])
+    assert len(raw) == h * (1 + w * c)
+    out = [[0] * (w * c) for _ in range(h + 1)]  # row 0: zeros above the image
+    for y in range(h):
+        line = raw[y * (1 + w * c):(y + 1) * (1 + w * c)]
+        assert line[0] == 4
+        for x in range(w * c):
+            a = out[y + 1][x - c] if x >= c else 0
+            b, cc = out[y][x], (out[y][x - c] if x >= c else 0)
+            p = a + b - cc
+            pred = a if abs(p - a) <= abs(p - b) and abs(p - a) <= abs(p - cc) else b if abs(p - b) <= abs(p - cc) else cc
+            out[y + 1][x] = (line[1 + x] + pred) & 255
+    return np.array(out[1:], np.uint8).reshape(h, w, c)
 
 
 @needs_numba
@@ -60,7 +93,11 @@ def test_write_color_round_trips_through_libpng_and_pil(tmp_path, h, w, alpha):
     else:
         assert read_mask is None
     expected = np.dstack([rgb, np.where(mask, 0, 255).astype(np.uint8)]) if alpha else rgb
-    np.testing.assert_array_equal(decode_pil(data), expected)
+    pil = decode_pil(data)  # a second decoder where installed (cv2 and read_color above are both libpng)
+    if pil is not None:
+        np.testing.assert_array_equal(pil, expected)
+    if h * w < 100:
+        np.testing.assert_array_equal(decode_by_hand(data), expected)
 
 
 @needs_numba
@@ -73,6 +110,7 @@ def test_the_stream_is_paeth_rows_in_literal_blocks_no_larger_than_libpngs():
     assert data[37:41] == b"IDAT" and data.endswith(b"\x00\x00\x00\x00IEND\xaeB`\x82")
     raw = np.frombuffer(zlib.decompress(data[41:41 + idat_len]), np.uint8).reshape(96, 1 + 128 * 4)
     assert (raw[:, 0] == 4).all()  # every row Paeth-filtered
+    np.testing.assert_array_equal(decode_by_hand(data), rgba)
     # more rows than one block: several blocks, each final bit 0 but the last (zlib inflated it all above)
     assert 96 > png_writer.ROWS_PER_BLOCK
     ok, libpng = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA), [
