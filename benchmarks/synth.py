@@ -20,6 +20,8 @@ All at 640 x 480 (YCB-Video's camera), 5-8 procedural proxy objects and up to 5 
    they fill the cores), and RSS every 100 frames (flat = no leak). The CPU
    per frame gives the rate an idle machine with C cores could reach at most: C / CPU-seconds per frame.
 
+With --baseline-root it also names the colour PNG writer each tree used (numba's png_writer or cv2).
+
 Prints each figure and the ratios end to end / old bound (goal >= 2) and end to end frames/s (goal >= 15).
 """
 
@@ -212,6 +214,15 @@ def cpu_split(models_dir: str, cache: str, n: int, vertmap: bool = False) -> dic
     return {k: 1000 * v / n for k, v in cpu.items()}
 
 
+def colour_writer() -> str:
+    """Which writer ``write_color`` uses in this interpreter's tree: numba's png_writer, or OpenCV's."""
+    try:
+        from ycbvideo.formats import png_writer
+    except ImportError:  # a tree from before png_writer
+        return "cv2"
+    return "png_writer (numba)" if png_writer.available() else "cv2"
+
+
 def in_tree(root: str | None, call: str):
     """The JSON result of ``call`` (an expression over this script's functions, e.g. "cpu_split(...)") in a
     fresh interpreter with the checkout ``root`` first on its path (None: this tree), so that a baseline
@@ -303,6 +314,8 @@ def main() -> None:
             n, differ, sizes = same_frames(str(Path(tmp) / "now0"), str(Path(tmp) / "baseline0"))
             print(f"frames compared with the baseline's: {n}, files that differ: {len(differ)} {differ[:5]} (PNGs pixel "
                   "for pixel, box.txt byte for byte, meta.mat field by field)")
+            print(f"colour PNG writer, this tree / baseline: {in_tree(None, 'colour_writer()')} / "
+                  f"{in_tree(args.baseline_root, 'colour_writer()')}")
             print("kB per frame, this tree / baseline: " + ", ".join(
                 f"{s} {a / n / 1000:.1f} / {b / n / 1000:.1f}" for s, (a, b) in sizes.items()))
             if args.cpu_frames:
