@@ -23,21 +23,17 @@ END_OF_BLOCK = 256
 
 
 @nb.njit(cache=True)
-def paeth_block(rgb, background, y0, raw, filtered):
-    """The Paeth-filtered scanlines y0 .. y0 + R - 1 of an image into ``filtered`` (R x (N + 1) uint8: each
-    row the filter type byte 4, then the row's N filtered bytes, as a PNG's IDAT data holds them before
-    deflate).
+def paeth_block(rgb, background, y0, r, raw):
+    """The Paeth-filtered scanlines y0 .. y0 + r - 1 of an image: r x (N + 1) uint8, each row the filter
+    type byte 4, then the row's N filtered bytes, as a PNG's IDAT data holds them before deflate.
 
     The image is ``rgb`` (H x W x 3 uint8, RGB) with, where ``background`` has rows (H x W uint8, 1 marks
     the background), alpha 0 on the background and 255 elsewhere (RGBA: N = 4 W; else RGB: N = 3 W).
-    ``raw`` (at least R + 1 rows of N bytes) holds in its row 0 the unfiltered scanline y0 - 1 (zeros
-    above the image) and is left holding scanline y0 + R - 1 there, for the next block. The predictor of a
-    byte from its left a, upper b and upper-left c neighbours (0 outside the image) is the one of a, b, c
-    nearest to a + b - c, ties to a, then b (PNG specification, section 9.4).
+    ``raw`` (at least r + 1 rows of N bytes) holds in its row 0 the unfiltered scanline y0 - 1 (zeros
+    above the image) and is left holding scanline y0 + r - 1 there, for the next block.
     """
-    r, w = filtered.shape[0], rgb.shape[1]
+    w = rgb.shape[1]
     bpp = 4 if background.shape[0] > 0 else 3
-    n = w * bpp
     for i in range(r):  # the scanlines in PNG's byte order
         y, row = y0 + i, raw[i + 1]
         for x in range(w):
@@ -47,20 +43,34 @@ def paeth_block(rgb, background, y0, raw, filtered):
         if bpp == 4:
             for x in range(w):
                 row[x * 4 + 3] = 0 if background[y, x] else 255
+    filtered = _paeth_rows(raw[: r + 1, : w * 4], 4) if bpp == 4 else _paeth_rows(raw[: r + 1, : w * 3], 3)
+    raw[0] = raw[r]
+    return filtered
+
+
+@nb.njit(cache=True)
+def _paeth_rows(raw, bpp):
+    """Rows 1.. of ``raw`` (R + 1 x N uint8) Paeth-filtered with row 0 as the one above: R x (N + 1) uint8,
+    each row led by the type byte 4. The predictor of a byte from its left a, upper b and upper-left c
+    neighbours (0 outside the image) is the one of a, b, c nearest to a + b - c, ties to a, then b (PNG
+    specification, section 9.4). ``bpp`` is a compile-time constant (``literally``) and the result a fresh
+    array: so the compiler vectorises the loop (1.5 against 3-4 ms a 640 x 480 RGBA frame here)."""
+    nb.literally(bpp)
+    r, n = raw.shape[0] - 1, raw.shape[1]
+    out = np.empty((r, n + 1), np.uint8)
     for i in range(r):
-        out, cur, up = filtered[i], raw[i + 1], raw[i]
-        out[0] = 4
+        out[i, 0] = 4
         for x in range(min(bpp, n)):  # a = c = 0: the predictor is b
-            out[x + 1] = cur[x] - up[x]
+            out[i, x + 1] = raw[i + 1, x] - raw[i, x]
         for x in range(bpp, n):
-            a, b, c = np.int16(cur[x - bpp]), np.int16(up[x]), np.int16(up[x - bpp])
+            a, b, c = np.int16(raw[i + 1, x - bpp]), np.int16(raw[i, x]), np.int16(raw[i, x - bpp])
             pa = abs(b - c)  # |p - a| with p = a + b - c
             pb = abs(a - c)
             pc = abs(a + b - c - c)
             pred = b if pb <= pc else c
             pred = a if (pa <= pb) & (pa <= pc) else pred
-            out[x + 1] = np.uint8(cur[x] - pred)  # modulo 256
-    raw[0, :n] = raw[r, :n]
+            out[i, x + 1] = np.uint8(np.int16(raw[i + 1, x]) - pred)  # modulo 256
+    return out
 
 
 @nb.njit(cache=True)

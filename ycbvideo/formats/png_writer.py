@@ -55,19 +55,17 @@ def _chunk(kind: bytes, parts: list) -> list:
 def _idat_stream(rgb: np.ndarray, background: np.ndarray, kernels: ModuleType) -> list:
     """The zlib stream (RFC 1950: 32 K window, "fastest" flag, Adler-32) of the Paeth-filtered scanlines of
     ``rgb`` (H x W x 3 uint8) with alpha from ``background`` (H x W uint8, or 0 x 0 for RGB), ROWS_PER_BLOCK
-    scanlines to a literal-only deflate block, as pieces (bytes-like). The blocks are filtered into one
-    small buffer in turn: fresh memory costs page faults (about 4 us a page here)."""
+    scanlines to a literal-only deflate block, as pieces (bytes-like). The blocks are filtered in turn
+    through small buffers: fresh memory costs page faults (about 4 us a page here)."""
     h, w = rgb.shape[:2]
     line = w * (4 if background.shape[0] else 3)
     rows = min(ROWS_PER_BLOCK, h)
     raw = np.zeros((rows + 1, line), np.uint8)
-    filtered = np.empty((rows, line + 1), np.uint8)
     out = np.empty(2 * h * (line + 1) + 256 * (h // rows + 1), np.uint8)  # deflate_block's bound
     state = np.zeros(3, np.uint64)
     adler = zlib.adler32(b"")
     for y0 in range(0, h, rows):
-        block = filtered[: min(rows, h - y0)]
-        kernels.paeth_block(rgb, background, y0, raw, block)
+        block = kernels.paeth_block(rgb, background, y0, min(rows, h - y0), raw)
         adler = zlib.adler32(block, adler)
         kernels.deflate_block(block.reshape(-1), y0 + rows >= h, out, state)
     return [b"\x78\x01", out[: int(state[0])], struct.pack(">I", adler)]
