@@ -46,7 +46,8 @@ class TrainConfig:
         vgg_weights: local ImageNet VGG16 weights (torchvision naming), or None.
         seed: of everything random.
         device: torch device.
-        num_workers: DataLoader worker processes.
+        num_workers: DataLoader worker processes; 0: the batches are read in one background thread of the
+            training process, a step ahead of the network (``data.prefetched``).
         data_config, loss, hough: the DataConfig, LossConfig and (validation) HoughConfig.
     """
 
