@@ -76,8 +76,9 @@ def train(cfg: TrainConfig, resume: bool | str | Path = False, stop_after: int |
 
 def conv_layout(device: str) -> torch.memory_format:
     """The memory format the training step's network weights and images take: channels-last on a CPU
-    (oneDNN's convolutions and their backward run faster on it: the demo's step about 20 % shorter on the
-    2-core machine; the same losses to float rounding), torch's default elsewhere (not measured there)."""
+    (oneDNN's convolutions and their backward run faster on it: the demo's step about 5 % shorter, steps
+    interleaved on the loaded 2-core machine; the same losses to float rounding), torch's default
+    elsewhere (not measured there)."""
     return torch.channels_last if torch.device(device).type == "cpu" else torch.contiguous_format
 
 
