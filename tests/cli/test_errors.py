@@ -182,10 +182,14 @@ def test_os_errors_map_to_the_codes():
 
 
 def test_disk_full_while_writing_a_png_is_exit_5(tmp_path, monkeypatch):
+    """OpenCV's writer (depth, labels, and colour without numba) says only False: a disk without room is exit 5.
+    (The numba colour writer's full disk: tests/ycbvideo/formats/test_png_writer.py.)"""
     import cv2
 
     import ycbvideo.formats.native as fmt
+    from ycbvideo.formats import png_writer
 
+    monkeypatch.setattr(png_writer, "available", lambda: False)
     monkeypatch.setattr(cv2, "imwrite", lambda *a, **k: False)
     import ycbvideo.errors as errors
 
