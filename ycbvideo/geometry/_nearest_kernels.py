@@ -34,9 +34,7 @@ def candidates(cells, origin, side, points, pool, pool_start, pool_len):
     the pool's order; limit[i] is its ``U`` squared.
     """
     n = cells.shape[0]
-    # half side grown by a hair: rounding can leave a query 1e-17 outside its reconstructed cell, and a
-    # larger box only adds candidates
-    h = 0.5 * side * (1.0 + 1e-9) + 1e-15
+    h = _grown_half(side)
     limit = np.empty(n)
     count = np.empty(n, np.int64)
     for i in range(n):
@@ -85,7 +83,7 @@ def drop_dominated(cells, origin, side, points, start, length, rows, limit, n_bl
     over the list, the answer, is unchanged. Returns (start, length, rows) as ``candidates`` does.
     """
     n = cells.shape[0]
-    h = 0.5 * side * (1.0 + 1e-9) + 1e-15
+    h = _grown_half(side)
     kept = np.empty(n, np.int64)
     for i in range(n):
         m = np.empty(3)
@@ -134,6 +132,13 @@ def drop_dominated(cells, origin, side, points, start, length, rows, limit, n_bl
     for i in range(n):
         out[new_start[i]:new_start[i] + kept[i]] = rows[start[i]:start[i] + kept[i]]
     return new_start, kept, out
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _grown_half(side):
+    """Half a cell's side grown by a hair: rounding can leave a query 1e-17 outside its reconstructed cell,
+    and a larger box only adds candidates (and keeps fewer out as dominated)."""
+    return 0.5 * side * (1.0 + 1e-9) + 1e-15
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")

@@ -6,12 +6,13 @@ Euclidean distance to the closest of the points: the same float64 values as
 order, then one square root). ``moved_distances(A, b)`` answers ADD and ADD-S's question in one pass: how far
 each point moves under each of n motions, and how far its moved position is from the set.
 
-With numba installed (the ``fast`` extra) the search is compiled (``_nearest_kernels``): a grid of sorted
-candidate lists over the points' box grown by a margin (cubic cells of side ``s``; a cell's candidates are the
-points within ``U`` of it, ``U`` the smallest distance from any point to the cell's farthest corner, so every
-query in the cell has its nearest point among them), and a KD-tree for the queries outside the grid. Both
-are built once per point set, in two levels for the grid (coarse cells of side ``4 s`` from all points, fine
-cells from their coarse cell's list). Without numba, scipy's cKDTree answers, with the same numbers.
+With numba installed (the ``fast`` extra) the search is compiled (``_nearest_kernels``): a grid of candidate
+lists over the points' box grown by a margin (cubic cells of side ``s``; a cell's candidates are the points
+within ``U`` of it, ``U`` the smallest distance from any point to the cell's farthest corner, so every query
+in the cell has its nearest point among them, less the points another candidate beats everywhere in the
+cell), and a KD-tree, built with the index, for the queries outside the grid. The lists are built for the
+cells that queries use, and kept: coarse to fine in three levels (cells of ``4 s``, ``2 s`` and ``s``), each
+from its parent's list. Without numba, scipy's cKDTree answers, with the same numbers.
 """
 
 from __future__ import annotations
