@@ -319,15 +319,15 @@ def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
 def write_color(path: str | Path, rgb: np.ndarray, background_mask: np.ndarray | None = None) -> None:
     """Write H x W x 3 uint8 RGB as PNG; with ``background_mask``, as RGBA with alpha 0 there (data_syn)."""
     rgb = np.asarray(rgb)
-    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise BadInputError(f"{path} (colour)", f"expected H x W x 3 uint8, got {rgb.dtype} {rgb.shape}")
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or 0 in rgb.shape:
+        raise BadInputError(f"{path} (colour)", f"expected H x W x 3 uint8 with H, W > 0, got {rgb.dtype} {rgb.shape}")
+    if background_mask is not None and np.shape(background_mask) != rgb.shape[:2]:
+        raise BadInputError(f"{path} (background mask)", f"shape {np.shape(background_mask)}, the image {rgb.shape[:2]}")
     import cv2
 
     from ycbvideo.formats import png_writer
 
     if png_writer.available():  # numba's Paeth + literal-only deflate: the same pixels, a third of cv2's CPU
-        if background_mask is not None and np.shape(background_mask) != rgb.shape[:2]:
-            raise BadInputError(f"{path} (background mask)", f"shape {np.shape(background_mask)}, the image {rgb.shape[:2]}")
         _write_parts(Path(path), png_writer.png_parts(rgb, background_mask))
         return
     if background_mask is None:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ycbvideo.errors import ResourceError, format_bytes
+from ycbvideo.errors import BadInputError, ResourceError, format_bytes
 from ycbvideo.formats import native, png_writer
 
 needs_numba = pytest.mark.skipif(not png_writer.available(), reason="numba (the `fast` extra) is not installed")
@@ -173,3 +173,19 @@ def test_a_full_disk_is_exit_5_naming_the_file_and_leaves_nothing(tmp_path, monk
         assert f"about {format_bytes(len(png_writer.encode_png(rgb, mask)))} needed" in str(e.value)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["000000-color.png"]
     assert path.read_bytes() == b"the frame before"
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_wrong_mask_or_an_empty_image_is_refused_on_either_writer(tmp_path, monkeypatch, fast):
+    """Both writers check the same things first: a background mask of another shape than the image, and an
+    image without pixels, are BadInputErrors naming the file; nothing is written."""
+    if fast and not png_writer.available():
+        pytest.skip("numba (the `fast` extra) is not installed")
+    if not fast:
+        monkeypatch.setattr(png_writer, "_kernels", lambda: None)
+    rgb = np.zeros((4, 6, 3), np.uint8)
+    with pytest.raises(BadInputError, match=r"a-color.png \(background mask\).*shape \(6, 4\)"):
+        native.write_color(tmp_path / "a-color.png", rgb, np.zeros((6, 4), bool))
+    with pytest.raises(BadInputError, match=r"a-color.png \(colour\).*H, W > 0"):
+        native.write_color(tmp_path / "a-color.png", np.zeros((0, 6, 3), np.uint8))
+    assert not list(tmp_path.iterdir())
