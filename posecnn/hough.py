@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 import torch
@@ -50,6 +51,18 @@ def _one_thread(device: torch.device):
         yield
     finally:
         torch.set_num_threads(threads)
+
+
+def _kernels(device: torch.device) -> ModuleType | None:
+    """The compiled kernels (posecnn._hough_kernels) for tensors on ``device``: None on other devices than the
+    CPU, and where numba (the ``fast`` extra) is not installed (the torch path then, the same results)."""
+    if device.type != "cpu":
+        return None
+    try:
+        from posecnn import _hough_kernels
+    except ImportError:
+        return None
+    return _hough_kernels
 
 
 def _where(mask: torch.Tensor) -> torch.Tensor:
@@ -235,6 +248,12 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     to_hi = (hi - start) / directions.clamp_min(1e-12)
     to_lo = (start - eps) / (-directions).clamp_min(1e-12)
     t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
+    kernels = _kernels(pixels.device)
+    if kernels is not None:  # each ray walked as far as its exit
+        cols = [x.contiguous().numpy() for x in (*start.T, *directions.T)]
+        base = (group * (Hc * Wc)).numpy()
+        counts = kernels.walk_votes(*cols, base, torch.searchsorted(t, t_exit).numpy(), t.numpy(), Wc, groups * Hc * Wc)
+        return torch.from_numpy(counts).view(groups, Hc, Wc)
     steps, order = _stable_sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
     sx, sy, nx, ny = (_at(x.contiguous(), order) for x in (*start.T, *directions.T))
     base = _at(group, order) * (Hc * Wc)
@@ -363,6 +382,27 @@ def _assign_cpu(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor
     return torch.from_numpy(best)
 
 
+def _owners_of(rays: _Rays, ids: list[torch.Tensor], centers: torch.Tensor, inlier_cos: float) -> torch.Tensor:
+    """(N,) ``_assign``'s answer where the centres each ray may take are given by id: ``ids[j]`` ((n_j,) int64,
+    n_0 = N, non-increasing) the j-th centre of the first n_j rays, among the (R, 2) ``centers``. Compiled
+    where the kernels are (one pass over rays x centres around one torch root), else through ``_assign``."""
+    kernels = _kernels(rays.u.device)
+    cx, cy = (x.contiguous() for x in centers.T)
+    if kernels is None:
+        return _assign(rays, [(i.numel(), _at(cx, i), _at(cy, i), i) for i in ids], inlier_cos)
+    table = torch.zeros(len(ids), rays.u.shape[0], dtype=torch.long)
+    for j, i in enumerate(ids):
+        table[j, : i.numel()] = i
+    ns = np.array([i.numel() for i in ids], dtype=np.int64)
+    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny, cx, cy)]
+    dist = torch.zeros(table.shape, dtype=rays.u.dtype)
+    kernels.squared_distances(*cols[:2], *cols[4:], table.numpy(), ns, dist.numpy())
+    dist.sqrt_()  # torch's root, as the torch path takes it
+    f32 = rays.u.numpy().dtype.type
+    return torch.from_numpy(kernels.choose_centres(*cols, table.numpy(), ns, dist.numpy(), f32(inlier_cos),
+                                                   f32(0.5), f32(1e-6)))
+
+
 def _distances_cosines(rays: _Rays, n: int, cx: torch.Tensor, cy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """((n,) distance from each of the first n rays' pixels to the centres (cx, cy) ((n,) or scalars),
     (n,) the cosine between its direction and the direction to them)."""
@@ -376,10 +416,21 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -
     ray, -1 for none): the point minimising the summed squared distances to the lines (p, n), i.e.
     sum (I - n n^T) c = sum (I - n n^T) p. A centre whose rays are (near) parallel, or that has none,
     keeps its position. ``rays`` with their lines; the sums in ray order (index_add over the lines' rows)."""
-    sel, K = _where(owner >= 0), centers.shape[0]
-    to = _at(owner, sel)
-    S = torch.zeros(K, 5, device=centers.device, dtype=rays.lines.dtype).index_add_(0, to, _at(rays.lines, sel))
-    n = torch.bincount(to, minlength=K).to(S.dtype)  # the sum of ones, exact
+    K, kernels = centers.shape[0], _kernels(centers.device)
+    if kernels is None:
+        sel = _where(owner >= 0)
+        to = _at(owner, sel)
+        S = torch.zeros(K, 5, device=centers.device, dtype=rays.lines.dtype).index_add_(0, to, _at(rays.lines, sel))
+        n = torch.bincount(to, minlength=K)  # the sum of ones, exact in S's type
+    else:  # the same sums in the same order
+        S, n = (torch.from_numpy(x) for x in kernels.line_sums(owner.numpy(), rays.lines.numpy(), K))
+    return _solved_lines(S, n, centers)
+
+
+def _solved_lines(S: torch.Tensor, n: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+    """(K, 2) ``_ray_intersection``'s answer from the (K, 5) sums of the centres' line terms and their (K,)
+    numbers of rays; where the (K, 2) ``centers`` keep their place."""
+    n = n.to(S.dtype)
     det = S[:, 0] * S[:, 2] - S[:, 1] ** 2
     good = det > 1e-3 * n.clamp_min(1) ** 2
     safe = torch.where(good, det, torch.ones_like(det))
@@ -448,6 +499,10 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     full = width + 2 * r
     if pos.numel() == 0:
         return torch.zeros(0, dtype=torch.long, device=dev)
+    kernels = _kernels(dev)
+    if kernels is not None:  # each window counted in place
+        layer = torch.zeros_like(pos) if layer is None else layer
+        return torch.from_numpy(kernels.window_counts(pos.numpy(), layer.numpy(), r, full, canvas.height * full))
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
         pos, rows = pos - first * full, last - first + 1
@@ -610,8 +665,7 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
         sub, mine = classes.rays.take(idx), _at(cand_at, idx)
 
     def owners(rays: _Rays, cand: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        cx, cy = (_at(x.contiguous(), cand) for x in c.T)
-        return _assign(rays, [(cand.numel(), cx, cy, cand)], cfg.inlier_cos)
+        return _owners_of(rays, [cand], c, cfg.inlier_cos)
 
     c = _cell_centres(cells, cfg, sub.u.dtype)
     owner = owners(sub, mine, c)
@@ -785,8 +839,7 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     def owners(which: list[int], c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
         pix, sub, ids = layout(which)
-        cx, cy = (x.contiguous() for x in c.T)
-        owner = _assign(sub, [(i.numel(), _at(cx, i), _at(cy, i), i) for i in ids], cfg.inlier_cos)
+        owner = _owners_of(sub, ids, c, cfg.inlier_cos)
         m = _where(owner >= 0)
         on = _at(pix, m)
         share = _window_counts(classes.canvas, on, _at(rank, _at(owner, m))).float() / _at(all_counts, on).float()
@@ -799,6 +852,10 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     busy = [sl for sl in range(C) if k[sl] > 1 or k[sl] == 1 and sl not in settled]
     if not busy:
         return centers, owner
+    kernels = _kernels(dev)
+    if kernels is not None:
+        return _joint_rounds(kernels, classes, all_counts, centers, center_slot, choices, rank, rounds, busy, owner,
+                             cfg)
     pix, first = owners(busy, centers)
     owner.index_copy_(0, pix, first)
     for step in range(max(rounds)):
@@ -813,6 +870,52 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
         pix, after = owners(busy, centers)
         changed = torch.bincount(_at(slot, _at(pix, _where(after != _at(owner, pix)))), minlength=C).tolist()
         owner.index_copy_(0, pix, after)
+        busy = [sl for sl in busy if changed[sl]]  # a fixed point stays one
+    return centers, owner
+
+
+def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tensor, centers: torch.Tensor,
+                  center_slot: torch.Tensor, choices: list[list[int]], rank: torch.Tensor, rounds: list[int],
+                  busy: list[int], owner: torch.Tensor, cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_refine_jointly``'s rounds for the classes ``busy``, compiled: each pass over their pixels two kernels
+    around torch's root of the squared distances (see posecnn._hough_kernels), the inlier test, the strays
+    and the next round's line sums in one; the same centres and owners as the torch rounds. ``choices``:
+    each class's centre ids; ``rank``: (R,) each centre's place in its class; ``owner``: (P,) filled in."""
+    C, canvas = len(classes.ids), classes.canvas
+    starts = np.cumsum([0] + classes.sizes).astype(np.int64)
+    count = np.array([len(c) for c in choices], dtype=np.int64)
+    first = (np.cumsum(count) - count).astype(np.int64)
+    centre_ids = np.array([i for c in choices for i in c], dtype=np.int64)
+    rays, f32 = classes.rays, classes.rays.u.numpy().dtype.type
+    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
+    dist = torch.empty(starts[-1], max(1, int(count.max())), dtype=rays.u.dtype)
+    full = canvas.width + 2 * canvas.r
+    grid = np.zeros(canvas.height * full, dtype=np.int8 if int(count.max()) < 127 else np.int32)
+    rank_, pos, counts = rank.numpy(), canvas.pos.numpy(), all_counts.numpy()
+    thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
+
+    def one_pass(which: list[int], c: torch.Tensor) -> tuple[list[int], torch.Tensor, torch.Tensor]:
+        """The owners of the classes ``which``'s pixels with the (R, 2) centres ``c``, into ``owner``:
+        ((C,) pixels changed per class, (R, 5) line sums, (R,) inliers)."""
+        cx, cy = (x.contiguous().numpy() for x in c.T)
+        at = np.array(which, dtype=np.int64)
+        kernels.class_distances(at, starts, first, count, centre_ids, *cols[:2], cx, cy, dist.numpy())
+        for sl in which:  # torch's root, as the torch path takes it
+            dist[int(starts[sl]): int(starts[sl + 1])].sqrt_()
+        changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, dist.numpy(),
+                                             *thresholds, pos, counts, canvas.r, full, grid,
+                                             f32(cfg.min_agreement), owner.numpy(), rays.lines.numpy())
+        return changed.tolist(), torch.from_numpy(S), torch.from_numpy(n)
+
+    _, S, n = one_pass(busy, centers)
+    for step in range(max(rounds)):
+        busy = [sl for sl in busy if rounds[sl] > step]
+        if not busy:
+            break
+        on = torch.zeros(C, dtype=torch.bool)
+        on[busy] = True
+        centers = torch.where(on[center_slot][:, None], _solved_lines(S, n, centers), centers)
+        changed, S, n = one_pass(busy, centers)
         busy = [sl for sl in busy if changed[sl]]  # a fixed point stays one
     return centers, owner
 

@@ -371,3 +371,22 @@ def test_rounded_root_is_the_double_root_rounded():
     n = torch.randn(100_000, 2, generator=g)
     x = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]
     assert torch.equal(_rounded_root(x), torch.sqrt(x.double()).float())
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_the_compiled_path_gives_the_torch_paths_detections(monkeypatch, name):
+    """With numba (the ``fast`` extra) the loops over pixels x centres run compiled; without, in torch:
+    the detections are the same bit for bit (frames with several instances per class, strays and
+    rejected peaks), so the pinned tests above hold on either path."""
+    pytest.importorskip("numba")
+    import posecnn.hough as hough
+
+    assert hough._kernels(torch.device("cpu")) is not None
+    for seed in (4, 17):
+        label, center = random_frame(seed)
+        compiled = hough_voting(label, center, K, CONFIGS[name])
+        with monkeypatch.context() as m:
+            m.setattr(hough, "_kernels", lambda device: None)
+            in_torch = hough_voting(label, center, K, CONFIGS[name])
+        assert len(compiled) >= 3
+        same_detections(compiled, in_torch)
