@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ycbvideo.geometry import axis_angle_to_matrix, backproject, depth_to_points, perturb_pose, pixel_rays
+from ycbvideo.geometry import axis_angle_to_matrix, depth_to_points, perturb_pose, pixel_rays
 from ycbvideo.geometry.raycast import triangle_scene
 from ycbvideo.validate import check_array
 
@@ -35,29 +35,34 @@ class MeshRaycaster:
 
         self._o3d = o3d
         self.scene = triangle_scene(vertices, faces)
+        v32 = np.asarray(vertices, dtype=np.float32)  # the scene's own vertices: its surface lies in their box
+        self.box = (v32.min(axis=0).astype(np.float64), v32.max(axis=0).astype(np.float64))
 
     @classmethod
     def from_trimesh(cls, mesh) -> "MeshRaycaster":
         return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces))
 
-    def cast(self, T_cam_from_obj: np.ndarray, K: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, T_cam_from_obj: np.ndarray, K: np.ndarray, pixels: np.ndarray,
+             rays: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Depth and surface normal of the model seen at each pixel.
 
         Args:
-            T_cam_from_obj: 4x4 pose; K: 3x3; pixels: (P, 2) (u, v).
+            T_cam_from_obj: 4x4 pose; K: 3x3; pixels: (P, 2) (u, v); rays: (P, 3) ``pixel_rays(K, pixels)``
+                where the caller has them already (computed here otherwise).
         Returns:
             (depth (P,) metres along the optical axis, inf where the ray misses; normals (P, 3) unit,
             camera frame, facing the camera).
         """
         R, t = T_cam_from_obj[:3, :3], T_cam_from_obj[:3, 3]
-        d_cam = pixel_rays(K, pixels)  # z = 1: t_hit is the depth
-        origin = -R.T @ t
-        rays = np.concatenate([np.broadcast_to(origin, d_cam.shape), d_cam @ R], axis=1).astype(np.float32)
-        hit = self.scene.cast_rays(self._o3d.core.Tensor(rays))
+        d_cam = pixel_rays(K, pixels) if rays is None else rays  # z = 1: t_hit is the depth
+        rays = np.empty((len(d_cam), 6), dtype=np.float32)
+        rays[:, :3] = -R.T @ t  # the camera centre in the model frame
+        rays[:, 3:] = d_cam @ R
+        hit = self.scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
         depth = hit["t_hit"].numpy().astype(np.float64)
         normals = hit["primitive_normals"].numpy().astype(np.float64) @ R.T
-        facing = np.sign(-(normals * d_cam).sum(axis=1, keepdims=True))
-        return depth, normals * np.where(facing == 0, 1.0, facing)
+        away = (normals * d_cam).sum(axis=1) > 0  # turned to face the camera (a zero dot product stays)
+        return depth, normals * np.where(away, -1.0, 1.0)[:, None]
 
     def closest(self, T_cam_from_obj: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
         """(P, 3) closest model surface points (camera frame) of camera-frame points at pose T."""
@@ -65,6 +70,27 @@ class MeshRaycaster:
         q = ((points_cam - t) @ R).astype(np.float32)  # R^T (p - t): into the model frame
         found = self.scene.compute_closest_points(self._o3d.core.Tensor(q))["points"].numpy().astype(np.float64)
         return found @ R.T + t
+
+    def closest_within(self, T_cam_from_obj: np.ndarray, points_cam: np.ndarray,
+                       max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+        """The closest model surface points of the camera-frame points (P, 3) at pose T that may lie within
+        ``max_distance`` (m) of the surface: ((P, 3) points, camera frame; (P,) their distances, m).
+
+        A point farther than ``max_distance`` from the model's bounding box (model frame) is farther still
+        from its surface: it is not queried, and gets NaN and an infinite distance. The queried points'
+        answers are :meth:`closest`'s, bit for bit; the box test keeps a 10 um margin over float32 rounding.
+        """
+        R, t = T_cam_from_obj[:3, :3], T_cam_from_obj[:3, 3]
+        lo, hi = self.box
+        q = (points_cam - t) @ R
+        outside = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+        maybe = np.einsum("ij,ij->i", outside, outside) < (max_distance + 1e-5) ** 2
+        near = np.full(points_cam.shape, np.nan)
+        dist = np.full(len(points_cam), np.inf)
+        if maybe.any():
+            near[maybe] = self.closest(T_cam_from_obj, points_cam[maybe])
+            dist[maybe] = np.linalg.norm(near[maybe] - points_cam[maybe], axis=1)
+        return near, dist
 
 
 @dataclass(frozen=True)
@@ -116,22 +142,22 @@ class ICPResult:
 
 
 def _residuals(raycaster: MeshRaycaster, T: np.ndarray, K: np.ndarray, pixels: np.ndarray,
-               observed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(model points (P, 3), normals (P, 3), point-to-plane residuals (P,), NaN where no surface)."""
-    depth, normals = raycaster.cast(T, K, pixels)
+               observed: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(model points (P, 3), normals (P, 3), point-to-plane residuals (P,), NaN where no surface);
+    ``rays`` (P, 3) are ``pixel_rays(K, pixels)``, so the model points are ``backproject``'s."""
+    depth, normals = raycaster.cast(T, K, pixels, rays)
     ok = np.isfinite(depth)
-    z = np.where(ok, depth, 0.0)
-    model = backproject(K, pixels, z)
+    model = rays * np.where(ok, depth, 0.0)[:, None]
     r = np.where(ok, ((model - observed) * normals).sum(axis=1), np.nan)
     return model, normals, r
 
 
 def alignment(raycaster: MeshRaycaster, T: np.ndarray, K: np.ndarray, pixels: np.ndarray, observed: np.ndarray,
-              inlier_threshold: float) -> tuple[float, float]:
+              inlier_threshold: float, rays: np.ndarray | None = None) -> tuple[float, float]:
     """(score, rmse) of pose T: the fraction of observed points within ``inlier_threshold`` of the
-    model surface seen at their pixel, and the RMS residual of those."""
-    _, _, r = _residuals(raycaster, T, K, pixels, observed)
-    good = np.abs(np.nan_to_num(r, nan=np.inf)) < inlier_threshold
+    model surface seen at their pixel, and the RMS residual of those (``rays``: as for ``cast``)."""
+    _, _, r = _residuals(raycaster, T, K, pixels, observed, pixel_rays(K, pixels) if rays is None else rays)
+    good = np.abs(r) < inlier_threshold  # False where r is NaN
     rmse = float(np.sqrt(np.mean(r[good] ** 2))) if good.any() else float("inf")
     return float(good.mean()) if len(r) else 0.0, rmse
 
@@ -157,20 +183,20 @@ class _Pairs:
 
 
 def _pairs(raycaster: MeshRaycaster, T: np.ndarray, K: np.ndarray, pixels: np.ndarray, observed: np.ndarray,
-           threshold: float) -> _Pairs:
-    """Associate the observed points with the model at pose T (see ``icp_point_to_plane``).
+           threshold: float, rays: np.ndarray) -> _Pairs:
+    """Associate the observed points with the model at pose T (see ``icp_point_to_plane``; ``rays``: the
+    pixels' ``pixel_rays``).
 
     The cost is the truncated quadratic ``sum min(d^2, threshold^2)`` over every observed point, d its
     pair's residual (a rejected point costs threshold^2), so fewer pairs never lower it.
     """
-    model, normals, r = _residuals(raycaster, T, K, pixels, observed)
+    model, normals, r = _residuals(raycaster, T, K, pixels, observed, rays)
     # pairs must be near as points too: at grazing pixels a flying (mixed-depth) pixel far behind the
-    # surface along the ray can still lie near its tangent plane
-    gap = np.linalg.norm(np.nan_to_num(model - observed, nan=np.inf), axis=1)
-    plane = (np.abs(np.nan_to_num(r, nan=np.inf)) < threshold) & (gap < 2.0 * threshold)
+    # surface along the ray can still lie near its tangent plane (model and observed are finite)
+    gap = np.linalg.norm(model - observed, axis=1)
+    plane = (np.abs(r) < threshold) & (gap < 2.0 * threshold)  # False where r is NaN
     miss = np.isnan(r)
-    near = raycaster.closest(T, observed[miss]) if miss.any() else np.zeros((0, 3))
-    dist = np.linalg.norm(near - observed[miss], axis=1)
+    near, dist = raycaster.closest_within(T, observed[miss], threshold)
     close = dist < threshold
     cost = float(np.sum(r[plane] ** 2) + np.sum(dist[close] ** 2)
                  + threshold**2 * (len(observed) - plane.sum() - close.sum()))
@@ -218,9 +244,10 @@ def icp_point_to_plane(raycaster: MeshRaycaster, T_init: np.ndarray, K: np.ndarr
     n_it = max(config.iterations, 1)
     shrink = (config.min_distance / config.max_distance) ** (1.0 / max(n_it - 1, 1))
     lam = 1e-4
+    rays = pixel_rays(K, pixels)
     for it in range(n_it):
         threshold = config.max_distance * shrink**it
-        p = _pairs(raycaster, T, K, pixels, observed, threshold)
+        p = _pairs(raycaster, T, K, pixels, observed, threshold, rays)
         if len(p.r) + len(p.near) < config.min_points:
             break
         c = np.concatenate([p.O, p.near_obs]).mean(axis=0)
@@ -229,7 +256,7 @@ def icp_point_to_plane(raycaster: MeshRaycaster, T_init: np.ndarray, K: np.ndarr
         for _ in range(6):
             step = -np.linalg.solve(H + lam * diag, g)
             T_new = _motion(step, c) @ T
-            if _pairs(raycaster, T_new, K, pixels, observed, threshold).cost < p.cost:
+            if _pairs(raycaster, T_new, K, pixels, observed, threshold, rays).cost < p.cost:
                 T, lam = T_new, max(lam / 3.0, 1e-7)
                 break
             lam *= 10.0
@@ -266,9 +293,10 @@ def refine_pose(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, raycaster: M
         return ICPResult(T_init, score, rmse, 0, len(observed))
     starts = [T_init] + [perturb_pose(T_init, rng, cfg.perturb_translation, cfg.perturb_angle) for _ in range(cfg.starts)]
     best = None
+    rays = pixel_rays(K, pixels)
     for k, T0 in enumerate(starts):
         T = icp_point_to_plane(raycaster, T0, K, pixels, observed, cfg)
-        score, rmse = alignment(raycaster, T, K, pixels, observed, cfg.inlier_threshold)
+        score, rmse = alignment(raycaster, T, K, pixels, observed, cfg.inlier_threshold, rays)
         if best is None or (score, -rmse) > (best.score, -best.rmse):
             best = ICPResult(T, score, rmse, k, len(observed))
     return best

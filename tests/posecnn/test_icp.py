@@ -56,6 +56,28 @@ def test_raycaster_hand_worked_box():
     assert np.allclose(closest, [[0.0, 0.0, 0.45]], atol=1e-6)
 
 
+def test_closest_within_skips_only_points_beyond_reach():
+    """closest_within answers closest's points bit for bit where they may be within reach, and skips (NaN,
+    inf) only points farther than that from the model's box (model frame): a point 7 mm above the box's top
+    face is queried for a reach of 10 mm and skipped for 5 mm."""
+    rc = MeshRaycaster.from_trimesh(mug_like())
+    T = make_pose(axis_angle_to_matrix([0.3, -0.5, 0.2]), [0.02, -0.01, 0.6])
+    rng = np.random.default_rng(5)
+    pts = T[:3, 3] + rng.normal(scale=0.06, size=(400, 3))
+    near, dist = rc.closest_within(T, pts, 0.01)
+    exact = rc.closest(T, pts)
+    exact_dist = np.linalg.norm(exact - pts, axis=1)
+    kept = np.isfinite(dist)
+    assert 0 < kept.sum() < len(pts)  # some skipped, some answered
+    assert np.array_equal(near[kept], exact[kept]) and np.array_equal(dist[kept], exact_dist[kept])
+    assert np.all(exact_dist[~kept] > 0.01) and np.all(np.isnan(near[~kept]))
+    assert np.all(kept[exact_dist < 0.01])  # nothing within reach is ever skipped
+    lo, hi = rc.box  # the model frame's vertex box; a point 7 mm out along a face normal is in reach
+    centre_face = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.007])
+    p = (T[:3, :3] @ centre_face + T[:3, 3])[None]
+    assert np.isfinite(rc.closest_within(T, p, 0.01)[1][0]) and np.isinf(rc.closest_within(T, p, 0.005)[1][0])
+
+
 @pytest.fixture(scope="module")
 def noisy_scene():
     mesh = mug_like()
