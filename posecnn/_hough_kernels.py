@@ -139,19 +139,23 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
     k = cx.shape[0]
     fresh = np.full(starts[-1], -1, np.int64)
     for s in busy:  # the inlier test
+        ids = centre_ids[first[s]: first[s] + count[s]]
+        ccx, ccy = cx[ids], cy[ids]
         for p in range(starts[s], starts[s + 1]):
             near = np.float32(np.inf)
-            for j in range(count[s]):
-                c = centre_ids[first[s] + j]
-                dx = cx[c] - u[p]
-                dy = cy[c] - v[p]
+            best = -1
+            up, vp, nxp, nyp = u[p], v[p], nx[p], ny[p]
+            for j in range(ids.shape[0]):
+                dx = ccx[j] - up
+                dy = ccy[j] - vp
                 d = dist[p, j]
-                cos = (dx * nx[p] + dy * ny[p]) / max(d, tiny)
+                cos = (dx * nxp + dy * nyp) / max(d, tiny)
                 if (cos > inlier_cos or d < half) and (j == 0 or d < near):
-                    fresh[p] = c
+                    best = ids[j]
                     near = d
-            if fresh[p] >= 0:
-                grid[pos[p]] = rank[fresh[p]] + 1
+            fresh[p] = best
+            if best >= 0:
+                grid[pos[p]] = rank[best] + 1
     stray = np.zeros(starts[-1], np.bool_)
     for s in busy:  # the strays, counted with every inlier marked
         for p in range(starts[s], starts[s + 1]):
@@ -180,4 +184,47 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
                 inliers[o] += 1
                 for c in range(lines.shape[1]):
                     sums[o, c] += lines[p, c]
+    return changed, sums, inliers
+
+
+@nb.njit(cache=True, error_model="numpy")
+def candidate_distances(idx, mine, moving, u, v, cx, cy, out):
+    """``out[i]`` = the float32 squared distance from pixel ``idx[i]`` to its candidate centre ``mine[i]``
+    ((M,) int64 each), for the pixels whose candidate is ``moving`` ((L,) bool); the others left as they are."""
+    for i in range(idx.shape[0]):
+        c = mine[i]
+        if moving[c]:
+            dx = cx[c] - u[idx[i]]
+            dy = cy[c] - v[idx[i]]
+            out[i] = dx * dx + dy * dy
+
+
+@nb.njit(cache=True, error_model="numpy")
+def candidate_owners(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny, owner, lines):
+    """One round of the search's refinement over the pixels ``idx`` whose candidate ``mine`` is ``moving``
+    (``candidate_distances``' arrays; ``dist`` rooted): each pixel an inlier of its candidate or not
+    (``choose_centres`` with one centre), written into ``owner`` ((M,) int64, -1 for none). Returns ((L,) bool
+    the candidates whose inliers changed, the moving candidates' ``line_sums`` over their new inliers (pixel
+    order), their inlier counts)."""
+    k = cx.shape[0]
+    changed = np.zeros(k, np.bool_)
+    sums = np.zeros((k, lines.shape[1]), np.float32)
+    inliers = np.zeros(k, np.int64)
+    for i in range(idx.shape[0]):
+        c = mine[i]
+        if not moving[c]:
+            continue
+        p = idx[i]
+        dx = cx[c] - u[p]
+        dy = cy[c] - v[p]
+        d = dist[i]
+        cos = (dx * nx[p] + dy * ny[p]) / max(d, tiny)
+        o = c if cos > inlier_cos or d < half else -1
+        if o != owner[i]:
+            changed[c] = True
+            owner[i] = o
+        if o >= 0:
+            inliers[o] += 1
+            for m in range(lines.shape[1]):
+                sums[o, m] += lines[p, m]
     return changed, sums, inliers

@@ -659,6 +659,10 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
     cand_at = _at(cand_of, classes.slot)
     idx = _where(st.free & (cand_at >= 0))
+    kernels = _kernels(cells.device)
+    if kernels is not None:
+        return (idx, *_candidate_rounds(kernels, classes.rays, idx, _at(cand_at, idx),
+                                        _cell_centres(cells, cfg, classes.rays.u.dtype), cfg))
     if idx.numel() == classes.slot.numel():  # every pixel (the first round): no copies
         sub, mine = classes.rays, cand_at
     else:
@@ -690,6 +694,36 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
         at = _where(_at(moving, mine))
         at = None if 2 * at.numel() > idx.numel() else at
     return idx, owner, c, (~moving).tolist() if cfg.refine_iterations else [True] * len(st.live)
+
+
+def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine: torch.Tensor, c: torch.Tensor,
+                      cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor, list[bool]]:
+    """``_refine_candidates``' rounds, compiled, for the (M,) pixels ``idx`` of the rays, each with its
+    candidate ``mine`` ((M,) int64 0..L-1) of the (L, 2) centres ``c``: ((M,) owners, (L, 2) centres, (L,)
+    fixed points), the torch rounds' answers. Each round only the candidates still moving are tested and
+    moved (a fixed point's round would give it again); each pass two kernels around torch's root."""
+    f32, L = rays.u.numpy().dtype.type, c.shape[0]
+    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
+    at, cand, lines = idx.numpy(), mine.numpy(), rays.lines.numpy()
+    owner, dist = np.full(at.shape[0], -1, dtype=np.int64), torch.zeros(at.shape[0], dtype=rays.u.dtype)
+    thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
+
+    def one_pass(moving: np.ndarray, c: torch.Tensor) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
+        cx, cy = (x.contiguous().numpy() for x in c.T)
+        kernels.candidate_distances(at, cand, moving, *cols[:2], cx, cy, dist.numpy())
+        dist.sqrt_()  # torch's root, as the torch path takes it
+        changed, S, n = kernels.candidate_owners(at, cand, moving, *cols, cx, cy, dist.numpy(), *thresholds, owner,
+                                                 lines)
+        return changed, torch.from_numpy(S), torch.from_numpy(n)
+
+    moving = np.ones(L, dtype=np.bool_)
+    _, S, n = one_pass(moving, c)
+    for _ in range(cfg.refine_iterations):
+        c = torch.where(torch.from_numpy(moving)[:, None], _solved_lines(S, n, c), c)
+        moving, S, n = one_pass(moving, c)
+        if not moving.any():
+            break
+    return torch.from_numpy(owner), c, (~moving).tolist() if cfg.refine_iterations else [True] * L
 
 
 def _apart(st: _Search, c: torch.Tensor) -> list[bool]:
