@@ -210,14 +210,17 @@ class SceneRenderer:
     def shading_of(self, scene: Scene) -> Look:
         """The look of a scene's render: its lights and the configured pipeline, and for "phong" its specular
         strength and shininess, drawn from their own stream of the scene's seed (so they change neither the
-        scene nor its background)."""
+        scene nor its background). "phong" without supersampling leaves the scenery unlit
+        (``Look.shade_scenery``): ``render_scene`` paints the background over every pixel that is not an
+        object's, so the frames are the same, and the table's shading (most of the image) is saved."""
         cfg = self.cfg
         if cfg.shading != "phong":
             return Look(cfg.shading, scene.lights)
         rng = np.random.default_rng([scene.seed, 2])
         specular = float(rng.uniform(*cfg.specular))
         shininess = float(np.exp(rng.uniform(np.log(cfg.shininess[0]), np.log(cfg.shininess[1]))))
-        return Look("phong", scene.lights, specular=specular, shininess=shininess, antialias=cfg.antialias)
+        return Look("phong", scene.lights, specular=specular, shininess=shininess, antialias=cfg.antialias,
+                    shade_scenery=cfg.antialias > 1)
 
     def make_frame(self, seed: int) -> Frame:
         """The frame of ``seed``: its scene, then its rendering (the render draws from the same seed's stream)."""

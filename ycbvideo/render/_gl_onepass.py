@@ -90,6 +90,9 @@ layout(location = 0) out vec4 o_color;
 layout(location = 1) out int o_instance;
 layout(location = 2) out float o_depth;
 layout(location = 3) out vec4 o_vertmap;
+#ifndef SHADED
+uniform vec4 u_fill;  // the colour of unshaded draws (the background colour)
+#endif
 #ifdef SHADED
 uniform vec4 u_base_color;
 uniform sampler2D u_texture;
@@ -177,7 +180,7 @@ void main() {
 #endif
     o_color = vec4(linear_to_display(clamp(c * v_color.rgb + s, 0.0, 1.0)), 1.0);
 #else
-    o_color = vec4(0.0);
+    o_color = u_fill;
 #endif
 }
 """
@@ -365,6 +368,7 @@ class OnePass:
         key = None if lights is None else lights.program_key
         if key not in self._programs:
             names = ["u_clip_from_obj", "u_cam_from_obj", "u_instance"]
+            names += ["u_fill"] if key is None else []
             defines = ""
             if key is not None:
                 n_dir, n_point, specular = key
@@ -400,25 +404,37 @@ class OnePass:
         lights: PhongLights | None = None,
         background: tuple[float, float, float] = (0.0, 0.0, 0.0),
         cull_back_faces: bool = False,
+        shaded: int | None = None,
     ) -> OnePassOutput:
         """Draw ``draws`` ((model name, 4x4 T_cam_from_obj in the OpenCV camera frame, instance id > 0)), in
         their order, and read back the asked-for images (the instance image always).
 
         ``clip_from_cam``: 4x4 OpenGL projection of OpenCV camera-frame points (``P @ T_gl_from_cv``);
         the vertical flip of ``ROWS_TOP_FIRST`` is applied here. ``lights``: for ``color``.
+        ``shaded``: with ``color``, only the first ``shaded`` draws are shaded; the others are drawn by the
+        unlit program in the ``background`` colour (their ids, depth and vertex map as ever), which saves
+        the shading of every pixel they cover. None: all are shaded.
         """
         self.upload()
         if color:
             lights = lights if lights is not None else PhongLights.from_lights(())
-        prog, loc = self._program_for(lights if color else None)
+        n_shaded = len(draws) if shaded is None or not color else max(0, min(int(shaded), len(draws)))
         t = self._targets_for(width, height)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, t.fbo)
         try:
             self._begin(width, height, (color, True, depth, vertmap), background, cull_back_faces)
-            gl.glUseProgram(prog)
-            if color:
-                self._set_lights(loc, lights)
-            self._draw(loc, ROWS_TOP_FIRST @ np.asarray(clip_from_cam, dtype=np.float64), draws, color)
+            clip = ROWS_TOP_FIRST @ np.asarray(clip_from_cam, dtype=np.float64)
+            if n_shaded:
+                prog, loc = self._program_for(lights if color else None)
+                gl.glUseProgram(prog)
+                if color:
+                    self._set_lights(loc, lights)
+                self._draw(loc, clip, draws[:n_shaded], color)
+            if n_shaded < len(draws):  # the unlit program: ids, depth and vertex map, colour the background
+                prog, loc = self._program_for(None)
+                gl.glUseProgram(prog)
+                gl.glUniform4f(loc["u_fill"], *(float(c) for c in background), 1.0)
+                self._draw(loc, clip, draws[n_shaded:], False)
             out = OnePassOutput(instance=self._read(1, gl.GL_RED_INTEGER, gl.GL_INT, np.int32, 1, height, width))
             if color:
                 out.color = self._read(0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, np.uint8, 3, height, width)

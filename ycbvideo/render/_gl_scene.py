@@ -97,12 +97,14 @@ class GLScene:
 
     def render_onepass(self, clip_from_cam: np.ndarray, draws: Sequence[tuple[str, np.ndarray, int]], width: int,
                        height: int, *, color: bool, depth: bool, vertmap: bool, lights: PhongLights | None = None,
-                       background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OnePassOutput:
-        """Every asked-for output of ``draws`` ((model name, T_cam_from_obj, instance id)) from one draw; see
-        ``OnePass.render``."""
+                       background: tuple[float, float, float] = (0.0, 0.0, 0.0), shaded: int | None = None,
+                       ) -> OnePassOutput:
+        """Every asked-for output of ``draws`` ((model name, T_cam_from_obj, instance id)) from one draw, the
+        first ``shaded`` of them shaded (None: all); see ``OnePass.render``."""
         self._offscreen._platform.make_current()
         return self._onepass.render(clip_from_cam, draws, width, height, color=color, depth=depth, vertmap=vertmap,
-                                    lights=lights, background=background, cull_back_faces=self._cull_back_faces)
+                                    lights=lights, background=background, cull_back_faces=self._cull_back_faces,
+                                    shaded=shaded)
 
     def set_camera(self, P: np.ndarray, T_world_from_gl: np.ndarray, znear: float, zfar: float, width: int, height: int) -> None:
         """Projection, camera pose, clipping planes and viewport of the next renders."""

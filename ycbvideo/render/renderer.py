@@ -92,6 +92,10 @@ class Look:
         antialias: "phong" only: colour supersampled antialias x antialias times per pixel (an odd number;
             1 = off). The geometric outputs are the centre samples, i.e. exactly those of antialias = 1:
             labels are never blended.
+        shade_scenery: "phong" only: False draws the scenery meshes unlit, in the ``background`` colour (their
+            depth, scenery mask and occlusion as ever), for callers that paint over the scenery's pixels
+            (synth composites its background image there): the shading of every pixel they cover is saved.
+            Objects' pixels are the same either way where ``antialias`` is 1.
     """
 
     shading: Shading | None = None
@@ -100,6 +104,7 @@ class Look:
     specular: float = 0.0
     shininess: float = 32.0
     antialias: int = 1
+    shade_scenery: bool = True
 
     def __post_init__(self) -> None:
         if self.shading is not None:
@@ -354,6 +359,8 @@ class Renderer:
             raise BadInputError("Renderer.render", "no output asked for (depth, label, masks, vertmap or color)")
         if look.antialias > 1 and shading != "phong":
             raise BadInputError("antialias", 'supersampling is for shading="phong" ("pbr" colour is multisampled already)')
+        if not look.shade_scenery and shading != "phong":
+            raise BadInputError("shade_scenery", 'unlit scenery is for shading="phong"')
         return shading
 
     def _render_pbr(self, result: RenderResult, camera: Camera, clip: tuple[float, float], placed: list, extra: list,
@@ -408,7 +415,8 @@ class Renderer:
         draws = [(name, T, i + 1) for i, (name, T) in enumerate(placed + extra)]
         lights = PhongLights.from_lights(look.resolved_lights(), look.specular, look.shininess) if wanted.color else None
         out = self._gl.render_onepass(clip_from_cam, draws, s * width, s * height, color=wanted.color,
-                                      depth=wanted.depth, vertmap=wanted.vertmap, lights=lights, background=look.background)
+                                      depth=wanted.depth, vertmap=wanted.vertmap, lights=lights, background=look.background,
+                                      shaded=None if look.shade_scenery else len(placed))
         c = s // 2
 
         def centre(img: np.ndarray) -> np.ndarray:

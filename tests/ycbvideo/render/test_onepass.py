@@ -211,6 +211,25 @@ def test_unknown_shading_is_refused(renderer):
         renderer.render(Camera.from_K(K640, 64, 48), [(BOX, pose([0, 0, 1]))], label=True, look=Look("raytraced"))
 
 
+def test_unlit_scenery_keeps_the_objects_and_paints_the_scenery_in_the_background(renderer):
+    """Look.shade_scenery=False: the objects' pixels bit for bit as with lit scenery (colour included), the
+    depth, ids and vertex map everywhere, and the table's pixels in the background colour (lit: not)."""
+    objects = random_scene(np.random.default_rng(11), [BOX, CAN, BOX])
+    lights = [Light("ambient", 0.4), Light("directional", 2.0), Light("point", 2.0, position=(0.2, -0.2, 0.0))]
+    kw = dict(color=True, depth=True, label=True, vertmap=True, scenery=[("table", pose([0, 0.1, 1.4], (-2.2, 0, 0)))])
+    lit = renderer.render(CAM320, objects, look=Look(lights=lights, background=(0.0, 0.0, 1.0)), **kw)
+    unlit = renderer.render(CAM320, objects, look=Look(lights=lights, background=(0.0, 0.0, 1.0), shade_scenery=False), **kw)
+    on = lit.instance > 0
+    assert on.sum() > 2000 and lit.scenery_mask.sum() > 5000  # objects and table both in view
+    for a, b in ((lit.instance, unlit.instance), (lit.depth, unlit.depth), (lit.vertmap, unlit.vertmap),
+                 (lit.scenery_mask, unlit.scenery_mask), (lit.color[on], unlit.color[on])):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(unlit.color[unlit.scenery_mask], [[0, 0, 255]] * int(unlit.scenery_mask.sum()))
+    assert (lit.color[lit.scenery_mask] != [0, 0, 255]).any(axis=1).mean() > 0.9  # lit, the table is shaded
+    with pytest.raises(BadInputError, match="shade_scenery"):
+        renderer.render(CAM320, objects, color=True, look=Look("pbr", shade_scenery=False))
+
+
 _CHILD_CULL = textwrap.dedent(
     """
     import sys, numpy as np, trimesh
