@@ -1,4 +1,4 @@
-"""RoI pooling in plain PyTorch: RoI-align by bilinear sampling with gathers (no compiled extension).
+"""RoI pooling in plain PyTorch: RoI-align by bilinear sampling as matrix products (no compiled extension).
 
 Coordinates: a box ``(x1, y1, x2, y2)`` is in input-image pixels and spans pixel centres inclusively
 (``x2`` is the last column of the object, as ``ycbvideo.formats.frame.boxes_from_label`` gives), so it covers
@@ -9,6 +9,12 @@ Each of the ``output_size`` x ``output_size`` bins averages ``sampling`` x ``sam
 placed uniformly inside it (RoI-align, He et al. 2017, "aligned" half-pixel convention). Samples more
 than one feature pixel outside the map read zero; others are clamped to the border. Gradients flow into
 the features; none into the boxes.
+
+Bilinear sampling is separable, and so is the bins' mean: each box's bins are one (P, h) matrix of row
+weights and one (P, w) matrix of column weights (each bin's mean tap weights along that axis), and the pooled
+features are ``rows @ F @ columns^T`` per channel, two matrix products (the same values as
+summing the S x S samples' four taps, to float32 rounding: the sums go in another order); the row products
+are taken for every image of the batch in one and each box's image picked from them.
 """
 
 from __future__ import annotations
@@ -65,14 +71,21 @@ def roi_align(
     # edge coordinates on the feature map, then pixel-centre coordinates (minus 0.5)
     xs = _sample_coords(boxes[:, 0] * s, (boxes[:, 2] + 1.0) * s, output_size, sampling) - 0.5
     ys = _sample_coords(boxes[:, 1] * s, (boxes[:, 3] + 1.0) * s, output_size, sampling) - 0.5
-    x0, x1, wx0, wx1 = _bilinear_taps(xs, w)  # (R, N) each, N = P * sampling
-    y0, y1, wy0, wy1 = _bilinear_taps(ys, h)
-    f = features.permute(0, 2, 3, 1)  # (B, h, w, C): one gather fetches all channels
-    b = batch_index.long().view(R, 1, 1)
-    out = 0.0
-    for yi, wy in ((y0, wy0), (y1, wy1)):
-        for xi, wx in ((x0, wx0), (x1, wx1)):
-            tap = f[b, yi[:, :, None], xi[:, None, :]]  # (R, N, N, C)
-            out = out + tap * (wy[:, :, None] * wx[:, None, :])[..., None]
-    out = out.view(R, output_size, sampling, output_size, sampling, C).mean(dim=(2, 4))
-    return out.permute(0, 3, 1, 2).contiguous()
+    columns = _axis_weights(xs, w, output_size, sampling)  # (R, P, w)
+    rows = _axis_weights(ys, h, output_size, sampling)  # (R, P, h)
+    # rows first, for every image at once (one product; the boxes' images picked after), then the columns
+    B, P = features.shape[0], output_size
+    f = features.permute(2, 0, 3, 1).reshape(h, B * w * C)  # (h, B, w, C): a view where B = 1 and channels last
+    along_rows = (rows.reshape(R * P, h) @ f).view(R, P, B, w * C)
+    mine = along_rows[torch.arange(R, device=boxes.device), :, batch_index.long()].view(R, P, w, C)
+    return (columns[:, None] @ mine).permute(0, 3, 1, 2).contiguous()  # (R, P, P, C) -> (R, C, P, P)
+
+
+def _axis_weights(pos: torch.Tensor, size: int, bins: int, sampling: int) -> torch.Tensor:
+    """(R, bins, size) each bin's weight on each pixel of an axis of ``size`` pixels: the mean over its
+    ``sampling`` samples (``pos``: (R, bins * sampling) pixel-centre coordinates, bin after bin) of their
+    two bilinear taps' weights."""
+    i0, i1, w0, w1 = _bilinear_taps(pos, size)
+    weights = pos.new_zeros(pos.shape + (size,))
+    weights.scatter_add_(2, i0[..., None], w0[..., None]).scatter_add_(2, i1[..., None], w1[..., None])
+    return weights.view(pos.shape[0], bins, sampling, size).mean(dim=2)

@@ -1,0 +1,35 @@
+"""RoI-align as two matrix products per image: the values of the sample-by-sample bilinear definition (the
+brute force of test_network) to float32 rounding, on channels-last maps too, and exact gradients."""
+
+from __future__ import annotations
+
+import torch
+
+from posecnn.roi_align import roi_align
+
+from .test_network import brute_roi_align
+
+BOXES = torch.tensor([[5.0, 3.0, 40.0, 30.0], [-20.0, -10.0, 60.0, 70.0], [13.3, 7.1, 14.2, 9.9],
+                      [30.0, 20.0, 90.0, 80.0], [-30.0, -30.0, -12.0, -12.0]])  # the last: outside, zeros
+
+
+def test_separable_pooling_matches_the_samples_on_channels_last_maps():
+    torch.manual_seed(3)
+    feat = torch.randn(3, 5, 6, 7).contiguous(memory_format=torch.channels_last)  # the network's layout
+    bidx = torch.tensor([2, 0, 2, 1, 0])
+    out = roi_align(feat, bidx, BOXES, 1 / 8, output_size=4, sampling=2)
+    assert out.shape == (5, 5, 4, 4) and out.is_contiguous()
+    for r in range(len(BOXES)):
+        ref = brute_roi_align(feat, int(bidx[r]), BOXES[r].tolist(), 1 / 8, 4, 2)
+        assert torch.allclose(out[r].double(), ref, atol=2e-6), r
+    assert torch.equal(out[4], torch.zeros(5, 4, 4))
+    assert torch.allclose(roi_align(feat.contiguous(), bidx, BOXES, 1 / 8, 4, 2), out, atol=1e-6)
+
+
+def test_gradients_into_the_features_are_exact():
+    torch.manual_seed(4)
+    feat = torch.randn(2, 2, 4, 5, dtype=torch.float64, requires_grad=True)
+    bidx = torch.tensor([1, 0, 1, 0, 1])
+    assert torch.autograd.gradcheck(lambda f: roi_align(f, bidx, BOXES, 1 / 8, output_size=2, sampling=2), (feat,))
+    roi_align(feat, bidx, BOXES, 1 / 8, output_size=2, sampling=2).sum().backward()
+    assert feat.grad[0].abs().sum() > 0 and feat.grad[1].abs().sum() > 0
