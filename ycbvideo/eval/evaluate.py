@@ -15,7 +15,7 @@ import json
 from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -26,6 +26,8 @@ from ycbvideo.eval.metrics import (ACCURACY_THRESHOLD, AUC_MAX_DISTANCE, ERRORS,
                                    ScoreColumn, instance_errors, score_table)
 from ycbvideo.eval.predictions import PredictedObject, read_predictions
 from ycbvideo.eval.targets import read_targets, target_mask
+from ycbvideo.formats.index import DatasetIndex
+from ycbvideo.formats.native import frame_file, read_meta_objects
 from ycbvideo.formats.open import FrameIndex, open_dataset
 from ycbvideo.models.classes import SymmetryConvention, default_objects
 from ycbvideo.models.model_set import ModelSet
@@ -121,10 +123,12 @@ class EvalResult:
 
 
 def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
-    """Read poses and class ids of ``keys`` from their meta.mat files only (no images, no vertmap)."""
+    """Read poses and class ids of ``keys`` from their meta.mat files only (no images; of a YCB-Video root's
+    files only those two variables, checked as read_meta checks them: ycbvideo.formats.native.read_meta_objects)."""
+    read = _meta_objects_reader(index)
     k_out, i_out, c_out, p_out = [], [], [], []
     for key in keys:
-        meta = index.read_meta(key)
+        meta = read(key)
         n = len(meta["cls_indexes"])
         k_out += [key] * n
         i_out.append(np.arange(n))
@@ -134,6 +138,15 @@ def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
         return GroundTruth(np.array([], dtype=str), np.zeros(0, int), np.zeros(0, int), np.zeros((0, 4, 4)))
     return GroundTruth(np.array(k_out), np.concatenate(i_out), np.concatenate(c_out).astype(np.int64),
                        np.concatenate(p_out))
+
+
+def _meta_objects_reader(index: FrameIndex) -> Callable[[str], Mapping[str, np.ndarray]]:
+    """key -> its meta's ``poses`` (N x 4 x 4) and ``cls_indexes`` (N,): for a YCB-Video root only those two
+    variables of the meta.mat read (a third of the time of read_meta without the vertmap), else (a pack) the
+    index's read_meta."""
+    if not isinstance(index, DatasetIndex):
+        return index.read_meta
+    return lambda key: read_meta_objects(frame_file(index.prefix(key), "meta.mat"), index.objects)
 
 
 def load_model_points(models_dir: str | Path, class_ids: Sequence[int], objects: ObjectSet | None = None) -> dict[int, np.ndarray]:

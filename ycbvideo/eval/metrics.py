@@ -134,11 +134,7 @@ def add_and_adds(
     R_est_T = np.transpose(est[ok, :3, :3], (0, 2, 1))
     A = R_est_T @ gt[ok, :3, :3]
     b = np.einsum("nij,nj->ni", R_est_T, gt[ok, :3, 3] - est[ok, :3, 3])
-    index = NearestIndex(pts)
-    for s in _chunk_slices(len(ok), len(pts)):
-        moved, nearest = index.moved_distances(A[s], b[s], workers=workers)
-        add[ok[s]] = moved.mean(axis=1)
-        adds[ok[s]] = nearest.mean(axis=1)
+    add[ok], adds[ok] = NearestIndex(pts).moved_means(A, b, workers=workers)
     return add, adds
 
 

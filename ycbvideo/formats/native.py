@@ -463,37 +463,10 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     None; skipped when ``vertmap`` is False, which reads faster). Class ids must be ids of ``objects``
     (default: the YCB-Video set); an id outside it is an UnknownObjectError naming the file.
     """
-    import scipy.io
-
     path = existing_file(path)
-    try:
-        source = path if vertmap else _mat_without(path, {"vertmap"})
-        m = scipy.io.loadmat(source)
-    except BadInputError:
-        raise
-    except Exception as e:  # scipy raises ValueError, TypeError, zlib errors ... for corrupt files
-        raise BadInputError(path, f"cannot read MAT file ({type(e).__name__}: {e})") from None
-    for required in ("poses", "cls_indexes"):
-        if required not in m:
-            raise BadInputError(path, f"meta.mat has no '{required}' field")
-    cls = _numeric(path, m, "cls_indexes").reshape(-1)
-    if cls.size and (not np.all(np.isfinite(cls)) or not np.all(cls == np.round(cls))):
-        raise BadInputError(f"{path}: cls_indexes", "class indexes must be integers")
-    cls = cls.astype(np.int64)
-    objects = objects or default_objects()
-    for c in cls:
-        if int(c) not in objects:
-            raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
-                                                            f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
-    n = cls.size
-    poses = _finite(path, "poses", _numeric(path, m, "poses"))
-    if poses.ndim == 2:
-        poses = poses[:, :, None]
-    if poses.shape[:2] != (3, 4) or poses.shape[2] != n:
-        raise BadInputError(f"{path}: poses", f"expected 3x4x{n} for {n} objects, got {'x'.join(map(str, m['poses'].shape))}")
-    T = np.tile(np.eye(4), (n, 1, 1))
-    T[:, :3, :] = np.moveaxis(poses, 2, 0)
-    out: dict[str, Any] = {"poses": T, "cls_indexes": cls}
+    m = _load_mat(path, path if vertmap else _mat_without(path, {"vertmap"}))
+    out: dict[str, Any] = _objects_of_meta(path, m, objects)
+    n = len(out["cls_indexes"])
     center = m.get("center")
     if center is not None:
         center = _finite(path, "center", _numeric(path, m, "center"))
@@ -534,6 +507,159 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
             raise BadInputError(f"{path}: vertmap", f"expected H x W x 3, got {vm.shape}")
     out["vertmap"] = vm
     return out
+
+
+def read_meta_objects(path: str | Path, objects: ObjectSet | None = None) -> dict[str, np.ndarray]:
+    """Only ``poses`` (N x 4 x 4 float64, T_cam_from_obj) and ``cls_indexes`` (N,) int64 of ``-meta.mat``,
+    as read_meta returns them, checked as read_meta checks them (the same errors, naming the file and
+    field); the file's other variables are neither read nor checked (what an evaluation needs).
+
+    The two variables are read by _mat_kept; plain numeric arrays (as every YCB-Video meta.mat holds) are
+    taken from their bytes as scipy.io.loadmat would return them, anything else goes to loadmat.
+    """
+    path = existing_file(path)
+    kept = _mat_kept(path, {"poses", "cls_indexes"})
+    if kept is None:  # not a plain MAT v5 stream: scipy reads it or says why not
+        return _objects_of_meta(path, _load_mat(path, path), objects)
+    header, endian, elements = kept
+    arrays = [_plain_matrix(e, endian) for e in elements]
+    if all(a is not None for a in arrays):
+        return _objects_of_meta(path, dict(a for a in arrays if a is not None), objects)
+    return _objects_of_meta(path, _load_mat(path, BytesIO(header + b"".join(elements))), objects)
+
+
+def _load_mat(path: Path, source: "Path | BytesIO") -> dict[str, Any]:
+    """scipy's loadmat of ``source`` (the file ``path`` or a filtered copy of it); BadInputError naming
+    ``path`` where it is not a readable MAT file."""
+    import scipy.io
+
+    try:
+        return scipy.io.loadmat(source)
+    except BadInputError:
+        raise
+    except Exception as e:  # scipy raises ValueError, TypeError, zlib errors ... for corrupt files
+        raise BadInputError(path, f"cannot read MAT file ({type(e).__name__}: {e})") from None
+
+
+def _objects_of_meta(path: Path, m: dict, objects: ObjectSet | None) -> dict[str, np.ndarray]:
+    """``poses`` (N x 4 x 4 float64) and ``cls_indexes`` (N,) int64 of a loaded meta.mat ``m``, checked:
+    both present, class ids integers of ``objects`` (default: the YCB-Video set), poses finite 3x4xN."""
+    for required in ("poses", "cls_indexes"):
+        if required not in m:
+            raise BadInputError(path, f"meta.mat has no '{required}' field")
+    cls = _numeric(path, m, "cls_indexes").reshape(-1)
+    if cls.size and (not np.all(np.isfinite(cls)) or not np.all(cls == np.round(cls))):
+        raise BadInputError(f"{path}: cls_indexes", "class indexes must be integers")
+    cls = cls.astype(np.int64)
+    objects = objects or default_objects()
+    for c in cls:
+        if int(c) not in objects:
+            raise UnknownObjectError(f"{path}: cls_indexes", f"class id {c} is not an id of the object set "
+                                                            f"({len(objects)} objects, ids {objects.ids[0]}..{objects.max_id})")
+    n = cls.size
+    poses = _finite(path, "poses", _numeric(path, m, "poses"))
+    if poses.ndim == 2:
+        poses = poses[:, :, None]
+    if poses.shape[:2] != (3, 4) or poses.shape[2] != n:
+        raise BadInputError(f"{path}: poses", f"expected 3x4x{n} for {n} objects, got {'x'.join(map(str, m['poses'].shape))}")
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :] = np.moveaxis(poses, 2, 0)
+    return {"poses": T, "cls_indexes": cls}
+
+
+def _mat_kept(path: Path, keep: set[str]) -> tuple[bytes, str, list[bytes]] | None:
+    """The variables of the MAT v5 file ``path`` named in ``keep``: (the 128-byte header, the byte order "<"
+    or ">", each kept variable's miMATRIX element, tag included, inflated where it was compressed). The
+    others are skipped by seeking past them (a meta.mat's compressed vertmap is most of its 600 kB); only
+    the first bytes of each are read, to learn its name.
+
+    None where the file is not a plain MAT v5 element stream (or a variable's head does not inflate), for
+    scipy to read or reject whole; a variable cut short (a truncated file) is a BadInputError naming the
+    file, as in _mat_without.
+    """
+    import struct
+    import zlib
+
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        header = f.read(128)
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI"):
+            return None
+        endian = "<" if header[126:128] == b"IM" else ">"
+        kept, pos = [], 128
+        while pos < size:
+            tag = f.read(8)
+            if len(tag) < 8:
+                raise BadInputError(path, f"truncated MAT file: {size - pos} stray bytes at the end (byte {pos})")
+            mtype, nbytes = struct.unpack(endian + "II", tag)
+            if mtype in (14, 15) and pos + 8 + nbytes > size:
+                raise BadInputError(path, f"truncated MAT file: the variable at byte {pos} needs {nbytes} bytes, "
+                                          f"{size - pos - 8} are left ({size} bytes in all)")
+            length = nbytes + ((8 - nbytes % 8) % 8 if mtype != 15 else 0)
+            head = f.read(min(length, 512))
+            try:
+                element = zlib.decompressobj().decompress(head, 256) if mtype == 15 else tag + head
+            except zlib.error:
+                return None
+            if mtype in (14, 15) and _matrix_name(element, endian) in keep:
+                rest = f.read(length - len(head))
+                try:
+                    kept.append(zlib.decompress(head + rest) if mtype == 15 else tag + head + rest)
+                except zlib.error:
+                    return None
+            else:
+                f.seek(pos + 8 + length)
+            pos += 8 + length
+    return header, endian, kept
+
+
+#: MAT v5 data types of numeric arrays -> numpy's type codes (the byte order is the file's).
+_MAT_NUMBERS = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 9: "f8", 12: "i8", 13: "u8"}
+
+
+def _plain_matrix(element: bytes, endian: str) -> tuple[str, np.ndarray] | None:
+    """(name, array) of an inflated MAT v5 miMATRIX ``element`` (tag included) holding a real, full numeric
+    array (MATLAB's double, single and integer classes, no complex, global or logical flag), as
+    scipy.io.loadmat returns it by default (the stored number type, the dimensions in Fortran order);
+    None for any other element (scipy reads those)."""
+    import struct
+
+    try:
+        mtype, _ = struct.unpack(endian + "II", element[:8])
+        ftype, fbytes, flags = struct.unpack(endian + "III", element[8:20])
+        if mtype != 14 or ftype != 6 or fbytes != 8 or not 6 <= flags & 0xFF <= 15 or flags & 0x0E00:
+            return None
+        dtype, dims_at, dims_bytes, pos = _mat_sub_element(element, 24, endian)
+        name_type, name_at, name_bytes, pos = _mat_sub_element(element, pos, endian)
+        data_type, data_at, data_bytes, pos = _mat_sub_element(element, pos, endian)
+        if dtype != 5 or name_type != 1 or data_type not in _MAT_NUMBERS or pos < len(element):
+            return None
+        dims = tuple(int(d) for d in np.frombuffer(element, endian + "i4", dims_bytes // 4, dims_at))
+        number = np.dtype(endian + _MAT_NUMBERS[data_type])
+        count = int(np.prod(dims))
+        if count * number.itemsize != data_bytes:
+            return None
+        values = np.frombuffer(element, number, count, data_at).reshape(dims, order="F")
+        return element[name_at : name_at + name_bytes].decode("ascii"), values
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+
+
+def _mat_sub_element(element: bytes, pos: int, endian: str) -> tuple[int, int, int, int]:
+    """(data type, where its data starts, its byte count, where the next sub-element starts) of the MAT v5
+    sub-element at byte ``pos`` of ``element`` (a tag and data padded to 8 bytes, or the small format:
+    type and count in one word, up to 4 bytes of data beside them)."""
+    import struct
+
+    word, count = struct.unpack(endian + "II", element[pos : pos + 8])
+    if word >> 16:
+        if pos + 8 > len(element):
+            raise ValueError("sub-element past the element's end")
+        return word & 0xFFFF, pos + 4, word >> 16, pos + 8
+    end = pos + 8 + count + (8 - count % 8) % 8
+    if pos + 8 + count > len(element):
+        raise ValueError("sub-element past the element's end")
+    return word, pos + 8, count, end
 
 
 def _mat_without(path: Path, skip: set[str]) -> "BytesIO":

@@ -332,21 +332,93 @@ def answer(q, grid, tree, out, runs):
             out[i] = np.sqrt(d)
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _moved_row(A, b, k, points, order, grid, tree, moved, nearest, stack):
+    """Row k of moved_distances: for each point p_o of ``points`` (N x 3, in a spatial order; p_o is row
+    i = order[o] of the caller's points), q = A_k p_o + b_k (see _move), moved[i] = |q - p_o| and nearest[i] =
+    the distance from q to the nearest of ``points``; ``stack`` is scratch of the tree's size."""
+    best_j = -1
+    for o in range(order.shape[0]):
+        i = order[o]
+        p0, p1, p2 = points[o, 0], points[o, 1], points[o, 2]
+        q0, q1, q2 = _move(A, b, k, p0, p1, p2)
+        d0 = q0 - p0
+        d1 = q1 - p1
+        d2 = q2 - p2
+        moved[i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        d, best_j = nearest_sq(q0, q1, q2, grid, tree, best_j, stack)
+        nearest[i] = np.sqrt(d)
+
+
 @nb.njit(cache=True, parallel=True, error_model="numpy")
 def moved_distances(A, b, points, order, grid, tree, moved, nearest):
-    """For each motion k (A: n x 3 x 3, b: n x 3) and point p_o of ``points`` (N x 3, in a spatial order; p_o is
-    row i = order[o] of the caller's points): q = A_k p_o + b_k (see _move), moved[k, i] = |q - p_o| and
-    nearest[k, i] = the distance from q to the nearest of ``points``."""
+    """For each motion k (A: n x 3 x 3, b: n x 3), the rows moved[k] and nearest[k] (n x N) of _moved_row."""
     for k in nb.prange(A.shape[0]):
-        stack = np.empty(tree[0].shape[0], np.int64)
-        best_j = -1
-        for o in range(order.shape[0]):
-            i = order[o]
-            p0, p1, p2 = points[o, 0], points[o, 1], points[o, 2]
-            q0, q1, q2 = _move(A, b, k, p0, p1, p2)
-            d0 = q0 - p0
-            d1 = q1 - p1
-            d2 = q2 - p2
-            moved[k, i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            d, best_j = nearest_sq(q0, q1, q2, grid, tree, best_j, stack)
-            nearest[k, i] = np.sqrt(d)
+        _moved_row(A, b, k, points, order, grid, tree, moved[k], nearest[k], np.empty(tree[0].shape[0], np.int64))
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def moved_means(A, b, points, order, grid, tree, moved_mean, nearest_mean):
+    """moved_mean[k] and nearest_mean[k]: the means of moved_distances' rows k, summed as numpy's ``mean``
+    of a contiguous row sums (pairwise_sum), so they are ``moved[k].mean()`` and ``nearest[k].mean()`` to
+    the bit, without the n x N arrays."""
+    n = order.shape[0]
+    for k in nb.prange(A.shape[0]):
+        moved, nearest = np.empty(n), np.empty(n)
+        _moved_row(A, b, k, points, order, grid, tree, moved, nearest, np.empty(tree[0].shape[0], np.int64))
+        moved_mean[k] = pairwise_sum(moved, 0, n) / n
+        nearest_mean[k] = pairwise_sum(nearest, 0, n) / n
+
+
+@nb.njit(cache=True, error_model="numpy")
+def pairwise_sum(a, lo, n):
+    """The sum of a[lo : lo + n] in numpy's order for a contiguous float64 run (its ``pairwise_sum``: a run of
+    more than 128 values is split in two at half its length rounded down to a multiple of 8 and the halves'
+    sums added; a shorter run is _block_sum). Without recursion (numba's cache does not keep recursive
+    functions): the halves are visited depth first, their sums on a stack."""
+    lows = np.empty(64, np.int64)
+    sizes = np.empty(64, np.int64)
+    stage = np.zeros(64, np.int64)  # 0: left half next, 1: right half next, 2: both summed
+    sums = np.empty(64)
+    lows[0], sizes[0] = lo, n
+    top, held = 0, 0
+    while top >= 0:
+        m = sizes[top]
+        if m <= 128 or stage[top] == 2:
+            if m <= 128:
+                sums[held] = _block_sum(a, lows[top], m)
+                held += 1
+            else:
+                held -= 1
+                sums[held - 1] = sums[held - 1] + sums[held]
+            top -= 1
+            continue
+        half = m // 2
+        half -= half % 8
+        lows[top + 1], sizes[top + 1], stage[top + 1] = (lows[top], half, 0) if stage[top] == 0 else (lows[top] + half, m - half, 0)
+        stage[top] += 1
+        top += 1
+    return sums[0]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _block_sum(a, lo, n):
+    """numpy's sum of a run of at most 128 values a[lo : lo + n]: fewer than 8 one after another; else 8
+    running sums combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the rest one by one."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3], a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        j = lo + i
+        r0, r1, r2, r3 = r0 + a[j], r1 + a[j + 1], r2 + a[j + 2], r3 + a[j + 3]
+        r4, r5, r6, r7 = r4 + a[j + 4], r5 + a[j + 5], r6 + a[j + 6], r7 + a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res

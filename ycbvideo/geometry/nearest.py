@@ -90,10 +90,7 @@ class NearestIndex:
             (moved, nearest): two n x N float64 arrays, ``|q_ki - p_i|`` and the distance from q_ki to its
             nearest point (cKDTree's for that q, bit for bit), in the points' order.
         """
-        A = np.ascontiguousarray(A, dtype=np.float64)
-        b = np.ascontiguousarray(b, dtype=np.float64)
-        if A.ndim != 3 or A.shape[1:] != (3, 3) or b.shape != (A.shape[0], 3):
-            raise ValueError(f"A, b: expected n x 3 x 3 and n x 3, got shapes {A.shape} and {b.shape}")
+        A, b = _motions(A, b)
         n, m = A.shape[0], len(self.points)
         if self._kernels is None:
             q = moved_points(A, b, self.points)
@@ -102,12 +99,37 @@ class NearestIndex:
             near = self._kd_tree().query(q.reshape(-1, 3), k=1, workers=workers)[0] if n else np.empty(0)
             return moved, near.reshape(n, m)
         moved, near = np.empty((n, m)), np.empty((n, m))
-        g = self._grid
         with _numba_threads(workers):
-            used = np.zeros(g.n_cells, dtype=np.bool_)
-            self._kernels.mark_moved_cells(A, b, self.points, g.origin, g.side, g.dims, used)
-            self._kernels.moved_distances(A, b, self._ordered, self.order, self._lists_for(used), self._tree, moved, near)
+            lists = self._lists_for(self._used_by(A, b))
+            self._kernels.moved_distances(A, b, self._ordered, self.order, lists, self._tree, moved, near)
         return moved, near
+
+    def moved_means(self, A: np.ndarray, b: np.ndarray, workers: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """The means over the points of moved_distances' two arrays, ``moved.mean(axis=1)`` and
+        ``nearest.mean(axis=1)`` to the bit (numpy's pairwise summation, compiled), without the n x N arrays.
+
+        Args:
+            A: n x 3 x 3 matrices, b: n x 3 offsets, as moved_distances.
+        Returns:
+            (moved_mean, nearest_mean): two (n,) float64 arrays (ADD and ADD-S in the points' unit, for the
+            motions ``T_est^-1 T_gt``).
+        """
+        A, b = _motions(A, b)
+        if self._kernels is None:
+            moved, near = self.moved_distances(A, b, workers)
+            return moved.mean(axis=1), near.mean(axis=1)
+        moved_mean, near_mean = np.empty(A.shape[0]), np.empty(A.shape[0])
+        with _numba_threads(workers):
+            lists = self._lists_for(self._used_by(A, b))
+            self._kernels.moved_means(A, b, self._ordered, self.order, lists, self._tree, moved_mean, near_mean)
+        return moved_mean, near_mean
+
+    def _used_by(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(cells,) bool: the fine cells that hold a moved point ``A_k p_i + b_k``."""
+        g = self._grid
+        used = np.zeros(g.n_cells, dtype=np.bool_)
+        self._kernels.mark_moved_cells(A, b, self.points, g.origin, g.side, g.dims, used)
+        return used
 
     def _lists_for(self, used: np.ndarray) -> tuple:
         """The grid with candidate lists for (at least) the cells marked in ``used``, as the kernels take it:
@@ -146,6 +168,15 @@ def moved_points(A: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray
     for r in range(3):
         out[..., r] = (A[:, r, 0, None] * p0 + A[:, r, 1, None] * p1) + A[:, r, 2, None] * p2 + b[:, r, None]
     return out
+
+
+def _motions(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` (n x 3 x 3) and ``b`` (n x 3) as contiguous float64 arrays; ValueError for other shapes."""
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    if A.ndim != 3 or A.shape[1:] != (3, 3) or b.shape != (A.shape[0], 3):
+        raise ValueError(f"A, b: expected n x 3 x 3 and n x 3, got shapes {A.shape} and {b.shape}")
+    return A, b
 
 
 def _finite_rows(name: str, a: np.ndarray, at_least_one: bool = False) -> np.ndarray:

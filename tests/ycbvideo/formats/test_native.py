@@ -397,3 +397,81 @@ def test_png_reads_from_threads_leave_descriptor_2_where_it_was(tmp_path):
     after = os.fstat(2)
     assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)
     assert len(results) == 100 and all(results)
+
+
+# ----------------------------------------------------------------------------- read_meta_objects (what eval reads)
+
+
+@pytest.mark.parametrize("rel", ["data/0000/000001-meta.mat", "data_syn/000000-meta.mat"])
+def test_meta_objects_are_read_metas_poses_and_classes_on_the_dataset_files(sample_root, rel):
+    """read_meta_objects on the dataset's real files (a real video's uint8 N x 1 cls_indexes, data_syn's
+    float32 1 x N): read_meta's two fields, the same values and dtypes."""
+    from ycbvideo.formats.native import read_meta_objects
+
+    full, ours = read_meta(sample_root / rel), read_meta_objects(sample_root / rel)
+    assert sorted(ours) == ["cls_indexes", "poses"] and len(ours["cls_indexes"]) >= 3
+    for k in ours:
+        assert ours[k].dtype == full[k].dtype, k
+        np.testing.assert_array_equal(ours[k], full[k], err_msg=k)
+
+
+@pytest.mark.parametrize("compressed", [True, False])
+def test_plain_matrices_are_what_scipy_reads(tmp_path, compressed):
+    """The MAT elements read from their bytes (_mat_kept + _plain_matrix) against scipy.io.loadmat: dtypes,
+    shapes (Fortran order, 3-D) and values of numeric arrays of every size, small-element ones included."""
+    from ycbvideo.formats.native import _mat_kept, _plain_matrix
+
+    rng = np.random.default_rng(3)
+    arrays = {"poses": rng.normal(size=(3, 4, 5)), "one": np.array([[7]], np.uint8), "row": rng.random((1, 6)).astype(np.float32),
+              "ints": np.array([[-3, 4], [5, -6]], np.int16), "empty": np.zeros((3, 4, 0)), "big": np.arange(12, dtype=np.uint32).reshape(3, 4),
+              "vertmap": rng.random((48, 64, 3)).astype(np.float32)}
+    path = tmp_path / "m.mat"
+    scipy.io.savemat(path, arrays, do_compression=compressed)
+    header, endian, elements = _mat_kept(path, set(arrays) - {"vertmap"})
+    ours = dict(_plain_matrix(e, endian) for e in elements)
+    theirs = {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+    assert sorted(ours) == sorted(set(arrays) - {"vertmap"}) and header[126:128] == b"IM"
+    for k, v in ours.items():
+        assert v.dtype == theirs[k].dtype and v.shape == theirs[k].shape, k
+        np.testing.assert_array_equal(v, theirs[k], err_msg=k)
+
+
+def _broken_metas(sample_root: Path, tmp_path: Path) -> dict[str, Path]:
+    """Meta files that read_meta refuses, one per problem in poses / cls_indexes or in the file."""
+    good = {"cls_indexes": np.array([[1], [5]], np.uint8), "poses": np.zeros((3, 4, 2)), "intrinsic_matrix": np.eye(3)}
+    broken = {"no poses": {"cls_indexes": good["cls_indexes"]},
+              "nan pose": {**good, "poses": np.full((3, 4, 2), np.nan)},
+              "pose shape": {**good, "poses": np.zeros((3, 3, 2))},
+              "pose count": {**good, "poses": np.zeros((3, 4, 3))},
+              "fractional class": {**good, "cls_indexes": np.array([[1.5], [2.0]])},
+              "unknown class": {**good, "cls_indexes": np.array([[99], [1]], np.uint8)},
+              "text poses": {**good, "poses": "not numbers"},
+              "cell poses": {**good, "poses": np.array([np.zeros(3), "x"], dtype=object)}}
+    paths = {}
+    for name, content in broken.items():
+        paths[name] = tmp_path / f"{name.replace(' ', '_')}-meta.mat"
+        scipy.io.savemat(paths[name], content, do_compression=True)
+    data = (sample_root / "data" / "0000" / "000001-meta.mat").read_bytes()
+    paths["truncated"] = tmp_path / "truncated-meta.mat"
+    paths["truncated"].write_bytes(data[: len(data) // 2])
+    paths["not a MAT file"] = tmp_path / "junk-meta.mat"
+    paths["not a MAT file"].write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 20)
+    return paths
+
+
+def test_meta_objects_refuse_what_read_meta_refuses_with_the_same_error(sample_root, tmp_path):
+    """A broken poses or cls_indexes (missing, NaN, wrong shape, not integers, an unknown id, text, a cell
+    array), a truncated file or junk: read_meta_objects raises read_meta's error, naming the file and field."""
+    from ycbvideo.formats.native import read_meta_objects
+
+    for name, path in _broken_metas(sample_root, tmp_path).items():
+        with pytest.raises(BadInputError) as expected:
+            read_meta(path, vertmap=False)
+        with pytest.raises(BadInputError) as got:
+            read_meta_objects(path)
+        assert type(got.value) is type(expected.value), name
+        if name == "not a MAT file":  # scipy's message for the file and for its bytes in memory
+            assert "cannot read MAT" in str(got.value) and str(path) in str(got.value), name
+        else:
+            assert str(got.value) == str(expected.value), name
+            assert str(path) in str(got.value), name

@@ -103,6 +103,34 @@ def test_moved_distances_are_the_kd_tree_answer_with_or_without_numba(monkeypatc
     assert np.array_equal(near_kd, expected_near) and np.array_equal(moved_kd, expected_moved)
 
 
+@pytest.mark.parametrize("n_points", [1500, 7, 130])
+def test_moved_means_are_the_rows_means_to_the_bit_with_or_without_numba(monkeypatch, n_points):
+    """ADD's and ADD-S's means from moved_means (summed in the compiled pass) equal numpy's means of
+    moved_distances' rows bit for bit, far-off motions (the KD-tree's queries) included, on both paths."""
+    rng = np.random.default_rng(12)
+    pts = _box_surface(rng, n_points, np.array([0.05, 0.03, 0.02]))
+    A, b = _motions(rng, 40, 0.1, 0.01)
+    A[:4], b[:4] = _motions(rng, 4, 2.0, 0.4)
+    moved, near = NearestIndex(pts).moved_distances(A, b)
+    for numba_path in (True, False):
+        if not numba_path:
+            monkeypatch.setattr(nearest, "_kernels", lambda: None)
+        moved_mean, near_mean = NearestIndex(pts).moved_means(A, b)
+        assert np.array_equal(moved_mean, moved.mean(axis=1)) and np.array_equal(near_mean, near.mean(axis=1)), numba_path
+
+
+@needs_numba
+def test_the_compiled_sum_is_numpys_to_the_bit():
+    """pairwise_sum (numpy's summation order) against numpy's sum of a contiguous run, for lengths across its
+    block size (128) and split points, on values of very different sizes (where the order shows)."""
+    rng = np.random.default_rng(13)
+    for n in [*range(1, 300), 1023, 1024, 2620, 10_001]:
+        a = rng.random(n + 3) * 10.0 ** rng.integers(-8, 8, size=n + 3)
+        assert _kernels().pairwise_sum(a, 3, n) == np.add.reduce(a[3:]), n
+    a = np.full(1000, 0.1)
+    assert _kernels().pairwise_sum(a, 0, 1000) != sum(a.tolist())  # the order matters on these values
+
+
 @needs_numba
 def test_an_index_answers_later_queries_in_new_cells_exactly():
     """The grid's lists are built for the cells the queries use and kept: later queries elsewhere add cells."""
