@@ -382,27 +382,6 @@ def _assign_cpu(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor
     return torch.from_numpy(best)
 
 
-def _owners_of(rays: _Rays, ids: list[torch.Tensor], centers: torch.Tensor, inlier_cos: float) -> torch.Tensor:
-    """(N,) ``_assign``'s answer where the centres each ray may take are given by id: ``ids[j]`` ((n_j,) int64,
-    n_0 = N, non-increasing) the j-th centre of the first n_j rays, among the (R, 2) ``centers``. Compiled
-    where the kernels are (one pass over rays x centres around one torch root), else through ``_assign``."""
-    kernels = _kernels(rays.u.device)
-    cx, cy = (x.contiguous() for x in centers.T)
-    if kernels is None:
-        return _assign(rays, [(i.numel(), _at(cx, i), _at(cy, i), i) for i in ids], inlier_cos)
-    table = torch.zeros(len(ids), rays.u.shape[0], dtype=torch.long)
-    for j, i in enumerate(ids):
-        table[j, : i.numel()] = i
-    ns = np.array([i.numel() for i in ids], dtype=np.int64)
-    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny, cx, cy)]
-    dist = torch.zeros(table.shape, dtype=rays.u.dtype)
-    kernels.squared_distances(*cols[:2], *cols[4:], table.numpy(), ns, dist.numpy())
-    dist.sqrt_()  # torch's root, as the torch path takes it
-    f32 = rays.u.numpy().dtype.type
-    return torch.from_numpy(kernels.choose_centres(*cols, table.numpy(), ns, dist.numpy(), f32(inlier_cos),
-                                                   f32(0.5), f32(1e-6)))
-
-
 def _distances_cosines(rays: _Rays, n: int, cx: torch.Tensor, cy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """((n,) distance from each of the first n rays' pixels to the centres (cx, cy) ((n,) or scalars),
     (n,) the cosine between its direction and the direction to them)."""
@@ -416,15 +395,10 @@ def _ray_intersection(centers: torch.Tensor, owner: torch.Tensor, rays: _Rays) -
     ray, -1 for none): the point minimising the summed squared distances to the lines (p, n), i.e.
     sum (I - n n^T) c = sum (I - n n^T) p. A centre whose rays are (near) parallel, or that has none,
     keeps its position. ``rays`` with their lines; the sums in ray order (index_add over the lines' rows)."""
-    K, kernels = centers.shape[0], _kernels(centers.device)
-    if kernels is None:
-        sel = _where(owner >= 0)
-        to = _at(owner, sel)
-        S = torch.zeros(K, 5, device=centers.device, dtype=rays.lines.dtype).index_add_(0, to, _at(rays.lines, sel))
-        n = torch.bincount(to, minlength=K)  # the sum of ones, exact in S's type
-    else:  # the same sums in the same order
-        S, n = (torch.from_numpy(x) for x in kernels.line_sums(owner.numpy(), rays.lines.numpy(), K))
-    return _solved_lines(S, n, centers)
+    sel, K = _where(owner >= 0), centers.shape[0]
+    to = _at(owner, sel)
+    S = torch.zeros(K, 5, device=centers.device, dtype=rays.lines.dtype).index_add_(0, to, _at(rays.lines, sel))
+    return _solved_lines(S, torch.bincount(to, minlength=K), centers)  # the sum of ones, exact in S's type
 
 
 def _solved_lines(S: torch.Tensor, n: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
@@ -502,7 +476,8 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     kernels = _kernels(dev)
     if kernels is not None:  # each window counted in place
         layer = torch.zeros_like(pos) if layer is None else layer
-        return torch.from_numpy(kernels.window_counts(pos.numpy(), layer.numpy(), r, full, canvas.height * full))
+        grid = np.zeros(canvas.height * full, dtype=np.int8 if int(layer.max()) < 127 else np.int32)
+        return torch.from_numpy(kernels.window_counts(pos.numpy(), layer.numpy(), r, full, grid))
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
         pos, rows = pos - first * full, last - first + 1
@@ -669,7 +644,8 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
         sub, mine = classes.rays.take(idx), _at(cand_at, idx)
 
     def owners(rays: _Rays, cand: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        return _owners_of(rays, [cand], c, cfg.inlier_cos)
+        cx, cy = (_at(x.contiguous(), cand) for x in c.T)
+        return _assign(rays, [(cand.numel(), cx, cy, cand)], cfg.inlier_cos)
 
     c = _cell_centres(cells, cfg, sub.u.dtype)
     owner = owners(sub, mine, c)
@@ -873,7 +849,8 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
     def owners(which: list[int], c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(the pixels of the classes ``which``, their owners among the (R, 2) centres ``c``)."""
         pix, sub, ids = layout(which)
-        owner = _owners_of(sub, ids, c, cfg.inlier_cos)
+        cx, cy = (x.contiguous() for x in c.T)
+        owner = _assign(sub, [(i.numel(), _at(cx, i), _at(cy, i), i) for i in ids], cfg.inlier_cos)
         m = _where(owner >= 0)
         on = _at(pix, m)
         share = _window_counts(classes.canvas, on, _at(rank, _at(owner, m))).float() / _at(all_counts, on).float()
