@@ -51,6 +51,28 @@ def window_counts(pos, layer, r, full, grid):
 
 
 @nb.njit(cache=True, error_model="numpy")
+def unclaim(pos, free, gone, r, full, grid, counts):
+    """``counts`` ((P,) int64, each free pixel's number of free pixels of its class in its window) after the
+    pixels ``gone`` ((G,) int64, indices) were claimed: each free pixel (``free``, (F,) int64) loses one for
+    each pixel gone in its window, the pixels gone go to 0; what counting the windows anew gives, at the
+    cost of the windows of the pixels gone. ``pos``: (P,) int64 the pixels' canvas cells (rows of ``full``);
+    ``grid``: int32 zeros of the canvas's size, left zero."""
+    for i in free:
+        grid[pos[i]] = i + 1
+    for q in gone:
+        for dr in range(-r, r + 1):
+            row = pos[q] + dr * full
+            for dc in range(-r, r + 1):
+                j = grid[row + dc]
+                if j > 0:
+                    counts[j - 1] -= 1
+    for q in gone:
+        counts[q] = 0
+    for i in free:
+        grid[pos[i]] = 0
+
+
+@nb.njit(cache=True, error_model="numpy")
 def walk_votes(sx, sy, nx, ny, base, steps, t, wc, cells):
     """(cells,) float32 vote counts: ray i (start (``sx``, ``sy``), direction (``nx``, ``ny``), cell units,
     float32) adds one to cell ``base[i] + x + wc y`` at each of its first ``steps[i]`` steps ``t`` ((S,)
@@ -73,11 +95,13 @@ def class_distances(busy, starts, first, count, centre_ids, u, v, cx, cy, out):
     count[s]]`` (of the (R,) float32 ``cx``, ``cy``); ``out[p, j]``: pixel p's to its class's j-th centre
     ((P, J) float32; the rows of other classes left as they are)."""
     for s in busy:
+        ids = centre_ids[first[s]: first[s] + count[s]]
+        ccx, ccy = cx[ids], cy[ids]
         for p in range(starts[s], starts[s + 1]):
-            for j in range(count[s]):
-                c = centre_ids[first[s] + j]
-                dx = cx[c] - u[p]
-                dy = cy[c] - v[p]
+            up, vp = u[p], v[p]
+            for j in range(ids.shape[0]):
+                dx = ccx[j] - up
+                dy = ccy[j] - vp
                 out[p, j] = dx * dx + dy * dy
 
 

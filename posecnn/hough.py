@@ -752,9 +752,14 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
     st.acc[anew] = votes[anew]
     again = which_of > 0
-    sel = _where(again & st.free)
+    sel, kernels, canvas = _where(again & st.free), _kernels(dev), st.classes.canvas
+    if kernels is not None:  # only the windows around the pixels claimed change
+        full = canvas.width + 2 * canvas.r
+        kernels.unclaim(canvas.pos.numpy(), sel.numpy(), _where(again & claimed).numpy(), canvas.r, full,
+                        np.zeros(canvas.height * full, dtype=np.int32), st.free_counts.numpy())
+        return
     st.free_counts.masked_fill_(again, 0)
-    st.free_counts.index_copy_(0, sel, _window_counts(st.classes.canvas, sel))
+    st.free_counts.index_copy_(0, sel, _window_counts(canvas, sel))
 
 
 def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int,
