@@ -333,10 +333,10 @@ def errors_csv(gt: GroundTruth, errors: InstanceErrors, objects: ObjectSet | Non
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["key", "object_index", "class", *(c for e in present for c in e.csv_columns())])
-    arrays = [np.asarray(errors.errors[e.key], dtype=np.float64).reshape(len(errors), -1) for e in present]
-    for i in range(len(errors)):
-        w.writerow([gt.keys[i], int(gt.object_index[i]), objects.name_of(int(errors.class_ids[i])),
-                    *(f"{float(v):.6g}" for a in arrays for v in a[i])])
+    names = {c: objects.name_of(c) for c in np.unique(errors.class_ids).tolist()}
+    columns = [[f"{v:.6g}" for v in a[:, j].tolist()] for e in present
+               for a in [np.asarray(errors.errors[e.key], dtype=np.float64).reshape(len(errors), -1)] for j in range(a.shape[1])]
+    w.writerows(zip(gt.keys.tolist(), gt.object_index.tolist(), [names[c] for c in errors.class_ids.tolist()], *columns))
     return buf.getvalue()
 
 
@@ -385,7 +385,7 @@ def _save_curves(path: Path, errors: InstanceErrors, max_distance: float, object
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("accuracy")
-    fig.savefig(path, dpi=100, format="png")
+    fig.savefig(path, dpi=100, format="png", pil_kwargs={"compress_level": 3})  # PIL's default 6: 60 % more CPU, a larger file
 
 
 def write_report(out: str | Path, result: EvalResult, config: EvalConfig) -> dict[str, Path]:

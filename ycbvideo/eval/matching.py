@@ -26,8 +26,6 @@ def match_frame(
         gt_poses: n x 4 x 4 ground-truth ``T_cam_from_obj`` (used only to pair repeated classes).
         predictions: the frame's predicted objects.
     """
-    from scipy.optimize import linear_sum_assignment
-
     ids = np.asarray(gt_class_ids, dtype=np.int64).reshape(-1)
     out: list[PredictedObject | None] = [None] * ids.size
     for c in np.unique(ids):
@@ -38,6 +36,9 @@ def match_frame(
         if gt_idx.size == 1:
             out[gt_idx[0]] = cands[0]
             continue
+        from scipy.optimize import linear_sum_assignment  # here: importing scipy.optimize costs 0.3 s, and
+        # the YCB-Video frames never hold one class twice
+
         t_gt = np.asarray(gt_poses)[gt_idx, :3, 3]
         t_pr = np.stack([p.T_cam_from_obj[:3, 3] for p in cands])
         rows, cols = linear_sum_assignment(np.linalg.norm(t_gt[:, None] - t_pr[None], axis=-1))
