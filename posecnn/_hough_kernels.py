@@ -115,14 +115,28 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
     ``grid``: zeros of the canvas's size (integers), left zero. Returns ((C,) int64 the pixels of each class
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
-    Each step a loop (or function) of its own: fused, LLVM made them several times slower."""
-    fresh = _class_inliers(busy, starts, first, count, centre_ids, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny)
-    layer = np.where(fresh >= 0, rank[np.maximum(fresh, 0)], 0)
-    for s in busy:  # every inlier marked, then the strays counted
+    Each step a function of its own: fused, LLVM compiled them 1.5-4x slower."""
+    fresh, layer = _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, dist,
+                                  inlier_cos, half, tiny)
+    _mark(busy, starts, fresh, layer, pos, grid)  # every inlier marked, then the strays counted
+    stray = _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement)
+    changed = _settle(busy, starts, fresh, stray, pos, grid, owner)
+    sums, inliers = _class_line_sums(busy, starts, owner, lines, cx.shape[0])
+    return changed, sums, inliers
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _mark(busy, starts, fresh, layer, pos, grid):
+    """Each inlier's canvas cell (``fresh`` >= 0) in ``grid`` marked with its layer + 1."""
+    for s in busy:
         for p in range(starts[s], starts[s + 1]):
             if fresh[p] >= 0:
                 grid[pos[p]] = layer[p] + 1
-    stray = _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _settle(busy, starts, fresh, stray, pos, grid, owner):
+    """The inliers less the strays into ``owner``, their marks cleared; (C,) int64 the owners changed per class."""
     changed = np.zeros(starts.shape[0] - 1, np.int64)
     for s in busy:
         for p in range(starts[s], starts[s + 1]):
@@ -132,7 +146,13 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
             if o != owner[p]:
                 changed[s] += 1
                 owner[p] = o
-    k = cx.shape[0]
+    return changed
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _class_line_sums(busy, starts, owner, lines, k):
+    """((k, 5) float32 the sums of the ``lines`` of each centre's pixels among the classes ``busy``, in pixel
+    order; (k,) int64 their numbers)."""
     sums = np.zeros((k, lines.shape[1]), np.float32)
     inliers = np.zeros(k, np.int64)
     for s in busy:
@@ -142,13 +162,16 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
                 inliers[o] += 1
                 for m in range(lines.shape[1]):
                     sums[o, m] += lines[p, m]
-    return changed, sums, inliers
+    return sums, inliers
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _class_inliers(busy, starts, first, count, centre_ids, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny):
-    """(P,) int64 ``class_owners``' inlier test (-1: none, and for the pixels of the other classes)."""
+def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, dist, inlier_cos, half,
+                   tiny):
+    """((P,) int64 ``class_owners``' inlier test, -1: none, and for the pixels of the other classes; (P,) int64
+    the rank of each inlier's centre)."""
     fresh = np.full(starts[-1], -1, np.int64)
+    layer = np.zeros(starts[-1], np.int64)
     for s in busy:
         ids = centre_ids[first[s]: first[s] + count[s]]
         ccx, ccy = cx[ids], cy[ids]
@@ -165,24 +188,36 @@ def _class_inliers(busy, starts, first, count, centre_ids, u, v, nx, ny, cx, cy,
                     best = ids[j]
                     near = d
             fresh[p] = best
-    return fresh
+            if best >= 0:
+                layer[p] = rank[best]
+    return fresh, layer
 
 
 @nb.njit(cache=True, error_model="numpy")
 def _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement):
     """(P,) bool the inliers (``fresh`` >= 0) whose window in ``grid`` (each inlier marked layer + 1) holds
-    less than ``min_agreement`` of ``all_counts`` marks of their layer."""
+    less than ``min_agreement`` of ``all_counts`` marks of their layer (the float32 share n / all below it).
+    The share grows with n: each pixel's count stops at the least n that is no stray (a table by ``all``)."""
+    side = 2 * r + 1
+    enough = np.empty(side * side + 1, np.int64)  # the least n whose share reaches min_agreement, per all
+    for a in range(side * side + 1):
+        n = 0
+        while n <= a and np.float32(n) / np.float32(max(a, 1)) < min_agreement:
+            n += 1
+        enough[a] = n
     stray = np.zeros(starts[-1], np.bool_)
     for s in busy:
         for p in range(starts[s], starts[s + 1]):
             if fresh[p] >= 0:
-                mark = layer[p] + 1
+                mark, need = layer[p] + 1, enough[all_counts[p]]
                 n = 0
                 for dr in range(-r, r + 1):
                     row = pos[p] + dr * full
                     for dc in range(-r, r + 1):
                         n += grid[row + dc] == mark
-                stray[p] = np.float32(n) / np.float32(all_counts[p]) < min_agreement
+                    if n >= need:
+                        break
+                stray[p] = n < need
     return stray
 
 
