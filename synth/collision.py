@@ -125,6 +125,23 @@ class CollisionShape:
         q = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
         return self._scene.compute_signed_distance(q).numpy().astype(np.float64)
 
+    def exactly_deeper(self, points: np.ndarray, limit: float) -> bool:
+        """Whether any of N x 3 shape-frame points lies more than ``limit`` (m, >= 0) inside the mesh, i.e.
+        ``signed_distance(points).min() < -limit``, the same answer at a fraction of its cost: open3d's
+        signed distance is its unsigned distance (closest point, about 4.5 us a point here) times the sign
+        of its inside test (ray parity, 0.3 us), so the inside test runs on every point and the distance
+        only on the points inside (few: the dense checks look at points near the surface)."""
+        import open3d as o3d
+
+        if self._scene is None:
+            self.signed_distance(points[:0])
+        q = np.ascontiguousarray(points, dtype=np.float32)
+        inside = self._scene.compute_occupancy(o3d.core.Tensor(q)).numpy() > 0
+        if not inside.any():
+            return False
+        d = self._scene.compute_distance(o3d.core.Tensor(np.ascontiguousarray(q[inside]))).numpy().astype(np.float64)
+        return bool(np.any(d > limit))
+
     @cached_property
     def stable_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(K x 4 x 4 rotations that rest the shape on z = 0 with its lowest point at z = 0, K probabilities).
@@ -181,7 +198,7 @@ def _deeper_in(target: CollisionShape, pts: np.ndarray, limit: float, dense: boo
     if not dense:
         return bool(sd.min() < -limit)
     near = sd < np.sqrt(3.0) * target.voxel_size
-    return bool(np.any(near)) and float(target.signed_distance(pts[:, near].T).min()) < -limit
+    return bool(np.any(near)) and target.exactly_deeper(pts[:, near].T, limit)
 
 
 def _in_box(pts: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:

@@ -81,3 +81,22 @@ def test_penetration_depth_of_two_overlapping_boxes():
     assert penetration(cube, np.eye(4), cube, T) == pytest.approx(0.01, abs=cube.voxel_size / 2)
     T[0, 3] = 0.11
     assert penetration(cube, np.eye(4), cube, T, dense=True) == 0.0
+
+
+def test_exactly_deeper_is_the_exact_signed_distance_below_minus_the_limit(shapes):
+    """CollisionShape.exactly_deeper (inside test first, distance only inside) answers
+    signed_distance(points).min() < -limit on batches near the surface, outside only and at depths
+    straddling the limit; both answers occur."""
+    rng = np.random.default_rng(5)
+    seen = set()
+    for shape in shapes:
+        surface = shape.dense_samples
+        for limit in (0.0, 0.001, 0.004):
+            for spread in (0.0005, 0.002, 0.006):
+                pts = surface[rng.integers(len(surface), size=40)] + rng.normal(0.0, spread, (40, 3))
+                expected = bool(shape.signed_distance(pts).min() < -limit)
+                assert shape.exactly_deeper(pts, limit) == expected
+                seen.add(expected)
+        far = surface[:10] * 3.0  # outside the shape (its origin is inside): no distance is computed
+        assert not shape.exactly_deeper(far, 0.0) and shape.signed_distance(far).min() > 0
+    assert seen == {True, False}
