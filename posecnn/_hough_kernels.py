@@ -272,3 +272,20 @@ def _test_candidates(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, 
             changed[c] = True
             owner[i] = o
     return changed
+
+
+@nb.njit(cache=True, error_model="numpy")
+def solve_lines(sums, counts, cx, cy, which, tol):
+    """The centres ``which`` ((K,) bool) of (K,) float32 ``cx``, ``cy`` moved in place to the least-squares
+    intersection of their rays: from the (K, 5) float32 sums (a, b, d, e, f) of their line terms and their
+    (K,) int64 numbers, (d e - b f, a f - b e) / (a d - b^2) where the determinant exceeds ``tol`` (float32
+    1e-3) n^2 (n at least 1), else kept: posecnn.hough._solved_lines in the same float32 operations."""
+    for k in range(cx.shape[0]):
+        if not which[k]:
+            continue
+        a, b, d, e, f = sums[k, 0], sums[k, 1], sums[k, 2], sums[k, 3], sums[k, 4]
+        n = max(np.float32(counts[k]), np.float32(1.0))
+        det = a * d - b * b
+        if det > tol * (n * n):
+            cx[k] = (d * e - b * f) / det
+            cy[k] = (a * f - b * e) / det

@@ -684,21 +684,21 @@ def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine:
     owner, dist = np.full(at.shape[0], -1, dtype=np.int64), torch.zeros(at.shape[0], dtype=rays.u.dtype)
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
 
-    def one_pass(moving: np.ndarray, c: torch.Tensor) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
-        cx, cy = (x.contiguous().numpy() for x in c.T)
+    cx, cy = (x.contiguous().numpy().copy() for x in c.T)
+
+    def one_pass(moving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         kernels.candidate_distances(at, cand, moving, *cols[:2], cx, cy, dist.numpy())
         dist.sqrt_()  # torch's root, as the torch path takes it
-        changed, S, n = kernels.candidate_owners(at, cand, moving, *cols, cx, cy, dist.numpy(), *thresholds, owner,
-                                                 lines)
-        return changed, torch.from_numpy(S), torch.from_numpy(n)
+        return kernels.candidate_owners(at, cand, moving, *cols, cx, cy, dist.numpy(), *thresholds, owner, lines)
 
     moving = np.ones(L, dtype=np.bool_)
-    _, S, n = one_pass(moving, c)
+    _, S, n = one_pass(moving)
     for _ in range(cfg.refine_iterations):
-        c = torch.where(torch.from_numpy(moving)[:, None], _solved_lines(S, n, c), c)
-        moving, S, n = one_pass(moving, c)
+        kernels.solve_lines(S, n, cx, cy, moving, f32(1e-3))
+        moving, S, n = one_pass(moving)
         if not moving.any():
             break
+    c = torch.stack([torch.from_numpy(cx), torch.from_numpy(cy)], dim=1)
     return torch.from_numpy(owner), c, (~moving).tolist() if cfg.refine_iterations else [True] * L
 
 
@@ -910,10 +910,12 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
     rank_, pos, counts = rank.numpy(), canvas.pos.numpy(), all_counts.numpy()
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
 
-    def one_pass(which: list[int], c: torch.Tensor) -> tuple[list[int], torch.Tensor, torch.Tensor]:
-        """The owners of the classes ``which``'s pixels with the (R, 2) centres ``c``, into ``owner``:
-        ((C,) pixels changed per class, (R, 5) line sums, (R,) inliers)."""
-        cx, cy = (x.contiguous().numpy() for x in c.T)
+    cx, cy = (x.contiguous().numpy().copy() for x in centers.T)
+    centre_slot = center_slot.numpy()
+
+    def one_pass(which: list[int]) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """The owners of the classes ``which``'s pixels with the centres (cx, cy), into ``owner``: ((C,)
+        pixels changed per class, (R, 5) line sums, (R,) inliers)."""
         at = np.array(which, dtype=np.int64)
         kernels.class_distances(at, starts, first, count, centre_ids, *cols[:2], cx, cy, dist.numpy())
         for sl in which:  # torch's root, as the torch path takes it
@@ -921,19 +923,19 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, dist.numpy(),
                                              *thresholds, pos, counts, canvas.r, full, grid,
                                              f32(cfg.min_agreement), owner.numpy(), rays.lines.numpy())
-        return changed.tolist(), torch.from_numpy(S), torch.from_numpy(n)
+        return changed.tolist(), S, n
 
-    _, S, n = one_pass(busy, centers)
+    _, S, n = one_pass(busy)
     for step in range(max(rounds)):
         busy = [sl for sl in busy if rounds[sl] > step]
         if not busy:
             break
-        on = torch.zeros(C, dtype=torch.bool)
+        on = np.zeros(C, dtype=np.bool_)
         on[busy] = True
-        centers = torch.where(on[center_slot][:, None], _solved_lines(S, n, centers), centers)
-        changed, S, n = one_pass(busy, centers)
+        kernels.solve_lines(S, n, cx, cy, on[centre_slot], f32(1e-3))
+        changed, S, n = one_pass(busy)
         busy = [sl for sl in busy if changed[sl]]  # a fixed point stays one
-    return centers, owner
+    return torch.stack([torch.from_numpy(cx), torch.from_numpy(cy)], dim=1), owner
 
 
 def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np.ndarray,

@@ -390,3 +390,28 @@ def test_the_compiled_path_gives_the_torch_paths_detections(monkeypatch, name):
             in_torch = hough_voting(label, center, K, CONFIGS[name])
         assert len(compiled) >= 3
         same_detections(compiled, in_torch)
+
+
+def test_the_compiled_ray_intersection_is_torchs_bit_for_bit():
+    """The kernels move the centres with the float32 operations of the torch path's solve, also where the
+    determinant lies at its threshold (1e-3 n^2) and where a centre has no rays (kept)."""
+    pytest.importorskip("numba")
+    from posecnn import _hough_kernels
+    from posecnn.hough import _solved_lines
+
+    g = torch.Generator().manual_seed(0)
+    k = 50_000
+    n = torch.randint(0, 3000, (k,), generator=g)
+    S = torch.randn(k, 5, generator=g) * n[:, None].float().clamp_min(1) * torch.rand(k, 1, generator=g) * 3
+    S[:, 0] = S[:, 0].abs() + 1
+    at = slice(k // 2, None)  # half of them with a d near (1e-3 n^2 + b^2) / a
+    S[at, 2] = (S[at, 1] ** 2 + 1e-3 * n[at].float().clamp_min(1) ** 2) / S[at, 0]
+    c = torch.randn(k, 2, generator=g) * 100
+    which = torch.rand(k, generator=g) < 0.9
+    cx, cy = (x.contiguous().numpy().copy() for x in c.T)
+    _hough_kernels.solve_lines(S.numpy(), n.numpy(), cx, cy, which.numpy(), np.float32(1e-3))
+    moved = torch.stack([torch.from_numpy(cx), torch.from_numpy(cy)], dim=1)
+    expected = torch.where(which[:, None], _solved_lines(S, n, c), c)
+    assert torch.equal(moved, expected)
+    kept = (expected == c).all(1)
+    assert 0.2 < float(kept[which].float().mean()) < 0.8  # both branches, many times
