@@ -216,7 +216,8 @@ def _samples_in_boxes(a: CollisionShape, T_world_from_a: np.ndarray, b: Collisio
     T_ab = np.linalg.inv(T_world_from_a) @ T_world_from_b
     if np.linalg.norm(T_ab[:3, 3]) > a.radius + b.radius:
         return
-    for s, t, T in ((b, a, T_ab), (a, b, np.linalg.inv(T_ab))):
+    for second, (s, t) in enumerate(((b, a), (a, b))):
+        T = np.linalg.inv(T_ab) if second else T_ab  # the second way's transform only where it is looked at
         yield t, _in_box(T[:3, :3] @ (s.dense_sample_columns if dense else s.sample_columns) + T[:3, 3:], t.box)  # s's samples in t's frame
 
 
@@ -265,22 +266,26 @@ class _Track:
         """The track of 3 x N ``samples`` (their shape's frame) placed by ``T_target_from_s`` at r = 0 and
         moving by ``step`` (3,) (target frame) per metre of r; ``box``: the target's (lo, hi)."""
         start = T_target_from_s[:3, :3] @ samples + T_target_from_s[:3, 3:]  # 3 x N
-        enter, leave = np.full(samples.shape[1], -np.inf), np.full(samples.shape[1], np.inf)
-        for k, (lo, hi) in enumerate(zip(*box)):
-            x = start[k]
-            if step[k] == 0:  # not moving along this axis: inside its slab for every r, or for none
-                out = (x < lo) | (x > hi)
-                enter[out], leave[out] = np.inf, -np.inf
-                continue
-            a, b = (lo - x) / step[k], (hi - x) / step[k]  # r where the slab is entered / left
-            if step[k] < 0:
-                a, b = b, a
-            np.maximum(enter, a, out=enter)
-            np.minimum(leave, b, out=leave)
+        step = np.asarray(step, dtype=np.float64).reshape(3)
+        lo, hi = (np.asarray(c, dtype=np.float64) for c in box)
+        n = samples.shape[1]
+        enter, leave = np.full(n, -np.inf), np.full(n, np.inf)
+        moving = step != 0
+        if moving.any():  # the r where each moving axis's slab is entered / left, the latest entry, earliest exit
+            d = step[moving, None]
+            a, b = (lo[moving, None] - start[moving]) / d, (hi[moving, None] - start[moving]) / d
+            swap = d < 0
+            np.maximum(enter, np.where(swap, b, a).max(axis=0), out=enter)
+            np.minimum(leave, np.where(swap, a, b).min(axis=0), out=leave)
+        still = ~moving  # not moving along these axes: inside their slabs for every r, or for none
+        if still.any():
+            x = start[still]
+            out = ((x < lo[still, None]) | (x > hi[still, None])).any(axis=0)
+            enter[out], leave[out] = np.inf, -np.inf
         keep = np.flatnonzero(enter <= leave)
         enter, leave = enter[keep], leave[keep]
         first, last = (float(enter.min()), float(leave.max())) if len(keep) else (np.inf, -np.inf)
-        return cls(start[:, keep], np.asarray(step, dtype=np.float64).reshape(3, 1), enter, leave, first, last)
+        return cls(start[:, keep], step.reshape(3, 1), enter, leave, first, last)
 
     def at(self, r: float) -> np.ndarray:
         """3 x K' the samples inside the target's box at slide distance ``r`` (target frame, m)."""
@@ -314,7 +319,8 @@ class Slide:
         dd, along = self.direction @ self.direction, w @ self.direction
         disc = along ** 2 - dd * (np.einsum("ij,ij->i", w, w) - reach ** 2)
         half = np.sqrt(np.maximum(disc, 0.0))
-        self.near = np.where(disc >= 0, (along - half) / dd, np.inf), np.where(disc >= 0, (along + half) / dd, -np.inf)
+        near = np.where(disc >= 0, (along - half) / dd, np.inf), np.where(disc >= 0, (along + half) / dd, -np.inf)
+        self.near = near[0].tolist(), near[1].tolist()  # Python floats: the same tests, faster per check
         self.order = list(range(len(fixed)))  # the last fixed shape hit first (faster; same answers)
         self.tracks: dict[tuple[int, bool], _Track] = {}
 

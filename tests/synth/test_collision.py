@@ -100,3 +100,22 @@ def test_exactly_deeper_is_the_exact_signed_distance_below_minus_the_limit(shape
         far = surface[:10] * 3.0  # outside the shape (its origin is inside): no distance is computed
         assert not shape.exactly_deeper(far, 0.0) and shape.signed_distance(far).min() > 0
     assert seen == {True, False}
+
+
+def test_penetration_of_two_instances_of_one_shape_looks_both_ways(shapes):
+    """Two poses of the same shape (a scene's duplicate instances, a distractor drawn twice): penetration()
+    is the deeper of the two ways, each computed here by hand from the exact signed distances (each way
+    with its own transform: the second is the inverse of the first)."""
+    rng = np.random.default_rng(9)
+    depths = []
+    for _ in range(30):
+        shape = shapes[int(rng.integers(3))]
+        Ta, Tb = _pose(rng, (0.0, 0.0), True), _pose(rng, tuple(rng.uniform(-0.06, 0.06, 2)), bool(rng.integers(2)))
+        ways = []
+        for T_into_from_other in (np.linalg.inv(Ta) @ Tb, np.linalg.inv(Tb) @ Ta):
+            pts = shape.dense_samples @ T_into_from_other[:3, :3].T + T_into_from_other[:3, 3]
+            ways.append(max(0.0, -float(shape.signed_distance(pts).min())))
+        assert penetration(shape, Ta, shape, Tb, dense=True) == pytest.approx(max(ways), abs=1e-6)
+        depths.append(ways)
+    depths = np.array(depths)
+    assert np.mean(depths.max(axis=1) > 0) > 0.3 and np.abs(depths[:, 0] - depths[:, 1]).max() > 0.005  # the ways differ
