@@ -13,7 +13,8 @@ so its results are the torch path's bit for bit:
   ``(dx nx + dy ny) / max(dist, tiny) > inlier_cos``, or that lies within ``half`` px (the first of equals);
 - the owners' line terms (each centre's least-squares ray intersection) are summed in pixel order
   (index_add's order), float32, in the same pass;
-- ``window_counts`` counts each pixel's window in the canvas directly (no box sums over the whole grid);
+- ``window_counts`` counts the pixels' windows in the canvas as sums of row sums at the pixels only (no
+  box sums over the whole grid);
 - ``walk_votes`` walks each ray's steps inside the grid (no steps past the exit, no sort by length).
 
 The thresholds are float32 and compared in float32 (as numpy and torch compare float32 arrays with a
@@ -28,25 +29,25 @@ import numpy as np
 
 
 @nb.njit(cache=True, error_model="numpy")
-def window_counts(pos, layer, r, full, grid):
+def window_counts(pos, r, full, grid):
     """(M,) int64 for each of the M pixels at canvas cells ``pos`` ((M,) int64, distinct, each at least r rows
-    and columns inside ``grid``, rows of ``full`` cells), the number of them with its ``layer`` ((M,) int64
-    >= 0) in its window (2 r + 1 cells square), itself included. ``grid``: zeros (integers holding the
-    largest layer + 1), left zero."""
+    and columns inside ``grid``, rows of ``full`` cells), the number of them in its window (2 r + 1 cells
+    square), itself included: each pixel adds one to the 2 r + 1 cells of its row around it, and a pixel's
+    count is the sum of the 2 r + 1 cells of its column around it (15 steps a pixel where reading the
+    window takes 25). ``grid``: zeros (integers holding 2 r + 1), left zero."""
     m = pos.shape[0]
     for i in range(m):
-        grid[pos[i]] = layer[i] + 1
+        for dc in range(-r, r + 1):
+            grid[pos[i] + dc] += 1
     out = np.empty(m, np.int64)
     for i in range(m):
-        mark = layer[i] + 1
         k = 0
         for dr in range(-r, r + 1):
-            row = pos[i] + dr * full
-            for dc in range(-r, r + 1):
-                k += grid[row + dc] == mark
+            k += grid[pos[i] + dr * full]
         out[i] = k
     for i in range(m):
-        grid[pos[i]] = 0
+        for dc in range(-r, r + 1):
+            grid[pos[i] + dc] = 0
     return out
 
 
@@ -77,15 +78,14 @@ def walk_votes(sx, sy, nx, ny, base, steps, t, wc, cells):
     """(cells,) float32 vote counts: ray i (start (``sx``, ``sy``), direction (``nx``, ``ny``), cell units,
     float32) adds one to cell ``base[i] + x + wc y`` at each of its first ``steps[i]`` steps ``t`` ((S,)
     float32), x and y the truncated float32 ``s + t n``; cells outside [0, ``cells``) are not counted."""
-    counts = np.zeros(cells, np.float32)
+    counts = np.zeros(cells, np.int32)  # integer counts: 4x faster here than adding float32 ones
     for i in range(sx.shape[0]):
+        x0, y0, dx, dy, b = sx[i], sy[i], nx[i], ny[i], base[i]
         for k in range(steps[i]):
-            x = np.int64(np.int32(sx[i] + t[k] * nx[i]))
-            y = np.int64(np.int32(sy[i] + t[k] * ny[i]))
-            at = x + wc * y + base[i]
+            at = b + np.int32(x0 + t[k] * dx) + wc * np.int32(y0 + t[k] * dy)
             if 0 <= at < cells:
-                counts[at] += 1.0
-    return counts
+                counts[at] += 1
+    return counts.astype(np.float32)
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -474,10 +474,9 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     if pos.numel() == 0:
         return torch.zeros(0, dtype=torch.long, device=dev)
     kernels = _kernels(dev)
-    if kernels is not None:  # each window counted in place
-        layer = torch.zeros_like(pos) if layer is None else layer
-        grid = np.zeros(canvas.height * full, dtype=np.int8 if int(layer.max()) < 127 else np.int32)
-        return torch.from_numpy(kernels.window_counts(pos.numpy(), layer.numpy(), r, full, grid))
+    if kernels is not None and layer is None:  # the windows counted at the pixels only
+        grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * r + 1 < 127 else np.int32)
+        return torch.from_numpy(kernels.window_counts(pos.numpy(), r, full, grid))
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
         pos, rows = pos - first * full, last - first + 1
