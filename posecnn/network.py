@@ -29,6 +29,7 @@ from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.validate import check_known_fields
 
 from .roi_align import roi_align
+from .upsample import DepthwiseUpsample
 
 #: ImageNet statistics torchvision's VGG16 weights were trained with (RGB, images in [0, 1]).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -162,10 +163,13 @@ def bilinear_kernel(kernel: int) -> torch.Tensor:
 
 def _upsample(channels: int, factor: int, depthwise: bool) -> nn.ConvTranspose2d:
     """A x``factor`` deconvolution (kernel 2 factor, stride factor), initialised to bilinear upsampling of
-    each channel (channel-mixing weights start at zero unless ``depthwise``, which has none)."""
-    groups = channels if depthwise else 1
-    up = nn.ConvTranspose2d(channels, channels, 2 * factor, stride=factor, padding=factor // 2,
-                            groups=groups, bias=False)
+    each channel (channel-mixing weights start at zero unless ``depthwise``, which has none; a depthwise
+    one runs as :class:`posecnn.upsample.DepthwiseUpsample`, the same layer and weights)."""
+    if depthwise and factor % 2 == 0:
+        up = DepthwiseUpsample(channels, factor)
+    else:
+        up = nn.ConvTranspose2d(channels, channels, 2 * factor, stride=factor, padding=factor // 2,
+                                groups=channels if depthwise else 1, bias=False)
     with torch.no_grad():
         up.weight.zero_()
         k = bilinear_kernel(2 * factor)
