@@ -20,6 +20,12 @@ leaves the refinement rounds at its fixed point, and a class whose one instance 
 point, no stray inliers) keeps it without the joint refinement, which would give it again. The result is
 the one class after class would give, bit for bit (tests/posecnn/hough_reference.py is that computation).
 
+On the CPU with numba installed (the ``fast`` extra), the loops over pixels x centres are compiled
+(posecnn._hough_kernels): the vote walk, the window counts, the search's candidate rounds, the claims'
+count updates and the joint refinement's passes, each with the torch path's float32 operations in its
+order (the distances' roots still torch's), so the detections are the same bit for bit; without numba, or
+on a GPU, the torch path runs.
+
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
 The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout).
 """
@@ -682,7 +688,6 @@ def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine:
     at, cand, lines = idx.numpy(), mine.numpy(), rays.lines.numpy()
     owner, dist = np.full(at.shape[0], -1, dtype=np.int64), torch.zeros(at.shape[0], dtype=rays.u.dtype)
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
-
     cx, cy = (x.contiguous().numpy().copy() for x in c.T)
 
     def one_pass(moving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
