@@ -9,8 +9,11 @@ agree with it to float32 rounding: tests/posecnn/test_upsample.py):
 - on a CPU with numba installed (the ``fast`` extra), compiled loops over channels-last arrays
   (``_upsample_kernels``): each output pixel's 2 x 2 taps, and one pass over the output's gradient for
   both gradients;
-- elsewhere, each of the s x s output phases (r, q) is a 2 x 2 convolution of the input padded by one
-  pixel: one grouped 2 x 2 convolution with s^2 outputs per channel, a pixel shuffle and a crop.
+- on a CPU without numba, each of the s x s output phases (r, q) is a 2 x 2 convolution of the input
+  padded by one pixel: one grouped 2 x 2 convolution with s^2 outputs per channel, a pixel shuffle and a
+  crop.
+
+On other devices the layer is torch's ConvTranspose2d itself.
 
 On a CPU torch's grouped transposed-convolution backward was the slowest layer of a training step
 (benchmarks/RESULTS.md, "Training step speed").
@@ -80,8 +83,10 @@ class DepthwiseUpsample(nn.ConvTranspose2d):
         return w.flip(1, 3).permute(0, 2, 4, 1, 3).reshape(c * s * s, 1, 2, 2)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.device.type != "cpu":
+            return super().forward(x)  # torch's own layer on an accelerator (not measured against these forms)
         s, p = self.stride[0], self.padding[0]
-        if x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64) and _kernels() is not None:
+        if x.dtype in (torch.float32, torch.float64) and _kernels() is not None:
             return _CompiledDeconv.apply(x, self.weight, s, p)
         h, w = x.shape[-2:]
         phases = F.conv2d(F.pad(x, (1, 1, 1, 1)), self.phase_kernels(), groups=self.in_channels)
