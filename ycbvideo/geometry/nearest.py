@@ -25,6 +25,10 @@ import numpy as np
 MIN_GRID_QUERIES = 50_000  # fewer queries go to the KD-tree: building the grid would cost more than it saves
 COARSE_FACTOR = 4  # fine cells per coarsest cell along each axis (a power of 2: levels of 4, 2 and 1 fine sides)
 BLOCKERS = 12  # candidates near a fine cell's centre that the others are tested against (0: no test)
+# Moved points per grid cell from which moved_distances builds every cell's list without marking the used ones:
+# on the YCB-Video models' 2,620 points (benchmarks/eval.py's poses, one thread), marking + the used cells' lists
+# took 33 against 48 ms at 16 points a cell, 52-59 against 47-54 ms at 85-114.
+DENSE_QUERIES = 50
 MAX_CELLS = 2_000_000  # fine cells in the grid at most (its two dense index arrays: 16 bytes a cell)
 
 
@@ -125,8 +129,12 @@ class NearestIndex:
         return moved_mean, near_mean
 
     def _used_by(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(cells,) bool: the fine cells that hold a moved point ``A_k p_i + b_k``."""
+        """(cells,) bool: the fine cells that hold a moved point ``A_k p_i + b_k``; every cell where the moved
+        points outnumber the cells DENSE_QUERIES times (then nearly all are used, and finding which costs more
+        than building the rest)."""
         g = self._grid
+        if A.shape[0] * len(self.points) >= DENSE_QUERIES * g.n_cells:
+            return np.ones(g.n_cells, dtype=np.bool_)
         used = np.zeros(g.n_cells, dtype=np.bool_)
         self._kernels.mark_moved_cells(A, b, self.points, g.origin, g.side, g.dims, used)
         return used

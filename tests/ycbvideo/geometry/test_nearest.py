@@ -120,6 +120,26 @@ def test_moved_means_are_the_rows_means_to_the_bit_with_or_without_numba(monkeyp
 
 
 @needs_numba
+def test_dense_motions_build_every_cell_and_answer_exactly():
+    """Where the moved points outnumber the grid's cells DENSE_QUERIES times, every cell gets its list (no
+    marking pass) and the answers stay cKDTree's, near and far-off motions alike; fewer motions build only
+    the cells they use."""
+    rng = np.random.default_rng(14)
+    pts = _box_surface(rng, 400, np.array([0.05, 0.03, 0.02]))
+    index = NearestIndex(pts)
+    n = -(-nearest.DENSE_QUERIES * index._grid.n_cells // len(pts))
+    A, b = _motions(rng, n, 0.1, 0.01)
+    A[:5], b[:5] = _motions(rng, 5, 2.0, 0.3)
+    few = NearestIndex(pts)
+    few.moved_distances(A[-3:], b[-3:])
+    assert 0 < few._built.sum() < few._grid.n_cells
+    moved, near = index.moved_distances(A, b)
+    assert index._built.all()
+    q = moved_points(A, b, pts)
+    assert np.array_equal(near, cKDTree(pts).query(q.reshape(-1, 3))[0].reshape(n, -1))
+
+
+@needs_numba
 def test_the_compiled_sum_is_numpys_to_the_bit():
     """pairwise_sum (numpy's summation order) against numpy's sum of a contiguous run, for lengths across its
     block size (128) and split points, on values of very different sizes (where the order shows)."""
