@@ -180,11 +180,12 @@ def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, c
             best = -1
             up, vp, nxp, nyp = u[p], v[p], nx[p], ny[p]
             for j in range(ids.shape[0]):
+                d = dist[p, j]
+                if j > 0 and not d < near:
+                    continue  # not nearer: whatever its cosine
                 dx = ccx[j] - up
                 dy = ccy[j] - vp
-                d = dist[p, j]
-                cos = (dx * nxp + dy * nyp) / max(d, tiny)
-                if (cos > inlier_cos or d < half) and (j == 0 or d < near):
+                if _inlier(dx * nxp + dy * nyp, d, inlier_cos, half, tiny):
                     best = ids[j]
                     near = d
             fresh[p] = best
@@ -265,9 +266,7 @@ def _test_candidates(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, 
         p = idx[i]
         dx = cx[c] - u[p]
         dy = cy[c] - v[p]
-        d = dist[i]
-        cos = (dx * nx[p] + dy * ny[p]) / max(d, tiny)
-        o = c if cos > inlier_cos or d < half else -1
+        o = c if _inlier(dx * nx[p] + dy * ny[p], dist[i], inlier_cos, half, tiny) else -1
         if o != owner[i]:
             changed[c] = True
             owner[i] = o
@@ -289,3 +288,15 @@ def solve_lines(sums, counts, cx, cy, which, tol):
         if det > tol * (n * n):
             cx[k] = (d * e - b * f) / det
             cy[k] = (a * f - b * e) / det
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _inlier(dot, d, inlier_cos, half, tiny):
+    """Whether a pixel at distance ``d`` from a centre, its direction's dot product with the offset to it
+    ``dot``, is an inlier: ``dot / max(d, tiny) > inlier_cos`` or ``d < half`` (float32). The division is
+    skipped where the answer is known without it (d < half, or dot <= 0 < inlier_cos: a cosine <= 0)."""
+    if d < half:
+        return True
+    if dot <= 0 and inlier_cos >= 0:
+        return False
+    return dot / max(d, tiny) > inlier_cos
