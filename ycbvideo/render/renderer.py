@@ -477,7 +477,16 @@ class Renderer:
             T = check_array(f"{where} T_cam_from_obj", T, (4, 4), "fiu", finite=True).astype(np.float64)
             if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
                 raise BadInputError(f"{where} T_cam_from_obj", "not a rigid pose (last row not 0 0 0 1)")
-            # a released (rounded) rotation is drawn as its nearest rotation; more than rounding is refused
-            T[:3, :3] = nearest_rotation(T[:3, :3], f"{where} T_cam_from_obj")[0]
             out.append((name, T))
+        # a released (rounded) rotation is drawn as its nearest rotation; more than rounding is refused. One
+        # call for all (numpy's stacked SVD: the same matrices as one call each), each again to name a bad one.
+        if out:
+            try:
+                nearest = nearest_rotation(np.stack([T[:3, :3] for _, T in out]), "objects T_cam_from_obj")[0]
+            except BadInputError:
+                for i, (_, T) in enumerate(out):
+                    nearest_rotation(T[:3, :3], f"objects[{i}] T_cam_from_obj")
+                raise
+            for (_, T), R in zip(out, nearest):
+                T[:3, :3] = R
         return out

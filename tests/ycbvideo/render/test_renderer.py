@@ -18,7 +18,7 @@ import pytest
 import trimesh
 
 from ycbvideo.errors import BadInputError, ResourceError, UnknownObjectError
-from ycbvideo.geometry import axis_angle_to_matrix, make_pose, project
+from ycbvideo.geometry import axis_angle_to_matrix, make_pose, nearest_rotation, project
 from ycbvideo.models.classes import class_id
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.render import Light, Look, Renderer, choose_gl_platform, default_lights, opengl_camera, probe_gl_platform
@@ -330,6 +330,19 @@ def test_render_errors_name_the_problem(renderer):
         renderer.render(CAM_SMALL, [(BOX, T[:3])], label=True)
     with pytest.raises(BadInputError, match="no output"):
         renderer.render(CAM_SMALL, [(BOX, T)])
+    mirrored = T.copy()
+    mirrored[:3, 0] *= -1.0  # a reflection
+    with pytest.raises(BadInputError, match=r"objects\[1\] T_cam_from_obj.*not a rotation"):
+        renderer.render(CAM_SMALL, [(BOX, T), (BOX, mirrored)], label=True)
+    # a rotation within rounding is drawn as its nearest rotation (all of a scene's found in one call)
+    rounded = pose([0.02, 0, 0.6], (0.3, 0.2, 0.1))
+    rounded[:3, :3] += 1e-3 * np.array([[1.0, -2.0, 0.5], [0.0, 1.0, 2.0], [-1.0, 0.5, 0.0]])
+    exact = rounded.copy()
+    exact[:3, :3] = nearest_rotation(rounded[:3, :3])[0]
+    both = renderer.render(CAM_SMALL, [(BOX2, pose([0, 0, 0.9])), (BOX, rounded)], depth=True)
+    nearest = renderer.render(CAM_SMALL, [(BOX2, pose([0, 0, 0.9])), (BOX, exact)], depth=True)
+    np.testing.assert_array_equal(both.depth, nearest.depth)
+    assert (both.instance == 2).sum() > 100
     # a class id works like its name
     by_id = renderer.render(CAM_SMALL, [(class_id(BOX), T)], label=True)
     by_name = renderer.render(CAM_SMALL, [(BOX, T)], label=True)
