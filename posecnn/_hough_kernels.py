@@ -300,3 +300,62 @@ def _inlier(dot, d, inlier_cos, half, tiny):
     if dot <= 0 and inlier_cos >= 0:
         return False
     return dot / max(d, tiny) > inlier_cos
+
+
+@nb.njit(cache=True, error_model="numpy")
+def label_sizes(label):
+    """(n,) int64 the number of pixels of each id 0..n-1 among the positive entries of the (HW,) integer
+    ``label``, n = its largest id + 1 (0 where none is positive)."""
+    top = 0
+    for i in range(label.shape[0]):
+        top = max(top, label[i])
+    sizes = np.zeros(top + 1 if top > 0 else 0, np.int64)
+    for i in range(label.shape[0]):
+        if label[i] > 0:
+            sizes[label[i]] += 1
+    return sizes
+
+
+@nb.njit(cache=True, error_model="numpy")
+def class_pixels(label, wanted, maps, k_step, i_step, min_pixels, shortest):
+    """The pixels of the ids ``wanted`` ((n,) bool) whose direction has a length above ``shortest`` (float32),
+    ids with fewer than ``min_pixels`` of them left out: (wanted ids (C,) bool over the n, (M,) int64 their
+    pixels (raster index), id after id in raster order; (M,) float32 nx, ny (the unit direction) and Tz;
+    (M,) int64 each pixel's slot 0..C-1; (C,) int64 each slot's pixels). Channel k of pixel i is at
+    ``maps[k * k_step + i * i_step]`` (float32); the length is the correctly rounded float32 root of the
+    float32 nx^2 + ny^2, and the directions are divided by it in float32."""
+    n = wanted.shape[0]
+    good = np.zeros(n, np.int64)
+    for i in range(label.shape[0]):
+        c = label[i]
+        if 0 < c < n and wanted[c]:
+            at = 3 * c * k_step + i * i_step
+            if np.sqrt(maps[at] * maps[at] + maps[at + k_step] * maps[at + k_step]) > shortest:
+                good[c] += 1
+    keep = np.zeros(n, np.bool_)
+    slot_of = np.full(n, -1, np.int64)
+    start = np.zeros(n, np.int64)
+    total, slots = 0, 0
+    for c in range(n):
+        if wanted[c] and good[c] >= min_pixels:
+            keep[c] = True
+            slot_of[c] = slots
+            start[c] = total
+            total += good[c]
+            slots += 1
+    flat = np.empty(total, np.int64)
+    nx, ny, depth = np.empty(total, np.float32), np.empty(total, np.float32), np.empty(total, np.float32)
+    slot, counts = np.empty(total, np.int64), np.zeros(slots, np.int64)
+    for i in range(label.shape[0]):
+        c = label[i]
+        if 0 < c < n and keep[c]:
+            at = 3 * c * k_step + i * i_step
+            x, y = maps[at], maps[at + k_step]
+            norm = np.sqrt(x * x + y * y)
+            if norm > shortest:
+                j = start[c]
+                start[c] += 1
+                flat[j], nx[j], ny[j], depth[j] = i, x / norm, y / norm, maps[at + 2 * k_step]
+                slot[j] = slot_of[c]
+                counts[slot_of[c]] += 1
+    return keep, flat, nx, ny, depth, slot, counts

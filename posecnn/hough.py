@@ -1004,6 +1004,9 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
                       cfg: HoughConfig) -> _Classes | None:
     """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
     ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
+    kernels = _kernels(label.device)
+    if kernels is not None:
+        return _labelled_compiled(kernels, label, center, classes, cfg)
     # the labelled pixels grouped by class with one sort (not one full-image comparison per class); which
     # ids to search, their pixel counts and slots as tables indexed by the id (no isin, unique, searchsorted)
     flat = _where(label.reshape(-1) > 0)
@@ -1042,6 +1045,32 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     rays = _Rays(u.float(), v.float(), nx / norm, ny / norm).with_lines()
     return _Classes(ids.tolist(), counts, rays, _Canvas.of(u, v, slot, counts, cfg.agreement_window // 2), slot,
                     _at(maps, at_x + 2 * k_step))
+
+
+def _labelled_compiled(kernels: ModuleType, label: torch.Tensor, center: torch.Tensor, classes: list[int] | None,
+                       cfg: HoughConfig) -> _Classes | None:
+    """``_labelled_classes`` compiled: two passes over the image (the ids' sizes, then their pixels with a
+    direction, bucketed by id), the same pixels, directions and depths."""
+    lab = label.reshape(-1).numpy()
+    sizes = kernels.label_sizes(lab)
+    n_ids = sizes.shape[0]
+    wanted = (3 * np.arange(n_ids) + 2 < center.shape[0]) & (sizes >= max(cfg.min_pixels, 1))
+    if classes is not None:
+        wanted &= np.isin(np.arange(n_ids), list(classes))
+    if not wanted.any():
+        return None
+    maps, k_step, i_step = _flat_maps(center)  # channel k of pixel i at k * k_step + i * i_step
+    f32 = maps.numpy().dtype.type
+    keep, flat, nx, ny, depth, slot, counts = kernels.class_pixels(lab, wanted, maps.numpy(), k_step, i_step,
+                                                                   max(cfg.min_pixels, 1), f32(1e-3))
+    if not keep.any():
+        return None
+    flat, slot, counts = torch.from_numpy(flat), torch.from_numpy(slot), counts.tolist()
+    v = flat // label.shape[1]
+    u = flat - v * label.shape[1]
+    rays = _Rays(u.float(), v.float(), torch.from_numpy(nx), torch.from_numpy(ny)).with_lines()
+    return _Classes(np.flatnonzero(keep).tolist(), counts, rays,
+                    _Canvas.of(u, v, slot, counts, cfg.agreement_window // 2), slot, torch.from_numpy(depth))
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,

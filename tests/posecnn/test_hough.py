@@ -390,6 +390,12 @@ def test_the_compiled_path_gives_the_torch_paths_detections(monkeypatch, name):
             in_torch = hough_voting(label, center, K, CONFIGS[name])
         assert len(compiled) >= 3
         same_detections(compiled, in_torch)
+    some = [int(c) for c in torch.unique(compiled.class_ids)][:2] + [N_CLASSES + 3]  # and one without a map
+    narrow = label.to(torch.uint8)  # labels as PNGs hold them
+    compiled = hough_voting(narrow, center, K, CONFIGS[name], classes=some)
+    monkeypatch.setattr(hough, "_kernels", lambda device: None)
+    assert len(compiled) >= 1
+    same_detections(compiled, hough_voting(narrow, center, K, CONFIGS[name], classes=some))
 
 
 def test_the_compiled_ray_intersection_is_torchs_bit_for_bit():
