@@ -14,8 +14,8 @@ class outputs. Several instances of one class are kept apart by the frame's inst
 (``-instance.png``) where it has one, else by ``targets.instance_map``.
 
 A sample (dict; M = ``max_objects``, m = ``model_points``, n classes, H x W the network input):
-    image (3, H, W) float32 ImageNet-normalised RGB; label (H, W) int64; center_target, center_weight
-    (3n, H, W) float32; depth (H, W) float32 metres (0 = none); K (3, 3) float32 at H x W;
+    image (3, H, W) float32 ImageNet-normalised RGB; label (H, W) int64; center_target
+    (3n, H, W) float32 (weighted on the 3 channels of each labelled pixel's class: the label says where); depth (H, W) float32 metres (0 = none); K (3, 3) float32 at H x W;
     n_objects int; class_ids (M,) int64 (0 = padding); poses (M, 4, 4) float32 T_cam_from_obj;
     quaternions (M, 4) float32 (w, x, y, z); boxes (M, 4) float32 visible boxes (x1, y1, x2, y2);
     visible (M,) bool; has_model (M,) bool; points (M, m, 3) float32 model points (metres, model frame);
@@ -36,7 +36,7 @@ from ycbvideo.formats.open import FrameIndex
 from ycbvideo.geometry import matrix_to_quat, project
 from ycbvideo.models.model_set import ModelSet
 
-from .network import NetworkConfig, normalize_image
+from .network import IMAGENET_MEAN, IMAGENET_STD, NetworkConfig, normalize_image
 from .targets import center_targets, instance_map, resize_intrinsics, resize_nearest, visible_boxes
 
 
@@ -117,7 +117,12 @@ def network_image(rgb: np.ndarray, network: NetworkConfig) -> torch.Tensor:
     H, W = network.input_height, network.input_width
     if rgb.shape[:2] != (H, W):
         rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA if W < rgb.shape[1] else cv2.INTER_LINEAR)
-    return normalize_image(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
+    if rgb.dtype != np.uint8:
+        return normalize_image(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))
+    # normalize_image's float32 operations in numpy on the (h, w, 3) array: the same values, without
+    # torch's passes over a strided uint8 view (25 ms an image in the training loader)
+    x = (rgb.astype(np.float32) / np.float32(255.0) - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
+    return torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))
 
 
 def frame_instances(frame: Frame, poses: np.ndarray) -> np.ndarray:
@@ -206,7 +211,7 @@ class PoseCNNDataset(torch.utils.data.Dataset):
         depth = np.zeros((H, W), np.float32) if frame.depth is None else resize_nearest(frame.depth, width=W, height=H)
 
         centres = project(K, poses[:, :3, 3]) if N else np.zeros((0, 2))
-        target, weight = center_targets(inst, class_ids, centres, poses[:, 2, 3], net.num_classes)
+        target = center_targets(inst, class_ids, centres, poses[:, 2, 3], net.num_classes)
         boxes = visible_boxes(inst, N)
         counts = np.bincount(inst[inst >= 0], minlength=N) if N else np.zeros(0, np.int64)
 
@@ -231,7 +236,6 @@ class PoseCNNDataset(torch.utils.data.Dataset):
             "image": network_image(rgb, net),
             "label": torch.from_numpy(label.astype(np.int64)),
             "center_target": torch.from_numpy(target),
-            "center_weight": torch.from_numpy(weight),
             "depth": torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32)),
             "K": torch.from_numpy(K.astype(np.float32)),
             "n_objects": N,

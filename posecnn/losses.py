@@ -57,19 +57,36 @@ def semantic_loss(logits: torch.Tensor, label: torch.Tensor, class_weights: torc
     return F.cross_entropy(logits, label.long(), weight=class_weights)
 
 
-def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor, beta: float = 1.0) -> torch.Tensor:
+def label_entries(label: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """(b, channel, y, x) indices of the centre entries a (B, H, W) label image weighs: the 3 channels
+    ``3c .. 3c+2`` of each pixel of class c > 0 (what ``targets.center_weights`` sets to 1)."""
+    b, y, x = (label > 0).nonzero(as_tuple=True)
+    c = 3 * label[b, y, x].long()[:, None] + torch.arange(3, device=label.device)
+    return b.repeat_interleave(3), c.reshape(-1), y.repeat_interleave(3), x.repeat_interleave(3)
+
+
+def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor | None = None, beta: float = 1.0,
+                label: torch.Tensor | None = None) -> torch.Tensor:
     """Smooth L1 on the centre targets where ``weight`` > 0, averaged over the weighted entries.
 
     Args:
-        pred, target, weight: (B, 3n, H, W); weight is 1 on the 3 channels of a pixel's class inside its
-            object, 0 elsewhere.
+        pred, target: (B, 3n, H, W).
+        weight: (B, 3n, H, W), e.g. 1 on the 3 channels of a pixel's class inside its object, 0 elsewhere;
+            or None with ``label`` (B, H, W) class ids: weight 1 on those 3 channels of each labelled
+            pixel (``label_entries``), without a dense weight tensor.
         beta: where the smooth L1 turns from quadratic to linear.
     Returns:
         scalar (0 where no weight is set). Only the entries with a weight are computed (the gradient is
         0 elsewhere): the same value as the dense weighted mean up to float summation order.
     """
-    at = weight.nonzero(as_tuple=True)  # the weighted entries only: a pixel's 3 of the 3n channels
-    w = weight[at]
+    if weight is None:
+        if label is None:
+            raise BadInputError("center_loss", "needs the weights or the label image")
+        at = label_entries(label)
+        w = torch.ones(at[0].shape, dtype=pred.dtype, device=pred.device)
+    else:
+        at = weight.nonzero(as_tuple=True)  # the weighted entries only: a pixel's 3 of the 3n channels
+        w = weight[at]
     if _channels_last(pred):  # picked from the (B, H, W, 3n) view: the gradient comes back channels-last
         b, c, y, x = at
         picked = pred.permute(0, 2, 3, 1)[b, y, x, c]
@@ -158,7 +175,8 @@ def posecnn_losses(outputs: dict[str, torch.Tensor], targets: dict[str, torch.Te
 
     Args:
         outputs: the network's ``semantic`` (B, n, H, W), ``center`` (B, 3n, H, W), ``quaternion`` (R, 4).
-        targets: ``label`` (B, H, W), ``center_target`` and ``center_weight`` (B, 3n, H, W).
+        targets: ``label`` (B, H, W), ``center_target`` (B, 3n, H, W) and optionally ``center_weight``
+            (B, 3n, H, W; without it the label says where: ``center_loss``).
         roi_class_ids: (R,) class of each RoI; roi_quaternions: (R, 4) true quaternions;
         roi_points: (R, m, 3) model points of each RoI's object.
         symmetric: (n,) bool per class id, True where the class takes SLoss (``symmetric_classes`` of
@@ -176,7 +194,8 @@ def posecnn_losses(outputs: dict[str, torch.Tensor], targets: dict[str, torch.Te
     out = {
         "semantic": semantic_loss(outputs["semantic"], targets["label"],
                                   balanced_class_weights(targets["label"], n) if cfg.balance_classes else None),
-        "center": center_loss(outputs["center"], targets["center_target"], targets["center_weight"], cfg.smooth_l1_beta),
+        "center": center_loss(outputs["center"], targets["center_target"], targets.get("center_weight"),
+                              cfg.smooth_l1_beta, label=targets["label"]),
         "rotation": rotation_loss(outputs["quaternion"], roi_quaternions, roi_points, sym),
     }
     out["total"] = (cfg.semantic_weight * out["semantic"] + cfg.center_weight * out["center"]

@@ -3,7 +3,9 @@
 - ``instance_map``: which object each labelled pixel shows (labels hold classes only; a class seen twice
   is split with the vertmap, else by the nearest projected centre).
 - ``center_targets``: per pixel of class c, channels ``3c, 3c+1`` the unit direction (nx, ny) from the
-  pixel to its object's projected centre and ``3c+2`` the centre's depth Tz (metres); weights 1 there.
+  pixel to its object's projected centre and ``3c+2`` the centre's depth Tz (metres). The loss weighs
+  exactly those 3 channels of each labelled pixel, so the weights follow from the label image
+  (``losses.center_loss`` with ``label``; ``center_weights`` builds them as an array).
 - ``visible_boxes``: (x1, y1, x2, y2) bounds of each object's visible pixels (what Hough voting's inlier
   boxes estimate), NaN for an object not in view.
 - ``resize_intrinsics`` / ``resize_nearest``: the half-pixel convention (pixel centres at integers) used
@@ -70,22 +72,22 @@ def instance_map(label: np.ndarray, class_ids: np.ndarray, poses: np.ndarray, K:
 
 
 def center_targets(instances: np.ndarray, class_ids: np.ndarray, centers: np.ndarray, depths: np.ndarray,
-                   num_classes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Centre-branch targets and weights.
+                   num_classes: int) -> np.ndarray:
+    """Centre-branch targets.
 
     Args:
         instances: (H, W) object index per pixel (-1 none), as ``instance_map``.
         class_ids: (N,) class of each object; centers: (N, 2) projected object origins (u, v), pixels;
         depths: (N,) Tz of each object, metres; num_classes: n (background included).
     Returns:
-        (target, weight), each (3n, H, W) float32. A pixel exactly at its centre gets direction (0, 0).
+        target (3n, H, W) float32, 0 outside the objects' channels. A pixel exactly at its centre gets
+        direction (0, 0).
     """
     H, W = instances.shape
     class_ids = np.asarray(class_ids, dtype=np.int64).reshape(-1)
     if class_ids.size and (class_ids.min() < 1 or class_ids.max() >= num_classes):
         raise BadInputError("class_ids", f"must be in 1..{num_classes - 1}, got {class_ids.tolist()}")
     target = np.zeros((3 * num_classes, H, W), dtype=np.float32)
-    weight = np.zeros_like(target)
     v, u = np.nonzero(instances >= 0)
     obj = instances[v, u]
     c = class_ids[obj]
@@ -94,8 +96,18 @@ def center_targets(instances: np.ndarray, class_ids: np.ndarray, centers: np.nda
     n = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)
     for k, values in enumerate((n[:, 0], n[:, 1], np.asarray(depths, dtype=np.float64)[obj])):
         target[3 * c + k, v, u] = values
-        weight[3 * c + k, v, u] = 1.0
-    return target, weight
+    return target
+
+
+def center_weights(label: np.ndarray, num_classes: int) -> np.ndarray:
+    """(3n, H, W) float32 weights of the centre targets implied by ``label`` (H, W) class ids: 1 on the
+    channels ``3c .. 3c+2`` of each pixel of class c > 0, 0 elsewhere."""
+    label = np.asarray(label)
+    weight = np.zeros((3 * num_classes,) + label.shape, dtype=np.float32)
+    v, u = np.nonzero(label > 0)
+    for k in range(3):
+        weight[3 * label[v, u] + k, v, u] = 1.0
+    return weight
 
 
 def visible_boxes(instances: np.ndarray, n_objects: int) -> np.ndarray:

@@ -138,7 +138,8 @@ def barrier(ddp: Distributed) -> None:
 def rank_counts(batch: dict, targets: dict[str, torch.Tensor], ddp: Distributed, device: str) -> torch.Tensor:
     """(world, 3) float64 every rank's label pixels, sum of centre weights and RoIs of this step (a
     collective: all ranks call it)."""
-    mine = torch.tensor([targets["label"].numel(), float(targets["center_weight"].sum()),
+    weights = targets["center_weight"].sum() if "center_weight" in targets else 3 * (targets["label"] > 0).sum()
+    mine = torch.tensor([targets["label"].numel(), float(weights),
                          int((batch["visible"] & batch["has_model"]).sum())], dtype=torch.float64, device=device)
     every = [torch.zeros_like(mine) for _ in range(ddp.world)]
     dist.all_gather(every, mine)

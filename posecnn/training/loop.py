@@ -150,7 +150,7 @@ def _train_step(run: _Run, batch: dict, step: int) -> _Stepped:
     an error."""
     cfg, ddp, device, parts = run.cfg, run.ddp, run.device, run.parts
     rng = np.random.default_rng([cfg.seed, step, 17])
-    targets = {k: batch[k].to(device) for k in ("label", "center_target", "center_weight")}
+    targets = {k: batch[k].to(device) for k in ("label", "center_target", "center_weight") if k in batch}
     first, total, counts = 0, None, None
     if ddp.active:
         counts = rank_counts(batch, targets, ddp, device)

@@ -3,14 +3,15 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
-from posecnn.dataset import DataConfig, PoseCNNDataset, mixed_keys
+from posecnn.dataset import DataConfig, PoseCNNDataset, mixed_keys, network_image
 from posecnn.hough import hough_voting
 from posecnn.network import NetworkConfig, normalize_image
-from posecnn.targets import center_targets, instance_map, resize_intrinsics, resize_nearest, visible_boxes
+from posecnn.targets import center_targets, center_weights, instance_map, resize_intrinsics, resize_nearest, visible_boxes
 from ycbvideo.errors import BadInputError
 from ycbvideo.formats.frame import Frame, ObjectAnnotation
 from ycbvideo.formats.index import DatasetIndex
@@ -39,11 +40,14 @@ def test_center_targets_hand_worked():
     inst = np.full((3, 4), -1)
     inst[1, 1:3] = 0  # object 0, class 2, centre (3, 1): pixel (1, 1) looks along +u; (2, 1) too
     inst[0, 0] = 1  # object 1, class 1, centre (0, 3): pixel (0, 0) looks along +v
-    target, weight = center_targets(inst, np.array([2, 1]), np.array([[3.0, 1.0], [0.0, 3.0]]), np.array([0.7, 1.5]), 4)
+    target = center_targets(inst, np.array([2, 1]), np.array([[3.0, 1.0], [0.0, 3.0]]), np.array([0.7, 1.5]), 4)
     assert target.shape == (12, 3, 4)
     assert target[6:9, 1, 1].tolist() == pytest.approx([1.0, 0.0, 0.7])
     assert target[3:6, 0, 0].tolist() == pytest.approx([0.0, 1.0, 1.5])
+    label = np.where(inst >= 0, np.array([2, 1])[np.maximum(inst, 0)], 0)
+    weight = center_weights(label, 4)
     assert weight.sum() == 3 * 3 and weight[6:9, 1, 2].tolist() == [1, 1, 1] and weight[:3].sum() == 0
+    assert np.all((target != 0) <= (weight > 0))  # targets only where the label weighs them
     assert visible_boxes(inst, 3)[0].tolist() == [1, 1, 2, 1] and np.isnan(visible_boxes(inst, 3)[2]).all()
     with pytest.raises(BadInputError, match="class_ids"):
         center_targets(inst, np.array([2, 4]), np.zeros((2, 2)), np.ones(2), 4)
@@ -224,3 +228,16 @@ def test_samples_of_a_set_of_other_objects_keep_two_instances_apart(own_root):
     true_t = np.stack([o.T_cam_from_obj[:3, 3] for o in frame.objects if o.name == "wedge"])
     found = det.translations[wedges].numpy()
     assert np.abs(np.sort(found[:, 0]) - np.sort(true_t[:, 0])).max() < 2e-3
+
+
+def test_network_image_equals_normalize_image_bit_for_bit():
+    """network_image normalises uint8 RGB in numpy: every value 0..255 in each channel (and a resized
+    frame) gives normalize_image's float32 values to the bit, as (3, H, W) contiguous."""
+    net = NetworkConfig.cpu(input_width=32, input_height=24)
+    values = np.arange(32 * 24 * 3) % 256
+    rgb = np.stack([values[:768], values[::-1][:768], (values[:768] * 7) % 256], axis=1).reshape(24, 32, 3).astype(np.uint8)
+    for image in (rgb, np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)):
+        got = network_image(image, net)
+        small = rgb if image.shape[0] == 24 else cv2.resize(image, (32, 24), interpolation=cv2.INTER_AREA)
+        want = normalize_image(torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1))
+        assert got.is_contiguous() and torch.equal(got, want)

@@ -12,6 +12,7 @@ from posecnn.losses import (
     LossConfig,
     balanced_class_weights,
     center_loss,
+    label_entries,
     pose_loss,
     posecnn_losses,
     quaternion_to_matrix,
@@ -20,6 +21,7 @@ from posecnn.losses import (
     shape_match_loss,
     symmetric_classes,
 )
+from posecnn.targets import center_weights
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix
 from ycbvideo.models.classes import class_id
@@ -195,3 +197,28 @@ def test_channels_last_outputs_give_the_same_losses_and_gradients():
         got.append((loss.item(), *torch.autograd.grad(loss, x)))
     assert got[1][0] == pytest.approx(got[0][0], rel=1e-12)
     assert torch.allclose(got[1][1], got[0][1], rtol=1e-12, atol=1e-15)
+
+
+def test_center_loss_from_the_label_equals_the_dense_weights_it_implies():
+    """Without a weight tensor the label image says where the centre loss looks (3 channels of each
+    labelled pixel's class): the value and gradient are those with targets.center_weights' dense weights."""
+    torch.manual_seed(4)
+    label = torch.randint(0, 4, (2, 5, 6))
+    pred = torch.randn(2, 12, 5, 6, dtype=torch.float64, requires_grad=True)
+    target = torch.randn(2, 12, 5, 6, dtype=torch.float64)
+    weight = torch.from_numpy(np.stack([center_weights(lab.numpy(), 4) for lab in label])).double()
+    dense = center_loss(pred, target, weight, beta=0.5)
+    from_label = center_loss(pred, target, beta=0.5, label=label)
+    assert from_label.item() == pytest.approx(dense.item(), rel=1e-12)
+    (g_dense,), (g_label,) = torch.autograd.grad(dense, pred), torch.autograd.grad(from_label, pred)
+    assert torch.allclose(g_dense, g_label, rtol=0, atol=1e-15)
+    assert set(zip(*(t.tolist() for t in label_entries(label)))) == set(zip(*(t.tolist() for t in weight.nonzero(as_tuple=True))))
+    # posecnn_losses takes that path where the targets carry no weights; an empty label weighs nothing
+    out = {"semantic": torch.zeros(2, 4, 5, 6), "center": pred, "quaternion": torch.zeros(0, 4)}
+    none = torch.zeros(0, dtype=torch.long)
+    both = posecnn_losses(out, {"label": label, "center_target": target}, none, torch.zeros(0, 4), torch.zeros(0, 5, 3),
+                          LossConfig(smooth_l1_beta=0.5))
+    assert both["center"].item() == pytest.approx(dense.item(), rel=1e-12)
+    assert center_loss(pred, target, label=torch.zeros_like(label)).item() == 0.0
+    with pytest.raises(BadInputError, match="weights or the label"):
+        center_loss(pred, target)
