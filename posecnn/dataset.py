@@ -14,8 +14,9 @@ class outputs. Several instances of one class are kept apart by the frame's inst
 (``-instance.png``) where it has one, else by ``targets.instance_map``.
 
 A sample (dict; M = ``max_objects``, m = ``model_points``, n classes, H x W the network input):
-    image (3, H, W) float32 ImageNet-normalised RGB; label (H, W) int64; center_target
-    (3n, H, W) float32 (weighted on the 3 channels of each labelled pixel's class: the label says where); depth (H, W) float32 metres (0 = none); K (3, 3) float32 at H x W;
+    image (3, H, W) float32 ImageNet-normalised RGB; label (H, W) int64; center_target (3n, H, W) float32
+    (the loss weighs the 3 channels of each labelled pixel's class: the label says where); depth (H, W)
+    float32 metres (0 = none); K (3, 3) float32 at H x W;
     n_objects int; class_ids (M,) int64 (0 = padding); poses (M, 4, 4) float32 T_cam_from_obj;
     quaternions (M, 4) float32 (w, x, y, z); boxes (M, 4) float32 visible boxes (x1, y1, x2, y2);
     visible (M,) bool; has_model (M,) bool; points (M, m, 3) float32 model points (metres, model frame);
