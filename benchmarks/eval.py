@@ -203,7 +203,8 @@ def build_fixture(folder: Path, seed: int = 0) -> dict[str, int]:
 def run_case(folder: Path, case: str) -> dict[str, float]:
     """Time one ``ycbv eval`` as the CLI runs it (report written) on the fixture: ``case`` "csv" or "mat"
     (the toolbox result folder). CPU seconds (all threads), wall seconds, and the stages: reading the
-    predictions, reading the ground truth, the metrics. Returns the figures and a digest of the report's
+    predictions, reading the ground truth, the metrics (numba's import and its cached kernels' loading
+    included), the report (errors.csv, curves.png with matplotlib's import, ...). Returns the figures and a digest of the report's
     table.csv and errors.csv (equal digests: the same tables to the last digit)."""
     import hashlib
 
@@ -211,7 +212,7 @@ def run_case(folder: Path, case: str) -> dict[str, float]:
     from ycbvideo.eval import predictions as pr
     from ycbvideo.eval.evaluate import EvalConfig, run_evaluation
 
-    stages: dict[str, float] = {"read_predictions": 0.0, "load_ground_truth": 0.0, "instance_errors": 0.0}
+    stages: dict[str, float] = {"read_predictions": 0.0, "load_ground_truth": 0.0, "instance_errors": 0.0, "write_report": 0.0}
 
     def timed_stage(name, f):
         def wrapper(*a, **kw):
@@ -287,11 +288,13 @@ def end_to_end(baseline: str | None, repeats: int) -> None:
                 if not rs:
                     continue
                 med = {k: float(np.median([r[k] for r in rs])) for k in ("cpu_s", "wall_s", "read_predictions",
-                                                                           "load_ground_truth", "instance_errors")}
+                                                                           "load_ground_truth", "instance_errors", "write_report")}
                 name = "this tree" if label == "now" else f"baseline {baseline}"
-                print(f"  {case:3s} {name:18s}: CPU {med['cpu_s']:6.2f} s, wall {med['wall_s']:6.2f} s; read predictions "
-                      f"{med['read_predictions']:5.2f} s, ground truth {med['load_ground_truth']:5.2f} s, metrics "
-                      f"{med['instance_errors']:5.2f} s; {rs[0]['objects']} objects, ALL ADD-S AUC "
+                each = ", ".join(f"{r['cpu_s']:.2f}" for r in rs)
+                print(f"  {case:3s} {name:18s}: CPU {med['cpu_s']:6.2f} s (runs {each}), "
+                      f"wall {med['wall_s']:6.2f} s; read predictions {med['read_predictions']:5.2f} s, ground truth "
+                      f"{med['load_ground_truth']:5.2f} s, metrics {med['instance_errors']:5.2f} s, report "
+                      f"{med['write_report']:5.2f} s; {rs[0]['objects']} objects, ALL ADD-S AUC "
                       f"{rs[0]['all_adds_auc']:.4f}; report digest {rs[0]['digest']}; package {rs[0]['package']}")
             if runs["baseline"]:
                 same = {r["digest"] for r in runs["now"] + runs["baseline"]}

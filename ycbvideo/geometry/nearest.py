@@ -11,8 +11,9 @@ lists over the points' box grown by a margin (cubic cells of side ``s``; a cell'
 within ``U`` of it, ``U`` the smallest distance from any point to the cell's farthest corner, so every query
 in the cell has its nearest point among them, less the points another candidate beats everywhere in the
 cell), and a KD-tree, built with the index, for the queries outside the grid. The lists are built for the
-cells that queries use, and kept: coarse to fine in three levels (cells of ``4 s``, ``2 s`` and ``s``), each
-from its parent's list. Without numba, scipy's cKDTree answers, with the same numbers.
+cells that queries use (every cell where the queries outnumber the cells DENSE_QUERIES times), and kept:
+coarse to fine in three levels (cells of ``4 s``, ``2 s`` and ``s``), each from its parent's list.
+``moved_means`` gives ADD's and ADD-S's means without the per-point arrays. Without numba, scipy's cKDTree answers, with the same numbers.
 """
 
 from __future__ import annotations

@@ -436,6 +436,27 @@ def test_plain_matrices_are_what_scipy_reads(tmp_path, compressed):
         np.testing.assert_array_equal(v, theirs[k], err_msg=k)
 
 
+def test_mat_variables_are_scipys_selective_read(tmp_path):
+    """read_mat_variables against scipy.io.loadmat(variable_names=...): numbers read from their bytes, text
+    and a struct through scipy, a name the file lacks left out; a missing file is a MissingFileError."""
+    from ycbvideo.formats.native import read_mat_variables
+
+    path = tmp_path / "r.mat"
+    scipy.io.savemat(path, {"poses": np.arange(14.0).reshape(2, 7), "rois": np.ones((2, 7), np.float32), "note": "text",
+                            "info": {"a": 1.0}, "vertmap": np.zeros((30, 40, 3), np.float32)}, do_compression=True)
+    for names in ({"poses", "rois"}, {"poses", "note", "absent"}, {"info", "rois"}):
+        ours = read_mat_variables(path, names)
+        theirs = {k: v for k, v in scipy.io.loadmat(path, variable_names=sorted(names)).items() if not k.startswith("__")}
+        assert sorted(k for k in ours if not k.startswith("__")) == sorted(theirs), names
+        for k in theirs:
+            if theirs[k].dtype.names is None:
+                assert ours[k].dtype == theirs[k].dtype and np.array_equal(ours[k], theirs[k]), (names, k)
+            else:
+                assert float(ours[k]["a"][0, 0][0, 0]) == 1.0, names
+    with pytest.raises(MissingFileError, match="absent.mat"):
+        read_mat_variables(tmp_path / "absent.mat", {"poses"})
+
+
 def _broken_metas(sample_root: Path, tmp_path: Path) -> dict[str, Path]:
     """Meta files that read_meta refuses, one per problem in poses / cls_indexes or in the file."""
     good = {"cls_indexes": np.array([[1], [5]], np.uint8), "poses": np.zeros((3, 4, 2)), "intrinsic_matrix": np.eye(3)}
@@ -475,3 +496,39 @@ def test_meta_objects_refuse_what_read_meta_refuses_with_the_same_error(sample_r
         else:
             assert str(got.value) == str(expected.value), name
             assert str(path) in str(got.value), name
+
+
+def test_damaged_metas_give_poses_or_a_clear_error(tmp_path):
+    """read_meta_objects on 120 damaged copies of a meta (cut short anywhere; single bytes changed in the
+    compressed variables' headers and data): each one read, or refused with a BadInputError naming the file,
+    never another exception; damage in the variable it skips unread (the vertmap, here the last one) leaves
+    the poses as they were. (Bytes changed in an uncompressed file are not tried: scipy's own reader, which
+    read_meta uses too, crashed the interpreter on one, a complex flag set on a real array.)"""
+    from ycbvideo.formats.native import read_meta_objects
+
+    rng = np.random.default_rng(15)
+    meta = {"cls_indexes": np.array([[1], [5]], np.uint8), "poses": rng.normal(size=(3, 4, 2)),
+            "factor_depth": np.array([[10000]], np.uint16), "vertmap": rng.random((20, 30, 3)).astype(np.float32)}
+    damaged = []
+    for compressed in (True, False):
+        good = tmp_path / f"good{compressed}-meta.mat"
+        scipy.io.savemat(good, meta, do_compression=compressed)
+        data = good.read_bytes()
+        damaged += [data[:n] for n in rng.integers(0, len(data), 40)]
+    for pos in range(128, 168):
+        flipped = bytearray((tmp_path / "goodTrue-meta.mat").read_bytes())
+        flipped[pos] ^= 0xFF
+        damaged.append(bytes(flipped))
+    for i, content in enumerate(damaged):
+        path = tmp_path / f"d{i}-meta.mat"
+        path.write_bytes(content)
+        try:
+            poses = read_meta_objects(path)["poses"]
+        except BadInputError as e:
+            assert str(path) in str(e), (i, e)
+            continue
+        assert poses.shape[1:] == (4, 4), i
+    data = bytearray((tmp_path / "goodTrue-meta.mat").read_bytes())
+    data[-3] ^= 0xFF
+    (tmp_path / "v-meta.mat").write_bytes(bytes(data))
+    assert np.array_equal(read_meta_objects(tmp_path / "v-meta.mat")["poses"], read_meta_objects(tmp_path / "goodTrue-meta.mat")["poses"])
