@@ -359,3 +359,38 @@ def class_pixels(label, wanted, maps, k_step, i_step, min_pixels, shortest):
                 slot[j] = slot_of[c]
                 counts[slot_of[c]] += 1
     return keep, flat, nx, ny, depth, slot, counts
+
+
+@nb.njit(cache=True, error_model="numpy")
+def claim_tallies(starts, taken, free, claimed, voter):
+    """((T,) int64 the free voters left, (T,) int64 the voters claimed) of each class ``taken`` ((T,) int64
+    slots; class s holds the pixels ``starts[s]:starts[s + 1]``); ``free``, ``claimed``, ``voter``: (P,) bool."""
+    left, gone = np.zeros(taken.shape[0], np.int64), np.zeros(taken.shape[0], np.int64)
+    for k in range(taken.shape[0]):
+        for p in range(starts[taken[k]], starts[taken[k] + 1]):
+            if voter[p]:
+                left[k] += free[p]
+                gone[k] += claimed[p]
+    return left, gone
+
+
+@nb.njit(cache=True, error_model="numpy")
+def claim_sets(starts, taken, anew, free, claimed, voter):
+    """The pixels (ascending indices) of the classes ``taken`` ((T,) int64 slots, ascending): (the voters whose
+    votes are counted, the free voters of the classes ``anew`` ((T,) bool) and the claimed ones of the
+    others; the free pixels; the claimed pixels)."""
+    n = starts[taken[-1] + 1] - starts[taken[0]] if taken.shape[0] else 0
+    voters, keep, gone = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    a = b = c = 0
+    for k in range(taken.shape[0]):
+        for p in range(starts[taken[k]], starts[taken[k] + 1]):
+            if voter[p] and (free[p] if anew[k] else claimed[p]):
+                voters[a] = p
+                a += 1
+            if free[p]:
+                keep[b] = p
+                b += 1
+            if claimed[p]:
+                gone[c] = p
+                c += 1
+    return voters[:a], keep[:b], gone[:c]

@@ -740,6 +740,9 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     the cheaper); a class with too few free voters left for another peak stops searching."""
     slot, C, dev = st.classes.slot, len(st.classes.ids), claimed.device
     st.free &= ~claimed
+    kernels = _kernels(dev)
+    if kernels is not None:
+        return _claim_compiled(kernels, st, taken, claimed)
     left, n_claimed = (torch.bincount(torch.where(x & st.is_voter, slot, C), minlength=C + 1)[:C].tolist()
                        for x in (st.free, claimed))
     done = [s for s in taken if left[s] < st.min_score[s]]
@@ -756,14 +759,35 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
     st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
     st.acc[anew] = votes[anew]
     again = which_of > 0
-    sel, kernels, canvas = _where(again & st.free), _kernels(dev), st.classes.canvas
-    if kernels is not None:  # only the windows around the pixels claimed change
-        full = canvas.width + 2 * canvas.r
-        kernels.unclaim(canvas.pos.numpy(), sel.numpy(), _where(again & claimed).numpy(), canvas.r, full,
-                        np.zeros(canvas.height * full, dtype=np.int32), st.free_counts.numpy())
-        return
+    sel = _where(again & st.free)
     st.free_counts.masked_fill_(again, 0)
-    st.free_counts.index_copy_(0, sel, _window_counts(canvas, sel))
+    st.free_counts.index_copy_(0, sel, _window_counts(st.classes.canvas, sel))
+
+
+def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
+    """``_claim`` after the pixels ``claimed`` left ``st.free``, compiled: the tallies and the pixel sets over
+    the classes ``taken`` only (each class's pixels are one stretch), and the free pixels' window counts
+    updated around the pixels claimed (what counting them anew gives)."""
+    starts = np.cumsum([0] + st.classes.sizes)
+    free, gone, voter = st.free.numpy(), claimed.numpy(), st.is_voter.numpy()
+    tallies = kernels.claim_tallies(starts, np.array(taken, dtype=np.int64), free, gone, voter)
+    left, n_claimed = (dict(zip(taken, x.tolist())) for x in tallies)
+    done = [s for s in taken if left[s] < st.min_score[s]]
+    st.live = [s for s in st.live if s not in done]
+    taken = sorted(s for s in taken if s not in done)
+    if not taken:
+        return
+    less = [s for s in taken if n_claimed[s] < left[s]]
+    anew = [s for s in taken if n_claimed[s] >= left[s]]
+    voters, keep, lost = kernels.claim_sets(starts, np.array(taken, dtype=np.int64),
+                                            np.array([s in anew for s in taken]), free, gone, voter)
+    votes = st.votes_of(torch.from_numpy(voters))
+    st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
+    st.acc[anew] = votes[anew]
+    canvas = st.classes.canvas
+    full = canvas.width + 2 * canvas.r
+    kernels.unclaim(canvas.pos.numpy(), keep, lost, canvas.r, full, np.zeros(canvas.height * full, dtype=np.int32),
+                    st.free_counts.numpy())
 
 
 def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int,
