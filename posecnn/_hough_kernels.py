@@ -394,3 +394,22 @@ def claim_sets(starts, taken, anew, free, claimed, voter):
                 gone[c] = p
                 c += 1
     return voters[:a], keep[:b], gone[:c]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def candidate_pixels(starts, live, free):
+    """((M,) int64 the free pixels (``free``: (P,) bool) of the classes ``live`` ((L,) int64 slots, ascending;
+    class s holds the pixels ``starts[s]:starts[s + 1]``), ascending; (M,) int64 each one's place in
+    ``live``)."""
+    n = 0
+    for k in range(live.shape[0]):
+        n += starts[live[k] + 1] - starts[live[k]]
+    idx, mine = np.empty(n, np.int64), np.empty(n, np.int64)
+    m = 0
+    for k in range(live.shape[0]):
+        for p in range(starts[live[k]], starts[live[k] + 1]):
+            if free[p]:
+                idx[m] = p
+                mine[m] = k
+                m += 1
+    return idx[:m], mine[:m]

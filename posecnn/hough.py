@@ -635,14 +635,17 @@ def _refine_candidates(st: _Search, cells: torch.Tensor) -> tuple[torch.Tensor, 
     the pixels of the others only (a class's free pixels are one stretch of ``idx``), or over all where
     the others hold most of them (cheaper than copying them out; the fixed points repeat themselves)."""
     cfg, classes = st.cfg, st.classes
+    kernels = _kernels(cells.device)
+    if kernels is not None:  # the live classes' free pixels: a pass over their stretches
+        idx, mine = kernels.candidate_pixels(np.cumsum([0] + classes.sizes), np.array(st.live, dtype=np.int64),
+                                             st.free.numpy())
+        idx = torch.from_numpy(idx)
+        return (idx, *_candidate_rounds(kernels, classes.rays, idx, torch.from_numpy(mine),
+                                        _cell_centres(cells, cfg, classes.rays.u.dtype), cfg))
     cand_of = torch.full((len(classes.ids),), -1, dtype=torch.long, device=cells.device)
     cand_of[st.live] = torch.arange(len(st.live), device=cells.device)
     cand_at = _at(cand_of, classes.slot)
     idx = _where(st.free & (cand_at >= 0))
-    kernels = _kernels(cells.device)
-    if kernels is not None:
-        return (idx, *_candidate_rounds(kernels, classes.rays, idx, _at(cand_at, idx),
-                                        _cell_centres(cells, cfg, classes.rays.u.dtype), cfg))
     if idx.numel() == classes.slot.numel():  # every pixel (the first round): no copies
         sub, mine = classes.rays, cand_at
     else:
