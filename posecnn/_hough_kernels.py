@@ -12,10 +12,15 @@ so its results are the torch path's bit for bit:
   ``*_owners`` tests: a pixel is an inlier of the nearest of its centres whose direction it points at,
   ``(dx nx + dy ny) / max(dist, tiny) > inlier_cos``, or that lies within ``half`` px (the first of equals);
 - the owners' line terms (each centre's least-squares ray intersection) are summed in pixel order
-  (index_add's order), float32, in the same pass;
+  (index_add's order), float32, in the same pass, and ``solve_lines`` moves the centres with the torch
+  solve's float32 operations;
 - ``window_counts`` counts the pixels' windows in the canvas as sums of row sums at the pixels only (no
   box sums over the whole grid);
-- ``walk_votes`` walks each ray's steps inside the grid (no steps past the exit, no sort by length).
+- ``walk_votes`` walks each ray's steps inside the grid (no steps past the exit, no sort by length);
+- ``label_sizes`` and ``class_pixels`` find the labelled pixels id by id (a bucket per id in raster order:
+  the stable sort's order), ``candidate_pixels``, ``claim_tallies`` and ``claim_sets`` the search's pixel
+  sets over the stretches of the classes concerned (a class's pixels are one stretch), ``unclaim`` updates
+  the free pixels' window counts around the pixels claimed.
 
 The thresholds are float32 and compared in float32 (as numpy and torch compare float32 arrays with a
 Python float). A loop that tests and one that stores and sums are kept apart (separate loops or
