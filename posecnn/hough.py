@@ -65,7 +65,7 @@ def _kernels(device: torch.device) -> ModuleType | None:
     if device.type != "cpu":
         return None
     try:
-        from posecnn import _hough_kernels
+        from . import _hough_kernels
     except ImportError:
         return None
     return _hough_kernels
