@@ -53,7 +53,8 @@ class RenderResult:
         color: H x W x 3 uint8 RGB shaded render.
         scenery_mask: H x W bool, where a scenery mesh (support plane, distractor) is the nearest surface;
             present with the geometric outputs. Scenery counts as background in instance, label, masks
-            and vertmap, but occludes objects and appears in depth and colour.
+            and vertmap, but occludes objects and appears in depth and colour (drawn unlit, in the background
+            colour, with ``Look.shade_scenery=False``).
     """
 
     class_ids: np.ndarray
