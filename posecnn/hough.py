@@ -1031,7 +1031,7 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
                       cfg: HoughConfig) -> _Classes | None:
     """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
     ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
-    kernels = _kernels(label.device)
+    kernels = _kernels(center.device) if label.device == center.device else None
     if kernels is not None:
         return _labelled_compiled(kernels, label, center, classes, cfg)
     # the labelled pixels grouped by class with one sort (not one full-image comparison per class); which
