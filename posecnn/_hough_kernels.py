@@ -115,8 +115,9 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
                  tiny, pos, all_counts, r, full, grid, min_agreement, owner, lines):
     """One pass of the joint refinement over the pixels of the classes ``busy`` (as ``class_distances``;
     ``dist``: its distances, rooted): each pixel's centre (the inlier test above), less the strays
-    (inliers whose window, ``window_counts``' with ``rank`` (R,) as the layer, holds less than
-    ``min_agreement`` of the (P,) ``all_counts`` pixels of their class), written into ``owner`` (P,) int64.
+    (inliers whose window holds fewer inliers of their centre than ``min_agreement`` of the (P,)
+    ``all_counts`` pixels of their class; ``rank``: (R,) each centre's place in its class, the mark of its
+    inliers in ``grid``), written into ``owner`` (P,) int64.
     ``grid``: zeros of the canvas's size (integers), left zero. Returns ((C,) int64 the pixels of each class
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
