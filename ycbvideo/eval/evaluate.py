@@ -142,7 +142,7 @@ def load_ground_truth(index: FrameIndex, keys: Sequence[str]) -> GroundTruth:
 
 def _meta_objects_reader(index: FrameIndex) -> Callable[[str], Mapping[str, np.ndarray]]:
     """key -> its meta's ``poses`` (N x 4 x 4) and ``cls_indexes`` (N,): for a YCB-Video root only those two
-    variables of the meta.mat read (a third of the time of read_meta without the vertmap), else (a pack) the
+    variables of the meta.mat read (half the time of read_meta without the vertmap), else (a pack) the
     index's read_meta."""
     if not isinstance(index, DatasetIndex):
         return index.read_meta

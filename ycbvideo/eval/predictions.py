@@ -498,7 +498,7 @@ def toolbox_result_file(folder: str | Path, index: int) -> Path:
 
 def _load_mat(path: Path, fields: list[str]) -> dict[str, np.ndarray]:
     """The variables ``fields`` of the MAT file ``path`` (those it holds; BadInputError naming the file where
-    it cannot be read): ycbvideo.formats.native.read_mat_variables, 0.1 against 0.5 ms a result file for
+    it cannot be read): ycbvideo.formats.native.read_mat_variables, 0.07 against 0.14 ms a result file for
     scipy's loadmat."""
     from ycbvideo.formats.native import read_mat_variables
 
