@@ -19,10 +19,12 @@ import click
 @click.option("--min-inliers", type=click.IntRange(min=0), default=20, show_default=True,
               help="Pixels whose rays must agree on a centre for it to be an instance.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=4, show_default=True, help="Frames per forward pass.")
+@click.option("--icp-workers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Processes refining objects at once with --refine icp (0: one per core; 1: none). Same results.")
 @click.option("--device", default="cpu", show_default=True, help="torch device.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def predict(checkpoint, data, out, image_set, keys_file, refine, max_instances, min_inliers, batch_size, device,
-            quiet) -> None:
+def predict(checkpoint, data, out, image_set, keys_file, refine, max_instances, min_inliers, batch_size, icp_workers,
+            device, quiet) -> None:
     """Predict object poses with a trained PoseCNN and write them to OUT."""
     import logging
     from pathlib import Path
@@ -40,6 +42,6 @@ def predict(checkpoint, data, out, image_set, keys_file, refine, max_instances, 
         keys = [line.strip() for line in Path(keys_file).read_text().splitlines() if line.strip()]
     path = run_predict(checkpoint, data, out, keys=keys, image_set=image_set,
                        config=PredictConfig(hough=HoughConfig(max_instances=max_instances, min_inliers=min_inliers),
-                                            refine=refine, batch_size=batch_size),
+                                            refine=refine, batch_size=batch_size, icp_workers=icp_workers),
                        device=device, progress=not quiet)
     click.echo(f"predictions written to {path}")

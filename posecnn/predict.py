@@ -14,6 +14,9 @@ that set's ids and names, and ``run_predict`` refuses a dataset whose set differ
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Container
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -31,7 +34,8 @@ from ycbvideo.models.objects import ObjectSet
 
 from .dataset import network_image
 from .hough import HoughConfig, HoughDetections, hough_voting_batch, instance_masks
-from .icp import ICPConfig, MeshRaycaster, refine_pose
+from .icp import ICPConfig, MeshRaycaster
+from .icp_workers import ICPWorkers, RefineJob, refine_job
 from .network import NetworkConfig, PoseCNN
 from .objectsets import checkpoint_objects, require_same
 from .targets import resize_intrinsics, resize_nearest
@@ -49,6 +53,8 @@ class PredictConfig:
         icp_mask_cos: a pixel of the class belongs to an instance's ICP mask where its predicted ray
             points at the instance's centre within this cosine (0.9 ~ 26 degrees).
         batch_size: frames per forward pass.
+        icp_workers: processes refining a batch's objects at once (``icp_workers``); 0: one per core; 1:
+            in this process. The results are the same either way.
     """
 
     hough: HoughConfig = field(default_factory=HoughConfig)
@@ -57,6 +63,7 @@ class PredictConfig:
     icp_box_margin: int = 8
     icp_mask_cos: float = 0.9
     batch_size: int = 4
+    icp_workers: int = 0
 
 
 @dataclass
@@ -146,42 +153,56 @@ def poses_of(pred: NetworkPrediction, b: int, sx: float, sy: float,
     return out
 
 
-def refine_objects(objects: list[PredictedObject], frame: Frame, instances_net: np.ndarray,
-                   raycasters: dict[int, MeshRaycaster], config: PredictConfig) -> list[PredictedObject]:
-    """ICP-refine each object on its own with the frame's depth inside its instance mask (upsampled to the
-    frame) and its box grown by ``icp_box_margin``; objects without a mesh or frames without depth are
-    left as they are.
+def icp_jobs(objects: list[PredictedObject], frame: Frame, instances_net: np.ndarray, classes: Container[int],
+             config: PredictConfig) -> list[tuple[int, RefineJob]]:
+    """(index in ``objects``, job) of each object whose class has a mesh (``classes``): the frame's depth inside
+    its instance mask (upsampled to the frame) and its box grown by ``icp_box_margin``; object i's starts
+    are drawn with seed i. None for a frame without depth.
 
     Args:
         objects: the image's predicted objects, in ``poses_of`` order; instances_net: (h, w) int64 at the
-            network resolution, object i's pixels = i (``NetworkPrediction.instances``); raycasters:
-            class id -> mesh.
+            network resolution, object i's pixels = i (``NetworkPrediction.instances``).
     """
     if frame.depth is None:
-        return objects
+        return []
     inst = resize_nearest(instances_net, width=frame.width, height=frame.height)
-    out = []
+    jobs = []
+    m = config.icp_box_margin
     for i, o in enumerate(objects):
-        rc = raycasters.get(o.class_id)
-        if rc is None:
-            out.append(o)
+        if o.class_id not in classes:
             continue
-        m = config.icp_box_margin
         x1, y1, x2, y2 = o.box
         box = np.zeros_like(inst, dtype=bool)
         box[max(int(y1) - m, 0): int(y2) + m + 1, max(int(x1) - m, 0): int(x2) + m + 1] = True
-        res = refine_pose(frame.depth, (inst == i) & box, frame.K, rc, o.T_cam_from_obj, config.icp,
-                          rng=np.random.default_rng(i))
-        out.append(PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box, o.object_name))
+        jobs.append((i, RefineJob(o.class_id, frame.depth, (inst == i) & box, frame.K, o.T_cam_from_obj, i)))
+    return jobs
+
+
+def refine_objects(objects: list[PredictedObject], frame: Frame, instances_net: np.ndarray,
+                   raycasters: dict[int, MeshRaycaster], config: PredictConfig,
+                   workers: ICPWorkers | None = None) -> list[PredictedObject]:
+    """ICP-refine each object on its own (``icp_jobs``), in this process with ``raycasters`` (class id ->
+    mesh) or by ``workers`` (which hold the meshes); objects without a mesh or frames without depth are left
+    as they are."""
+    jobs = icp_jobs(objects, frame, instances_net, raycasters if workers is None else workers.classes, config)
+    if workers is None:
+        results = [refine_job(job, raycasters, config.icp) for _, job in jobs]
+    else:
+        results = workers.refine([job for _, job in jobs])
+    out = list(objects)
+    for (i, _), res in zip(jobs, results):
+        o = objects[i]
+        out[i] = PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box, o.object_name)
     return out
 
 
 def predict_frames(model: PoseCNN, frames: list[Frame], config: PredictConfig | None = None,
                    raycasters: dict[int, MeshRaycaster] | None = None,
-                   objects: ObjectSet | None = None) -> list[list[PredictedObject]]:
+                   objects: ObjectSet | None = None, icp_workers: ICPWorkers | None = None) -> list[list[PredictedObject]]:
     """Predicted objects of each frame (one forward pass for all ``frames``): every instance Hough voting
     finds, of the classes of ``objects`` (the checkpoint's set; None: every class output, YCB-Video
-    names), ICP-refined one by one where the config says so (``raycasters``: class id -> mesh)."""
+    names), ICP-refined one by one where the config says so (``raycasters``: class id -> mesh; or
+    ``icp_workers``, which hold the meshes)."""
     cfg = config or PredictConfig()
     net: NetworkConfig = model.config
     device = next(model.parameters()).device
@@ -198,7 +219,7 @@ def predict_frames(model: PoseCNN, frames: list[Frame], config: PredictConfig | 
     for b, f in enumerate(frames):
         objs = poses_of(pred, b, *scales[b], objects=objects)
         if icp:
-            objs = refine_objects(objs, f, pred.instances[b].cpu().numpy(), raycasters or {}, cfg)
+            objs = refine_objects(objs, f, pred.instances[b].cpu().numpy(), raycasters or {}, cfg, icp_workers)
         out.append(objs)
     return out
 
@@ -213,10 +234,25 @@ def predict_dataset(model: PoseCNN, index: FrameIndex, keys: list[str], config: 
         raise BadInputError("refine", f"must be 'none' or 'icp', got {cfg.refine!r}")
     objects = objects if objects is not None else index.objects
     raycasters: dict[int, MeshRaycaster] = {}
+    workers = None
     if cfg.refine == "icp":
         if models is None:
             raise BadInputError("refine icp", "needs the object models (meshes)")
-        raycasters = {objects.id_of(m.name): MeshRaycaster.from_trimesh(m.mesh) for m in models if m.name in objects}
+        meshes = {objects.id_of(m.name): (np.asarray(m.mesh.vertices), np.asarray(m.mesh.faces))
+                  for m in models if m.name in objects}
+        n_workers = (cfg.icp_workers or os.cpu_count() or 1) if len(keys) > 1 else 1
+        if n_workers > 1:
+            workers = ICPWorkers(meshes, cfg.icp, n_workers)  # starting while the first batch runs
+        else:
+            raycasters = {c: MeshRaycaster(v, f) for c, (v, f) in meshes.items()}
+    with workers if workers is not None else contextlib.nullcontext():
+        return _predict_batches(model, index, keys, cfg, raycasters, workers, progress, objects)
+
+
+def _predict_batches(model: PoseCNN, index: FrameIndex, keys: list[str], cfg: PredictConfig,
+                     raycasters: dict[int, MeshRaycaster], workers: ICPWorkers | None, progress: bool,
+                     objects: ObjectSet) -> Predictions:
+    """``predict_dataset``'s loop: ``cfg.batch_size`` frames a forward pass, then their ICP."""
     model.eval()
     preds: Predictions = {}
     steps = range(0, len(keys), max(cfg.batch_size, 1))
@@ -227,7 +263,7 @@ def predict_dataset(model: PoseCNN, index: FrameIndex, keys: list[str], config: 
     for s in steps:
         batch = keys[s: s + cfg.batch_size]
         frames = [index.read(k, vertmap=False) for k in batch]
-        for k, objs in zip(batch, predict_frames(model, frames, cfg, raycasters, objects)):
+        for k, objs in zip(batch, predict_frames(model, frames, cfg, raycasters, objects, workers)):
             preds[k] = objs
     return preds
 

@@ -74,7 +74,9 @@ def test_predict_writes_readable_predictions(tiny_root, tiny_config, tmp_path):
         predict_dataset(model, DatasetIndex(tiny_root), keys, PredictConfig(refine="icp"))
 
 
-def test_refine_objects_uses_the_predicted_label_and_depth():
+def _box_and_sphere_frame():
+    """(mesh, its raycaster, true pose, a 160 x 120 frame of its ray-cast depth, the object's instance mask at
+    the network's half size (object 0), a prediction of class 2 off by ~1.8 cm)."""
     K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
     mesh = trimesh.util.concatenate([trimesh.creation.box(extents=(0.08, 0.05, 0.03)),
                                      trimesh.creation.icosphere(2, 0.02)])
@@ -86,10 +88,15 @@ def test_refine_objects_uses_the_predicted_label_and_depth():
     d = d.reshape(120, 160)
     depth = np.where(np.isfinite(d), d, 0).astype(np.float32)
     frame = Frame(rgb=np.zeros((120, 160, 3), np.uint8), depth=depth, label=None, K=K)
-    inst_net = np.where(depth[::2, ::2] > 0, 0, -1)  # object 0's instance mask at the network's half size
+    inst_net = np.where(depth[::2, ::2] > 0, 0, -1)
     T0 = T_gt.copy()
     T0[:3, 3] += (0.012, -0.01, 0.008)
-    obj = PredictedObject(2, 1.0, T0, (0.0, 0.0, 159.0, 119.0))
+    return mesh, rc, T_gt, frame, inst_net, PredictedObject(2, 1.0, T0, (0.0, 0.0, 159.0, 119.0))
+
+
+def test_refine_objects_uses_the_predicted_label_and_depth():
+    mesh, rc, T_gt, frame, inst_net, obj = _box_and_sphere_frame()
+    T0 = obj.T_cam_from_obj
     pts = mesh.sample(500, seed=0)
     refined = refine_objects([obj], frame, inst_net, {2: rc}, PredictConfig(refine="icp"))[0]
     assert add_distance(refined.T_cam_from_obj, T_gt, pts)[0] < 0.2 * add_distance(T0, T_gt, pts)[0]
@@ -100,6 +107,26 @@ def test_refine_objects_uses_the_predicted_label_and_depth():
     assert refine_objects([obj], frame, inst_net, {}, PredictConfig())[0] is obj
     frame.depth = None
     assert refine_objects([obj], frame, inst_net, {2: rc}, PredictConfig())[0] is obj
+
+
+def test_icp_workers_give_the_results_of_refining_in_this_process():
+    """Objects refined by 2 worker processes: the same poses to the bit as in this process, in the objects'
+    order (each object's starts have its own seed), an object without a mesh left as it is."""
+    from posecnn.icp_workers import ICPWorkers
+
+    mesh, rc, _, frame, inst_net, obj = _box_and_sphere_frame()
+    moved = PredictedObject(2, 0.5, obj.T_cam_from_obj @ make_pose(axis_angle_to_matrix([0, 0, 0.2]), [0.01, 0, 0]), obj.box)
+    unknown = PredictedObject(7, 0.9, obj.T_cam_from_obj, obj.box)
+    objects, cfg = [obj, unknown, moved, obj], PredictConfig(refine="icp")
+    # the object's pixels dealt out to instances 0, 2 and 3 in turn (1, of the unknown class, gets none)
+    masks = np.where(inst_net == 0, np.array([0, 2, 3])[np.arange(inst_net.size).reshape(inst_net.shape) % 3], -1)
+    here = refine_objects(objects, frame, masks, {2: rc}, cfg)
+    with ICPWorkers({2: (np.asarray(mesh.vertices), np.asarray(mesh.faces))}, cfg.icp, 2) as workers:
+        there = refine_objects(objects, frame, masks, {}, cfg, workers)
+    assert there[1] is unknown
+    for a, b in zip(here, there):
+        assert np.array_equal(a.T_cam_from_obj, b.T_cam_from_obj) and (a.class_id, a.score) == (b.class_id, b.score)
+    assert not np.array_equal(here[2].T_cam_from_obj, moved.T_cam_from_obj)  # refined, not passed through
 
 
 class _FixedRotation(torch.nn.Module):
