@@ -130,7 +130,8 @@ class CollisionShape:
         ``signed_distance(points).min() < -limit``, the same answer at a fraction of its cost: open3d's
         signed distance is its unsigned distance (closest point, about 4.5 us a point here) times the sign
         of its inside test (ray parity, 0.3 us), so the inside test runs on every point and the distance
-        only on the points inside (few: the dense checks look at points near the surface)."""
+        only on the points inside (on synth's scenes 10-30 % less time than signed_distance: most points
+        of a dense check near a contact are inside the other shape by less than the allowed depth)."""
         import open3d as o3d
 
         if self._scene is None:
@@ -266,26 +267,22 @@ class _Track:
         """The track of 3 x N ``samples`` (their shape's frame) placed by ``T_target_from_s`` at r = 0 and
         moving by ``step`` (3,) (target frame) per metre of r; ``box``: the target's (lo, hi)."""
         start = T_target_from_s[:3, :3] @ samples + T_target_from_s[:3, 3:]  # 3 x N
-        step = np.asarray(step, dtype=np.float64).reshape(3)
-        lo, hi = (np.asarray(c, dtype=np.float64) for c in box)
-        n = samples.shape[1]
-        enter, leave = np.full(n, -np.inf), np.full(n, np.inf)
-        moving = step != 0
-        if moving.any():  # the r where each moving axis's slab is entered / left, the latest entry, earliest exit
-            d = step[moving, None]
-            a, b = (lo[moving, None] - start[moving]) / d, (hi[moving, None] - start[moving]) / d
-            swap = d < 0
-            np.maximum(enter, np.where(swap, b, a).max(axis=0), out=enter)
-            np.minimum(leave, np.where(swap, a, b).min(axis=0), out=leave)
-        still = ~moving  # not moving along these axes: inside their slabs for every r, or for none
-        if still.any():
-            x = start[still]
-            out = ((x < lo[still, None]) | (x > hi[still, None])).any(axis=0)
-            enter[out], leave[out] = np.inf, -np.inf
+        enter, leave = np.full(samples.shape[1], -np.inf), np.full(samples.shape[1], np.inf)
+        for k, (lo, hi) in enumerate(zip(*box)):
+            x = start[k]
+            if step[k] == 0:  # not moving along this axis: inside its slab for every r, or for none
+                out = (x < lo) | (x > hi)
+                enter[out], leave[out] = np.inf, -np.inf
+                continue
+            a, b = (lo - x) / step[k], (hi - x) / step[k]  # r where the slab is entered / left
+            if step[k] < 0:
+                a, b = b, a
+            np.maximum(enter, a, out=enter)
+            np.minimum(leave, b, out=leave)
         keep = np.flatnonzero(enter <= leave)
         enter, leave = enter[keep], leave[keep]
         first, last = (float(enter.min()), float(leave.max())) if len(keep) else (np.inf, -np.inf)
-        return cls(start[:, keep], step.reshape(3, 1), enter, leave, first, last)
+        return cls(start[:, keep], np.asarray(step, dtype=np.float64).reshape(3, 1), enter, leave, first, last)
 
     def at(self, r: float) -> np.ndarray:
         """3 x K' the samples inside the target's box at slide distance ``r`` (target frame, m)."""
