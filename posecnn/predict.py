@@ -53,8 +53,8 @@ class PredictConfig:
         icp_mask_cos: a pixel of the class belongs to an instance's ICP mask where its predicted ray
             points at the instance's centre within this cosine (0.9 ~ 26 degrees).
         batch_size: frames per forward pass.
-        icp_workers: processes refining a batch's objects at once (``icp_workers``); 0: one per core; 1:
-            in this process. The results are the same either way.
+        icp_workers: processes refining a batch's objects at once (``posecnn.icp_workers``); 0: one per
+            core; 1: in this process. The results are the same either way.
     """
 
     hough: HoughConfig = field(default_factory=HoughConfig)
@@ -157,7 +157,7 @@ def icp_jobs(objects: list[PredictedObject], frame: Frame, instances_net: np.nda
              config: PredictConfig) -> list[tuple[int, RefineJob]]:
     """(index in ``objects``, job) of each object whose class has a mesh (``classes``): the frame's depth inside
     its instance mask (upsampled to the frame) and its box grown by ``icp_box_margin``; object i's starts
-    are drawn with seed i. None for a frame without depth.
+    are drawn with seed i. No jobs for a frame without depth.
 
     Args:
         objects: the image's predicted objects, in ``poses_of`` order; instances_net: (h, w) int64 at the
