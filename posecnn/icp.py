@@ -228,8 +228,9 @@ def _normal_equations(p: _Pairs, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 def icp_point_to_plane(raycaster: MeshRaycaster, T_init: np.ndarray, K: np.ndarray, pixels: np.ndarray,
-                       observed: np.ndarray, config: ICPConfig) -> np.ndarray:
-    """One ICP run from ``T_init``; returns the 4x4 pose.
+                       observed: np.ndarray, config: ICPConfig, rays: np.ndarray | None = None) -> np.ndarray:
+    """One ICP run from ``T_init``; returns the 4x4 pose (``rays``: the pixels' ``pixel_rays``, computed
+    here where not given).
 
     Each iteration pairs every observed point with the model surface point seen at its pixel
     (projective association) and takes its point-to-plane residual. Observed points the model misses
@@ -244,7 +245,7 @@ def icp_point_to_plane(raycaster: MeshRaycaster, T_init: np.ndarray, K: np.ndarr
     n_it = max(config.iterations, 1)
     shrink = (config.min_distance / config.max_distance) ** (1.0 / max(n_it - 1, 1))
     lam = 1e-4
-    rays = pixel_rays(K, pixels)
+    rays = pixel_rays(K, pixels) if rays is None else rays
     for it in range(n_it):
         threshold = config.max_distance * shrink**it
         p = _pairs(raycaster, T, K, pixels, observed, threshold, rays)
@@ -295,7 +296,7 @@ def refine_pose(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, raycaster: M
     best = None
     rays = pixel_rays(K, pixels)
     for k, T0 in enumerate(starts):
-        T = icp_point_to_plane(raycaster, T0, K, pixels, observed, cfg)
+        T = icp_point_to_plane(raycaster, T0, K, pixels, observed, cfg, rays)
         score, rmse = alignment(raycaster, T, K, pixels, observed, cfg.inlier_threshold, rays)
         if best is None or (score, -rmse) > (best.score, -best.rmse):
             best = ICPResult(T, score, rmse, k, len(observed))
