@@ -39,6 +39,7 @@ from types import ModuleType
 import numpy as np
 import torch
 
+from ycbvideo.compiled import kernels_module
 from ycbvideo.errors import BadInputError
 
 
@@ -62,13 +63,7 @@ def _one_thread(device: torch.device):
 def _kernels(device: torch.device) -> ModuleType | None:
     """The compiled kernels (posecnn._hough_kernels) for tensors on ``device``: None on other devices than the
     CPU, and where numba (the ``fast`` extra) is not installed (the torch path then, the same results)."""
-    if device.type != "cpu":
-        return None
-    try:
-        from . import _hough_kernels
-    except ImportError:
-        return None
-    return _hough_kernels
+    return kernels_module("._hough_kernels", __package__) if device.type == "cpu" else None
 
 
 def _where(mask: torch.Tensor) -> torch.Tensor:

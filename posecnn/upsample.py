@@ -28,14 +28,12 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from ycbvideo.compiled import kernels_module
+
 
 def _kernels() -> ModuleType | None:
     """The compiled kernels module, or None where numba is not installed."""
-    try:
-        from posecnn import _upsample_kernels
-    except ImportError:
-        return None
-    return _upsample_kernels
+    return kernels_module("._upsample_kernels", __package__)
 
 
 class _CompiledDeconv(torch.autograd.Function):

@@ -21,6 +21,8 @@ from types import ModuleType
 
 import numpy as np
 
+from ycbvideo.compiled import kernels_module
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: scanlines per deflate block: 32 rows of a 640-wide RGBA frame are 82 kB, and each block's code follows
 #: the image's local statistics: on 8 synth frames 340.3 kB with one block per image, 335.6 with 64 rows,
@@ -30,11 +32,7 @@ ROWS_PER_BLOCK = 32
 
 def _kernels() -> ModuleType | None:
     """The compiled kernels module, or None where numba is not installed."""
-    try:
-        from ycbvideo.formats import _png_kernels
-    except ImportError:
-        return None
-    return _png_kernels
+    return kernels_module("ycbvideo.formats._png_kernels")
 
 
 def available() -> bool:

@@ -23,6 +23,8 @@ from typing import Iterator
 
 import numpy as np
 
+from ycbvideo.compiled import kernels_module
+
 MIN_GRID_QUERIES = 50_000  # fewer queries go to the KD-tree: building the grid would cost more than it saves
 COARSE_FACTOR = 4  # fine cells per coarsest cell along each axis (a power of 2: levels of 4, 2 and 1 fine sides)
 BLOCKERS = 12  # candidates near a fine cell's centre that the others are tested against (0: no test)
@@ -320,8 +322,4 @@ def _cell_side(size: np.ndarray, n_points: int) -> float:
 
 def _kernels():
     """The compiled kernels module, or None where numba is not installed."""
-    try:
-        from ycbvideo.geometry import _nearest_kernels
-    except ImportError:
-        return None
-    return _nearest_kernels
+    return kernels_module("ycbvideo.geometry._nearest_kernels")
