@@ -6,10 +6,9 @@ doubling the CPU time on a 2-core machine). Every kernel computes what the torch
 same float32 operations in the same order (no fastmath, so no fused multiply-adds and no reordered sums),
 so its results are the torch path's bit for bit:
 
-- the inlier test needs the distance's square root as torch computes it (torch's float32 root is not the
-  correctly rounded one), so each pass is two kernels around one torch root: ``*_distances`` writes each
-  (pixel, centre) pair's squared distance (cx - u)^2 + (cy - v)^2, the caller roots them in place, and
-  ``*_owners`` tests: a pixel is an inlier of the nearest of its centres whose direction it points at,
+- the inlier test takes each (pixel, centre) pair's distance as the correctly rounded float32 root of
+  (cx - u)^2 + (cy - v)^2 (float32 products and sum), as the torch path does (``hough._rounded_root``):
+  a pixel is an inlier of the nearest of its centres whose direction it points at,
   ``(dx nx + dy ny) / max(dist, tiny) > inlier_cos``, or that lies within ``half`` px (the first of equals);
 - the owners' line terms (each centre's least-squares ray intersection) are summed in pixel order
   (index_add's order), float32, in the same pass, and ``solve_lines`` moves the centres with the torch
@@ -94,27 +93,11 @@ def walk_votes(sx, sy, nx, ny, base, steps, t, wc, cells):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def class_distances(busy, starts, first, count, centre_ids, u, v, cx, cy, out):
-    """The squared distances of the pixels of the classes ``busy`` ((B,) int64 slots) to their centres: class
-    s holds pixels ``starts[s]:starts[s + 1]`` and may take the centres ``centre_ids[first[s]: first[s] +
-    count[s]]`` (of the (R,) float32 ``cx``, ``cy``); ``out[p, j]``: pixel p's to its class's j-th centre
-    ((P, J) float32; the rows of other classes left as they are)."""
-    for s in busy:
-        ids = centre_ids[first[s]: first[s] + count[s]]
-        ccx, ccy = cx[ids], cy[ids]
-        for p in range(starts[s], starts[s + 1]):
-            up, vp = u[p], v[p]
-            for j in range(ids.shape[0]):
-                dx = ccx[j] - up
-                dy = ccy[j] - vp
-                out[p, j] = dx * dx + dy * dy
-
-
-@nb.njit(cache=True, error_model="numpy")
-def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, dist, inlier_cos, half,
+def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half,
                  tiny, pos, all_counts, r, full, grid, min_agreement, owner, lines):
-    """One pass of the joint refinement over the pixels of the classes ``busy`` (as ``class_distances``;
-    ``dist``: its distances, rooted): each pixel's centre (the inlier test above), less the strays
+    """One pass of the joint refinement over the pixels of the classes ``busy`` ((B,) int64 slots; class s
+    holds pixels ``starts[s]:starts[s + 1]`` and may take the centres ``centre_ids[first[s]: first[s] +
+    count[s]]`` of the (R,) float32 ``cx``, ``cy``): each pixel's centre (the inlier test above), less the strays
     (inliers whose window holds fewer inliers of their centre than ``min_agreement`` of the (P,)
     ``all_counts`` pixels of their class; ``rank``: (R,) each centre's place in its class, the mark of its
     inliers in ``grid``), written into ``owner`` (P,) int64.
@@ -122,7 +105,7 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
     Each step a function of its own: fused, LLVM compiled them 1.5-4x slower."""
-    fresh, layer = _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, dist,
+    fresh, layer = _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy,
                                   inlier_cos, half, tiny)
     _mark(busy, starts, fresh, layer, pos, grid)  # every inlier marked, then the strays counted
     stray = _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement)
@@ -172,32 +155,41 @@ def _class_line_sums(busy, starts, owner, lines, k):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, dist, inlier_cos, half,
-                   tiny):
-    """((P,) int64 ``class_owners``' inlier test, -1: none, and for the pixels of the other classes; (P,) int64
-    the rank of each inlier's centre)."""
-    fresh = np.full(starts[-1], -1, np.int64)
+def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny):
+    """((P,) int32 ``class_owners``' inlier test, -1: none, and for the pixels of the other classes; (P,) int64
+    the rank of each inlier's centre). Centre after centre over a class's pixels (loops without branches,
+    which LLVM vectorises: 3x faster here than pixel after pixel)."""
+    fresh = np.full(starts[-1], -1, np.int32)
+    near = np.empty(starts[-1], np.float32)
     layer = np.zeros(starts[-1], np.int64)
     for s in busy:
-        ids = centre_ids[first[s]: first[s] + count[s]]
-        ccx, ccy = cx[ids], cy[ids]
-        for p in range(starts[s], starts[s + 1]):
-            near = np.float32(np.inf)
-            best = -1
-            up, vp, nxp, nyp = u[p], v[p], nx[p], ny[p]
-            for j in range(ids.shape[0]):
-                d = dist[p, j]
-                if j > 0 and not d < near:
-                    continue  # not nearer: whatever its cosine
-                dx = ccx[j] - up
-                dy = ccy[j] - vp
-                if _inlier(dx * nxp + dy * nyp, d, inlier_cos, half, tiny):
-                    best = ids[j]
-                    near = d
-            fresh[p] = best
-            if best >= 0:
-                layer[p] = rank[best]
+        a, b = starts[s], starts[s + 1]
+        for j in range(count[s]):
+            c = centre_ids[first[s] + j]
+            _nearer_inliers(u[a:b], v[a:b], nx[a:b], ny[a:b], cx[c], cy[c], np.int32(c), j == 0, inlier_cos, half,
+                            tiny, fresh[a:b], near[a:b])
+        for p in range(a, b):
+            if fresh[p] >= 0:
+                layer[p] = rank[fresh[p]]
     return fresh, layer
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _nearer_inliers(u, v, nx, ny, ccx, ccy, c, first, inlier_cos, half, tiny, best, near):
+    """One centre (ccx, ccy) of id ``c`` (int32) tested against the (n,) pixels: where it is an inlier's
+    centre and nearer than ``near`` (any distance for the ``first`` centre: ``near`` then written),
+    ``best`` = c and ``near`` = its distance, in place ((n,) int32, (n,) float32)."""
+    if first:
+        for p in range(u.shape[0]):
+            ok, d = _inlier(ccx - u[p], ccy - v[p], nx[p], ny[p], inlier_cos, half, tiny)
+            near[p] = d if ok else np.float32(np.inf)
+            best[p] = c if ok else np.int32(-1)
+    else:
+        for p in range(u.shape[0]):
+            ok, d = _inlier(ccx - u[p], ccy - v[p], nx[p], ny[p], inlier_cos, half, tiny)
+            ok &= d < near[p]
+            near[p] = d if ok else near[p]
+            best[p] = c if ok else best[p]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -229,25 +221,14 @@ def _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agre
 
 
 @nb.njit(cache=True, error_model="numpy")
-def candidate_distances(idx, mine, moving, u, v, cx, cy, out):
-    """``out[i]`` = the float32 squared distance from pixel ``idx[i]`` to its candidate centre ``mine[i]``
-    ((M,) int64 each), for the pixels whose candidate is ``moving`` ((L,) bool); the others left as they are."""
-    for i in range(idx.shape[0]):
-        c = mine[i]
-        if moving[c]:
-            dx = cx[c] - u[idx[i]]
-            dy = cy[c] - v[idx[i]]
-            out[i] = dx * dx + dy * dy
-
-
-@nb.njit(cache=True, error_model="numpy")
-def candidate_owners(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny, owner, lines):
-    """One round of the search's refinement over the pixels ``idx`` whose candidate ``mine`` is ``moving``
-    (``candidate_distances``' arrays; ``dist`` rooted): each pixel an inlier of its candidate or not
-    (the inlier test above, one centre each), written into ``owner`` ((M,) int64, -1 for none). Returns ((L,)
-    bool the candidates whose inliers changed, (L, 5) float32 the moving candidates' sums of the (P, 5)
-    ``lines`` over their new inliers (pixel order), (L,) int64 their numbers)."""
-    changed = _test_candidates(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny, owner)
+def candidate_owners(idx, mine, moving, u, v, nx, ny, cx, cy, inlier_cos, half, tiny, owner, lines):
+    """One round of the search's refinement over the pixels ``idx`` ((M,) int64), those whose candidate
+    ``mine`` ((M,) int64) is ``moving`` ((L,) bool): each pixel an inlier of its candidate (of the (L,) float32
+    centres ``cx``, ``cy``) or not (the inlier test above), written into ``owner`` ((M,) int32, -1 for none).
+    ``u``, ``v``, ``nx``, ``ny`` ((M,) float32) are the pixels' own (``rays_at``), ``lines`` (P, 5) float32
+    every pixel's. Returns ((L,) bool the candidates whose inliers changed, (L, 5) float32 the moving
+    candidates' sums of the ``lines`` over their new inliers (pixel order), (L,) int64 their numbers)."""
+    changed = _test_candidates(mine, moving, u, v, nx, ny, cx, cy, inlier_cos, half, tiny, owner)
     k = cx.shape[0]
     sums = np.zeros((k, lines.shape[1]), np.float32)
     inliers = np.zeros(k, np.int64)
@@ -262,21 +243,45 @@ def candidate_owners(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, 
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _test_candidates(idx, mine, moving, u, v, nx, ny, cx, cy, dist, inlier_cos, half, tiny, owner):
-    """``candidate_owners``' inlier test, into ``owner``; (L,) bool the candidates whose inliers changed."""
+def _test_candidates(mine, moving, u, v, nx, ny, cx, cy, inlier_cos, half, tiny, owner):
+    """``candidate_owners``' inlier test, into ``owner``; (L,) bool the candidates whose inliers changed. Run
+    after run of pixels with the same candidate (the search's order: one run each), each run a loop without
+    branches (vectorised: 5x faster here than pixel after pixel); any order is right."""
     changed = np.zeros(cx.shape[0], np.bool_)
-    for i in range(idx.shape[0]):
-        c = mine[i]
-        if not moving[c]:
-            continue
-        p = idx[i]
-        dx = cx[c] - u[p]
-        dy = cy[c] - v[p]
-        o = c if _inlier(dx * nx[p] + dy * ny[p], dist[i], inlier_cos, half, tiny) else -1
-        if o != owner[i]:
-            changed[c] = True
-            owner[i] = o
+    i, m = 0, mine.shape[0]
+    while i < m:
+        c, e = mine[i], i + 1
+        while e < m and mine[e] == c:
+            e += 1
+        if moving[c]:
+            changed[c] = _test_run(u[i:e], v[i:e], nx[i:e], ny[i:e], cx[c], cy[c], np.int32(c), inlier_cos, half,
+                                   tiny, owner[i:e])
+        i = e
     return changed
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _test_run(u, v, nx, ny, ccx, ccy, c, inlier_cos, half, tiny, owner):
+    """The (n,) pixels tested against one candidate (ccx, ccy) of id ``c``: ``owner`` ((n,) int32) c or -1,
+    in place; whether any changed."""
+    changed = 0
+    for p in range(u.shape[0]):
+        ok, _ = _inlier(ccx - u[p], ccy - v[p], nx[p], ny[p], inlier_cos, half, tiny)
+        o = c if ok else np.int32(-1)
+        changed |= o != owner[p]
+        owner[p] = o
+    return changed != 0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def rays_at(idx, u, v, nx, ny):
+    """The (M,) float32 ``u``, ``v``, ``nx``, ``ny`` of the pixels ``idx`` ((M,) int64), gathered in one pass."""
+    m = idx.shape[0]
+    ou, ov, onx, ony = np.empty(m, u.dtype), np.empty(m, v.dtype), np.empty(m, nx.dtype), np.empty(m, ny.dtype)
+    for i in range(m):
+        p = idx[i]
+        ou[i], ov[i], onx[i], ony[i] = u[p], v[p], nx[p], ny[p]
+    return ou, ov, onx, ony
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -297,15 +302,13 @@ def solve_lines(sums, counts, cx, cy, which, tol):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _inlier(dot, d, inlier_cos, half, tiny):
-    """Whether a pixel at distance ``d`` from a centre, its direction's dot product with the offset to it
-    ``dot``, is an inlier: ``dot / max(d, tiny) > inlier_cos`` or ``d < half`` (float32). The division is
-    skipped where the answer is known without it (d < half, or dot <= 0 < inlier_cos: a cosine <= 0)."""
-    if d < half:
-        return True
-    if dot <= 0 and inlier_cos >= 0:
-        return False
-    return dot / max(d, tiny) > inlier_cos
+def _inlier(dx, dy, nxp, nyp, inlier_cos, half, tiny):
+    """(whether a pixel at offset (dx, dy) from a centre, direction (nxp, nyp), is its inlier: ``(dx nxp + dy
+    nyp) / max(dist, tiny) > inlier_cos`` or ``dist < half``; dist) in float32, dist the correctly rounded
+    root. No branches (the caller's loop vectorises)."""
+    d = np.sqrt(dx * dx + dy * dy)
+    dd = d if d > tiny else tiny
+    return (d < half) | ((dx * nxp + dy * nyp) / dd > inlier_cos), d
 
 
 @nb.njit(cache=True, error_model="numpy")

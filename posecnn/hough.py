@@ -23,8 +23,8 @@ the one class after class would give, bit for bit (tests/posecnn/hough_reference
 On the CPU with numba installed (the ``fast`` extra), the loops over pixels x centres are compiled
 (posecnn._hough_kernels): the labelled pixels, the vote walk, the window counts, the search's candidate
 rounds and claims (over the stretches of the classes concerned), and the joint refinement's passes, each
-with the torch path's float32 operations in its order (the distances' roots still torch's), so the
-detections are the same bit for bit; without numba, or on a GPU, the torch path runs.
+with the torch path's float32 operations in its order (the distances' roots correctly rounded in both),
+so the detections are the same bit for bit; without numba, or on a GPU, the torch path runs.
 
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
 The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout).
@@ -368,7 +368,7 @@ def _assign(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, to
 
 def _assign_cpu(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor, torch.Tensor]],
                 inlier_cos: float) -> torch.Tensor:
-    """``_assign`` on the CPU: the distances and cosines in torch (its roots), the rest in numpy."""
+    """``_assign`` on the CPU: the distances and cosines in torch (correctly rounded roots), the rest in numpy."""
     best = np.full(rays.u.shape[0], -1, dtype=np.int64)
     near = np.full(rays.u.shape[0], np.inf, dtype=np.float32) if len(options) > 1 else None
     for j, (n, cx, cy, ids) in enumerate(options):
@@ -385,9 +385,10 @@ def _assign_cpu(rays: _Rays, options: list[tuple[int, torch.Tensor, torch.Tensor
 
 def _distances_cosines(rays: _Rays, n: int, cx: torch.Tensor, cy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """((n,) distance from each of the first n rays' pixels to the centres (cx, cy) ((n,) or scalars),
-    (n,) the cosine between its direction and the direction to them)."""
+    (n,) the cosine between its direction and the direction to them). The distances are the correctly rounded
+    roots (the compiled kernels' too, and a GPU's)."""
     dx, dy = cx - rays.u[:n], cy - rays.v[:n]
-    dist = (dx * dx).add_(dy * dy).sqrt_()
+    dist = _rounded_root((dx * dx).add_(dy * dy))
     return dist, dx.mul_(rays.nx[:n]).add_(dy.mul_(rays.ny[:n])).div_(dist.clamp_min(1e-6))  # dx, dy spent
 
 
@@ -680,18 +681,17 @@ def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine:
     """``_refine_candidates``' rounds, compiled, for the (M,) pixels ``idx`` of the rays, each with its
     candidate ``mine`` ((M,) int64 0..L-1) of the (L, 2) centres ``c``: ((M,) owners, (L, 2) centres, (L,)
     fixed points), the torch rounds' answers. Each round only the candidates still moving are tested and
-    moved (a fixed point's round would give it again); each pass two kernels around torch's root."""
+    moved (a fixed point's round would give it again); each pass one kernel."""
     f32, L = rays.u.numpy().dtype.type, c.shape[0]
-    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
-    at, cand, lines = idx.numpy(), mine.numpy(), rays.lines.numpy()
-    owner, dist = np.full(at.shape[0], -1, dtype=np.int64), torch.zeros(at.shape[0], dtype=rays.u.dtype)
+    at, cand = idx.numpy(), mine.numpy()
+    cols = kernels.rays_at(at, *(x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)))  # the pixels' own, once
+    lines = rays.lines.numpy()
+    owner = np.full(at.shape[0], -1, dtype=np.int32)  # the kernels' (their loops vectorise)
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
     cx, cy = (x.contiguous().numpy().copy() for x in c.T)
 
     def one_pass(moving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        kernels.candidate_distances(at, cand, moving, *cols[:2], cx, cy, dist.numpy())
-        dist.sqrt_()  # torch's root, as the torch path takes it
-        return kernels.candidate_owners(at, cand, moving, *cols, cx, cy, dist.numpy(), *thresholds, owner, lines)
+        return kernels.candidate_owners(at, cand, moving, *cols, cx, cy, *thresholds, owner, lines)
 
     moving = np.ones(L, dtype=np.bool_)
     _, S, n = one_pass(moving)
@@ -701,7 +701,7 @@ def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine:
         if not moving.any():
             break
     c = torch.stack([torch.from_numpy(cx), torch.from_numpy(cy)], dim=1)
-    return torch.from_numpy(owner), c, (~moving).tolist() if cfg.refine_iterations else [True] * L
+    return torch.from_numpy(owner.astype(np.int64)), c, (~moving).tolist() if cfg.refine_iterations else [True] * L
 
 
 def _apart(st: _Search, c: torch.Tensor) -> list[bool]:
@@ -919,9 +919,8 @@ def _refine_jointly(classes: _Classes, all_counts: torch.Tensor, centers: torch.
 def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tensor, centers: torch.Tensor,
                   center_slot: torch.Tensor, choices: list[list[int]], rank: torch.Tensor, rounds: list[int],
                   busy: list[int], owner: torch.Tensor, cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """``_refine_jointly``'s rounds for the classes ``busy``, compiled: each pass over their pixels two kernels
-    around torch's root of the squared distances (see posecnn._hough_kernels), the inlier test, the strays
-    and the next round's line sums in one; the same centres and owners as the torch rounds. ``choices``:
+    """``_refine_jointly``'s rounds for the classes ``busy``, compiled: each pass over their pixels one kernel
+    (see posecnn._hough_kernels), the inlier test, the strays and the next round's line sums in one; the same centres and owners as the torch rounds. ``choices``:
     each class's centre ids; ``rank``: (R,) each centre's place in its class; ``owner``: (P,) filled in."""
     C, canvas = len(classes.ids), classes.canvas
     starts = np.cumsum([0] + classes.sizes).astype(np.int64)
@@ -930,7 +929,6 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
     centre_ids = np.array([i for c in choices for i in c], dtype=np.int64)
     rays, f32 = classes.rays, classes.rays.u.numpy().dtype.type
     cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
-    dist = torch.empty(starts[-1], max(1, int(count.max())), dtype=rays.u.dtype)
     full = canvas.width + 2 * canvas.r
     grid = np.zeros(canvas.height * full, dtype=np.int8 if int(count.max()) < 127 else np.int32)
     rank_, pos, counts = rank.numpy(), canvas.pos.numpy(), all_counts.numpy()
@@ -943,11 +941,7 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         """The owners of the classes ``which``'s pixels with the centres (cx, cy), into ``owner``: ((C,)
         pixels changed per class, (R, 5) line sums, (R,) inliers)."""
         at = np.array(which, dtype=np.int64)
-        kernels.class_distances(at, starts, first, count, centre_ids, *cols[:2], cx, cy, dist.numpy())
-        for sl in which:  # torch's root, as the torch path takes it
-            dist[int(starts[sl]): int(starts[sl + 1])].sqrt_()
-        changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, dist.numpy(),
-                                             *thresholds, pos, counts, canvas.r, full, grid,
+        changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds, pos, counts, canvas.r, full, grid,
                                              f32(cfg.min_agreement), owner.numpy(), rays.lines.numpy())
         return changed.tolist(), S, n
 

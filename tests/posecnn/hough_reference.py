@@ -30,7 +30,7 @@ def assign(centers, pixels, directions, inlier_cos):
     """(N,) the nearest of the (K, 2) centres each pixel points at (argmin over them), -1 for none."""
     dx = centers[:, 0:1] - pixels[None, :, 0]
     dy = centers[:, 1:2] - pixels[None, :, 1]
-    dist = torch.sqrt(dx * dx + dy * dy)
+    dist = torch.sqrt((dx * dx + dy * dy).double()).float()  # the correctly rounded float32 root
     cos = (dx * directions[None, :, 0] + dy * directions[None, :, 1]) / dist.clamp_min(1e-6)
     dist = torch.where((cos > inlier_cos) | (dist < 0.5), dist, torch.full_like(dist, float("inf")))
     best = dist.argmin(dim=0)
