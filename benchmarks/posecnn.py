@@ -359,8 +359,15 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.1f}")
     import tempfile
 
+    # the baseline's files stay until the end: its kernels modules are imported at their first call
     with tempfile.TemporaryDirectory() as tmp:
         old = baseline_posecnn(args.baseline, Path(tmp)) if args.baseline else None
+        run(args, old)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+def run(args: argparse.Namespace, old) -> None:
+    """The timings ``args`` ask for; ``old``: the baseline posecnn package or None."""
     if args.checkpoint is not None:
         bench_trained(args.checkpoint, args.data, args.frames, args.repeats, old)
         if args.trained_only:
@@ -372,7 +379,6 @@ def main() -> None:
     if not args.skip_paper:
         paper = bench_network("paper", NetworkConfig.paper(), max(1, args.iters // 2), args.device, old, args.repeats)
         print(f"ratio cpu / paper configuration: training {cpu[0] / paper[0]:.1f}x, inference {cpu[1] / paper[1]:.1f}x")
-    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
