@@ -294,6 +294,12 @@ def _check_ids_in_set(label: np.ndarray, objects: ObjectSet, where: str) -> None
 def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
     import cv2
 
+    from ycbvideo.formats import png_writer
+
+    if not colour and img.ndim == 2 and img.dtype in (np.uint8, np.uint16) and 0 not in img.shape \
+            and png_writer.grey_available():  # libdeflate: half of OpenCV's CPU for depth, the same pixels
+        _write_parts(path, png_writer.grey_png_parts(img))
+        return
     params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
     if img.dtype == np.uint8 and img.ndim == 2 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # labels, instance masks:
         # no filter and run-length deflate: synthetic 640x480 labels 2.5 -> 0.6 ms, 5.6 -> 3.1 kB (2026-12-23)

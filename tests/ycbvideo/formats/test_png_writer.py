@@ -1,6 +1,7 @@
-"""ycbvideo.formats.png_writer: the numba PNG writer of write_color (Paeth + literal-only deflate) gives
-files that cv2 (libpng) and PIL decode to the same pixels, with valid chunks; without numba write_color keeps
-OpenCV's writer; a full disk is exit 5 naming the file, with nothing left behind."""
+"""ycbvideo.formats.png_writer: the numba PNG writer of write_color (Paeth + literal-only deflate) and the
+libdeflate writer of depth and label PNGs give files that cv2 (libpng) and PIL decode to the same pixels, with
+valid chunks; without numba or deflate the writers keep OpenCV's; a full disk is exit 5 naming the file,
+with nothing left behind."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from ycbvideo.errors import BadInputError, ResourceError, format_bytes
 from ycbvideo.formats import native, png_writer
 
 needs_numba = pytest.mark.skipif(not png_writer.available(), reason="numba (the `fast` extra) is not installed")
+needs_deflate = pytest.mark.skipif(not png_writer.grey_available(), reason="deflate (the `fast` extra) is not installed")
 
 
 def frame_like(h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -189,3 +191,107 @@ def test_a_wrong_mask_or_an_empty_image_is_refused_on_either_writer(tmp_path, mo
     with pytest.raises(BadInputError, match=r"a-color.png \(colour\).*H, W > 0"):
         native.write_color(tmp_path / "a-color.png", np.zeros((0, 6, 3), np.uint8))
     assert not list(tmp_path.iterdir())
+
+
+def depth_like(h: int, w: int, seed: int) -> np.ndarray:
+    """H x W uint16 like a depth PNG's values (mm x 10): a tilted plane with noise, holes (0), a near block,
+    the extremes 1 and 65535 (every byte value in both bytes)."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w]
+    d = 8000 + 20 * y + 3 * x + rng.normal(0, 15, (h, w))
+    d[rng.random((h, w)) < 0.05] = 0
+    d[h // 3: h // 2, w // 3: w // 2] = 4123
+    out = np.clip(d, 0, 65535).astype(np.uint16)
+    out.flat[:2] = (1, 65535)
+    return out
+
+
+def inflated_rows(data: bytes) -> tuple[bytes, np.ndarray]:
+    """(IHDR's data, the inflated scanlines (H, 1 + row bytes)) of a one-IDAT PNG, every CRC checked."""
+    chunks, at = {}, 8
+    while at < len(data):
+        n = int.from_bytes(data[at:at + 4], "big")
+        kind, body = data[at + 4:at + 8], data[at + 8:at + 8 + n]
+        assert int.from_bytes(data[at + 8 + n:at + 12 + n], "big") == zlib.crc32(kind + body)
+        chunks[kind] = body
+        at += 12 + n
+    ihdr = chunks[b"IHDR"]
+    w, h, bits = int.from_bytes(ihdr[:4], "big"), int.from_bytes(ihdr[4:8], "big"), ihdr[8]
+    raw = np.frombuffer(zlib.decompress(chunks[b"IDAT"]), np.uint8)
+    return ihdr, raw.reshape(h, 1 + w * bits // 8)
+
+
+@needs_deflate
+@pytest.mark.parametrize("h, w", [(1, 1), (2, 3), (480, 640), (7, 1)])
+def test_depth_and_labels_round_trip_through_libpng_and_pil(tmp_path, h, w):
+    depth = depth_like(h, w, seed=h + w)
+    label = (np.arange(h * w).reshape(h, w) % 7 * (np.arange(w) > w // 2)).astype(np.uint8)
+    for name, img in (("depth", depth), ("label", label)):
+        path = tmp_path / f"000000-{name}.png"
+        native._write_png(path, img)
+        data = path.read_bytes()
+        assert native.png_problem(data, inflate=True) is None
+        back = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert back.dtype == img.dtype
+        np.testing.assert_array_equal(back, img)
+        pil = decode_pil(data)
+        if pil is not None:
+            np.testing.assert_array_equal(pil.astype(img.dtype), img)
+    native.write_depth(tmp_path / "d.png", depth / 10000.0)  # through the public writers too
+    np.testing.assert_allclose(native.read_depth(tmp_path / "d.png"), depth / 10000.0, atol=1e-9)
+
+
+@needs_deflate
+def test_the_grey_streams_are_sub_filtered_depth_and_unfiltered_labels():
+    """By hand, after the PNG specification: 16-bit big-endian samples with the Sub filter (each byte less
+    the byte 2 to its left, modulo 256), 8-bit rows with none; no larger than OpenCV's files."""
+    depth = depth_like(60, 90, seed=5)
+    ihdr, rows = inflated_rows(png_writer.encode_grey_png(depth))
+    assert ihdr == (90).to_bytes(4, "big") + (60).to_bytes(4, "big") + bytes([16, 0, 0, 0, 0])
+    assert (rows[:, 0] == 1).all()
+    undone = rows[:, 1:].astype(np.int64)
+    for x in range(2, undone.shape[1]):
+        undone[:, x] = (undone[:, x] + undone[:, x - 2]) % 256
+    np.testing.assert_array_equal((undone[:, 0::2] << 8) | undone[:, 1::2], depth)
+    label = np.repeat(np.arange(60, dtype=np.uint8)[:, None] % 5, 90, axis=1)
+    ihdr, rows = inflated_rows(png_writer.encode_grey_png(label))
+    assert ihdr[8:] == bytes([8, 0, 0, 0, 0]) and (rows[:, 0] == 0).all()
+    np.testing.assert_array_equal(rows[:, 1:], label)
+    ok, libpng = cv2.imencode(".png", depth, [cv2.IMWRITE_PNG_COMPRESSION, 4, cv2.IMWRITE_PNG_FILTER,
+                                              cv2.IMWRITE_PNG_FILTER_SUB])
+    assert ok and len(png_writer.encode_grey_png(depth)) <= 1.05 * len(libpng)
+    for bad in (np.zeros((3, 4), np.int16), np.zeros((3, 4, 1), np.uint8), np.zeros((0, 4), np.uint16)):
+        with pytest.raises(ValueError, match="expected H x W uint8 or uint16"):
+            png_writer.grey_png_parts(bad)
+
+
+def test_without_deflate_depth_and_labels_keep_opencvs_writer(tmp_path, monkeypatch):
+    monkeypatch.setattr(png_writer, "_deflate", lambda: None)
+    assert not png_writer.grey_available()
+    depth = depth_like(9, 11, seed=3)
+    with pytest.raises(ValueError, match="deflate"):
+        png_writer.grey_png_parts(depth)
+    calls = []
+    real = cv2.imwrite
+    monkeypatch.setattr(cv2, "imwrite", lambda *a: calls.append(a[0]) or real(*a))
+    native._write_png(tmp_path / "d.png", depth)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED), depth)
+
+
+@needs_deflate
+def test_a_full_disk_writing_depth_is_exit_5_and_keeps_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "000000-depth.png"
+    path.write_bytes(b"the frame before")
+
+    class FullDisk(io.FileIO):
+        def write(self, data):
+            super().write(memoryview(data)[: len(memoryview(data)) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(native, "open", FullDisk, raising=False)
+    with pytest.raises(ResourceError, match="000000-depth.png: no space left") as e:
+        native.write_depth(path, depth_like(20, 30, seed=1) / 10000.0)
+    assert e.value.exit_code == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000000-depth.png"]
+    assert path.read_bytes() == b"the frame before"
