@@ -3,15 +3,29 @@
 Each shape is prepared once (a signed distance grid for fast approximate queries, an open3d ray-casting
 scene for exact ones, surface samples, its stable poses); checks between two posed shapes then query
 each one's surface samples against the other's signed distance (negative inside).
+
+With numba installed (the ``fast`` extra) the fast checks are compiled (``_collision_kernels``): a check
+along a slide's track, or of points against a grid, is one call that interpolates the samples in the
+grid as scipy's ``map_coordinates(order=1, mode="nearest")`` does (the same float64 values) and stops at
+the first one deeper than the limit; the tracks' intervals and the box tests are compiled too. Without
+numba the numpy/scipy path answers, with the same values and decisions.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from types import ModuleType
 
 import numpy as np
 from scipy.ndimage import map_coordinates
+
+from ycbvideo.compiled import kernels_module
+
+
+def _kernels() -> ModuleType | None:
+    """The compiled kernels module (synth._collision_kernels), or None where numba is not installed."""
+    return kernels_module("synth._collision_kernels")
 
 
 @dataclass
@@ -107,10 +121,15 @@ class CollisionShape:
     def approx_in_box(self, points: np.ndarray) -> np.ndarray:
         """(K,) ``approx_signed_distance`` of 3 x K shape-frame points (columns) inside the widened box,
         the same values: with the box inside the grid, the trilinear interpolant in one C call on their
-        voxel coordinates (a quarter of sdf_lookup's time for the few points of a check)."""
+        voxel coordinates (a quarter of sdf_lookup's time for the few points of a check), or the compiled
+        kernel's loop (the same float64 values)."""
         if not self._box_in_grid:
             return self.approx_signed_distance(points.T)  # sdf_lookup's bound beyond the grid
-        g = self.grid
+        g, kernels = self.grid, _kernels()
+        if kernels is not None:
+            out = np.empty(points.shape[1])
+            kernels.sdf_at(g.values, g.origin, g.voxel_size, points, out)
+            return out
         return map_coordinates(g.values, (points - g.origin[:, None]) / g.voxel_size, order=1, mode="nearest",
                                output=np.float64)
 
@@ -195,6 +214,10 @@ def _deeper_in(target: CollisionShape, pts: np.ndarray, limit: float, dense: boo
     """Whether ``_depth_in(target, pts, dense) > limit`` (m, >= 0), for 3 x K points."""
     if not pts.shape[1]:
         return False
+    kernels = None if dense or not target._box_in_grid else _kernels()
+    if kernels is not None:  # the same values, up to the first point deeper than the limit
+        g = target.grid
+        return kernels.any_deeper(g.values, g.origin, g.voxel_size, pts, limit)
     sd = target.approx_in_box(pts)
     if not dense:
         return bool(sd.min() < -limit)
@@ -205,6 +228,9 @@ def _deeper_in(target: CollisionShape, pts: np.ndarray, limit: float, dense: boo
 def _in_box(pts: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """3 x K: the columns of 3 x N points ``pts`` inside ``box`` (lo, hi)."""
     lo, hi = box
+    kernels = _kernels()
+    if kernels is not None:
+        return kernels.in_box(pts, lo, hi)
     x, y, z = pts
     return pts[:, (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
 
@@ -251,22 +277,26 @@ def penetrates(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape,
 @dataclass
 class _Track:
     """One shape's surface samples seen from another shape (the target) while one of the two slides:
-    sample i is at ``start[:, i] + r * step`` (target frame, m) at slide distance r (m), and inside the
-    target's widened box for r in [enter[i], leave[i]]; only the samples that enter it are kept, and
-    some is inside only for r in [first, last]."""
+    sample i is at ``cols[:3, i] + r * step`` (target frame, m) at slide distance r (m), and inside the
+    target's widened box for r in [cols[3, i], cols[4, i]] (its entry and exit); only the samples that
+    enter it are kept, and some is inside only for r in [first, last]."""
 
-    start: np.ndarray  # 3 x K
-    step: np.ndarray  # (3, 1)
-    enter: np.ndarray  # (K,)
-    leave: np.ndarray  # (K,)
+    cols: np.ndarray  # 5 x K: x, y, z at r = 0, enter, leave
+    step: np.ndarray  # (3,)
     first: float
     last: float
 
     @classmethod
-    def of(cls, samples: np.ndarray, T_target_from_s: np.ndarray, step: np.ndarray, box) -> "_Track":
+    def of(cls, samples: np.ndarray, T_target_from_s: np.ndarray, step: np.ndarray, box,
+           kernels: ModuleType | None = None) -> "_Track":
         """The track of 3 x N ``samples`` (their shape's frame) placed by ``T_target_from_s`` at r = 0 and
-        moving by ``step`` (3,) (target frame) per metre of r; ``box``: the target's (lo, hi)."""
+        moving by ``step`` (3,) (target frame) per metre of r; ``box``: the target's (lo, hi); ``kernels``:
+        the compiled kernels, or None for numpy (the same intervals)."""
         start = T_target_from_s[:3, :3] @ samples + T_target_from_s[:3, 3:]  # 3 x N
+        step = np.ascontiguousarray(step, dtype=np.float64).reshape(3)
+        if kernels is not None:
+            cols, first, last = kernels.track_of(start, step, *box)
+            return cls(cols, step, first, last)
         enter, leave = np.full(samples.shape[1], -np.inf), np.full(samples.shape[1], np.inf)
         for k, (lo, hi) in enumerate(zip(*box)):
             x = start[k]
@@ -282,13 +312,24 @@ class _Track:
         keep = np.flatnonzero(enter <= leave)
         enter, leave = enter[keep], leave[keep]
         first, last = (float(enter.min()), float(leave.max())) if len(keep) else (np.inf, -np.inf)
-        return cls(start[:, keep], np.asarray(step, dtype=np.float64).reshape(3, 1), enter, leave, first, last)
+        return cls(np.vstack([start[:, keep], enter[None], leave[None]]), step, first, last)
 
     def at(self, r: float) -> np.ndarray:
         """3 x K' the samples inside the target's box at slide distance ``r`` (target frame, m)."""
         if not self.first <= r <= self.last:
-            return self.start[:, :0]
-        return self.start[:, (self.enter <= r) & (self.leave >= r)] + r * self.step
+            return self.cols[:3, :0]
+        return self.cols[:3, (self.cols[3] <= r) & (self.cols[4] >= r)] + r * self.step[:, None]
+
+    def deeper_in(self, target: CollisionShape, r: float, limit: float, kernels: ModuleType | None) -> bool:
+        """Whether a sample at slide distance ``r`` (m) lies more than ``limit`` (m) inside ``target`` by its
+        grid: ``_deeper_in(target, self.at(r), limit, dense=False)``, in one compiled call where ``kernels``
+        is not None (the same positions and values, stopping at the first sample deeper than the limit)."""
+        if not self.first <= r <= self.last:
+            return False
+        if kernels is None or not target._box_in_grid:
+            return _deeper_in(target, self.at(r), limit, False)
+        g = target.grid
+        return kernels.track_deeper(g.values, g.origin, g.voxel_size, self.cols, self.step, r, limit)
 
 
 class Slide:
@@ -320,6 +361,7 @@ class Slide:
         self.near = near[0].tolist(), near[1].tolist()  # Python floats: the same tests, faster per check
         self.order = list(range(len(fixed)))  # the last fixed shape hit first (faster; same answers)
         self.tracks: dict[tuple[int, bool], _Track] = {}
+        self.kernels = _kernels()  # the compiled fast checks, or None for numpy's
 
     def _track(self, k: int, into_shape: bool) -> _Track:
         """Fixed shape k's samples in the sliding shape's frame (``into_shape``), or the sliding shape's in
@@ -329,10 +371,10 @@ class Slide:
             T_shape_from_other = self.T_shape_from_world @ T_world_from_other
             if into_shape:
                 track = _Track.of(other.sample_columns, T_shape_from_other,
-                                  -(self.T_shape_from_world[:3, :3] @ self.direction), self.shape.box)
+                                  -(self.T_shape_from_world[:3, :3] @ self.direction), self.shape.box, self.kernels)
             else:
                 track = _Track.of(self.shape.sample_columns, np.linalg.inv(T_shape_from_other),
-                                  np.linalg.inv(T_world_from_other)[:3, :3] @ self.direction, other.box)
+                                  np.linalg.inv(T_world_from_other)[:3, :3] @ self.direction, other.box, self.kernels)
             self.tracks[k, into_shape] = track
         return self.tracks[k, into_shape]
 
@@ -352,8 +394,8 @@ class Slide:
                 other, T_world_from_other = self.fixed[k]
                 hit = penetrates(self.shape, self.pose(r), other, T_world_from_other, limit, True)
             else:
-                hit = _deeper_in(self.shape, self._track(k, True).at(r), limit, False) or \
-                    _deeper_in(self.fixed[k][0], self._track(k, False).at(r), limit, False)
+                hit = self._track(k, True).deeper_in(self.shape, r, limit, self.kernels) or \
+                    self._track(k, False).deeper_in(self.fixed[k][0], r, limit, self.kernels)
             if hit:
                 if pos:
                     self.order.insert(0, self.order.pop(pos))
