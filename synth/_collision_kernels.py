@@ -52,24 +52,18 @@ def _trilinear(values, c0, c1, c2):
     return t
 
 
+@nb.njit(cache=True, inline="always")
+def _sdf(values, origin, voxel_size, x, y, z):
+    """The grid's interpolated signed distance at the point (x, y, z) (the grid's frame, m)."""
+    return _trilinear(values, (x - origin[0]) / voxel_size, (y - origin[1]) / voxel_size, (z - origin[2]) / voxel_size)
+
+
 @nb.njit(cache=True)
 def sdf_at(values, origin, voxel_size, points, out):
     """Fill ``out`` (K,) float64 with the grid's signed distances at 3 x K points (the grid's frame, m):
     ``values`` (nx, ny, nz) at voxel centres ``origin + voxel_size * index``."""
     for i in range(points.shape[1]):
-        out[i] = _trilinear(values, (points[0, i] - origin[0]) / voxel_size, (points[1, i] - origin[1]) / voxel_size,
-                            (points[2, i] - origin[2]) / voxel_size)
-
-
-@nb.njit(cache=True)
-def any_deeper(values, origin, voxel_size, points, limit):
-    """Whether the grid's signed distance at any of 3 x K points is below ``-limit`` (stops at the first)."""
-    for i in range(points.shape[1]):
-        sd = _trilinear(values, (points[0, i] - origin[0]) / voxel_size, (points[1, i] - origin[1]) / voxel_size,
-                        (points[2, i] - origin[2]) / voxel_size)
-        if sd < -limit:
-            return True
-    return False
+        out[i] = _sdf(values, origin, voxel_size, points[0, i], points[1, i], points[2, i])
 
 
 @nb.njit(cache=True)
@@ -79,9 +73,8 @@ def track_deeper(values, origin, voxel_size, track, step, r, limit):
     grid's signed distance is below ``-limit`` (stops at the first)."""
     s0, s1, s2 = r * step[0], r * step[1], r * step[2]
     for i in range(track.shape[1]):
-        if track[3, i] <= r and track[4, i] >= r:
-            sd = _trilinear(values, ((track[0, i] + s0) - origin[0]) / voxel_size,
-                            ((track[1, i] + s1) - origin[1]) / voxel_size, ((track[2, i] + s2) - origin[2]) / voxel_size)
+        if (track[3, i] <= r) & (track[4, i] >= r):
+            sd = _sdf(values, origin, voxel_size, track[0, i] + s0, track[1, i] + s1, track[2, i] + s2)
             if sd < -limit:
                 return True
     return False
@@ -113,9 +106,19 @@ def track_of(start, step, lo, hi):
     first, last, j = np.inf, -np.inf, 0
     for i in range(n):
         if enter[i] <= leave[i]:
-            track[0, j], track[1, j], track[2, j], track[3, j], track[4, j] = start[0, i], start[1, i], start[2, i], enter[i], leave[i]
+            for k in range(3):
+                track[k, j] = start[k, i]
+            track[3, j], track[4, j] = enter[i], leave[i]
             first, last, j = min(first, enter[i]), max(last, leave[i]), j + 1
     return track, first, last
+
+
+@nb.njit(cache=True, inline="always")
+def _inside(points, i, lo, hi):
+    """Whether column i of 3 x N ``points`` lies in the box [lo, hi] (bounds included). The six tests are
+    and-ed without branches: short-circuited, in_box took 44 us for 2,260 points here, 3.7 us so."""
+    x, y, z = points[0, i], points[1, i], points[2, i]
+    return (lo[0] <= x) & (x <= hi[0]) & (lo[1] <= y) & (y <= hi[1]) & (lo[2] <= z) & (z <= hi[2])
 
 
 @nb.njit(cache=True)
@@ -125,12 +128,47 @@ def in_box(points, lo, hi):
     inside = np.empty(n, dtype=np.bool_)
     count = 0
     for i in range(n):
-        inside[i] = (lo[0] <= points[0, i] <= hi[0]) and (lo[1] <= points[1, i] <= hi[1]) and (lo[2] <= points[2, i] <= hi[2])
+        inside[i] = _inside(points, i, lo, hi)
         count += inside[i]
     out = np.empty((3, count))
     j = 0
     for i in range(n):
         if inside[i]:
-            out[0, j], out[1, j], out[2, j] = points[0, i], points[1, i], points[2, i]
+            for k in range(3):
+                out[k, j] = points[k, i]
+            j += 1
+    return out
+
+
+@nb.njit(cache=True)
+def box_deeper(values, origin, voxel_size, points, lo, hi, limit):
+    """Whether a column of 3 x N ``points`` inside the box [lo, hi] has a grid signed distance below
+    ``-limit`` (``any_deeper`` of ``in_box``'s points; stops at the first)."""
+    for i in range(points.shape[1]):
+        if _inside(points, i, lo, hi):
+            sd = _sdf(values, origin, voxel_size, points[0, i], points[1, i], points[2, i])
+            if sd < -limit:
+                return True
+    return False
+
+
+@nb.njit(cache=True)
+def near_in_box(values, origin, voxel_size, points, lo, hi, bound):
+    """K x 3 float32 (rounded to nearest, as numpy casts): the columns of 3 x N ``points`` inside the box
+    [lo, hi] whose grid signed distance is below ``bound``, in their order."""
+    n = points.shape[1]
+    near = np.zeros(n, dtype=np.bool_)
+    count = 0
+    for i in range(n):
+        if _inside(points, i, lo, hi):
+            sd = _sdf(values, origin, voxel_size, points[0, i], points[1, i], points[2, i])
+            near[i] = sd < bound
+            count += near[i]
+    out = np.empty((count, 3), dtype=np.float32)
+    j = 0
+    for i in range(n):
+        if near[i]:
+            for k in range(3):
+                out[j, k] = np.float32(points[k, i])
             j += 1
     return out

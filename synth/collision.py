@@ -214,10 +214,6 @@ def _deeper_in(target: CollisionShape, pts: np.ndarray, limit: float, dense: boo
     """Whether ``_depth_in(target, pts, dense) > limit`` (m, >= 0), for 3 x K points."""
     if not pts.shape[1]:
         return False
-    kernels = None if dense or not target._box_in_grid else _kernels()
-    if kernels is not None:  # the same values, up to the first point deeper than the limit
-        g = target.grid
-        return kernels.any_deeper(g.values, g.origin, g.voxel_size, pts, limit)
     sd = target.approx_in_box(pts)
     if not dense:
         return bool(sd.min() < -limit)
@@ -235,17 +231,38 @@ def _in_box(pts: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     return pts[:, (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
 
 
-def _samples_in_boxes(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray,
-                      dense: bool):
+def _moved_samples(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray,
+                   dense: bool):
     """Yield (t, points): for (s, t) = (b, a) then (a, b), s's surface samples (dense: eight times as many)
-    in t's frame that lie inside t's widened box (``CollisionShape.box``; those beyond it have positive
-    distances), 3 x K. Nothing where the bounding spheres are apart."""
+    in t's frame, 3 x N. Nothing where the bounding spheres are apart."""
     T_ab = np.linalg.inv(T_world_from_a) @ T_world_from_b
     if np.linalg.norm(T_ab[:3, 3]) > a.radius + b.radius:
         return
     for second, (s, t) in enumerate(((b, a), (a, b))):
         T = np.linalg.inv(T_ab) if second else T_ab  # the second way's transform only where it is looked at
-        yield t, _in_box(T[:3, :3] @ (s.dense_sample_columns if dense else s.sample_columns) + T[:3, 3:], t.box)  # s's samples in t's frame
+        yield t, T[:3, :3] @ (s.dense_sample_columns if dense else s.sample_columns) + T[:3, 3:]
+
+
+def _samples_in_boxes(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape, T_world_from_b: np.ndarray,
+                      dense: bool):
+    """Yield (t, points): ``_moved_samples``' points that lie inside t's widened box (``CollisionShape.box``;
+    those beyond it have positive distances), 3 x K."""
+    for t, pts in _moved_samples(a, T_world_from_a, b, T_world_from_b, dense):
+        yield t, _in_box(pts, t.box)
+
+
+def _moved_deeper_in(target: CollisionShape, pts: np.ndarray, limit: float, dense: bool) -> bool:
+    """``_deeper_in(target, _in_box(pts, target.box), limit, dense)`` for 3 x N points (``target``'s frame):
+    compiled where the kernels are installed, the box test and the grid in one call (fast: up to the first
+    point deeper than the limit; dense: the float32 points that the exact check looks at)."""
+    kernels = _kernels() if target._box_in_grid else None
+    if kernels is None:
+        return _deeper_in(target, _in_box(pts, target.box), limit, dense)
+    g, (lo, hi) = target.grid, target.box
+    if not dense:
+        return kernels.box_deeper(g.values, g.origin, g.voxel_size, pts, lo, hi, limit)
+    near = kernels.near_in_box(g.values, g.origin, g.voxel_size, pts, lo, hi, float(np.sqrt(3.0) * target.voxel_size))
+    return len(near) > 0 and target.exactly_deeper(near, limit)
 
 
 def penetration(
@@ -271,7 +288,8 @@ def penetrates(a: CollisionShape, T_world_from_a: np.ndarray, b: CollisionShape,
                limit: float, dense: bool = False) -> bool:
     """Whether ``penetration(a, T_world_from_a, b, T_world_from_b, dense) > limit`` (m, >= 0): the same
     answer, the second way looked at only where the first is not deeper than ``limit``."""
-    return any(_deeper_in(t, pts, limit, dense) for t, pts in _samples_in_boxes(a, T_world_from_a, b, T_world_from_b, dense))
+    return any(_moved_deeper_in(t, pts, limit, dense)
+               for t, pts in _moved_samples(a, T_world_from_a, b, T_world_from_b, dense))
 
 
 @dataclass

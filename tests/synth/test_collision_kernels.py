@@ -45,21 +45,27 @@ def test_interpolation_is_map_coordinates_bit_for_bit():
         np.testing.assert_array_equal(out, _scipy_sdf(values, origin, voxel, pts))
 
 
-def test_any_deeper_is_the_minimum_below_minus_the_limit_wherever_the_deep_point_is():
-    """any_deeper is ``sd.min() < -limit``: with one point deeper than the limit first, in the middle, last
-    or nowhere (it stops at the first), and with the limit exactly a point's depth (not deeper)."""
+def test_box_deeper_is_the_minimum_below_minus_the_limit_wherever_the_deep_point_is():
+    """box_deeper is ``sd.min() < -limit`` over the points in its box: with one point deeper than the limit
+    first, in the middle, last or nowhere (it stops at the first), with the limit exactly a point's depth
+    (not deeper), and with the deepest point outside the box."""
     rng = np.random.default_rng(2)
     values, origin, voxel, pts = _grid_and_points(rng, 200)
     sd = _scipy_sdf(values, origin, voxel, pts)
     deepest = int(np.argmin(sd))
+    everywhere = np.full(3, -np.inf), np.full(3, np.inf)
     for limit in (-sd[deepest], -sd[deepest] * 0.999, -np.median(sd)):
         for where in (0, 100, 199):
             moved = np.insert(np.delete(np.arange(200), deepest), where, deepest)
             p = np.ascontiguousarray(pts[:, moved])
-            assert K.any_deeper(values, origin, voxel, p, limit) == bool(sd.min() < -limit)
-    shallow = np.ascontiguousarray(pts[:, sd > sd.min()])
-    assert not K.any_deeper(values, origin, voxel, shallow, -sd.min())
-    assert K.any_deeper(values, origin, voxel, pts, -sd.min() * 0.999)
+            assert K.box_deeper(values, origin, voxel, p, *everywhere, limit) == bool(sd.min() < -limit)
+    assert K.box_deeper(values, origin, voxel, pts, *everywhere, -sd.min() * 0.999)
+    lo, hi = everywhere[0].copy(), everywhere[1].copy()
+    lo[0] = np.nextafter(pts[0, deepest], np.inf)  # the deepest point just outside, the next deepest in
+    inside = pts[0] >= lo[0]
+    limit = -sd[inside].min() * 0.999
+    assert K.box_deeper(values, origin, voxel, pts, lo, hi, limit)
+    assert not K.box_deeper(values, origin, voxel, pts, lo, hi, -sd[inside].min())
 
 
 def _random_track(rng: np.random.Generator, kernels, zero_axis: int | None):
@@ -106,15 +112,22 @@ def test_tracks_and_their_checks_are_the_numpy_paths():
     assert answers == {True, False}
 
 
-def test_in_box_keeps_the_columns_inside_bounds_included():
-    """in_box against the boolean mask, with points exactly on the box's faces."""
+def test_the_box_tests_keep_the_columns_inside_bounds_included():
+    """in_box against the boolean mask, with points exactly on the box's faces; near_in_box against the
+    numpy path's dense selection: those in the box whose grid distance is below the bound, as float32."""
     rng = np.random.default_rng(4)
-    pts = rng.uniform(-1.0, 1.0, (3, 500))
-    lo, hi = np.array([-0.5, -0.2, 0.0]), np.array([0.5, 0.7, 0.3])
+    values, origin, voxel, pts = _grid_and_points(rng, 500)
+    lo, hi = np.quantile(pts, 0.2, axis=1), np.quantile(pts, 0.9, axis=1)
     pts[0, :20], pts[1, 20:40], pts[2, 40:60] = lo[0], hi[1], hi[2]
     x, y, z = pts
     want = pts[:, (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
+    assert 0 < want.shape[1] < 500
     np.testing.assert_array_equal(K.in_box(pts, lo, hi), want)
+    bound = float(np.median(_scipy_sdf(values, origin, voxel, want)))
+    near = want[:, _scipy_sdf(values, origin, voxel, want) < bound].T.astype(np.float32)
+    got = K.near_in_box(values, origin, voxel, pts, lo, hi, bound)
+    assert got.dtype == np.float32 and 0 < len(got) < want.shape[1]
+    np.testing.assert_array_equal(got, near)
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +141,7 @@ def shapes():
 
 
 def _slide_answers(shapes, seed: int) -> list:
-    """Slide.collides (fast) along 3 slides of 50 distances, penetrates() fast at 50 pose pairs and the
+    """Slide.collides (fast) along 3 slides of 50 distances, penetrates() at 50 pose pairs (fast and dense) and the
     grid values of the cylinder's samples in the box, with whichever kernels synth.collision takes."""
     rng = np.random.default_rng(seed)
     out = []
@@ -141,15 +154,15 @@ def _slide_answers(shapes, seed: int) -> list:
         T0[:3, 3] = -0.2 * direction + [0.0, 0.0, rng.uniform(-0.02, 0.02)]
         slide = collision.Slide(moving, T0, direction, [(fixed, T_fixed)])
         out += [slide.collides(r, 0.001) for r in np.linspace(0.0, 0.4, 50)]
-    for _ in range(50):
+    for i in range(50):
         T = np.eye(4)
         T[:3, 3] = rng.uniform(-0.09, 0.09, 3)
-        out.append(collision.penetrates(shapes[0], np.eye(4), shapes[1], T, 0.001))
+        out.append(collision.penetrates(shapes[0], np.eye(4), shapes[1], T, 0.001, dense=i % 2 == 1))
     return out + shapes[0].approx_in_box(collision._in_box(shapes[1].sample_columns, shapes[0].box)).tolist()
 
 
 def test_the_collision_checks_answer_the_same_without_numba(shapes, monkeypatch):
-    """synth.collision's fast checks (slides, penetrates, approx_in_box's values) with the kernels and
+    """synth.collision's checks (slides, penetrates fast and dense, approx_in_box's values) with the kernels and
     with ``_kernels`` returning None (numba absent) give the same answers and values; both answers occur."""
     assert collision._kernels() is K
     compiled = _slide_answers(shapes, 5)
