@@ -460,6 +460,11 @@ def _finite(path: Path, key: str, values: np.ndarray) -> np.ndarray:
     return values
 
 
+#: the meta.mat variables read_meta reads (the files hold no others but a pose's "center" and the vertmap)
+META_VARIABLES = ("poses", "cls_indexes", "center", "factor_depth", "intrinsic_matrix",
+                  "rotation_translation_matrix", "vertmap")
+
+
 def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None = None) -> dict[str, Any]:
     """Read ``-meta.mat`` into normalised fields.
 
@@ -470,7 +475,7 @@ def read_meta(path: str | Path, vertmap: bool = True, objects: ObjectSet | None 
     (default: the YCB-Video set); an id outside it is an UnknownObjectError naming the file.
     """
     path = existing_file(path)
-    m = _load_mat(path, path if vertmap else _mat_without(path, {"vertmap"}))
+    m = read_mat_variables(path, set(META_VARIABLES) if vertmap else set(META_VARIABLES) - {"vertmap"})
     out: dict[str, Any] = _objects_of_meta(path, m, objects)
     n = len(out["cls_indexes"])
     center = m.get("center")
@@ -538,7 +543,10 @@ def read_mat_variables(path: str | Path, names: set[str]) -> dict[str, Any]:
     if kept is None:  # not a plain MAT v5 stream: scipy reads it or says why not
         return _load_mat(path, path, sorted(names))
     header, endian, elements = kept
-    arrays = [_plain_matrix(e, endian) for e in elements]
+    try:
+        arrays = [_plain_matrix(e, endian) for e in elements]
+    except ValueError as e:
+        raise BadInputError(path, f"corrupt MAT file: a numeric variable's {e}") from None
     if all(a is not None for a in arrays):
         return dict(a for a in arrays if a is not None)
     return _load_mat(path, BytesIO(header + b"".join(elements)))
@@ -591,7 +599,7 @@ def _mat_kept(path: Path, keep: set[str]) -> tuple[bytes, str, list[bytes]] | No
 
     None where the file is not a plain MAT v5 element stream (or a variable's head does not inflate), for
     scipy to read or reject whole; a variable cut short (a truncated file) is a BadInputError naming the
-    file, as in _mat_without.
+    file, not a variable silently left out.
     """
     import struct
     import zlib
@@ -637,29 +645,43 @@ def _plain_matrix(element: bytes, endian: str) -> tuple[str, np.ndarray] | None:
     """(name, array) of an inflated MAT v5 miMATRIX ``element`` (tag included) holding a real, full numeric
     array (MATLAB's double, single and integer classes, no complex, global or logical flag), as
     scipy.io.loadmat returns it by default (the stored number type, the dimensions in Fortran order);
-    None for any other element (scipy reads those)."""
+    None for any other element (scipy reads those). ValueError where the element says it is such an array
+    but its parts do not fit it (a corrupt file: scipy's reader can crash on those)."""
     import math
     import struct
 
     try:
         mtype, _ = struct.unpack(endian + "II", element[:8])
         ftype, fbytes, flags = struct.unpack(endian + "III", element[8:20])
-        if mtype != 14 or ftype != 6 or fbytes != 8 or not 6 <= flags & 0xFF <= 15 or flags & 0x0E00:
-            return None
+    except struct.error:
+        return None
+    if mtype != 14 or ftype != 6 or fbytes != 8 or not 6 <= flags & 0xFF <= 15 or flags & 0x0E00:
+        return None
+    try:
         dtype, dims_at, dims_bytes, pos = _mat_sub_element(element, 24, endian)
         name_type, name_at, name_bytes, pos = _mat_sub_element(element, pos, endian)
         data_type, data_at, data_bytes, pos = _mat_sub_element(element, pos, endian)
-        if dtype != 5 or name_type != 1 or data_type not in _MAT_NUMBERS or pos < len(element):
-            return None
-        dims = tuple(int(d) for d in np.frombuffer(element, endian + "i4", dims_bytes // 4, dims_at))
-        number = np.dtype(endian + _MAT_NUMBERS[data_type])
-        count = math.prod(dims)
-        if count * number.itemsize != data_bytes:
-            return None
-        values = np.frombuffer(element, number, count, data_at).reshape(dims, order="F")
-        return element[name_at : name_at + name_bytes].decode("ascii"), values
-    except (struct.error, ValueError, UnicodeDecodeError):
-        return None
+    except struct.error:
+        raise ValueError("the array's parts end past the variable") from None
+    if dtype != 5 or dims_bytes < 8 or dims_bytes % 4:
+        raise ValueError(f"its dimensions are not 2 or more int32 (type {dtype}, {dims_bytes} bytes)")
+    if name_type != 1:
+        raise ValueError(f"its name is not int8 text (type {name_type})")
+    if data_type not in _MAT_NUMBERS:
+        raise ValueError(f"its values are of no numeric MAT type (type {data_type})")
+    if pos < len(element):
+        raise ValueError(f"{len(element) - pos} bytes follow its values")
+    dims = tuple(int(d) for d in np.frombuffer(element, endian + "i4", dims_bytes // 4, dims_at))
+    number = np.dtype(endian + _MAT_NUMBERS[data_type])
+    count = math.prod(dims)
+    if min(dims) < 0 or count * number.itemsize != data_bytes:
+        raise ValueError(f"dimensions {'x'.join(map(str, dims))} do not fit its {data_bytes} bytes of "
+                         f"{number.name} values")
+    try:
+        name = element[name_at : name_at + name_bytes].decode("ascii")
+    except UnicodeDecodeError:
+        raise ValueError("its name is not ASCII") from None
+    return name, np.frombuffer(element, number, count, data_at).reshape(dims, order="F")
 
 
 def _mat_sub_element(element: bytes, pos: int, endian: str) -> tuple[int, int, int, int]:
@@ -677,49 +699,6 @@ def _mat_sub_element(element: bytes, pos: int, endian: str) -> tuple[int, int, i
     if pos + 8 + count > len(element):
         raise ValueError("sub-element past the element's end")
     return word, pos + 8, count, end
-
-
-def _mat_without(path: Path, skip: set[str]) -> "BytesIO":
-    """An in-memory copy of a MAT v5 file without the variables named in ``skip``.
-
-    scipy decompresses a whole compressed variable even to skip it, and the vertmap is most of a
-    meta.mat; here only the first bytes of each compressed element are inflated, to read its name.
-    Files that are not plain MAT v5 element streams are passed through unchanged; a variable cut short (a
-    truncated file) is a BadInputError naming the file, not a variable silently left out.
-    ``scipy.io.loadmat(variable_names=...)`` reads the same fields (tests/ycbvideo/formats/test_native.py
-    checks it on the dataset's files) but still inflates the first block of the vertmap to skip it:
-    read_meta(vertmap=False) took 8.98 ms that way against 0.67 ms with this filter (real 0000/000001
-    meta.mat, scipy 1.17.1, the shared 2-core machine), i.e. 26 s against 2 s for an eval of 2,949 keyframes.
-    """
-    import io
-    import struct
-    import zlib
-
-    data = path.read_bytes()
-    if len(data) < 128 or data[126:128] not in (b"IM", b"MI"):
-        return io.BytesIO(data)
-    endian = "<" if data[126:128] == b"IM" else ">"
-    out, pos = [data[:128]], 128
-    while pos < len(data):
-        if pos + 8 > len(data):
-            raise BadInputError(path, f"truncated MAT file: {len(data) - pos} stray bytes at the end (byte {pos})")
-        mtype, nbytes = struct.unpack(endian + "II", data[pos : pos + 8])
-        if mtype in (14, 15) and pos + 8 + nbytes > len(data):  # a variable cut short: never drop it silently
-            raise BadInputError(path, f"truncated MAT file: the variable at byte {pos} needs {nbytes} bytes, "
-                                      f"{len(data) - pos - 8} are left ({len(data)} bytes in all)")
-        end = pos + 8 + nbytes + ((8 - nbytes % 8) % 8 if mtype != 15 else 0)
-        if mtype == 15:  # miCOMPRESSED: a zlib stream of one miMATRIX element
-            try:
-                head = zlib.decompressobj().decompress(data[pos + 8 : pos + 8 + min(nbytes, 512)], 256)
-            except zlib.error:
-                return io.BytesIO(data)  # let scipy report the corruption
-            name = _matrix_name(head, endian)
-            if name is None or name not in skip:
-                out.append(data[pos : pos + 8 + nbytes])
-        else:
-            out.append(data[pos:end])
-        pos = end
-    return io.BytesIO(b"".join(out))
 
 
 def _matrix_name(element: bytes, endian: str) -> str | None:

@@ -258,16 +258,17 @@ def test_meta_without_vertmap_reads_the_same_fields(real_frame_prefix, tmp_path,
 
 @pytest.mark.parametrize("rel", ["data/0000/000001-meta.mat", "data_syn/000000-meta.mat"])
 def test_skipping_the_vertmap_gives_what_scipy_gives_for_the_other_names(sample_root, rel):
-    """_mat_without (the vertmap's element dropped unread) against scipy's own selective reader,
-    loadmat(variable_names=...), on the dataset's real files: the same variables, values and dtypes.
-    (scipy's reader is not used: it inflates the first block of the compressed vertmap to skip it,
-    0.67 against 8.98 ms per read_meta here, 2 against 26 s for the 2,949 keyframes of an eval.)"""
-    from ycbvideo.formats.native import _mat_without
+    """read_mat_variables (the vertmap's element skipped unread), which read_meta(vertmap=False) reads
+    through, against scipy's own selective reader, loadmat(variable_names=...), on the dataset's real files:
+    the same variables, values and dtypes. (scipy's reader is not used: it inflates the first block of the
+    compressed vertmap to skip it, 0.67 against 8.98 ms per read_meta here, 2 against 26 s for the 2,949
+    keyframes of an eval.)"""
+    from ycbvideo.formats.native import read_mat_variables
 
     path = sample_root / rel
     names = [n for n, _, _ in scipy.io.whosmat(path) if n != "vertmap"]
     assert "vertmap" in [n for n, _, _ in scipy.io.whosmat(path)] and "poses" in names
-    ours = {k: v for k, v in scipy.io.loadmat(_mat_without(path, {"vertmap"})).items() if not k.startswith("__")}
+    ours = read_mat_variables(path, set(names))
     theirs = {k: v for k, v in scipy.io.loadmat(path, variable_names=names).items() if not k.startswith("__")}
     assert sorted(ours) == sorted(theirs) == sorted(names)
     for k in names:
@@ -532,3 +533,60 @@ def test_damaged_metas_give_poses_or_a_clear_error(tmp_path):
     data[-3] ^= 0xFF
     (tmp_path / "v-meta.mat").write_bytes(bytes(data))
     assert np.array_equal(read_meta_objects(tmp_path / "v-meta.mat")["poses"], read_meta_objects(tmp_path / "goodTrue-meta.mat")["poses"])
+
+
+_FUZZ_METAS = r"""
+import sys
+import numpy as np
+from ycbvideo.errors import BadInputError
+from ycbvideo.formats.native import read_meta
+
+data = open(sys.argv[1], "rb").read()
+rng = np.random.default_rng(int(sys.argv[2]))
+outcomes = {"read": 0, "refused": 0}
+for trial in range(int(sys.argv[3])):
+    b = bytearray(data)
+    for _ in range(int(rng.integers(1, 4))):  # 1-3 bytes of the variables' headers (the values change nothing)
+        b[int(rng.integers(128, 1200))] = int(rng.integers(0, 256))
+    path = sys.argv[1] + ".bad.mat"
+    open(path, "wb").write(b)
+    try:
+        read_meta(path, vertmap=trial % 2 == 0)
+        outcomes["read"] += 1
+    except BadInputError as e:
+        assert str(e).startswith(path), e
+        outcomes["refused"] += 1
+print(outcomes["read"], outcomes["refused"])
+"""
+
+
+def test_corrupt_uncompressed_metas_are_errors_not_crashes(tmp_path):
+    """scipy's MAT reader crashes the process (SIGSEGV) on some corrupt uncompressed variables (a real case:
+    intrinsic_matrix's name length 16 -> 93). read_meta reads the numeric variables from their bytes and checks
+    their parts: 400 random corruptions of 1-3 header bytes of an uncompressed meta.mat, each read in a child
+    process (a crash fails the test instead of ending it), are read or refused with a BadInputError naming
+    the file; the corruption that crashed scipy is refused."""
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(0)
+    meta = {"poses": rng.normal(size=(3, 4, 3)), "cls_indexes": np.array([[1], [4], [9]], np.float64),
+            "center": rng.random((3, 2)) * 300, "factor_depth": np.array([[10000.0]]),
+            "intrinsic_matrix": np.array([[1066.8, 0, 313.0], [0, 1067.5, 241.3], [0, 0, 1]]),
+            "rotation_translation_matrix": np.eye(4)[:3], "vertmap": rng.random((24, 32, 3)).astype(np.float32)}
+    path = tmp_path / "000001-meta.mat"
+    scipy.io.savemat(path, meta, do_compression=False)
+    assert read_meta(path)["vertmap"].shape == (24, 32, 3)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"intrinsic_matrix") - 4  # the name's length (its tag's second word)
+    assert data[at] == 16
+    data[at] = 93
+    crashed = tmp_path / "crashed-meta.mat"
+    crashed.write_bytes(bytes(data))
+    with pytest.raises(BadInputError, match="crashed-meta.mat"):
+        read_meta(crashed)
+    child = subprocess.run([sys.executable, "-c", _FUZZ_METAS, str(path), "1", "400"], capture_output=True, text=True,
+                           cwd=Path(__file__).resolve().parents[3], timeout=300)
+    assert child.returncode == 0, (child.returncode, child.stderr[-2000:])
+    read, refused = map(int, child.stdout.split())
+    assert read + refused == 400 and refused > 50
