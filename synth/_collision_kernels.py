@@ -14,7 +14,11 @@ bit and its decisions the same:
   with the last axis fastest, each corner's value (float32 widened) times its x, y then z weight, summed
   from 0.0 in that order;
 - the track's r-intervals are ``_Track.of``'s: per axis ``(lo - x) / step`` and ``(hi - x) / step``, the
-  largest entry and the least exit, a sample kept where it enters no later than it leaves.
+  largest entry and the least exit, a sample kept where it enters no later than it leaves;
+- a dense check's points (``near_in_box``) are rounded to float32 as numpy's cast rounds (to nearest).
+
+The sample positions themselves (rotation times the samples) stay numpy's matrix products: BLAS's sums
+differ from a loop's in the last bit for about a third of the coordinates here.
 """
 
 from __future__ import annotations
