@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from ycbvideo.atomic import link_or_copy_atomic, write_text_atomic
-from ycbvideo.formats.frame import Frame, ObjectAnnotation, instance_model_name, projected_box
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, instance_model_name, model_box
 from ycbvideo.formats.native import frame_file, write_boxes, write_instance_label, write_label, write_meta
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
@@ -59,7 +59,7 @@ def frame_annotation(result, camera: Camera, models: ModelSet, keys: Sequence[st
     K = camera.K
     names = [instance_model_name(k) for k in keys]
     ids = np.array([models.objects.id_of(n) for n in names], dtype=np.int64)
-    ann = [ObjectAnnotation(n, T, box=projected_box(K, T, models[n].points), class_id=int(c))
+    ann = [ObjectAnnotation(n, T, box=model_box(K, T, models[n]), class_id=int(c))
            for n, T, c in zip(names, T_cam_from_obj, ids)]
     label = label_from_instances(result.instance, ids).astype(np.uint8)
     return Frame(rgb=np.zeros((camera.height, camera.width, 3), np.uint8), depth=None, label=label, K=K, objects=ann,

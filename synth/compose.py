@@ -12,7 +12,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, model_box
 from ycbvideo.geometry.camera import Camera
 from ycbvideo.models.model_set import ModelSet
 from ycbvideo.render.renderer import Look, Shading
@@ -175,7 +175,7 @@ class SceneRenderer:
         for i, (name, T) in enumerate(objects):
             if visible[i + 1] >= self.cfg.min_visible_pixels:
                 keep[i + 1] = True
-                annotations.append(ObjectAnnotation(name, T, box=projected_box(K, T, self.models[name].points),
+                annotations.append(ObjectAnnotation(name, T, box=model_box(K, T, self.models[name]),
                                                     class_id=self.models.objects.id_of(name)))
                 renumber[i + 1] = len(annotations)
         instance = res.instance  # 0..len(objects): scenery is 0 there

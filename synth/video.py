@@ -24,7 +24,7 @@ import numpy as np
 
 from ycbvideo.atomic import atomic_path, write_text_atomic
 from ycbvideo.errors import BadInputError
-from ycbvideo.formats.frame import Frame, ObjectAnnotation, projected_box
+from ycbvideo.formats.frame import Frame, ObjectAnnotation, model_box
 from ycbvideo.formats.root import attach_object_set
 from ycbvideo.geometry.camera import YCBV_CAMERA_UW, Camera
 from ycbvideo.models.model_set import ModelSet
@@ -244,7 +244,7 @@ def _render_video_frame(sr: SceneRenderer, scene: Scene, table: int, K: np.ndarr
     res = sr.renderer.render(cam, objects, scenery=scenery, depth=True, label=True, vertmap=cfg.vertmap, color=True,
                              look=Look(lights=scene.lights))
     depth = res.depth if cfg.depth_noise is None else apply_depth_noise(res.depth, K, rng, cfg.depth_noise)
-    annotations = [ObjectAnnotation(n, T, box=projected_box(K, T, sr.models[n].points), class_id=sr.models.objects.id_of(n))
+    annotations = [ObjectAnnotation(n, T, box=model_box(K, T, sr.models[n]), class_id=sr.models.objects.id_of(n))
                    for n, T in objects]
     return Frame(rgb=res.color, depth=depth, label=res.label, K=K, objects=annotations,
                  T_cam_from_world=scene.T_cam_from_world, vertmap=res.vertmap, factor_depth=written_camera(cfg).factor_depth,

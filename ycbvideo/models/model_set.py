@@ -135,6 +135,19 @@ class ObjectModel:
         return self.points.max(axis=0) - self.points.min(axis=0)
 
     @cached_property
+    def hull_points(self) -> np.ndarray:
+        """M x 3 float64: the model points that are vertices of their convex hull (all of them where the hull
+        is flat or cannot be made), metres, model frame. A pose that puts them in front of a camera puts
+        every point inside their projection's hull (a perspective projection keeps convex hulls), so they
+        give the points' projected box (``ycbvideo.formats.frame.model_box``) from a tenth of the points."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            return self.points[np.sort(ConvexHull(self.points).vertices)]
+        except (QhullError, ValueError):  # coplanar, collinear or fewer than 4 points
+            return self.points
+
+    @cached_property
     def diameter(self) -> float:
         """Largest distance between two model points, metres."""
         return points_diameter(self.points)

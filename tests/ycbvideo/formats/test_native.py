@@ -83,6 +83,31 @@ def test_real_box_txt_is_the_projected_model_box(real_frame_prefix, sample_root)
         np.testing.assert_allclose(projected_box(frame.K, o.T_cam_from_obj, models[o.name].points), o.box, atol=3.5)
 
 
+def test_model_box_is_the_projected_box_of_every_point(sample_root):
+    """model_box (the points' hull vertices only) gives projected_box of all the points: the real models
+    and a flat one (no hull: all points), at 200 random poses in front of the camera and one with points
+    behind it (every point then), and the same box.txt text."""
+    from ycbvideo.formats.frame import model_box
+    from ycbvideo.geometry import make_pose
+    from ycbvideo.models.model_set import ObjectModel
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    K = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
+    loaded = ModelSet.load(sample_root / "models")
+    models = [loaded[n] for n in loaded.names]
+    flat = ObjectModel("025_mug", sample_root / "models" / "absent", _points=np.c_[rng.random((50, 2)), np.zeros(50)])
+    for model in [*models, flat]:
+        assert len(model.hull_points) < len(model.points) or model is flat
+        for R in Rotation.random(200, random_state=rng):
+            T = make_pose(R.as_matrix(), np.r_[rng.uniform(-0.3, 0.3, 2), rng.uniform(0.4, 1.5)])
+            fast, every = model_box(K, T, model), projected_box(K, T, model.points)
+            np.testing.assert_allclose(fast, every, rtol=0, atol=1e-9)
+            assert " ".join(f"{x:.2f}" for x in fast) == " ".join(f"{x:.2f}" for x in every)
+    behind = make_pose(np.eye(3), np.array([0.0, 0.0, 0.01]))
+    assert model_box(K, behind, models[0]) == projected_box(K, behind, models[0].points)
+
+
 def test_data_syn_frame_reads(sample_root):
     frame = read_frame(sample_root / "data_syn" / "000000")
     assert len(frame.objects) == 6 and frame.T_cam_from_world is None
