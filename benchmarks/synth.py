@@ -48,6 +48,18 @@ def rss_mb() -> float:
     raise RuntimeError("no VmRSS in /proc/self/status")
 
 
+def as_a_worker() -> None:
+    """The library threads run_synth's workers take on a machine they fill: the tree's own setting
+    (synth.run.one_thread_each: one llvmpipe raster thread, one open3d thread) where it has one, else one
+    llvmpipe raster thread (what the workers of trees before it set)."""
+    try:
+        from synth.run import one_thread_each
+    except ImportError:
+        os.environ.setdefault("LP_NUM_THREADS", "1")
+        return
+    one_thread_each()
+
+
 def _frame_config(shading: str):
     from synth.compose import FrameConfig
     from ycbvideo.geometry.camera import YCBV_CAMERA_UW
@@ -58,8 +70,8 @@ def _frame_config(shading: str):
 def _bound_worker(models_dir: str, cache: str, seeds: list[int], shading: str, workers: int, start, out_q) -> None:
     import numpy as np
 
-    if workers >= (os.cpu_count() or 1):  # llvmpipe's threads as run_synth's workers have them
-        os.environ.setdefault("LP_NUM_THREADS", "1")
+    if workers >= (os.cpu_count() or 1):  # the threads run_synth's workers have
+        as_a_worker()
 
     from synth.compose import SceneRenderer
     from ycbvideo.models.model_set import ModelSet
@@ -170,7 +182,7 @@ STAGES = ("scene sampling", "render", "compositing", "color.png", "depth.png", "
 
 def cpu_split(models_dir: str, cache: str, n: int, vertmap: bool = False) -> dict[str, float]:
     """CPU ms per frame of each of STAGES over ``n`` frames made and written by one process (as one of
-    run_synth's workers on a machine they fill: one llvmpipe raster thread), after 5 untimed frames.
+    run_synth's workers on a machine they fill: as_a_worker), after 5 untimed frames.
     "render" is the Renderer.render call (llvmpipe's threads included: time.process_time), "compositing"
     the rest of render_scene (background, annotation); each file's writer is timed in write_frame, its
     checks and conversions with it (depth.png: what write_frame spends beyond the other four)."""
@@ -181,7 +193,7 @@ def cpu_split(models_dir: str, cache: str, n: int, vertmap: bool = False) -> dic
     from ycbvideo.geometry.camera import YCBV_CAMERA_UW
     from ycbvideo.models.model_set import ModelSet
 
-    os.environ.setdefault("LP_NUM_THREADS", "1")
+    as_a_worker()
     sr = SceneRenderer(ModelSet.load(models_dir), FrameConfig(YCBV_CAMERA_UW, vertmap=vertmap), cache_dir=cache)
     sr.warm_up()
     cpu = dict.fromkeys(STAGES + ("write_frame", "render_scene"), 0.0)
@@ -251,7 +263,7 @@ def one_process(models_dir: str, cache: str, n: int, out: str) -> dict:
     from ycbvideo.formats.native import write_frame
     from ycbvideo.models.model_set import ModelSet
 
-    os.environ.setdefault("LP_NUM_THREADS", "1")  # as each of run_synth's workers on a machine they fill
+    as_a_worker()  # as each of run_synth's workers on a machine they fill
     sr = SceneRenderer(ModelSet.load(models_dir), _frame_config("phong"), cache_dir=cache)
     sr.warm_up()
     cpu = {"scene": 0.0, "render": 0.0, "write": 0.0}

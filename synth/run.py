@@ -177,6 +177,19 @@ def write_one(cfg: SynthConfig, index: int, frame) -> int:
 _WORKER: dict = {}
 
 
+def one_thread_each() -> None:
+    """The libraries' threads of a worker where every core has one (call before the renderer opens): one
+    llvmpipe raster thread (10-20% less CPU per frame than one per core each, measured on 2 cores; a GPU
+    driver ignores the variable) and one open3d (TBB) thread for the exact collision checks (scene sampling
+    12.4 against 17.0 ms of CPU a scene, the same wall time and the same scenes: a second thread mostly
+    waited)."""
+    import open3d as o3d
+
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    if hasattr(o3d.utility, "set_max_threads"):  # open3d >= 0.20
+        o3d.utility.set_max_threads(1)
+
+
 def _init_worker(models_dir: str, cfg: SynthConfig, tether: Tether) -> None:
     """Pool initializer: tie this worker to the parent (it dies with it, holding OUT's lock until then:
     ycbvideo.workers), then open its renderer once. A failure is kept and raised by the worker's first
@@ -184,9 +197,7 @@ def _init_worker(models_dir: str, cfg: SynthConfig, tether: Tether) -> None:
     tie_to_parent(tether)
     _WORKER["cfg"] = cfg
     if cfg.workers >= (os.cpu_count() or 1):
-        # every core has its worker: one llvmpipe raster thread each costs 10-20% less CPU per frame than one
-        # per core each (measured on 2 cores); a GPU driver ignores the variable
-        os.environ.setdefault("LP_NUM_THREADS", "1")
+        one_thread_each()
     try:
         renderer = SceneRenderer(ModelSet.load(models_dir), cfg.frame, cache_dir=str(cache_dir(cfg.out)))
         _WORKER["renderer"] = renderer
