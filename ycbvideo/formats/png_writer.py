@@ -1,5 +1,5 @@
 """Fast PNG writers: 8-bit RGB and RGBA (the Paeth filter and literal-only deflate, compiled with numba),
-and single-channel 8- and 16-bit images (labels, masks, depth: compressed by libdeflate).
+and 16-bit grey images (depth: compressed by libdeflate).
 
 The files are standard PNGs (PNG specification, 3rd edition): the signature, IHDR (no interlace), one IDAT
 chunk holding a zlib stream (RFC 1950) and IEND, each chunk with its CRC-32.
@@ -11,14 +11,14 @@ chunk holding a zlib stream (RFC 1950) and IEND, each chunk with its CRC-32.
   matches, made these files 17-32 % larger; the Sub, Up and Average filters 17-33 % larger; libdeflate's
   level 1 14 % larger and no faster: see benchmarks/RESULTS.md, "Colour PNG writer"). The kernels are in
   ``_png_kernels``.
-- Grey (colour type 0, 8- or 16-bit, big-endian samples): 16-bit scanlines with the Sub filter (type 1),
-  8-bit ones unfiltered, the zlib stream from libdeflate (the ``deflate`` package) at ``DEPTH_LEVEL`` /
-  ``LABEL_LEVEL``. Depth and labels compress well with string matching, which libdeflate does about twice
-  as fast as zlib (OpenCV's) for a file of the same size or smaller (benchmarks/RESULTS.md, "Depth and label
-  PNGs").
+- Depth (colour type 0, 16-bit, big-endian samples): every scanline with the Sub filter (type 1), the zlib
+  stream from libdeflate (the ``deflate`` package) at ``DEPTH_LEVEL``. Depth compresses well with string
+  matching, which libdeflate does about twice as fast as zlib (OpenCV's) for a file no larger
+  (benchmarks/RESULTS.md, "Depth PNGs"). 8-bit labels stay OpenCV's: its run-length deflate is faster on
+  them than libdeflate at any level.
 
 Where numba (the ``fast`` extra) or ``deflate`` is not installed, :func:`available` or
-:func:`grey_available` is False and the caller keeps its OpenCV path (the same pixels).
+:func:`depth_available` is False and the caller keeps its OpenCV path (the same pixels).
 """
 
 from __future__ import annotations
@@ -36,10 +36,9 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: the image's local statistics: on 8 synth frames 340.3 kB with one block per image, 335.6 with 64 rows,
 #: 335.3 with 32, 335.9 with 16, 337.2 with 8 (more blocks: more headers of ~200 bytes)
 ROWS_PER_BLOCK = 32
-#: libdeflate's levels: 16-bit depth with the Sub filter at 4, 3.6 ms and 59.0 kB for a synthetic 640x480
-#: frame (OpenCV's zlib at its level 4: 8.5 ms, 63.7 kB; libdeflate at 3: 3.2 ms, 63.7 kB; at 6: 6.1 ms, 53.9
-#: kB); 8-bit labels unfiltered at 6, 1.0 ms and 2.3 kB (OpenCV, level 1 run-length: 1.7 ms, 2.4 kB)
-DEPTH_LEVEL, LABEL_LEVEL = 4, 6
+#: libdeflate's level for depth with the Sub filter: 3.6 ms and 59.0 kB for a synthetic 640x480 frame
+#: (OpenCV's zlib at its level 4: 8.5 ms, 63.7 kB; libdeflate at 3: 3.2 ms, 63.7 kB; at 6: 6.1 ms, 53.9 kB)
+DEPTH_LEVEL = 4
 
 
 def _kernels() -> ModuleType | None:
@@ -57,8 +56,8 @@ def _deflate() -> ModuleType | None:
     return kernels_module("deflate")
 
 
-def grey_available() -> bool:
-    """True where the grey writer can run (the ``deflate`` package is installed)."""
+def depth_available() -> bool:
+    """True where the depth writer can run (the ``deflate`` package is installed)."""
     return _deflate() is not None
 
 
@@ -118,32 +117,26 @@ def encode_png(rgb: np.ndarray, background: np.ndarray | None = None) -> bytes:
     return b"".join(png_parts(rgb, background))
 
 
-def grey_png_parts(img: np.ndarray) -> list:
-    """The PNG file of the H x W ``img`` (uint8 or uint16, grey) as pieces (bytes-like) to write in order.
-    ValueError where ``deflate`` is not installed (see :func:`grey_available`) or the array is not such."""
+def depth_png_parts(img: np.ndarray) -> list:
+    """The 16-bit grey PNG file of the H x W uint16 ``img`` as pieces (bytes-like) to write in order.
+    ValueError where ``deflate`` is not installed (see :func:`depth_available`) or the array is not such."""
     deflate = _deflate()
     if deflate is None:
-        raise ValueError("the grey PNG writer needs the deflate package (the `fast` extra)")
+        raise ValueError("the depth PNG writer needs the deflate package (the `fast` extra)")
     img = np.asarray(img)
-    if img.dtype not in (np.uint8, np.uint16) or img.ndim != 2 or 0 in img.shape:
-        raise ValueError(f"expected H x W uint8 or uint16 with H, W > 0, got {img.dtype} {img.shape}")
+    if img.dtype != np.uint16 or img.ndim != 2 or 0 in img.shape:
+        raise ValueError(f"expected H x W uint16 with H, W > 0, got {img.dtype} {img.shape}")
     h, w = img.shape
-    lines = np.empty((h, 1 + w * img.itemsize), np.uint8)  # each scanline: its filter type, its bytes
-    if img.dtype == np.uint8:
-        lines[:, 0] = 0  # None
-        lines[:, 1:] = img
-        level = LABEL_LEVEL
-    else:
-        samples = img.astype(">u2").view(np.uint8)  # big-endian, 2 bytes a pixel
-        lines[:, 0] = 1  # Sub: each byte less the byte one pixel (2 bytes) to its left, modulo 256
-        lines[:, 1:3] = samples[:, :2]
-        np.subtract(samples[:, 2:], samples[:, :-2], out=lines[:, 3:])
-        level = DEPTH_LEVEL
-    ihdr = struct.pack(">IIBBBBB", w, h, 8 * img.itemsize, 0, 0, 0, 0)  # grey, deflate, adaptive filters, no interlace
-    return [PNG_SIGNATURE, *_chunk(b"IHDR", [ihdr]), *_chunk(b"IDAT", [deflate.zlib_compress(lines, level)]),
+    samples = img.astype(">u2").view(np.uint8)  # big-endian, 2 bytes a pixel
+    lines = np.empty((h, 1 + 2 * w), np.uint8)  # each scanline: its filter type, its bytes
+    lines[:, 0] = 1  # Sub: each byte less the byte one pixel (2 bytes) to its left, modulo 256
+    lines[:, 1:3] = samples[:, :2]
+    np.subtract(samples[:, 2:], samples[:, :-2], out=lines[:, 3:])
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0)  # 16-bit grey, deflate, adaptive filters, no interlace
+    return [PNG_SIGNATURE, *_chunk(b"IHDR", [ihdr]), *_chunk(b"IDAT", [deflate.zlib_compress(lines, DEPTH_LEVEL)]),
             *_chunk(b"IEND", [])]
 
 
-def encode_grey_png(img: np.ndarray) -> bytes:
-    """The PNG file of :func:`grey_png_parts` as one bytes object."""
-    return b"".join(grey_png_parts(img))
+def encode_depth_png(img: np.ndarray) -> bytes:
+    """The PNG file of :func:`depth_png_parts` as one bytes object."""
+    return b"".join(depth_png_parts(img))

@@ -1,5 +1,5 @@
 """ycbvideo.formats.png_writer: the numba PNG writer of write_color (Paeth + literal-only deflate) and the
-libdeflate writer of depth and label PNGs give files that cv2 (libpng) and PIL decode to the same pixels, with
+libdeflate writer of depth PNGs give files that cv2 (libpng) and PIL decode to the same pixels, with
 valid chunks; without numba or deflate the writers keep OpenCV's; a full disk is exit 5 naming the file,
 with nothing left behind."""
 
@@ -18,7 +18,7 @@ from ycbvideo.errors import BadInputError, ResourceError, format_bytes
 from ycbvideo.formats import native, png_writer
 
 needs_numba = pytest.mark.skipif(not png_writer.available(), reason="numba (the `fast` extra) is not installed")
-needs_deflate = pytest.mark.skipif(not png_writer.grey_available(), reason="deflate (the `fast` extra) is not installed")
+needs_deflate = pytest.mark.skipif(not png_writer.depth_available(), reason="deflate (the `fast` extra) is not installed")
 
 
 def frame_like(h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -221,9 +221,10 @@ def inflated_rows(data: bytes) -> tuple[bytes, np.ndarray]:
     return ihdr, raw.reshape(h, 1 + w * bits // 8)
 
 
-@needs_deflate
 @pytest.mark.parametrize("h, w", [(1, 1), (2, 3), (480, 640), (7, 1)])
 def test_depth_and_labels_round_trip_through_libpng_and_pil(tmp_path, h, w):
+    """Depth (libdeflate's writer where installed) and labels (OpenCV's, the Up filter) as _write_png writes
+    them: libpng and PIL decode the same values."""
     depth = depth_like(h, w, seed=h + w)
     label = (np.arange(h * w).reshape(h, w) % 7 * (np.arange(w) > w // 2)).astype(np.uint8)
     for name, img in (("depth", depth), ("label", label)):
@@ -242,35 +243,32 @@ def test_depth_and_labels_round_trip_through_libpng_and_pil(tmp_path, h, w):
 
 
 @needs_deflate
-def test_the_grey_streams_are_sub_filtered_depth_and_unfiltered_labels():
+def test_the_depth_stream_is_sub_filtered_big_endian_samples():
     """By hand, after the PNG specification: 16-bit big-endian samples with the Sub filter (each byte less
-    the byte 2 to its left, modulo 256), 8-bit rows with none; no larger than OpenCV's files."""
+    the byte 2 to its left, modulo 256); no larger than OpenCV's file."""
     depth = depth_like(60, 90, seed=5)
-    ihdr, rows = inflated_rows(png_writer.encode_grey_png(depth))
+    ihdr, rows = inflated_rows(png_writer.encode_depth_png(depth))
     assert ihdr == (90).to_bytes(4, "big") + (60).to_bytes(4, "big") + bytes([16, 0, 0, 0, 0])
     assert (rows[:, 0] == 1).all()
     undone = rows[:, 1:].astype(np.int64)
     for x in range(2, undone.shape[1]):
         undone[:, x] = (undone[:, x] + undone[:, x - 2]) % 256
     np.testing.assert_array_equal((undone[:, 0::2] << 8) | undone[:, 1::2], depth)
-    label = np.repeat(np.arange(60, dtype=np.uint8)[:, None] % 5, 90, axis=1)
-    ihdr, rows = inflated_rows(png_writer.encode_grey_png(label))
-    assert ihdr[8:] == bytes([8, 0, 0, 0, 0]) and (rows[:, 0] == 0).all()
-    np.testing.assert_array_equal(rows[:, 1:], label)
     ok, libpng = cv2.imencode(".png", depth, [cv2.IMWRITE_PNG_COMPRESSION, 4, cv2.IMWRITE_PNG_FILTER,
                                               cv2.IMWRITE_PNG_FILTER_SUB])
-    assert ok and len(png_writer.encode_grey_png(depth)) <= 1.05 * len(libpng)
-    for bad in (np.zeros((3, 4), np.int16), np.zeros((3, 4, 1), np.uint8), np.zeros((0, 4), np.uint16)):
-        with pytest.raises(ValueError, match="expected H x W uint8 or uint16"):
-            png_writer.grey_png_parts(bad)
+    assert ok and len(png_writer.encode_depth_png(depth)) <= 1.05 * len(libpng)
+    for bad in (np.zeros((3, 4), np.int16), np.zeros((3, 4), np.uint8), np.zeros((3, 4, 1), np.uint16),
+                np.zeros((0, 4), np.uint16)):
+        with pytest.raises(ValueError, match="expected H x W uint16"):
+            png_writer.depth_png_parts(bad)
 
 
-def test_without_deflate_depth_and_labels_keep_opencvs_writer(tmp_path, monkeypatch):
+def test_without_deflate_depth_keeps_opencvs_writer(tmp_path, monkeypatch):
     monkeypatch.setattr(png_writer, "_deflate", lambda: None)
-    assert not png_writer.grey_available()
+    assert not png_writer.depth_available()
     depth = depth_like(9, 11, seed=3)
     with pytest.raises(ValueError, match="deflate"):
-        png_writer.grey_png_parts(depth)
+        png_writer.depth_png_parts(depth)
     calls = []
     real = cv2.imwrite
     monkeypatch.setattr(cv2, "imwrite", lambda *a: calls.append(a[0]) or real(*a))
