@@ -302,9 +302,9 @@ def _write_png(path: Path, img: np.ndarray, colour: bool = False) -> None:
         return
     params = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # zlib level 1: about twice as fast as the default, files ~7% larger
     if img.dtype == np.uint8 and img.ndim == 2 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # labels, instance masks:
-        # the Up filter and run-length deflate: synthetic 640x480 labels 1.7 -> 0.7 ms and 2.7 -> 3.3 kB against
-        # no filter (2026-12-24; libdeflate took 1.0-2.8 ms at its levels 1-9)
-        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+        # no filter and run-length deflate: synthetic 640x480 labels 2.5 -> 0.6 ms, 5.6 -> 3.1 kB (2026-12-23);
+        # 0.89 ms a label against 1.18 with the Up filter and 1.0-2.8 with libdeflate at its levels 1-9 (2026-12-24)
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
     if img.dtype == np.uint16 and hasattr(cv2, "IMWRITE_PNG_FILTER"):  # depth: the Sub filter at level 4 is as fast
         # as level 1 and smaller: noisy simulated 640x480 depth 225 -> 169 kB, synthetic 320x240 19 -> 16 kB,
         # real YCB-Video 87 -> 74 kB (2026-12-23, OpenCV 4.14)
