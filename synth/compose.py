@@ -116,12 +116,15 @@ def distractor_meshes(folder: str | None, targets: ModelSet) -> list:
 
 def warm_caches(models: ModelSet, cfg: FrameConfig, cache_dir: str) -> None:
     """Compute every shape's signed distance grid and stable poses into ``cache_dir`` once, so that the
-    workers of a run read them instead of each computing them again (seconds per class)."""
+    workers of a run read them instead of each computing them again (seconds per class), and sample one
+    scene, which compiles the collision kernels into numba's cache where numba is installed (3.5 s once on
+    a fresh machine, which every worker would otherwise spend at the same time; 0.6 s to load)."""
     shapes, distractors, _ = collision_shapes(models, cfg, cache_dir)
     for shape in [*shapes.values(), *distractors]:
         shape.grid
         if cfg.scene.mode != "flying":
             shape.stable_poses
+    sample_scene(0, models.names, shapes, distractors, cfg.scene)
 
 
 class SceneRenderer:
