@@ -8,14 +8,14 @@ chunk holding a zlib stream (RFC 1950) and IEND, each chunk with its CRC-32.
   stream (RFC 1951) holds dynamic-Huffman blocks of literals only, one block per ``ROWS_PER_BLOCK``
   scanlines with its own code, as zlib writes with its ``Z_HUFFMAN_ONLY`` strategy: the synthetic frames'
   sensor noise defeats string matching, so matches cost time and bits (ISA-L's deflate, which always
-  matches, made these files 17-32 % larger; the Sub, Up and Average filters 17-33 % larger; libdeflate's
-  level 1 14 % larger and no faster: see benchmarks/RESULTS.md, "Colour PNG writer"). The kernels are in
-  ``_png_kernels``.
+  matches, made these files 17-32 % larger; the Sub, Up and Average filters 17-33 % larger: see
+  benchmarks/RESULTS.md, "Colour PNG writer"; libdeflate's level 1 14 % larger and no faster). The kernels
+  are in ``_png_kernels``.
 - Depth (colour type 0, 16-bit, big-endian samples): every scanline with the Sub filter (type 1), the zlib
   stream from libdeflate (the ``deflate`` package) at ``DEPTH_LEVEL``. Depth compresses well with string
   matching, which libdeflate does about twice as fast as zlib (OpenCV's) for a file no larger
-  (benchmarks/RESULTS.md, "Depth PNGs"). 8-bit labels stay OpenCV's: its run-length deflate is faster on
-  them than libdeflate at any level.
+  (benchmarks/RESULTS.md, "Compiled collision checks, libdeflate depth, one open3d thread"). 8-bit labels
+  stay OpenCV's: its run-length deflate is faster on them than libdeflate at any level.
 
 Where numba (the ``fast`` extra) or ``deflate`` is not installed, :func:`available` or
 :func:`depth_available` is False and the caller keeps its OpenCV path (the same pixels).
