@@ -743,23 +743,36 @@ def _claim(st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
         return _claim_compiled(kernels, st, taken, claimed)
     left, n_claimed = (torch.bincount(torch.where(x & st.is_voter, slot, C), minlength=C + 1)[:C].tolist()
                        for x in (st.free, claimed))
-    done = [s for s in taken if left[s] < st.min_score[s]]
-    st.live = [s for s in st.live if s not in done]
-    taken = [s for s in taken if s not in done]
-    if not taken:
+    less, anew = _claim_plan(st, taken, left, n_claimed)
+    if not less and not anew:
         return
-    less = [s for s in taken if n_claimed[s] < left[s]]
-    anew = [s for s in taken if n_claimed[s] >= left[s]]
     which = torch.zeros(C, dtype=torch.long, device=dev)
     which[less], which[anew] = 1, 2
     which_of = _at(which, slot)
-    votes = st.votes_of(_where(st.is_voter & ((which_of == 2) & st.free | (which_of == 1) & claimed)))
-    st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
-    st.acc[anew] = votes[anew]
+    recount = st.is_voter & ((which_of == 2) & st.free | (which_of == 1) & claimed)
+    _take_votes(st, less, anew, st.votes_of(_where(recount)))
     again = which_of > 0
     sel = _where(again & st.free)
     st.free_counts.masked_fill_(again, 0)
     st.free_counts.index_copy_(0, sel, _window_counts(st.classes.canvas, sel))
+
+
+def _claim_plan(st: _Search, taken: list[int], left, n_claimed) -> tuple[list[int], list[int]]:
+    """(less, anew): of the classes ``taken``, those whose claimed voters' votes are taken out of the
+    accumulator (fewer than the free voters ``left``) and those whose free voters' votes are counted anew
+    (``left``, ``n_claimed``: the counts per class slot). A class with too few free voters left for another
+    peak leaves ``st.live`` and neither list."""
+    done = [s for s in taken if left[s] < st.min_score[s]]
+    st.live = [s for s in st.live if s not in done]
+    taken = [s for s in taken if s not in done]
+    return [s for s in taken if n_claimed[s] < left[s]], [s for s in taken if n_claimed[s] >= left[s]]
+
+
+def _take_votes(st: _Search, less: list[int], anew: list[int], votes: torch.Tensor) -> None:
+    """The accumulator after a claim (``_claim_plan``'s classes): ``votes`` (C, Hc, Wc) of the claimed voters
+    taken out for ``less``, of the free voters put in place for ``anew``."""
+    st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
+    st.acc[anew] = votes[anew]
 
 
 def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed: torch.Tensor) -> None:
@@ -770,18 +783,13 @@ def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed:
     free, gone, voter = st.free.numpy(), claimed.numpy(), st.is_voter.numpy()
     tallies = kernels.claim_tallies(starts, np.array(taken, dtype=np.int64), free, gone, voter)
     left, n_claimed = (dict(zip(taken, x.tolist())) for x in tallies)
-    done = [s for s in taken if left[s] < st.min_score[s]]
-    st.live = [s for s in st.live if s not in done]
-    taken = sorted(s for s in taken if s not in done)
+    less, anew = _claim_plan(st, taken, left, n_claimed)
+    taken = sorted(less + anew)  # the kernels walk the classes' stretches in order
     if not taken:
         return
-    less = [s for s in taken if n_claimed[s] < left[s]]
-    anew = [s for s in taken if n_claimed[s] >= left[s]]
     voters, keep, lost = kernels.claim_sets(starts, np.array(taken, dtype=np.int64),
                                             np.array([s in anew for s in taken]), free, gone, voter)
-    votes = st.votes_of(torch.from_numpy(voters))
-    st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
-    st.acc[anew] = votes[anew]
+    _take_votes(st, less, anew, st.votes_of(torch.from_numpy(voters)))
     canvas = st.classes.canvas
     full = canvas.width + 2 * canvas.r
     kernels.unclaim(canvas.pos.numpy(), keep, lost, canvas.r, full, np.zeros(canvas.height * full, dtype=np.int32),
@@ -920,8 +928,9 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
                   center_slot: torch.Tensor, choices: list[list[int]], rank: torch.Tensor, rounds: list[int],
                   busy: list[int], owner: torch.Tensor, cfg: HoughConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """``_refine_jointly``'s rounds for the classes ``busy``, compiled: each pass over their pixels one kernel
-    (see posecnn._hough_kernels), the inlier test, the strays and the next round's line sums in one; the same centres and owners as the torch rounds. ``choices``:
-    each class's centre ids; ``rank``: (R,) each centre's place in its class; ``owner``: (P,) filled in."""
+    (see posecnn._hough_kernels), the inlier test, the strays and the next round's line sums in one; the
+    same centres and owners as the torch rounds. ``choices``: each class's centre ids; ``rank``: (R,) each
+    centre's place in its class; ``owner``: (P,) filled in."""
     C, canvas = len(classes.ids), classes.canvas
     starts = np.cumsum([0] + classes.sizes).astype(np.int64)
     count = np.array([len(c) for c in choices], dtype=np.int64)
@@ -941,8 +950,9 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         """The owners of the classes ``which``'s pixels with the centres (cx, cy), into ``owner``: ((C,)
         pixels changed per class, (R, 5) line sums, (R,) inliers)."""
         at = np.array(which, dtype=np.int64)
-        changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds, pos, counts, canvas.r, full, grid,
-                                             f32(cfg.min_agreement), owner.numpy(), rays.lines.numpy())
+        changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds,
+                                             pos, counts, canvas.r, full, grid, f32(cfg.min_agreement), owner.numpy(),
+                                             rays.lines.numpy())
         return changed.tolist(), S, n
 
     _, S, n = one_pass(busy)
