@@ -74,7 +74,8 @@ class ICPWorkers:
         self.classes = frozenset(meshes)
         self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                          initargs=(meshes, config, tether_for(None)))
-        self._starting = [self._pool.submit(_ready) for _ in range(self.workers)]
+        for _ in range(self.workers):  # the processes start now, not at the first refine
+            self._pool.submit(_ready)
 
     def refine(self, jobs: list[RefineJob]) -> list[ICPResult]:
         """The jobs' results, in the jobs' order. ResourceError where a worker died (killed, out of memory)."""

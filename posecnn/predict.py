@@ -53,7 +53,7 @@ class PredictConfig:
         icp_mask_cos: a pixel of the class belongs to an instance's ICP mask where its predicted ray
             points at the instance's centre within this cosine (0.9 ~ 26 degrees).
         batch_size: frames per forward pass.
-        icp_workers: processes refining a batch's objects at once (``posecnn.icp_workers``); 0: one per
+        icp_workers: processes refining a frame's objects at once (``posecnn.icp_workers``); 0: one per
             core; 1: in this process. The results are the same either way.
     """
 
