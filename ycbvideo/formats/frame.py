@@ -170,7 +170,7 @@ def projected_box(K: np.ndarray, T_cam_from_obj: np.ndarray, points_obj: np.ndar
 
 def model_box(K: np.ndarray, T_cam_from_obj: np.ndarray, model: "ObjectModel") -> tuple[float, float, float, float]:
     """``projected_box`` of the ``model``'s points, from their hull's vertices (``ObjectModel.hull_points``) where
-    all of those lie in front of the camera (the same box to rounding: 0.03 against 0.28 ms for 2,620
+    all of those lie in front of the camera (the same box to rounding: 0.03-0.1 against 0.28 ms for 2,620
     points), else from every point."""
     hull = model.hull_points
     if np.all(hull @ T_cam_from_obj[2, :3] + T_cam_from_obj[2, 3] > 0):

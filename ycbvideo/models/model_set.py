@@ -139,7 +139,8 @@ class ObjectModel:
         """M x 3 float64: the model points that are vertices of their convex hull (all of them where the hull
         is flat or cannot be made), metres, model frame. A pose that puts them in front of a camera puts
         every point inside their projection's hull (a perspective projection keeps convex hulls), so they
-        give the points' projected box (``ycbvideo.formats.frame.model_box``) from a tenth of the points."""
+        give the points' projected box (``ycbvideo.formats.frame.model_box``) from fewer points (83-1,165 of
+        2,620 on the procedural proxies, ~300 on the sample's YCB-Video models)."""
         from scipy.spatial import ConvexHull, QhullError
 
         try:
