@@ -646,8 +646,9 @@ def _plain_matrix(element: bytes, endian: str) -> tuple[str, np.ndarray] | None:
     """(name, array) of an inflated MAT v5 miMATRIX ``element`` (tag included) holding a real, full numeric
     array (MATLAB's double, single and integer classes, no complex, global or logical flag), as
     scipy.io.loadmat returns it by default (the stored number type, the dimensions in Fortran order);
-    None for any other element (scipy reads those). ValueError where the element says it is such an array
-    but its parts do not fit it (a corrupt file: scipy's reader can crash on those)."""
+    None for any other element (scipy reads those). ValueError where the element is of a numeric class (with
+    those flags or not) but its parts do not fit it (a corrupt file: scipy's reader can crash on those, e.g.
+    on a complex flag set on a real array)."""
     import math
     import struct
 
@@ -656,33 +657,38 @@ def _plain_matrix(element: bytes, endian: str) -> tuple[str, np.ndarray] | None:
         ftype, fbytes, flags = struct.unpack(endian + "III", element[8:20])
     except struct.error:
         return None
-    if mtype != 14 or ftype != 6 or fbytes != 8 or not 6 <= flags & 0xFF <= 15 or flags & 0x0E00:
+    if mtype != 14 or ftype != 6 or fbytes != 8 or not 6 <= flags & 0xFF <= 15:
         return None
     try:
         dtype, dims_at, dims_bytes, pos = _mat_sub_element(element, 24, endian)
         name_type, name_at, name_bytes, pos = _mat_sub_element(element, pos, endian)
-        data_type, data_at, data_bytes, pos = _mat_sub_element(element, pos, endian)
+        parts = [_mat_sub_element(element, pos, endian)]  # the real part, then the imaginary one if complex
+        if flags & 0x0800:
+            parts.append(_mat_sub_element(element, parts[0][3], endian))
     except struct.error:
         raise ValueError("the array's parts end past the variable") from None
     if dtype != 5 or dims_bytes < 8 or dims_bytes % 4:
         raise ValueError(f"its dimensions are not 2 or more int32 (type {dtype}, {dims_bytes} bytes)")
     if name_type != 1:
         raise ValueError(f"its name is not int8 text (type {name_type})")
-    if data_type not in _MAT_NUMBERS:
-        raise ValueError(f"its values are of no numeric MAT type (type {data_type})")
-    if pos < len(element):
-        raise ValueError(f"{len(element) - pos} bytes follow its values")
+    if parts[-1][3] < len(element):
+        raise ValueError(f"{len(element) - parts[-1][3]} bytes follow its values")
     dims = tuple(int(d) for d in np.frombuffer(element, endian + "i4", dims_bytes // 4, dims_at))
-    number = np.dtype(endian + _MAT_NUMBERS[data_type])
     count = math.prod(dims)
-    if min(dims) < 0 or count * number.itemsize != data_bytes:
-        raise ValueError(f"dimensions {'x'.join(map(str, dims))} do not fit its {data_bytes} bytes of "
-                         f"{number.name} values")
+    for data_type, _, data_bytes, _ in parts:
+        if data_type not in _MAT_NUMBERS:
+            raise ValueError(f"its values are of no numeric MAT type (type {data_type})")
+        if min(dims) < 0 or count * np.dtype(_MAT_NUMBERS[data_type]).itemsize != data_bytes:
+            raise ValueError(f"dimensions {'x'.join(map(str, dims))} do not fit its {data_bytes} bytes of "
+                             f"{np.dtype(_MAT_NUMBERS[data_type]).name} values")
     try:
         name = element[name_at : name_at + name_bytes].decode("ascii")
     except UnicodeDecodeError:
         raise ValueError("its name is not ASCII") from None
-    return name, np.frombuffer(element, number, count, data_at).reshape(dims, order="F")
+    if flags & 0x0E00:  # complex, global or logical: scipy reads it, its parts checked here
+        return None
+    return name, np.frombuffer(element, np.dtype(endian + _MAT_NUMBERS[parts[0][0]]), count, parts[0][1]).reshape(
+        dims, order="F")
 
 
 def _mat_sub_element(element: bytes, pos: int, endian: str) -> tuple[int, int, int, int]:

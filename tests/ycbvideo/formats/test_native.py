@@ -528,8 +528,8 @@ def test_damaged_metas_give_poses_or_a_clear_error(tmp_path):
     """read_meta_objects on 120 damaged copies of a meta (cut short anywhere; single bytes changed in the
     compressed variables' headers and data): each one read, or refused with a BadInputError naming the file,
     never another exception; damage in the variable it skips unread (the vertmap, here the last one) leaves
-    the poses as they were. (Bytes changed in an uncompressed file are not tried: scipy's own reader, which
-    read_meta uses too, crashed the interpreter on one, a complex flag set on a real array.)"""
+    the poses as they were. (Bytes changed in an uncompressed file: test_corrupt_uncompressed_metas_are_errors_not_crashes
+    and test_a_complex_flag_on_a_real_array_is_refused, in child processes where scipy's reader crashed.)"""
     from ycbvideo.formats.native import read_meta_objects
 
     rng = np.random.default_rng(15)
@@ -615,3 +615,37 @@ def test_corrupt_uncompressed_metas_are_errors_not_crashes(tmp_path):
     assert child.returncode == 0, (child.returncode, child.stderr[-2000:])
     read, refused = map(int, child.stdout.split())
     assert read + refused == 400 and refused > 50
+
+
+def test_a_complex_flag_on_a_real_array_is_refused(tmp_path):
+    """A numeric variable whose array flags say complex but which holds no imaginary part crashed scipy's
+    reader (SIGSEGV, found by test_damaged_metas_give_poses_or_a_clear_error's search): read_meta refuses it
+    naming the file (read in a child process, so that a crash fails the test). True complex and logical
+    arrays, whose parts fit, are still read (through scipy) as scipy reads them."""
+    import subprocess
+    import sys
+
+    from ycbvideo.formats.native import read_mat_variables
+
+    path = tmp_path / "000001-meta.mat"
+    scipy.io.savemat(path, {"poses": np.arange(12.0).reshape(3, 4, 1), "cls_indexes": np.array([[1.0]]),
+                            "intrinsic_matrix": np.eye(3)}, do_compression=False)
+    data = bytearray(path.read_bytes())
+    flags_at = 128 + 8 + 8  # the first variable's array flags word (after its tag and the flags' tag)
+    assert data[flags_at] == 6 and not data[flags_at + 1] & 0x08  # mxDOUBLE, real
+    data[flags_at + 1] |= 0x08  # the complex flag
+    bad = tmp_path / "complex-meta.mat"
+    bad.write_bytes(bytes(data))
+    code = ("import sys; from ycbvideo.errors import BadInputError; from ycbvideo.formats.native import read_meta\n"
+            "try:\n    read_meta(sys.argv[1])\nexcept BadInputError as e:\n    print(e)")
+    child = subprocess.run([sys.executable, "-c", code, str(bad)], capture_output=True, text=True,
+                           cwd=Path(__file__).resolve().parents[3], timeout=120)
+    assert child.returncode == 0, (child.returncode, child.stderr[-2000:])
+    assert "complex-meta.mat" in child.stdout and "end past the variable" in child.stdout
+    fine = tmp_path / "fine.mat"
+    scipy.io.savemat(fine, {"z": np.array([[1 + 2j, 3 - 1j]]), "b": np.array([[True, False]]),
+                            "x": np.ones((2, 2))}, do_compression=False)
+    ours = read_mat_variables(fine, {"z", "b", "x"})
+    theirs = scipy.io.loadmat(fine)
+    for k in ("z", "b", "x"):
+        assert ours[k].dtype == theirs[k].dtype and np.array_equal(ours[k], theirs[k]), k
