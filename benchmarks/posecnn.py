@@ -248,8 +248,8 @@ def bench_network(name: str, net: NetworkConfig, iters: int, device: str, old=No
 def compare_inference(name: str, model: PoseCNN, one: torch.Tensor, Ks: torch.Tensor, device: str, old,
                       repeats: int) -> str:
     """A line: the inference of ``model`` on the (1, 3, H, W) image ``one`` timed in turns (``repeats``
-    times) as this tree runs it, with the Hough voting of ``old`` (a baseline posecnn package), and as
-    ``old`` runs it whole (its network with the same weights, its run_network), with the network's dense
+    times) as this tree runs it, with the Hough voting of ``old`` (a baseline posecnn package) on this tree's
+    full dense outputs, and as ``old`` runs it whole (its network with the same weights, its run_network), with the network's dense
     part; the detections compared (this tree's and its with old's Hough voting, then the two trees')."""
     import posecnn.predict as predict
 
@@ -265,12 +265,15 @@ def compare_inference(name: str, model: PoseCNN, one: torch.Tensor, Ks: torch.Te
         return call
 
     def with_hough(voting):
+        """This tree's network (every centre channel: the baseline's Hough voting takes the full map), labels
+        and rotation around ``voting``."""
+        @torch.no_grad()
         def call():
-            predict.hough_voting_batch, mine = voting, predict.hough_voting_batch
-            try:
-                return run_network(model, one, Ks)
-            finally:
-                predict.hough_voting_batch = mine
+            semantic, center, f8, f16 = model.dense(one.contiguous(memory_format=torch.channels_last))
+            labels = predict.allowed_labels(semantic, None)
+            det = voting(labels, center, Ks)
+            quats = model.rotation(f8, f16, det.batch_index, det.boxes, det.class_ids) if len(det) else one.new_zeros((0, 4))
+            return predict.NetworkPrediction(labels, det, quats)
         return call
 
     # the dense part as run_network feeds it (channels last)

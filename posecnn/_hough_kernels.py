@@ -326,19 +326,20 @@ def label_sizes(label):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def class_pixels(label, wanted, maps, k_step, i_step, min_pixels, shortest):
+def class_pixels(label, wanted, first, maps, k_step, i_step, min_pixels, shortest):
     """The pixels of the ids ``wanted`` ((n,) bool) whose direction has a length above ``shortest`` (float32),
     ids with fewer than ``min_pixels`` of them left out: (wanted ids (C,) bool over the n, (M,) int64 their
     pixels (raster index), id after id in raster order; (M,) float32 nx, ny (the unit direction) and Tz;
     (M,) int64 each pixel's slot 0..C-1; (C,) int64 each slot's pixels). Channel k of pixel i is at
-    ``maps[k * k_step + i * i_step]`` (float32); the length is the correctly rounded float32 root of the
-    float32 nx^2 + ny^2, and the directions are divided by it in float32."""
+    ``maps[k * k_step + i * i_step]`` (float32), id c's nx, ny, Tz at channels ``first[c]`` ((n,) int64) and the
+    two after it; the length is the correctly rounded float32 root of the float32 nx^2 + ny^2, and the
+    directions are divided by it in float32."""
     n = wanted.shape[0]
     good = np.zeros(n, np.int64)
     for i in range(label.shape[0]):
         c = label[i]
         if 0 < c < n and wanted[c]:
-            at = 3 * c * k_step + i * i_step
+            at = first[c] * k_step + i * i_step
             if np.sqrt(maps[at] * maps[at] + maps[at + k_step] * maps[at + k_step]) > shortest:
                 good[c] += 1
     keep = np.zeros(n, np.bool_)
@@ -358,7 +359,7 @@ def class_pixels(label, wanted, maps, k_step, i_step, min_pixels, shortest):
     for i in range(label.shape[0]):
         c = label[i]
         if 0 < c < n and keep[c]:
-            at = 3 * c * k_step + i * i_step
+            at = first[c] * k_step + i * i_step
             x, y = maps[at], maps[at + k_step]
             norm = np.sqrt(x * x + y * y)
             if norm > shortest:

@@ -27,7 +27,9 @@ with the torch path's float32 operations in its order (the distances' roots corr
 so the detections are the same bit for bit; without numba, or on a GPU, the torch path runs.
 
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
-The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout).
+The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout), or,
+with ``center_ids``, 3 channels for each of the listed ids only, in their order (inference computes the
+channels of the labelled classes only: posecnn.predict.run_network).
 """
 
 from __future__ import annotations
@@ -969,7 +971,8 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
 
 
 def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np.ndarray,
-                 config: HoughConfig | None = None, classes: list[int] | None = None) -> HoughDetections:
+                 config: HoughConfig | None = None, classes: list[int] | None = None,
+                 center_ids: list[int] | None = None) -> HoughDetections:
     """Object instances of one image from its semantic labels and centre predictions.
 
     Args:
@@ -978,6 +981,8 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         K: 3x3 intrinsics of this image (at this resolution).
         config: thresholds; HoughConfig() where None.
         classes: the class ids to look for; every non-zero id in ``label`` where None.
+        center_ids: the ids whose channels ``center`` holds, 3 each in this order (positive, distinct);
+            None: every id, class c at channels 3c..3c+2. Ids without channels are not searched.
     Returns:
         HoughDetections (batch_index all 0), sorted by class, then in the order found (best peak first).
     """
@@ -985,11 +990,12 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
     if label.ndim != 2 or center.ndim != 3 or center.shape[1:] != label.shape or center.shape[0] % 3:
         raise BadInputError("hough_voting", f"label must be H x W and center 3n x H x W; got label "
                             f"{tuple(label.shape)}, center {tuple(center.shape)}")
+    _check_center_ids(center, center_ids)
     device = center.device
     K = torch.as_tensor(np.asarray(K) if not torch.is_tensor(K) else K, dtype=torch.float32, device=device)
     H, W = label.shape
     with torch.no_grad(), _one_thread(device):
-        found = _labelled_classes(label, center.float(), classes, cfg)
+        found = _labelled_classes(label, center.float(), classes, cfg, center_ids)
         if found is None:
             return HoughDetections.empty(device)
         all_counts = _window_counts(found.canvas, None)
@@ -1026,13 +1032,38 @@ def _flat_maps(center: torch.Tensor) -> tuple[torch.Tensor, int, int]:
     return center.reshape(-1), hw, 1
 
 
+def _check_center_ids(center: torch.Tensor, center_ids: list[int] | None) -> None:
+    """BadInputError unless ``center_ids`` (where given) are distinct positive ids, 3 channels of ``center``
+    (3k, H, W) each."""
+    if center_ids is None:
+        return
+    ids = [int(c) for c in center_ids]
+    if len(set(ids)) != len(ids) or any(c < 1 for c in ids) or 3 * len(ids) != center.shape[0]:
+        raise BadInputError("hough_voting center_ids", f"must be distinct positive ids, one per 3 channels of the "
+                            f"{center.shape[0]}-channel centre map; got {list(center_ids)}")
+
+
+def _first_channels(n_channels: int, center_ids: list[int] | None, n_ids: int) -> np.ndarray:
+    """(n_ids,) int64 the first of the 3 channels of each id 0..n_ids-1 in a centre map of ``n_channels``
+    channels holding ``center_ids`` in order (None: every id, 3c), -1 where it holds none."""
+    first = np.full(n_ids, -1, dtype=np.int64)
+    if center_ids is None:
+        have = np.arange(min(n_ids, n_channels // 3))
+        first[have] = 3 * have
+    else:
+        for k, c in enumerate(center_ids):
+            if int(c) < n_ids:
+                first[int(c)] = 3 * k
+    return first
+
+
 def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[int] | None,
-                      cfg: HoughConfig) -> _Classes | None:
-    """The pixels of the classes to search (those of ``classes``, or all, with a centre map and at least
+                      cfg: HoughConfig, center_ids: list[int] | None = None) -> _Classes | None:
+    """The pixels of the classes to search (those of ``classes``, or all, with centre channels and at least
     ``min_pixels`` pixels whose direction has a length), or None for none; directions normalised."""
     kernels = _kernels(center.device) if label.device == center.device else None
     if kernels is not None:
-        return _labelled_compiled(kernels, label, center, classes, cfg)
+        return _labelled_compiled(kernels, label, center, classes, cfg, center_ids)
     # the labelled pixels grouped by class with one sort (not one full-image comparison per class); which
     # ids to search, their pixel counts and slots as tables indexed by the id (no isin, unique, searchsorted)
     flat = _where(label.reshape(-1) > 0)
@@ -1042,14 +1073,15 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
     n_ids, dev = int(cls.max()) + 1, cls.device
     sizes = torch.bincount(cls, minlength=n_ids)
     # too few labelled pixels: too few with a direction too
-    wanted = (3 * torch.arange(n_ids, device=dev) + 2 < center.shape[0]) & (sizes >= max(cfg.min_pixels, 1))
+    first = torch.from_numpy(_first_channels(center.shape[0], center_ids, n_ids)).to(dev)
+    wanted = (first >= 0) & (sizes >= max(cfg.min_pixels, 1))
     if classes is not None:
         wanted &= torch.isin(torch.arange(n_ids, device=dev), torch.as_tensor(list(classes), dtype=torch.long, device=dev))
     cls, order = _stable_sort(torch.where(_at(wanted, cls), cls, -1))
     unwanted = int(sizes[~wanted].sum())  # sorted first: cut off
     cls, flat = cls[unwanted:], _at(flat, order[unwanted:])
     maps, k_step, i_step = _flat_maps(center)  # channel k of pixel i at k * k_step + i * i_step
-    at_x = 3 * cls * k_step + flat * i_step
+    at_x = _at(first, cls) * k_step + flat * i_step
     nx, ny = _at(maps, at_x), _at(maps, at_x + k_step)
     # the length as torch's norm over a gathered (M, 2) map computes it: float32 squares and sum, and a
     # correctly rounded root (24x faster than that norm, and the same values)
@@ -1074,20 +1106,21 @@ def _labelled_classes(label: torch.Tensor, center: torch.Tensor, classes: list[i
 
 
 def _labelled_compiled(kernels: ModuleType, label: torch.Tensor, center: torch.Tensor, classes: list[int] | None,
-                       cfg: HoughConfig) -> _Classes | None:
+                       cfg: HoughConfig, center_ids: list[int] | None = None) -> _Classes | None:
     """``_labelled_classes`` compiled: two passes over the image (the ids' sizes, then their pixels with a
     direction, bucketed by id), the same pixels, directions and depths."""
     lab = label.reshape(-1).numpy()
     sizes = kernels.label_sizes(lab)
     n_ids = sizes.shape[0]
-    wanted = (3 * np.arange(n_ids) + 2 < center.shape[0]) & (sizes >= max(cfg.min_pixels, 1))
+    first = _first_channels(center.shape[0], center_ids, n_ids)
+    wanted = (first >= 0) & (sizes >= max(cfg.min_pixels, 1))
     if classes is not None:
         wanted &= np.isin(np.arange(n_ids), list(classes))
     if not wanted.any():
         return None
     maps, k_step, i_step = _flat_maps(center)  # channel k of pixel i at k * k_step + i * i_step
     f32 = maps.numpy().dtype.type
-    keep, flat, nx, ny, depth, slot, counts = kernels.class_pixels(lab, wanted, maps.numpy(), k_step, i_step,
+    keep, flat, nx, ny, depth, slot, counts = kernels.class_pixels(lab, wanted, first, maps.numpy(), k_step, i_step,
                                                                    max(cfg.min_pixels, 1), f32(1e-3))
     if not keep.any():
         return None
@@ -1100,19 +1133,22 @@ def _labelled_compiled(kernels: ModuleType, label: torch.Tensor, center: torch.T
 
 
 def hough_voting_batch(labels: torch.Tensor, centers: torch.Tensor, Ks: torch.Tensor | np.ndarray,
-                       config: HoughConfig | None = None, classes: list[int] | None = None) -> HoughDetections:
+                       config: HoughConfig | None = None, classes: list[int] | None = None,
+                       center_ids: list[int] | None = None) -> HoughDetections:
     """``hough_voting`` for (B, H, W) labels, (B, 3n, H, W) centre maps and (B, 3, 3) or one 3x3 K;
-    detections of all images concatenated, ``batch_index`` naming the image; ``classes`` as there."""
+    detections of all images concatenated, ``batch_index`` naming the image; ``classes`` and ``center_ids``
+    as there."""
     Ks = torch.as_tensor(np.asarray(Ks) if not torch.is_tensor(Ks) else Ks)
     parts = []
     for b in range(labels.shape[0]):
-        det = hough_voting(labels[b], centers[b], Ks if Ks.ndim == 2 else Ks[b], config, classes)
+        det = hough_voting(labels[b], centers[b], Ks if Ks.ndim == 2 else Ks[b], config, classes, center_ids)
         det.batch_index = torch.full_like(det.batch_index, b)
         parts.append(det)
     return HoughDetections.cat(parts, centers.device)
 
 
-def instance_masks(label: torch.Tensor, center: torch.Tensor, det: HoughDetections, min_cos: float = 0.9) -> torch.Tensor:
+def instance_masks(label: torch.Tensor, center: torch.Tensor, det: HoughDetections, min_cos: float = 0.9,
+                   center_ids: list[int] | None = None) -> torch.Tensor:
     """(H, W) int64: which of the detections ``det`` (of this image) each pixel belongs to, -1 for none.
 
     A pixel of class c belongs to the nearest detection of class c its predicted direction points at
@@ -1122,16 +1158,19 @@ def instance_masks(label: torch.Tensor, center: torch.Tensor, det: HoughDetectio
 
     Args:
         label: (H, W) class ids; center: (3n, H, W) (nx, ny, Tz) per class; det: detections with
-            ``class_ids`` (R,) and ``centers`` (R, 2) at this resolution.
+            ``class_ids`` (R,) and ``centers`` (R, 2) at this resolution; center_ids: as ``hough_voting``'s.
     """
+    _check_center_ids(center, center_ids)
     out = torch.full(label.shape, -1, dtype=torch.long, device=label.device)
     with torch.no_grad():
-        for c in torch.unique(det.class_ids).tolist():
+        ids = torch.unique(det.class_ids).tolist()
+        first = _first_channels(center.shape[0], center_ids, max(ids, default=0) + 1)
+        for c in ids:
             which = torch.nonzero(det.class_ids == c)[:, 0]
             v, u = torch.nonzero(label == c, as_tuple=True)
-            if v.numel() == 0 or 3 * c + 1 >= center.shape[0]:
+            if v.numel() == 0 or first[c] < 0:
                 continue
-            dirs = center[3 * c: 3 * c + 2, v, u].T.float()
+            dirs = center[first[c]: first[c] + 2, v, u].T.float()
             dirs = dirs / dirs.norm(dim=1, keepdim=True).clamp_min(1e-6)
             pixels = torch.stack([u, v], dim=1).float()
             c = det.centers[which].float()

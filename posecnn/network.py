@@ -193,21 +193,27 @@ class DenseBranch(nn.Module):
         self.up8 = _upsample(channels, 8, depthwise)
         self.score = nn.Conv2d(channels, out_channels, 1)
 
-    def forward(self, f8: torch.Tensor, f16: torch.Tensor) -> torch.Tensor:
+    def forward(self, f8: torch.Tensor, f16: torch.Tensor, outputs: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, out_channels, H, W) scores, or (B, k, H, W) those of the k channels ``outputs`` ((k,) int64
+        indices, in that order) only."""
         x = torch.relu(pointwise(self.embed8, f8)) + self.up2(torch.relu(pointwise(self.embed16, f16)))
-        return pointwise(self.score, self.up8(x))
+        return pointwise(self.score, self.up8(x), outputs)
 
 
-def pointwise(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
-    """``conv(x)`` for a 1x1 convolution (stride 1, no padding, one group). Inference on the CPU with
-    channels-last float32 features (run_network's) goes to oneDNN's convolution directly: torch sends a
-    1x1 kernel to its im2col path, which took 13.7 ms for the centre branch's 32 -> 66 channels at
-    320 x 240 where oneDNN took 7.3 (one thread); the outputs are the same within float32 rounding."""
+def pointwise(conv: nn.Conv2d, x: torch.Tensor, outputs: torch.Tensor | None = None) -> torch.Tensor:
+    """``conv(x)`` for a 1x1 convolution (stride 1, no padding, one group), or only its output channels
+    ``outputs`` ((k,) int64, in that order). Inference on the CPU with channels-last float32 features
+    (run_network's) goes to oneDNN's convolution directly: torch sends a 1x1 kernel to its im2col path,
+    which took 13.7 ms for the centre branch's 32 -> 66 channels at 320 x 240 where oneDNN took 7.3 (one
+    thread); the outputs are the same within float32 rounding."""
+    weight, bias = conv.weight, conv.bias
+    if outputs is not None:
+        weight, bias = weight[outputs], None if bias is None else bias[outputs]
     if (x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled() and x.ndim == 4
             and torch.backends.mkldnn.is_available() and x.is_contiguous(memory_format=torch.channels_last)
             and not x.is_contiguous()):
-        return torch.ops.aten.mkldnn_convolution(x, conv.weight, conv.bias, [0, 0], [1, 1], [1, 1], 1)
-    return conv(x)
+        return torch.ops.aten.mkldnn_convolution(x, weight, bias, [0, 0], [1, 1], [1, 1], 1)
+    return nn.functional.conv2d(x, weight, bias)
 
 
 class RotationHead(nn.Module):
@@ -281,15 +287,29 @@ class PoseCNN(nn.Module):
         Images whose sides are not multiples of 16 are zero-padded at the bottom/right inside and the
         dense outputs cropped back to H x W.
         """
+        f8, f16 = self.padded_backbone(images)
+        H, W = images.shape[-2:]
+        return self.semantic(f8, f16)[..., :H, :W], self.centers_of(f8, f16, None, (H, W)), f8, f16
+
+    def padded_backbone(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(f8, f16) of (B, 3, H, W) normalised images, zero-padded at the bottom/right inside to sides that
+        are multiples of 16 (``dense`` crops its outputs back)."""
         if images.ndim != 4 or images.shape[1] != 3:
             raise BadInputError("images", f"expected B x 3 x H x W, got {tuple(images.shape)}")
         H, W = images.shape[-2:]
         pad_h, pad_w = (-H) % STRIDE, (-W) % STRIDE
-        x = nn.functional.pad(images, (0, pad_w, 0, pad_h)) if pad_h or pad_w else images
-        f8, f16 = self.backbone(x)
-        semantic = self.semantic(f8, f16)[..., :H, :W]
-        center = self.center(f8, f16)[..., :H, :W]
-        return semantic, center, f8, f16
+        return self.backbone(nn.functional.pad(images, (0, pad_w, 0, pad_h)) if pad_h or pad_w else images)
+
+    def centers_of(self, f8: torch.Tensor, f16: torch.Tensor, ids: list[int] | None,
+                   size: tuple[int, int]) -> torch.Tensor:
+        """The centre branch's (nx, ny, Tz) cropped to ``size`` (H, W): (B, 3n, H, W), or (B, 3k, H, W) for the
+        k class ``ids`` only, 3 channels each in their order (the rest never computed: inference needs those
+        of the labelled classes)."""
+        outputs = None
+        if ids is not None:
+            ids_t = torch.as_tensor(list(ids), dtype=torch.long, device=f8.device)
+            outputs = (3 * ids_t[:, None] + torch.arange(3, device=f8.device)).reshape(-1)
+        return self.center(f8, f16, outputs)[..., :size[0], :size[1]]
 
     def forward(self, images: torch.Tensor, batch_index: torch.Tensor | None = None,
                 boxes: torch.Tensor | None = None, class_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:

@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from ycbvideo.compiled import kernels_module
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.eval.predictions import PredictedObject, Predictions, write_predictions
 from ycbvideo.formats.frame import Frame
@@ -84,18 +85,39 @@ class NetworkPrediction:
 
 def allowed_labels(semantic: torch.Tensor, classes: list[int] | None) -> torch.Tensor:
     """(B, H, W) argmax of (B, n, H, W) class scores over the background and ``classes`` only (all n
-    where None): outputs of ids the object set does not use never win."""
-    if classes is None:
-        return semantic.argmax(dim=1)
-    allowed = torch.zeros(semantic.shape[1], dtype=torch.bool, device=semantic.device)
-    ids = torch.as_tensor([int(c) for c in classes], dtype=torch.long, device=semantic.device)
-    if ids.numel() and (int(ids.min()) < 1 or int(ids.max()) >= semantic.shape[1]):
-        raise BadInputError("classes", f"ids {classes} do not fit a network of {semantic.shape[1]} class outputs")
-    allowed[0] = True
-    allowed[ids] = True
+    where None): outputs of ids the object set does not use never win. The first of equal scores wins,
+    and a NaN over any number (torch's argmax)."""
+    allowed = torch.ones(semantic.shape[1], dtype=torch.bool, device=semantic.device)
+    if classes is not None:
+        ids = torch.as_tensor([int(c) for c in classes], dtype=torch.long, device=semantic.device)
+        if ids.numel() and (int(ids.min()) < 1 or int(ids.max()) >= semantic.shape[1]):
+            raise BadInputError("classes", f"ids {classes} do not fit a network of {semantic.shape[1]} class outputs")
+        allowed[:] = False
+        allowed[0] = True
+        allowed[ids] = True
     # over the class scores of each pixel as the last dimension: contiguous where the scores are laid out
-    # channels last (run_network's), so the masked copy keeps that layout and the argmax reduces it in place
-    return semantic.permute(0, 2, 3, 1).masked_fill(~allowed, float("-inf")).argmax(dim=-1)
+    # channels last (run_network's)
+    pixels = semantic.permute(0, 2, 3, 1)
+    kernels = kernels_module("._label_kernels", __package__)
+    if (kernels is not None and semantic.device.type == "cpu" and semantic.dtype in (torch.float32, torch.float64)
+            and pixels.is_contiguous() and not (semantic.requires_grad and torch.is_grad_enabled())):
+        B, H, W, n = pixels.shape
+        flat = pixels.detach().reshape(B * H * W, n).numpy()
+        return torch.from_numpy(kernels.allowed_argmax(flat, allowed.numpy())).view(B, H, W)
+    if classes is None:
+        return pixels.argmax(dim=-1)
+    return pixels.masked_fill(~allowed, float("-inf")).argmax(dim=-1)
+
+
+def labelled_ids(labels: torch.Tensor, min_pixels: int) -> list[int]:
+    """The class ids (ascending, background left out) that label at least ``min_pixels`` (at least one) pixels
+    of some image of the (B, H, W) integer ``labels``."""
+    n = int(labels.max()) + 1 if labels.numel() else 0
+    if n < 2:
+        return []
+    counts = torch.stack([torch.bincount(x.reshape(-1), minlength=n) for x in labels.long()])
+    enough = (counts[:, 1:] >= max(int(min_pixels), 1)).any(dim=0)
+    return (torch.nonzero(enough)[:, 0] + 1).tolist()
 
 
 @torch.no_grad()
@@ -112,9 +134,13 @@ def run_network(model: PoseCNN, images: torch.Tensor, Ks: torch.Tensor, hough: H
     """
     # channels last (pixel after pixel): the convolutions and poolings run faster on a CPU, the labels'
     # argmax reduces contiguous scores, and Hough voting gathers each pixel's centre channels from one place
-    semantic, center, f8, f16 = model.dense(images.contiguous(memory_format=torch.channels_last))
-    labels = allowed_labels(semantic, classes)
-    det = hough_voting_batch(labels, center, Ks, hough, classes)
+    f8, f16 = model.padded_backbone(images.contiguous(memory_format=torch.channels_last))
+    size = tuple(images.shape[-2:])
+    labels = allowed_labels(model.semantic(f8, f16)[..., :size[0], :size[1]], classes)
+    # the centre channels of the classes Hough voting may search only: those labelled in enough pixels
+    ids = labelled_ids(labels, (hough or HoughConfig()).min_pixels)
+    center = model.centers_of(f8, f16, ids, size)
+    det = hough_voting_batch(labels, center, Ks, hough, classes, center_ids=ids)
     if len(det):
         quats = model.rotation(f8, f16, det.batch_index, det.boxes, det.class_ids)
     else:
@@ -126,7 +152,7 @@ def run_network(model: PoseCNN, images: torch.Tensor, Ks: torch.Tensor, hough: H
             sel = torch.nonzero(det.batch_index == b)[:, 0]
             if sel.numel():
                 part = HoughDetections(*(getattr(det, f)[sel] for f in HoughDetections.__dataclass_fields__))
-                instances[b] = instance_masks(labels[b], center[b], part, masks_cos)
+                instances[b] = instance_masks(labels[b], center[b], part, masks_cos, center_ids=ids)
     return NetworkPrediction(labels, det, quats, instances)
 
 

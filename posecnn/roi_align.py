@@ -77,7 +77,10 @@ def roi_align(
     B, P = features.shape[0], output_size
     f = features.permute(2, 0, 3, 1).reshape(h, B * w * C)  # (h, B, w, C): a view where B = 1 and channels last
     along_rows = (rows.reshape(R * P, h) @ f).view(R, P, B, w * C)
-    mine = along_rows[torch.arange(R, device=boxes.device), :, batch_index.long()].view(R, P, w, C)
+    if B == 1:  # every box on the one image: its rows as they are (picking them would copy them all)
+        mine = along_rows.view(R, P, w, C)
+    else:
+        mine = along_rows[torch.arange(R, device=boxes.device), :, batch_index.long()].view(R, P, w, C)
     return (columns[:, None] @ mine).permute(0, 3, 1, 2).contiguous()  # (R, P, P, C) -> (R, C, P, P)
 
 

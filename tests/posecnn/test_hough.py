@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from posecnn.hough import (HoughConfig, HoughDetections, _flat_maps, hough_voting, hough_voting_batch,
-                           translation_from_center, vote_accumulator)
+                           instance_masks, translation_from_center, vote_accumulator)
 from ycbvideo.errors import BadInputError
 from ycbvideo.geometry import backproject, project
 
@@ -191,8 +191,6 @@ def test_noise_makes_no_instance_and_two_of_one_class_make_two():
     loose = hough_voting(torch.from_numpy(only), torch.from_numpy(c), K, HoughConfig(min_agreement=0.0))
     assert len(loose) >= 1
     # per-instance masks: each detection's own pixels, the noise's stray pointers excepted
-    from posecnn.hough import instance_masks
-
     masks = instance_masks(torch.from_numpy(lab), torch.from_numpy(c), det).numpy()
     for k in range(len(det)):
         own = disc(35, 40, 14) if float(det.centers[k, 0]) < 80 else box(105, 30, 135, 60)
@@ -289,6 +287,39 @@ def test_a_channels_last_centre_map_gives_the_same_detections():
     wider = torch.zeros(center.shape[0], H, center.shape[2] + 3)
     wider[:, :, 3:] = center
     same_detections(hough_voting(label, wider[:, :, 3:], K), det)  # neither layout: copied
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_map_of_some_classes_channels_gives_their_detections(monkeypatch, compiled):
+    """``center_ids``: a map holding only some classes' channels (inference's, in any order, either layout)
+    gives the full map's detections of those classes bit for bit, on the compiled and the torch path; the
+    other labelled classes are not searched; instance masks read the same channels; bad ids are refused."""
+    import posecnn.hough as hough
+
+    if not compiled:
+        monkeypatch.setattr(hough, "_kernels", lambda device: None)
+    elif hough._kernels(torch.device("cpu")) is None:
+        pytest.skip("numba is not installed")
+    label, center = random_frame(17)
+    full = hough_voting(label, center, K)
+    found = sorted(set(full.class_ids.tolist()))
+    assert len(found) >= 3
+    ids = [found[2], found[0]]  # not ascending
+    part = center[[3 * c + j for c in ids for j in range(3)]]
+    expected = hough_voting(label, center, K, classes=ids)
+    for layout in (part, part.permute(1, 2, 0).contiguous().permute(2, 0, 1)):
+        det = hough_voting(label, layout, K, center_ids=ids)
+        assert sorted(set(det.class_ids.tolist())) == sorted(ids)
+        same_detections(det, expected)
+        same_detections(hough_voting_batch(label[None], layout[None], K, center_ids=ids), expected)
+        masks = instance_masks(label, layout, det, center_ids=ids)
+        assert torch.equal(masks, instance_masks(label, center, det))
+    with pytest.raises(BadInputError, match="center_ids"):
+        hough_voting(label, part, K, center_ids=ids[:1])  # 6 channels, one id
+    with pytest.raises(BadInputError, match="center_ids"):
+        hough_voting(label, part, K, center_ids=[ids[0], ids[0]])
+    with pytest.raises(BadInputError, match="center_ids"):
+        hough_voting(label, part, K, center_ids=[0, ids[0]])
 
 
 def test_the_callers_thread_setting_is_restored(monkeypatch):

@@ -102,6 +102,26 @@ def test_upsampling_is_pixel_aligned_bilinear(depthwise):
     assert torch.allclose(up2[:, 2:10], ((u - 0.5) / 2).expand(3, -1), atol=1e-5)
 
 
+def test_centre_channels_of_some_classes_are_the_full_maps():
+    """centers_of(ids): the full centre map's channels of those classes, in their order, in either layout
+    (the 1x1 score computed for those outputs only), with and without gradients; dense's map is all of them."""
+    torch.manual_seed(5)
+    model = PoseCNN(tiny_config(num_classes=6)).eval()
+    images = torch.randn(2, 3, 40, 56)  # padded inside to 48 x 64, cropped back
+    for x in (images, images.contiguous(memory_format=torch.channels_last)):
+        with torch.no_grad():
+            _, full, _, _ = model.dense(x)
+            f8, f16 = model.padded_backbone(x)
+            part = model.centers_of(f8, f16, [4, 1], (40, 56))
+            assert torch.equal(model.centers_of(f8, f16, None, (40, 56)), full)
+        assert full.shape == (2, 18, 40, 56) and part.shape == (2, 6, 40, 56)
+        assert torch.allclose(part, full[:, [12, 13, 14, 3, 4, 5]], rtol=1e-5, atol=1e-6)
+    f8, f16 = model.padded_backbone(images)
+    grad = model.centers_of(f8, f16, [2], (40, 56))
+    grad.sum().backward()
+    assert model.center.score.weight.grad[6:9].abs().sum() > 0 and model.center.score.weight.grad[:6].abs().sum() == 0
+
+
 def test_channels_last_inference_gives_the_dense_outputs():
     """run_network's layout (channels-last images, no gradient; the 1x1 convolutions through oneDNN):
     the dense outputs of the plain forward within float32 rounding, the labels the same, and so a 1x1

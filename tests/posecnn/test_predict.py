@@ -10,8 +10,9 @@ import trimesh
 
 from posecnn.hough import HoughDetections
 from posecnn.icp import MeshRaycaster
-from posecnn.predict import (NetworkPrediction, PredictConfig, allowed_labels, load_model, poses_of, refine_objects,
-                             run_predict)
+from posecnn.network import NetworkConfig, PoseCNN
+from posecnn.predict import (NetworkPrediction, PredictConfig, allowed_labels, labelled_ids, load_model, poses_of,
+                             refine_objects, run_network, run_predict)
 from posecnn.train import train
 from ycbvideo.errors import BadInputError, MissingFileError
 from ycbvideo.eval.metrics import add_distance
@@ -34,6 +35,67 @@ def test_allowed_labels_in_either_layout_hand_worked():
         assert allowed_labels(s, None).tolist() == [[[2, 1, 4, 2]]]
     with pytest.raises(BadInputError, match="do not fit"):
         allowed_labels(scores, [1, 5])
+
+
+def test_allowed_labels_compiled_equal_torch_on_ties_nans_and_infinities():
+    """The compiled argmax (channels-last CPU scores) gives torch's masked argmax everywhere: random scores
+    drawn from a few values (many ties), NaNs (the first wins), -inf and inf, with and without an object set."""
+    pytest.importorskip("numba")
+    from posecnn.predict import kernels_module
+
+    assert kernels_module("._label_kernels", "posecnn") is not None
+    rng = np.random.default_rng(7)
+    values = np.array([0.0, 1.0, 2.0, -1.0, np.nan, np.inf, -np.inf], np.float32)
+    scores = torch.from_numpy(rng.choice(values, size=(2, 6, 9, 11), p=[.3, .25, .2, .1, .05, .05, .05]))
+    last = scores.contiguous(memory_format=torch.channels_last)
+    for classes in (None, [2, 4], [5], [1, 2, 3, 4, 5]):
+        allowed = torch.zeros(6, dtype=torch.bool)
+        allowed[[0] + (classes or list(range(1, 6)))] = True
+        expected = scores.permute(0, 2, 3, 1).masked_fill(~allowed, float("-inf")).argmax(dim=-1)
+        assert torch.equal(allowed_labels(last, classes), expected), classes
+        assert torch.equal(allowed_labels(scores, classes), expected), classes  # torch's path (not contiguous)
+        assert torch.equal(allowed_labels(last.double(), classes), expected), classes
+
+
+def test_labelled_ids_of_a_batch():
+    """The ids labelling at least min_pixels pixels in some image (the background never), ascending."""
+    labels = torch.zeros(2, 4, 5, dtype=torch.long)
+    labels[0, 0, :3] = 7  # 3 pixels
+    labels[1, 1, :2] = 2  # 2 in one image, 2 in the other: not 4 in one
+    labels[0, 2, :2] = 2
+    labels[1, 3, 0] = 9
+    assert labelled_ids(labels, 1) == [2, 7, 9]
+    assert labelled_ids(labels, 0) == [2, 7, 9]
+    assert labelled_ids(labels, 3) == [7]
+    assert labelled_ids(labels, 4) == []
+    assert labelled_ids(torch.zeros(1, 3, 3, dtype=torch.long), 1) == []
+
+
+def test_run_network_computes_the_labelled_classes_centres_only(monkeypatch):
+    """Inference computes the centre channels of the labelled classes only, and gives the detections and
+    labels of Hough voting on the full dense outputs, bit for bit."""
+    import posecnn.predict as predict
+    from posecnn.hough import hough_voting_batch
+
+    torch.manual_seed(2)
+    model = PoseCNN(NetworkConfig(num_classes=8, input_width=96, input_height=64, width_multiplier=1 / 16,
+                                  semantic_channels=4, center_channels=6, fc_width=16)).eval()
+    images = torch.randn(2, 3, 64, 96)
+    Ks = torch.tensor([[80.0, 0, 48], [0, 80.0, 32], [0, 0, 1]]).expand(2, 3, 3)
+    asked = []
+    monkeypatch.setattr(predict, "hough_voting_batch",
+                        lambda *a, **k: asked.append(k["center_ids"]) or hough_voting_batch(*a, **k))
+    pred = run_network(model, images, Ks, masks_cos=0.9)
+    with torch.no_grad():
+        semantic, center, _, _ = model.dense(images.contiguous(memory_format=torch.channels_last))
+    labels = semantic.argmax(1)
+    assert torch.equal(pred.labels, labels)
+    present = sorted(set(labels.unique().tolist()) - {0})
+    assert asked == [present] and 0 < len(present) < 7
+    det = hough_voting_batch(labels, center, Ks)
+    assert len(det) > 0
+    for f in det.__dataclass_fields__:
+        assert torch.equal(getattr(pred.detections, f), getattr(det, f)), f
 
 
 def test_poses_of_hand_worked():
@@ -140,13 +202,24 @@ class _FixedRotation(torch.nn.Module):
         return self.q.expand(len(boxes), 4)
 
 
+class _FixedDense(torch.nn.Module):
+    """Stands in for a dense branch: every image gets the (1, k, H, W) ``scores``."""
+
+    def __init__(self, scores: torch.Tensor) -> None:
+        super().__init__()
+        self.scores = scores
+
+    def forward(self, f8, f16, outputs=None):
+        out = self.scores if outputs is None else self.scores[:, outputs]
+        return out.expand(len(f8), *out.shape[1:])
+
+
 def test_two_instances_of_one_class_give_two_predictions_each_refined_on_its_own():
     """Ideal dense outputs (labels and rays of two instances of the set's id 5 "wedge"; Tz 1.5 cm too far)
     through predict_frames: two predictions of id 5 named by the set, and ICP on each instance's own mask
     brings each to its own pose (a mask holding both would pull them together)."""
     import torch.nn.functional as F
 
-    from posecnn.network import NetworkConfig, PoseCNN
     from posecnn.predict import predict_frames
     from ycbvideo.geometry import project
 
@@ -178,12 +251,12 @@ def test_two_instances_of_one_class_give_two_predictions_each_refined_on_its_own
                         center_channels=6, fc_width=16)
 
     class IdealNet(PoseCNN):
-        def dense(self, images):
-            _, _, f8, f16 = super().dense(images)
-            semantic = F.one_hot(torch.from_numpy(label), 10).permute(2, 0, 1)[None].float() * 10
-            return semantic, torch.from_numpy(center)[None], f8, f16
+        def centers_of(self, f8, f16, ids, size):  # the ideal map's channels of the classes asked for
+            full = torch.from_numpy(center)[None]
+            return full if ids is None else full[:, [3 * c + j for c in ids for j in range(3)]]
 
     model = IdealNet(net).eval()
+    model.semantic = _FixedDense(F.one_hot(torch.from_numpy(label), 10).permute(2, 0, 1)[None].float() * 10)
     model.rotation = _FixedRotation(matrix_to_quat(R))
     frame = Frame(rgb=np.zeros((H, W, 3), np.uint8), depth=depth, label=None, K=K)
     pts = mesh.sample(400, seed=1)

@@ -33,3 +33,19 @@ def test_gradients_into_the_features_are_exact():
     assert torch.autograd.gradcheck(lambda f: roi_align(f, bidx, BOXES, 1 / 8, output_size=2, sampling=2), (feat,))
     roi_align(feat, bidx, BOXES, 1 / 8, output_size=2, sampling=2).sum().backward()
     assert feat.grad[0].abs().sum() > 0 and feat.grad[1].abs().sum() > 0
+
+
+def test_one_image_batches_take_the_rows_as_they_are():
+    """B = 1 (inference): the boxes' rows are used without picking them by image; the same values and
+    gradients as the definition."""
+    torch.manual_seed(5)
+    feat = torch.randn(1, 4, 6, 7).contiguous(memory_format=torch.channels_last)
+    bidx = torch.zeros(len(BOXES), dtype=torch.long)
+    out = roi_align(feat, bidx, BOXES, 1 / 8, output_size=3, sampling=2)
+    for r in range(len(BOXES)):
+        ref = brute_roi_align(feat, 0, BOXES[r].tolist(), 1 / 8, 3, 2)
+        assert torch.allclose(out[r].double(), ref, atol=2e-6), r
+    two = torch.cat([torch.randn_like(feat), feat]).contiguous(memory_format=torch.channels_last)
+    assert torch.allclose(roi_align(two, bidx + 1, BOXES, 1 / 8, 3, 2), out, atol=1e-6)
+    f64 = feat.double().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda f: roi_align(f, bidx, BOXES, 1 / 8, output_size=2, sampling=2), (f64,))
