@@ -269,13 +269,16 @@ def icp_point_to_plane(raycaster: MeshRaycaster, T_init: np.ndarray, K: np.ndarr
 
 
 def refine_pose(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, raycaster: MeshRaycaster,
-                T_init: np.ndarray, config: ICPConfig | None = None, rng: np.random.Generator | None = None) -> ICPResult:
+                T_init: np.ndarray, config: ICPConfig | None = None, rng: np.random.Generator | None = None,
+                origin: tuple[int, int] = (0, 0)) -> ICPResult:
     """Refine ``T_init`` against the observed depth inside ``mask``, from several starts, keeping the best.
 
     Args:
         depth: (H, W) metres (0 = no measurement); mask: (H, W) bool, the object's pixels (e.g. its
             predicted semantic label); K: 3x3; raycaster: the object's mesh; T_init: 4x4.
         config: ICPConfig; rng: for the perturbed starts (default_rng(0) where None).
+        origin: (u0, v0), the image pixel at ``depth[0, 0]`` where depth and mask are a crop (the same result
+            as the whole image with the mask outside the crop false).
     Returns:
         ICPResult (the initial pose, scored, where the mask holds too few depth points).
     """
@@ -284,7 +287,7 @@ def refine_pose(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, raycaster: M
     depth = check_array("depth", depth, (None, None), "f")
     mask = check_array("mask", mask, depth.shape, "b")
     T_init = check_array("T_init", T_init, (4, 4), "fiu", finite=True).astype(np.float64)
-    observed, vu = depth_to_points(K, depth, mask)
+    observed, vu = depth_to_points(K, depth, mask, origin)
     if len(observed) > cfg.max_points:
         pick = np.linspace(0, len(observed) - 1, cfg.max_points).round().astype(np.int64)
         observed, vu = observed[pick], vu[pick]

@@ -26,8 +26,10 @@ Mesh = tuple[np.ndarray, np.ndarray]
 
 @dataclass(frozen=True)
 class RefineJob:
-    """One object to refine: its class (whose mesh it is matched to), the frame's depth (H, W) metres,
-    its mask (H, W) bool, K 3x3, the 4x4 initial pose T_cam_from_obj and the seed of its starts' generator."""
+    """One object to refine: its class (whose mesh it is matched to), the frame's depth (h, w) metres and
+    the object's mask (h, w) bool inside a crop of the frame whose top-left pixel is ``origin`` (u0, v0)
+    (so that a job sent to a worker carries the object's region only), K 3x3, the 4x4 initial pose
+    T_cam_from_obj and the seed of its starts' generator."""
 
     class_id: int
     depth: np.ndarray
@@ -35,12 +37,13 @@ class RefineJob:
     K: np.ndarray
     T_init: np.ndarray
     seed: int
+    origin: tuple[int, int] = (0, 0)
 
 
 def refine_job(job: RefineJob, raycasters: dict[int, MeshRaycaster], config: ICPConfig) -> ICPResult:
     """``refine_pose`` of one job with its class's raycaster."""
     return refine_pose(job.depth, job.mask, job.K, raycasters[job.class_id], job.T_init, config,
-                       rng=np.random.default_rng(job.seed))
+                       rng=np.random.default_rng(job.seed), origin=job.origin)
 
 
 # Per-process state of a pool worker, set by _init_worker in each spawned worker process (never in the

@@ -54,7 +54,7 @@ class PredictConfig:
         icp_mask_cos: a pixel of the class belongs to an instance's ICP mask where its predicted ray
             points at the instance's centre within this cosine (0.9 ~ 26 degrees).
         batch_size: frames per forward pass.
-        icp_workers: processes refining a frame's objects at once (``posecnn.icp_workers``); 0: one per
+        icp_workers: processes refining a batch's objects at once (``posecnn.icp_workers``); 0: one per
             core; 1: in this process. The results are the same either way.
     """
 
@@ -182,8 +182,9 @@ def poses_of(pred: NetworkPrediction, b: int, sx: float, sy: float,
 def icp_jobs(objects: list[PredictedObject], frame: Frame, instances_net: np.ndarray, classes: Container[int],
              config: PredictConfig) -> list[tuple[int, RefineJob]]:
     """(index in ``objects``, job) of each object whose class has a mesh (``classes``): the frame's depth inside
-    its instance mask (upsampled to the frame) and its box grown by ``icp_box_margin``; object i's starts
-    are drawn with seed i. No jobs for a frame without depth.
+    its instance mask (upsampled to the frame) and its box grown by ``icp_box_margin`` (the job holds that
+    box's crop of the depth and the mask); object i's starts are drawn with seed i. No jobs for a frame
+    without depth.
 
     Args:
         objects: the image's predicted objects, in ``poses_of`` order; instances_net: (h, w) int64 at the
@@ -198,9 +199,10 @@ def icp_jobs(objects: list[PredictedObject], frame: Frame, instances_net: np.nda
         if o.class_id not in classes:
             continue
         x1, y1, x2, y2 = o.box
-        box = np.zeros_like(inst, dtype=bool)
-        box[max(int(y1) - m, 0): int(y2) + m + 1, max(int(x1) - m, 0): int(x2) + m + 1] = True
-        jobs.append((i, RefineJob(o.class_id, frame.depth, (inst == i) & box, frame.K, o.T_cam_from_obj, i)))
+        rows = slice(max(int(y1) - m, 0), max(int(y2) + m + 1, 0))
+        cols = slice(max(int(x1) - m, 0), max(int(x2) + m + 1, 0))
+        jobs.append((i, RefineJob(o.class_id, frame.depth[rows, cols], inst[rows, cols] == i, frame.K,
+                                  o.T_cam_from_obj, i, origin=(cols.start, rows.start))))
     return jobs
 
 
@@ -210,15 +212,26 @@ def refine_objects(objects: list[PredictedObject], frame: Frame, instances_net: 
     """ICP-refine each object on its own (``icp_jobs``), in this process with ``raycasters`` (class id ->
     mesh) or by ``workers`` (which hold the meshes); objects without a mesh or frames without depth are left
     as they are."""
-    jobs = icp_jobs(objects, frame, instances_net, raycasters if workers is None else workers.classes, config)
+    return refine_frames([objects], [frame], [instances_net], raycasters, config, workers)[0]
+
+
+def refine_frames(objects: list[list[PredictedObject]], frames: list[Frame], instances_net: list[np.ndarray],
+                  raycasters: dict[int, MeshRaycaster], config: PredictConfig,
+                  workers: ICPWorkers | None = None) -> list[list[PredictedObject]]:
+    """``refine_objects`` of several frames (their objects, frames and instance masks in order), every
+    frame's jobs handed to the ``workers`` at once (so that they stay busy from one frame to the next); the
+    same poses as frame after frame."""
+    classes = raycasters if workers is None else workers.classes
+    jobs = [(b, i, job) for b, (objs, frame, inst) in enumerate(zip(objects, frames, instances_net))
+            for i, job in icp_jobs(objs, frame, inst, classes, config)]
     if workers is None:
-        results = [refine_job(job, raycasters, config.icp) for _, job in jobs]
+        results = [refine_job(job, raycasters, config.icp) for _, _, job in jobs]
     else:
-        results = workers.refine([job for _, job in jobs])
-    out = list(objects)
-    for (i, _), res in zip(jobs, results):
-        o = objects[i]
-        out[i] = PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box, o.object_name)
+        results = workers.refine([job for _, _, job in jobs])
+    out = [list(objs) for objs in objects]
+    for (b, i, _), res in zip(jobs, results):
+        o = objects[b][i]
+        out[b][i] = PredictedObject(o.class_id, o.score, res.T_cam_from_obj, o.box, o.object_name)
     return out
 
 
@@ -241,12 +254,9 @@ def predict_frames(model: PoseCNN, frames: list[Frame], config: PredictConfig | 
     icp = cfg.refine == "icp"
     pred = run_network(model, torch.stack(images).to(device), torch.stack(Ks).to(device), cfg.hough,
                        None if objects is None else objects.ids, cfg.icp_mask_cos if icp else None)
-    out = []
-    for b, f in enumerate(frames):
-        objs = poses_of(pred, b, *scales[b], objects=objects)
-        if icp:
-            objs = refine_objects(objs, f, pred.instances[b].cpu().numpy(), raycasters or {}, cfg, icp_workers)
-        out.append(objs)
+    out = [poses_of(pred, b, *scales[b], objects=objects) for b in range(len(frames))]
+    if icp:
+        out = refine_frames(out, frames, [x.cpu().numpy() for x in pred.instances], raycasters or {}, cfg, icp_workers)
     return out
 
 

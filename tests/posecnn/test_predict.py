@@ -171,6 +171,41 @@ def test_refine_objects_uses_the_predicted_label_and_depth():
     assert refine_objects([obj], frame, inst_net, {2: rc}, PredictConfig())[0] is obj
 
 
+def test_icp_jobs_carry_the_boxs_crop_and_refine_as_on_the_whole_frame():
+    """A job holds the depth and mask of its box (grown by the margin) only, with the crop's origin: its
+    refinement is the whole frame's with the mask outside the box false, bit for bit; two frames refined at
+    once give each frame's own refinement."""
+    from posecnn.icp import refine_pose
+    from posecnn.predict import icp_jobs, refine_frames
+    from posecnn.targets import resize_nearest
+
+    mesh, rc, T_gt, frame, inst_net, obj = _box_and_sphere_frame()
+    v, u = np.nonzero(frame.depth > 0)
+    tight = PredictedObject(2, 1.0, obj.T_cam_from_obj, (float(u.min()) + 3, float(v.min()) + 2, float(u.max()) - 4,
+                                                          float(v.max())))
+    cfg = PredictConfig(refine="icp")
+    (i, job), = icp_jobs([tight], frame, inst_net, {2}, cfg)
+    m = cfg.icp_box_margin
+    x0, y0 = int(u.min()) + 3 - m, int(v.min()) + 2 - m
+    assert i == 0 and job.origin == (x0, y0) and job.depth.shape == (int(v.max()) + m + 1 - y0, int(u.max()) - 4 + m + 1 - x0)
+    assert job.depth.shape[0] < frame.height and job.depth.shape[1] < frame.width
+    mask = np.zeros(frame.depth.shape, bool)
+    mask[y0: y0 + job.depth.shape[0], x0: x0 + job.depth.shape[1]] = True
+    mask &= resize_nearest(inst_net, width=frame.width, height=frame.height) == 0
+    whole = refine_pose(frame.depth, mask, frame.K, rc, tight.T_cam_from_obj, cfg.icp, rng=np.random.default_rng(0))
+    cropped = refine_objects([tight], frame, inst_net, {2: rc}, cfg)[0]
+    assert np.array_equal(cropped.T_cam_from_obj, whole.T_cam_from_obj) and whole.n_points > 100
+    moved = PredictedObject(2, 0.5, obj.T_cam_from_obj @ make_pose(axis_angle_to_matrix([0, 0.1, 0]), [0, 0.01, 0]), obj.box)
+    both = refine_frames([[tight], [moved, tight]], [frame, frame], [inst_net, np.where(inst_net == 0, 1, -1)],
+                         {2: rc}, cfg)
+    alone = [refine_objects([tight], frame, inst_net, {2: rc}, cfg),
+             refine_objects([moved, tight], frame, np.where(inst_net == 0, 1, -1), {2: rc}, cfg)]
+    for a, b in zip(both, alone):
+        assert [o.T_cam_from_obj.tolist() for o in a] == [o.T_cam_from_obj.tolist() for o in b]
+    assert np.array_equal(both[1][0].T_cam_from_obj, moved.T_cam_from_obj)  # no pixels of its instance (0) there
+    assert not np.array_equal(both[1][1].T_cam_from_obj, tight.T_cam_from_obj)
+
+
 def test_icp_workers_give_the_results_of_refining_in_this_process():
     """Objects refined by 2 worker processes: the same poses to the bit as in this process, in the objects'
     order (each object's starts have its own seed), an object without a mesh left as it is."""

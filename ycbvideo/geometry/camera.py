@@ -142,16 +142,17 @@ def backproject(K: np.ndarray, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
 
 
 def depth_to_points(
-    K: np.ndarray, depth: np.ndarray, mask: np.ndarray | None = None
+    K: np.ndarray, depth: np.ndarray, mask: np.ndarray | None = None, origin: tuple[int, int] = (0, 0)
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Point cloud of a metric depth image.
+    """Point cloud of a metric depth image, or of a crop of one.
 
     Args:
         K: 3x3 intrinsics.
         depth: H x W float depth in metres, 0 where there is no measurement.
         mask: optional H x W bool; only pixels inside it (and with depth > 0) are used.
+        origin: (u0, v0), the camera image's pixel at ``depth[0, 0]`` (a crop's top-left corner; integers).
     Returns:
-        (points_cam N x 3 float64, pixel indices N x 2 as (row v, column u) int64).
+        (points_cam N x 3 float64, pixel indices N x 2 as (row v, column u) int64 in the camera's image).
     """
     depth = check_array("depth", depth, (None, None), "fiu")
     valid = np.isfinite(depth) & (depth > 0)
@@ -159,7 +160,9 @@ def depth_to_points(
         mask = check_array("mask", mask, depth.shape, "b")
         valid &= mask
     v, u = np.nonzero(valid)
-    pts = backproject(K, np.stack([u, v], axis=1).astype(np.float64), depth[v, u])
+    z = depth[v, u]
+    u, v = u + int(origin[0]), v + int(origin[1])
+    pts = backproject(K, np.stack([u, v], axis=1).astype(np.float64), z)
     return pts, np.stack([v, u], axis=1)
 
 

@@ -39,6 +39,18 @@ def test_depth_image_point_cloud_round_trip():
     np.testing.assert_allclose(g.points_to_depth(K, pts, 64, 48), depth, atol=1e-7)
 
 
+def test_a_crops_point_cloud_is_the_images_at_its_origin():
+    """depth_to_points of a crop with its origin: the whole image's points and pixels there, bit for bit."""
+    K = Camera(500.0, 501.0, 31.5, 23.5, 64, 48).K
+    depth = np.random.default_rng(3).uniform(0.4, 1.5, (48, 64)).astype(np.float32)
+    mask = np.zeros((48, 64), bool)
+    mask[12:40, 20:61] = True
+    mask[15, 30] = False
+    pts, pix = g.depth_to_points(K, depth, mask)
+    crop_pts, crop_pix = g.depth_to_points(K, depth[9:44, 17:63], mask[9:44, 17:63], origin=(17, 9))
+    assert np.array_equal(crop_pts, pts) and np.array_equal(crop_pix, pix) and len(pts) == 28 * 41 - 1
+
+
 def test_ycbv_cameras():
     assert ycbv_camera_for_video(59) is YCBV_CAMERA_UW
     assert ycbv_camera_for_video(60) is YCBV_CAMERA_CMU
