@@ -307,7 +307,12 @@ class PoseCNN(nn.Module):
         of the labelled classes)."""
         outputs = None
         if ids is not None:
-            ids_t = torch.as_tensor(list(ids), dtype=torch.long, device=f8.device)
+            n = self.config.num_classes
+            if any(not 0 <= int(c) < n for c in ids):
+                raise BadInputError("centre ids", f"must be class ids 0..{n - 1} of this network, got {list(ids)}")
+            if not ids:  # nothing labelled: no channels (the branch is not run)
+                return f8.new_zeros((f8.shape[0], 0, *size))
+            ids_t = torch.as_tensor([int(c) for c in ids], dtype=torch.long, device=f8.device)
             outputs = (3 * ids_t[:, None] + torch.arange(3, device=f8.device)).reshape(-1)
         return self.center(f8, f16, outputs)[..., :size[0], :size[1]]
 

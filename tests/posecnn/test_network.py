@@ -116,6 +116,9 @@ def test_centre_channels_of_some_classes_are_the_full_maps():
             assert torch.equal(model.centers_of(f8, f16, None, (40, 56)), full)
         assert full.shape == (2, 18, 40, 56) and part.shape == (2, 6, 40, 56)
         assert torch.allclose(part, full[:, [12, 13, 14, 3, 4, 5]], rtol=1e-5, atol=1e-6)
+    assert model.centers_of(f8, f16, [], (40, 56)).shape == (2, 0, 40, 56)  # nothing labelled
+    with pytest.raises(BadInputError, match="centre ids"):
+        model.centers_of(f8, f16, [6], (40, 56))
     f8, f16 = model.padded_backbone(images)
     grad = model.centers_of(f8, f16, [2], (40, 56))
     grad.sum().backward()

@@ -96,6 +96,11 @@ def test_run_network_computes_the_labelled_classes_centres_only(monkeypatch):
     assert len(det) > 0
     for f in det.__dataclass_fields__:
         assert torch.equal(getattr(pred.detections, f), getattr(det, f)), f
+    with torch.no_grad():
+        model.semantic.score.bias[0] = 1e4  # the background everywhere: no centre channels, no detections
+    empty = run_network(model, images, Ks, masks_cos=0.9)
+    assert asked[-1] == [] and len(empty.detections) == 0 and empty.quaternions.shape == (0, 4)
+    assert bool((empty.labels == 0).all()) and bool((empty.instances == -1).all())
 
 
 def test_poses_of_hand_worked():
