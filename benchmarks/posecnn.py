@@ -249,8 +249,9 @@ def compare_inference(name: str, model: PoseCNN, one: torch.Tensor, Ks: torch.Te
                       repeats: int) -> str:
     """A line: the inference of ``model`` on the (1, 3, H, W) image ``one`` timed in turns (``repeats``
     times) as this tree runs it, with the Hough voting of ``old`` (a baseline posecnn package) on this tree's
-    full dense outputs, and as ``old`` runs it whole (its network with the same weights, its run_network), with the network's dense
-    part; the detections compared (this tree's and its with old's Hough voting, then the two trees')."""
+    full dense outputs, and as ``old`` runs it whole (its network with the same weights, its run_network),
+    with the network's dense part; the detections compared (this tree's and its with old's Hough voting,
+    then the two trees')."""
     import posecnn.predict as predict
 
     old_model = old.network.PoseCNN(old.network.NetworkConfig.from_dict(model.config.to_dict())).to(device)
