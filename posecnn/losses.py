@@ -21,6 +21,8 @@ import torch.nn.functional as F
 from ycbvideo.errors import BadInputError
 from ycbvideo.models.objects import ObjectSet, SymmetryConvention
 
+from .network import CenterFeatures
+
 
 def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) rotation matrices of (..., 4) quaternions (w, x, y, z), normalised first; differentiable."""
@@ -65,12 +67,14 @@ def label_entries(label: torch.Tensor) -> tuple[torch.Tensor, ...]:
     return b.repeat_interleave(3), c.reshape(-1), y.repeat_interleave(3), x.repeat_interleave(3)
 
 
-def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor | None = None, beta: float = 1.0,
-                label: torch.Tensor | None = None) -> torch.Tensor:
+def center_loss(pred: "torch.Tensor | CenterFeatures", target: torch.Tensor, weight: torch.Tensor | None = None,
+                beta: float = 1.0, label: torch.Tensor | None = None) -> torch.Tensor:
     """Smooth L1 on the centre targets where ``weight`` > 0, averaged over the weighted entries.
 
     Args:
-        pred, target: (B, 3n, H, W).
+        pred, target: (B, 3n, H, W); ``pred`` may be the branch before its last convolution
+            (``network.CenterFeatures``, the trainer's): with ``label``, only each labelled pixel's 3 channels
+            are computed, the same loss to float32 rounding.
         weight: (B, 3n, H, W), e.g. 1 on the 3 channels of a pixel's class inside its object, 0 elsewhere;
             or None with ``label`` (B, H, W) class ids: weight 1 on those 3 channels of each labelled
             pixel (``label_entries``), without a dense weight tensor.
@@ -82,17 +86,22 @@ def center_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor |
     if weight is None:
         if label is None:
             raise BadInputError("center_loss", "needs the weights or the label image")
-        at = label_entries(label)
-        w = torch.ones(at[0].shape, dtype=pred.dtype, device=pred.device)
+        at, w = label_entries(label), None  # weight 1 on each
     else:
+        if isinstance(pred, CenterFeatures):
+            pred = pred.dense()
         at = weight.nonzero(as_tuple=True)  # the weighted entries only: a pixel's 3 of the 3n channels
         w = weight[at]
-    if _channels_last(pred):  # picked from the (B, H, W, 3n) view: the gradient comes back channels-last
+    if isinstance(pred, CenterFeatures):  # each labelled pixel's 3 entries, in label_entries' order
+        b, c, y, x = (i[::3] for i in at)
+        picked = pred.at_pixels(b, y, x, c // 3).reshape(-1)
+    elif _channels_last(pred):  # picked from the (B, H, W, 3n) view: the gradient comes back channels-last
         b, c, y, x = at
         picked = pred.permute(0, 2, 3, 1)[b, y, x, c]
     else:
         picked = pred[at]
     per = F.smooth_l1_loss(picked, target[at], reduction="none", beta=beta)
+    w = torch.ones_like(per) if w is None else w
     return (per * w).sum() / w.sum().clamp_min(1.0)
 
 
@@ -174,7 +183,8 @@ def posecnn_losses(outputs: dict[str, torch.Tensor], targets: dict[str, torch.Te
     """The loss terms and their weighted total.
 
     Args:
-        outputs: the network's ``semantic`` (B, n, H, W), ``center`` (B, 3n, H, W), ``quaternion`` (R, 4).
+        outputs: the network's ``semantic`` (B, n, H, W), ``center`` (B, 3n, H, W) or its ``CenterFeatures``,
+            ``quaternion`` (R, 4).
         targets: ``label`` (B, H, W), ``center_target`` (B, 3n, H, W) and optionally ``center_weight``
             (B, 3n, H, W; without it the label says where: ``center_loss``).
         roi_class_ids: (R,) class of each RoI; roi_quaternions: (R, 4) true quaternions;

@@ -196,8 +196,39 @@ class DenseBranch(nn.Module):
     def forward(self, f8: torch.Tensor, f16: torch.Tensor, outputs: torch.Tensor | None = None) -> torch.Tensor:
         """(B, out_channels, H, W) scores, or (B, k, H, W) those of the k channels ``outputs`` ((k,) int64
         indices, in that order) only."""
+        return pointwise(self.score, self.features(f8, f16), outputs)
+
+    def features(self, f8: torch.Tensor, f16: torch.Tensor) -> torch.Tensor:
+        """(B, channels, H, W): the branch at the input resolution, before its last 1x1 convolution."""
         x = torch.relu(pointwise(self.embed8, f8)) + self.up2(torch.relu(pointwise(self.embed16, f16)))
-        return pointwise(self.score, self.up8(x), outputs)
+        return self.up8(x)
+
+
+@dataclass(frozen=True)
+class CenterFeatures:
+    """The centre branch before its last 1x1 convolution, in training: the loss computes the (nx, ny, Tz)
+    of each labelled pixel's own class only (``at_pixels``) instead of all 3n channels everywhere.
+
+    Attributes:
+        features: (B, C, H, W) the branch's features at the input resolution (``DenseBranch.features``).
+        weight: (3n, C) and bias: (3n,) or None: the last convolution's.
+    """
+
+    features: torch.Tensor
+    weight: torch.Tensor
+    bias: torch.Tensor | None
+
+    def at_pixels(self, b: torch.Tensor, y: torch.Tensor, x: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
+        """(P, 3) the channels 3c .. 3c + 2 of class ``classes[i]`` at pixel (``b``, ``y``, ``x``)[i] ((P,)
+        int64 each): the dense map's values there, to float32 rounding."""
+        f = self.features.permute(0, 2, 3, 1)[b, y, x]  # (P, C)
+        every = torch.nn.functional.linear(f, self.weight, self.bias)  # (P, 3n): a few classes' worth of work
+        pick = 3 * classes.long()[:, None] + torch.arange(3, device=f.device)
+        return every.gather(1, pick)
+
+    def dense(self) -> torch.Tensor:
+        """(B, 3n, H, W) the whole map (the convolution itself)."""
+        return nn.functional.conv2d(self.features, self.weight[:, :, None, None], self.bias)
 
 
 def pointwise(conv: nn.Conv2d, x: torch.Tensor, outputs: torch.Tensor | None = None) -> torch.Tensor:
@@ -317,14 +348,24 @@ class PoseCNN(nn.Module):
         return self.center(f8, f16, outputs)[..., :size[0], :size[1]]
 
     def forward(self, images: torch.Tensor, batch_index: torch.Tensor | None = None,
-                boxes: torch.Tensor | None = None, class_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                boxes: torch.Tensor | None = None, class_ids: torch.Tensor | None = None,
+                center_features: bool = False) -> dict:
         """Dense outputs for ``images`` (B, 3, H, W) and quaternions for R boxes.
 
         Args:
             batch_index: (R,) int64 image of each box; boxes: (R, 4) (x1, y1, x2, y2) pixels (inclusive);
             class_ids: (R,) int64 class of each box (1..n-1). All three or none.
+            center_features: ``center`` is the branch before its last convolution (``CenterFeatures``, which
+                ``losses.center_loss`` takes; the trainer's form), not the (B, 3n, H, W) map.
         """
-        semantic, center, f8, f16 = self.dense(images)
+        f8, f16 = self.padded_backbone(images)
+        H, W = images.shape[-2:]
+        semantic = self.semantic(f8, f16)[..., :H, :W]
+        if center_features:
+            score = self.center.score
+            center = CenterFeatures(self.center.features(f8, f16)[..., :H, :W], score.weight.flatten(1), score.bias)
+        else:
+            center = self.centers_of(f8, f16, None, (H, W))
         if boxes is None or boxes.shape[0] == 0:
             quat = semantic.new_zeros((0, 4))
         else:

@@ -157,7 +157,10 @@ def _train_step(run: _Run, batch: dict, step: int) -> _Stepped:
         first, total = int(counts[:ddp.rank, 2].sum()), int(counts[:, 2].sum())
     b, boxes, cls, quats, points = batch_rois(batch, rng, cfg.box_jitter, first, total)
     images = batch["image"].to(device).contiguous(memory_format=conv_layout(device))
-    outputs = run.stepped(images, b.to(device), boxes.to(device), cls.to(device))
+    # one process: the centre loss computes only the channels it looks at (a DistributedDataParallel model
+    # must use its parameters inside its forward, so there the branch gives its whole map)
+    outputs = run.stepped(images, b.to(device), boxes.to(device), cls.to(device),
+                          center_features=not ddp.active and "center_weight" not in targets)
     losses = posecnn_losses(outputs, targets, cls.to(device), quats.to(device), points.to(device), cfg.loss,
                             run.data.symmetric)
     rois = len(cls)

@@ -222,3 +222,33 @@ def test_center_loss_from_the_label_equals_the_dense_weights_it_implies():
     assert center_loss(pred, target, label=torch.zeros_like(label)).item() == 0.0
     with pytest.raises(BadInputError, match="weights or the label"):
         center_loss(pred, target)
+
+
+def test_center_loss_on_the_branch_features_equals_the_dense_maps():
+    """The trainer's form (``CenterFeatures``: the branch before its last 1x1 convolution): the loss of each
+    labelled pixel's 3 channels, computed there only, is the dense map's loss, and its gradients into the
+    features, the weight and the bias are the dense path's; with dense weights it takes the map itself."""
+    from posecnn.network import CenterFeatures
+
+    torch.manual_seed(6)
+    label = torch.randint(0, 4, (2, 5, 6))
+    features = torch.randn(2, 7, 5, 6, dtype=torch.float64).contiguous(memory_format=torch.channels_last)
+    features.requires_grad_(True)
+    weight = torch.randn(12, 7, dtype=torch.float64, requires_grad=True)
+    bias = torch.randn(12, dtype=torch.float64, requires_grad=True)
+    target = torch.randn(2, 12, 5, 6, dtype=torch.float64)
+    head = CenterFeatures(features, weight, bias)
+    dense_map = torch.nn.functional.conv2d(features, weight[:, :, None, None], bias)
+    assert torch.allclose(head.dense(), dense_map, rtol=0, atol=1e-14)
+    sparse = center_loss(head, target, beta=0.5, label=label)
+    dense = center_loss(dense_map, target, beta=0.5, label=label)
+    assert sparse.item() == pytest.approx(dense.item(), rel=1e-12) and dense.item() > 0
+    for a, b in zip(torch.autograd.grad(sparse, (features, weight, bias)), torch.autograd.grad(dense, (features, weight, bias))):
+        assert torch.allclose(a, b, rtol=0, atol=1e-13)
+    b, y, x = (label > 0).nonzero(as_tuple=True)
+    cls = label[b, y, x]
+    at = head.at_pixels(b, y, x, cls)
+    assert torch.allclose(at, dense_map[b[:, None], 3 * cls[:, None] + torch.arange(3), y[:, None], x[:, None]], atol=1e-14)
+    weights = torch.from_numpy(np.stack([center_weights(lab.numpy(), 4) for lab in label])).double()
+    assert center_loss(head, target, weights, beta=0.5).item() == pytest.approx(dense.item(), rel=1e-12)
+    assert center_loss(head, target, label=torch.zeros_like(label)).item() == 0.0

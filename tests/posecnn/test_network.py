@@ -125,6 +125,23 @@ def test_centre_channels_of_some_classes_are_the_full_maps():
     assert model.center.score.weight.grad[6:9].abs().sum() > 0 and model.center.score.weight.grad[:6].abs().sum() == 0
 
 
+def test_training_forward_can_leave_the_centre_score_to_the_loss():
+    """forward(center_features=True): the semantic scores and quaternions as ever, and the centre branch before
+    its last convolution, whose dense map is forward's centre map (cropped like it for padded inputs)."""
+    from posecnn.network import CenterFeatures
+
+    torch.manual_seed(7)
+    model = PoseCNN(tiny_config(num_classes=5)).eval()
+    images = torch.randn(2, 3, 40, 56)
+    b, boxes, cls = torch.tensor([0, 1]), torch.tensor([[2.0, 3.0, 30.0, 20.0], [5.0, 5.0, 40.0, 35.0]]), torch.tensor([1, 3])
+    with torch.no_grad():
+        plain = model(images, b, boxes, cls)
+        split = model(images, b, boxes, cls, center_features=True)
+    assert isinstance(split["center"], CenterFeatures) and split["center"].features.shape[-2:] == (40, 56)
+    assert torch.equal(split["semantic"], plain["semantic"]) and torch.equal(split["quaternion"], plain["quaternion"])
+    assert torch.allclose(split["center"].dense(), plain["center"], rtol=1e-5, atol=1e-6)
+
+
 def test_channels_last_inference_gives_the_dense_outputs():
     """run_network's layout (channels-last images, no gradient; the 1x1 convolutions through oneDNN):
     the dense outputs of the plain forward within float32 rounding, the labels the same, and so a 1x1
