@@ -222,7 +222,7 @@ class CenterFeatures:
         """(P, 3) the channels 3c .. 3c + 2 of class ``classes[i]`` at pixel (``b``, ``y``, ``x``)[i] ((P,)
         int64 each): the dense map's values there, to float32 rounding."""
         f = self.features.permute(0, 2, 3, 1)[b, y, x]  # (P, C)
-        every = torch.nn.functional.linear(f, self.weight, self.bias)  # (P, 3n): a few classes' worth of work
+        every = torch.nn.functional.linear(f, self.weight, self.bias)  # (P, 3n): every class, at these pixels only
         pick = 3 * classes.long()[:, None] + torch.arange(3, device=f.device)
         return every.gather(1, pick)
 
@@ -277,7 +277,8 @@ class PoseCNN(nn.Module):
 
     Outputs of ``forward`` (a dict):
         ``semantic``: (B, n, H, W) class scores (logits); ``center``: (B, 3n, H, W) per class
-        (nx, ny, Tz); ``quaternion``: (R, 4) unit quaternions of the boxes (empty when no boxes).
+        (nx, ny, Tz), or with ``center_features`` the ``CenterFeatures`` it is computed from; ``quaternion``:
+        (R, 4) unit quaternions of the boxes (empty when no boxes).
     """
 
     def __init__(self, config: NetworkConfig | None = None) -> None:
