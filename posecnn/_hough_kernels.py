@@ -423,3 +423,135 @@ def candidate_pixels(starts, live, free):
                 mine[m] = k
                 m += 1
     return idx[:m], mine[:m]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def window_peaks(acc, r, least):
+    """(n, H, W) bool the cells of the (n, H, W) float32 accumulators ``acc`` (no NaN) that are the largest of
+    their window (2 r + 1 cells square, cut at the borders), above 0 and at least ``least[k]`` ((n,) float32)
+    in accumulator k: ``acc >= max_pool2d(acc, 2 r + 1, stride=1, padding=r) & (acc > 0) & (acc >= least)``.
+    A cell is a peak where no cell of its window is larger (the test stops at the first)."""
+    n, h, w = acc.shape
+    out = np.zeros((n, h, w), np.bool_)
+    for k in range(n):
+        for i in range(h):
+            for j in range(w):
+                x = acc[k, i, j]
+                if not (x > 0 and x >= least[k]):
+                    continue
+                peak = True
+                for a in range(max(i - r, 0), min(i + r + 1, h)):
+                    for b in range(max(j - r, 0), min(j + r + 1, w)):
+                        if acc[k, a, b] > x:
+                            peak = False
+                            break
+                    if not peak:
+                        break
+                out[k, i, j] = peak
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def claimed_pixels(n, idx, owner, good):
+    """(n,) bool: the pixels ``idx[i]`` ((M,) int64) whose candidate ``owner[i]`` ((M,) int64, -1: none) is
+    ``good`` ((L,) bool); the others False."""
+    out = np.zeros(n, np.bool_)
+    for i in range(idx.shape[0]):
+        o = owner[i]
+        if o >= 0 and good[o]:
+            out[idx[i]] = True
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def group_bounds(group, x, groups, big):
+    """((G,), (G,)) the least and the largest of the (N,) ``x`` (no NaN) in each group (``group``: (N,) int64
+    0..G-1, G = ``groups``), in ``x``'s dtype; ``big`` and ``-big`` where a group has none."""
+    lo, hi = np.empty(groups, x.dtype), np.empty(groups, x.dtype)
+    lo[:] = big
+    hi[:] = -big
+    for i in range(group.shape[0]):
+        g = group[i]
+        if x[i] < lo[g]:
+            lo[g] = x[i]
+        if x[i] > hi[g]:
+            hi[g] = x[i]
+    return lo, hi
+
+
+@nb.njit(cache=True, error_model="numpy")
+def ray_votes(sel, u, v, nx, ny, group, groups, hc, wc, t, cell, margin, half, eps, tiny, hx, hy):
+    """(groups hc wc,) float32 the votes of the rays ``sel`` ((M,) int64 indices into the (P,) ``u``, ``v``,
+    ``nx``, ``ny``; ray i into grid ``group[i]``), posecnn.hough._vote_grids' in one pass, every scalar in the
+    rays' float dtype: each ray starts at ``(p + half + margin) / cell`` (cell units), leaves the grid
+    [0, hx] x [0, hy] (``hx = wc - eps``) at t_exit (the nearer of its two exits, a direction's part clamped
+    to ``tiny``; ``- eps`` at the low sides), and walks the steps ``t`` ((S,), ascending) below t_exit
+    (``walk_votes``)."""
+    m = sel.shape[0]
+    sx, sy, dx, dy = np.empty(m, u.dtype), np.empty(m, u.dtype), np.empty(m, u.dtype), np.empty(m, u.dtype)
+    base, steps = np.empty(m, np.int64), np.empty(m, np.int64)
+    for k in range(m):
+        i = sel[k]
+        x, y, ax, ay = (u[i] + half + margin) / cell, (v[i] + half + margin) / cell, nx[i], ny[i]
+        ex = (hx - x) / (ax if ax > tiny else tiny) if ax > 0 else (x - eps) / (-ax if -ax > tiny else tiny)
+        ey = (hy - y) / (ay if ay > tiny else tiny) if ay > 0 else (y - eps) / (-ay if -ay > tiny else tiny)
+        sx[k], sy[k], dx[k], dy[k] = x, y, ax, ay
+        base[k] = group[i] * (hc * wc)
+        steps[k] = np.searchsorted(t, min(ex, ey))  # the steps t < t_exit
+    return walk_votes(sx, sy, dx, dy, base, steps, t, wc, groups * hc * wc)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def agreements(idx, owner, tile_of, tiles, pos, free_counts, r, full, grid):
+    """posecnn.hough._agreements' shares: for each of the ``tiles`` candidates asked (``tile_of``: (L,) int64
+    each candidate's tile, -1: not asked), (T,) float32 the lower median and (T,) float32 the least over its
+    inliers (the pixels ``idx[i]`` whose ``owner[i]`` it is) of the float32 share n / f: n the inliers of the
+    asked candidates in the pixel's window (``window_counts``: one candidate per class), f its
+    ``free_counts``. ``pos``: (P,) canvas cells; ``grid``: zeros of the canvas's size, left zero."""
+    m = 0
+    for i in range(idx.shape[0]):
+        if owner[i] >= 0 and tile_of[owner[i]] >= 0:
+            m += 1
+    on, tile = np.empty(m, np.int64), np.empty(m, np.int64)
+    sizes = np.zeros(tiles, np.int64)
+    k = 0
+    for i in range(idx.shape[0]):
+        if owner[i] >= 0 and tile_of[owner[i]] >= 0:
+            on[k], tile[k] = pos[idx[i]], tile_of[owner[i]]
+            sizes[tile[k]] += 1
+            k += 1
+    mine = window_counts(on, r, full, grid)
+    first = np.zeros(tiles + 1, np.int64)
+    for j in range(tiles):
+        first[j + 1] = first[j] + sizes[j]
+    shares, fill = np.empty(m, np.float32), first[:-1].copy()
+    k = 0
+    for i in range(idx.shape[0]):
+        if owner[i] >= 0 and tile_of[owner[i]] >= 0:
+            shares[fill[tile[k]]] = np.float32(mine[k]) / np.float32(free_counts[idx[i]])
+            fill[tile[k]] += 1
+            k += 1
+    median, least = np.zeros(tiles, np.float32), np.zeros(tiles, np.float32)
+    for j in range(tiles):
+        if sizes[j]:
+            ordered = np.sort(shares[first[j]: first[j + 1]])
+            median[j], least[j] = ordered[(sizes[j] - 1) // 2], ordered[0]
+    return median, least
+
+
+@nb.njit(cache=True, error_model="numpy")
+def row_tops(a):
+    """((L,) float32 the largest of each row of the (L, N) float32 ``a`` (no NaN), (L,) int64 its first place,
+    (L,) int64 how many entries equal it)."""
+    n_rows = a.shape[0]
+    top, at, ties = np.empty(n_rows, np.float32), np.zeros(n_rows, np.int64), np.zeros(n_rows, np.int64)
+    for i in range(n_rows):
+        best = a[i, 0]
+        for j in range(a.shape[1]):
+            if a[i, j] > best:
+                best, at[i] = a[i, j], j
+        n = 0
+        for j in range(a.shape[1]):
+            n += a[i, j] == best
+        top[i], ties[i] = best, n
+    return top, at, ties

@@ -98,6 +98,10 @@ def _bounds(group: torch.Tensor, columns: list[torch.Tensor], groups: int, big: 
     """((G, D), (G, D)) the least and the largest of each of the D (N,) ``columns`` (coordinates) in each
     group (``group``: (N,) int64 0..G-1); ``big`` and ``-big`` where a group has none. Column by column
     (one 1-D scatter each: 4x faster than one over an expanded (N, D) index)."""
+    kernels = _kernels(group.device)
+    if kernels is not None:  # one pass a column, no scatter
+        ends = [kernels.group_bounds(group.numpy(), x.contiguous().numpy(), groups, big) for x in columns]
+        return tuple(torch.stack([torch.from_numpy(e[k]) for e in ends], dim=1) for k in (0, 1))
     lo = torch.full((groups,), big, dtype=columns[0].dtype, device=group.device)
     hi = torch.full((groups,), -big, dtype=columns[0].dtype, device=group.device)
     return (torch.stack([lo.scatter_reduce(0, group, x, "amin") for x in columns], dim=1),
@@ -230,19 +234,31 @@ def vote_accumulator(pixels: torch.Tensor, directions: torch.Tensor, height: int
         (Hc, Wc) float32 vote counts.
     """
     group = torch.zeros(pixels.shape[0], dtype=torch.long, device=pixels.device)
-    return _vote_grids(pixels, directions, group, 1, height, width, cell, margin, max_ray_length)[0]
+    return _vote_grids(_Rays.of(pixels, directions), None, group, 1, height, width, cell, margin, max_ray_length)[0]
 
 
-def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Tensor, groups: int, height: int,
-                width: int, cell: int, margin: int = 0, max_ray_length: float | None = None) -> torch.Tensor:
-    """(groups, Hc, Wc) float32: ``vote_accumulator`` of each group's rays (``group``: (M,) int64 in
-    0..groups-1), all in one pass."""
+def _vote_grids(rays: "_Rays", sel: torch.Tensor | None, group: torch.Tensor, groups: int, height: int, width: int,
+                cell: int, margin: int = 0, max_ray_length: float | None = None) -> torch.Tensor:
+    """(groups, Hc, Wc) float32: ``vote_accumulator`` of each group's rays (``group``: (P,) int64 in
+    0..groups-1, per ray), of the rays ``sel`` ((M,) indices; None: all), all in one pass."""
     Hc = -(-(height + 2 * margin) // cell)
     Wc = -(-(width + 2 * margin) // cell)
     length = max_ray_length if max_ray_length is not None else float(np.hypot(Hc, Wc) * cell)
+    t = torch.arange(0.5, length / cell, 1.0, device=rays.u.device, dtype=rays.u.dtype)
+    kernels = _kernels(rays.u.device)
+    if kernels is not None:  # each ray set up and walked as far as its exit in one pass
+        f = t.numpy().dtype.type  # the rays' float type: torch's scalars meet the tensors in it
+        sel = np.arange(rays.u.shape[0]) if sel is None else sel.numpy()
+        eps = f(1e-4)
+        counts = kernels.ray_votes(sel, *(x.contiguous().numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)),
+                                   group.numpy(), groups, Hc, Wc, t.numpy(), f(cell), f(margin), f(0.5), eps, f(1e-12),
+                                   f(Wc) - eps, f(Hc) - eps)
+        return torch.from_numpy(counts).view(groups, Hc, Wc)
+    if sel is not None:
+        rays, group = rays.take(sel, lines=False), _at(group, sel)
+    pixels, directions = rays.pixels(), rays.directions()
     # in cell units, the grid is [0, Wc) x [0, Hc)
     start = (pixels + 0.5 + margin) / cell
-    t = torch.arange(0.5, length / cell, 1.0, device=pixels.device, dtype=pixels.dtype)
     # each ray leaves the grid at t_exit (it starts inside): its steps inside are the t < t_exit. The rays
     # go by that number, in chunks, each walked as far as its longest; the steps walked past a ray's exit
     # are sent off the grid afterwards, by their places (no comparison per step).
@@ -251,12 +267,6 @@ def _vote_grids(pixels: torch.Tensor, directions: torch.Tensor, group: torch.Ten
     to_hi = (hi - start) / directions.clamp_min(1e-12)
     to_lo = (start - eps) / (-directions).clamp_min(1e-12)
     t_exit = torch.where(directions > 0, to_hi, to_lo).amin(dim=1)
-    kernels = _kernels(pixels.device)
-    if kernels is not None:  # each ray walked as far as its exit
-        cols = [x.contiguous().numpy() for x in (*start.T, *directions.T)]
-        base = (group * (Hc * Wc)).numpy()
-        counts = kernels.walk_votes(*cols, base, torch.searchsorted(t, t_exit).numpy(), t.numpy(), Wc, groups * Hc * Wc)
-        return torch.from_numpy(counts).view(groups, Hc, Wc)
     steps, order = _stable_sort(torch.searchsorted(t, t_exit))  # the t < t_exit of each ray
     sx, sy, nx, ny = (_at(x.contiguous(), order) for x in (*start.T, *directions.T))
     base = _at(group, order) * (Hc * Wc)
@@ -566,9 +576,8 @@ class _Search:
 
     def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
         """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
-        rays = self.classes.rays.take(sel, lines=False)
-        return _vote_grids(rays.pixels(), rays.directions(), _at(self.classes.slot, sel), len(self.classes.ids),
-                           self.height, self.width, self.cfg.cell, self.cfg.margin, self.cfg.max_ray_length)
+        return _vote_grids(self.classes.rays, sel, self.classes.slot, len(self.classes.ids), self.height, self.width,
+                           self.cfg.cell, self.cfg.margin, self.cfg.max_ray_length)
 
 
 def _start_search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int, cfg: HoughConfig) -> _Search:
@@ -600,8 +609,7 @@ def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
     # the best peak is the accumulator's maximum (a maximum is the largest of its window): where it is
     # the only cell of its value, it is the answer without the suppression; where it ties, the best of
     # the peaks is whichever the unstable sort of their scores puts first, so those classes take that path
-    top, at = a.view(len(live), -1).max(dim=1)
-    ties = (a == top[:, None, None]).view(len(live), -1).sum(dim=1)
+    top, at, ties = _row_tops(a.view(len(live), -1))
     top_, at_, ties_ = top.tolist(), at.tolist(), ties.tolist()
     Wc, peaks, tied = a.shape[2], [], []
     for i, s in enumerate(live):
@@ -614,8 +622,8 @@ def _next_peaks(st: _Search) -> tuple[torch.Tensor, torch.Tensor]:
             peaks.append(None)
     if tied:
         b = a[[i for i, _ in tied]]
-        is_peak = (b >= torch.nn.functional.max_pool2d(b[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]) & (b > 0)
-        best = iter([(s, *_best_of(b[k], is_peak[k] & (b[k] >= st.min_score[s]), 1)) for k, (_, s) in enumerate(tied)])
+        is_peak = _window_peaks(b, r, [st.min_score[s] for _, s in tied])
+        best = iter([(s, *_best_of(b[k], is_peak[k], 1)) for k, (_, s) in enumerate(tied)])
         peaks = [next(best) if p is None else p for p in peaks]
     st.live = [s for s, _, _ in peaks]
     if not peaks:
@@ -725,6 +733,14 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     dev = idx.device
     tile_of = torch.full((len(st.live),), -1, dtype=torch.long, device=dev)
     tile_of[ask] = torch.arange(len(ask), device=dev)
+    kernels = _kernels(dev)
+    if kernels is not None:  # the inliers picked, their windows counted and their shares ordered in one call
+        canvas = st.classes.canvas
+        full = canvas.width + 2 * canvas.r
+        grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * canvas.r + 1 < 127 else np.int32)
+        shares = kernels.agreements(idx.numpy(), owner.numpy(), tile_of.numpy(), len(ask), canvas.pos.numpy(),
+                                    st.free_counts.numpy(), canvas.r, full, grid)
+        return dict(zip(ask, zip(*(x.tolist() for x in shares))))
     inl = _where(owner >= 0)
     tile = _at(tile_of, _at(owner, inl))
     asked = _where(tile >= 0)
@@ -773,6 +789,13 @@ def _claim_plan(st: _Search, taken: list[int], left, n_claimed) -> tuple[list[in
 def _take_votes(st: _Search, less: list[int], anew: list[int], votes: torch.Tensor) -> None:
     """The accumulator after a claim (``_claim_plan``'s classes): ``votes`` (C, Hc, Wc) of the claimed voters
     taken out for ``less``, of the free voters put in place for ``anew``."""
+    if st.acc.device.type == "cpu":  # in place, class by class (no gathered copies)
+        acc, new = st.acc.numpy(), votes.numpy()
+        for s in less:
+            np.maximum(np.subtract(acc[s], new[s], out=acc[s]), 0, out=acc[s])
+        for s in anew:
+            acc[s] = new[s]
+        return
     st.acc[less] = (st.acc[less] - votes[less]).clamp_min(0)
     st.acc[anew] = votes[anew]
 
@@ -836,10 +859,41 @@ def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int
                 st.acc[s, max(ci - r, 0): ci + r + 1, max(cj - r, 0): cj + r + 1] = 0
                 st.rejected[s] += 1
         if any(good):
-            claims = _at(torch.tensor([False] + good, device=idx.device), owner + 1)  # -1: no one's
-            claimed = claims if idx.numel() == st.free.numel() else torch.zeros_like(st.free).index_copy_(0, idx, claims)
+            claimed = _claimed(st.free.numel(), idx, owner, good)
             _claim(st, [s for i, s in enumerate(st.live) if good[i]], claimed)
     return st.found, st.settled
+
+
+def _row_tops(a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """((L,) the largest of each row of the (L, N) float32 ``a`` (no NaN), (L,) int64 a place of it (the only
+    one where it occurs once), (L,) int64 how many entries equal it)."""
+    kernels = _kernels(a.device)
+    if kernels is not None:
+        return tuple(torch.from_numpy(x) for x in kernels.row_tops(a.contiguous().numpy()))
+    top, at = a.max(dim=1)
+    return top, at, (a == top[:, None]).sum(dim=1)
+
+
+def _window_peaks(acc: torch.Tensor, r: int, least: list[float]) -> torch.Tensor:
+    """(n, Hc, Wc) bool the peaks of the (n, Hc, Wc) float32 accumulators: the cells that are the largest of
+    their window (``2 r + 1`` cells square), above 0 and at least ``least[k]`` (compared in float32) in
+    accumulator k."""
+    kernels = _kernels(acc.device)
+    if kernels is not None:  # no pooled copy (max_pool2d of one channel: 0.3 ms a 60 x 80 grid)
+        f32 = acc.numpy().dtype.type
+        return torch.from_numpy(kernels.window_peaks(acc.contiguous().numpy(), r, np.array(least, dtype=f32)))
+    is_peak = (acc >= torch.nn.functional.max_pool2d(acc[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]) & (acc > 0)
+    return torch.stack([is_peak[k] & (acc[k] >= x) for k, x in enumerate(least)])
+
+
+def _claimed(n: int, idx: torch.Tensor, owner: torch.Tensor, good: list[bool]) -> torch.Tensor:
+    """(n,) bool the pixels claimed: those of ``idx`` ((M,) indices) whose candidate ``owner`` ((M,), -1: none)
+    is ``good`` ((L,) per candidate)."""
+    kernels = _kernels(idx.device)
+    if kernels is not None:
+        return torch.from_numpy(kernels.claimed_pixels(n, idx.numpy(), owner.numpy(), np.array(good, dtype=np.bool_)))
+    claims = _at(torch.tensor([False] + good, device=idx.device), owner + 1)  # -1: no one's
+    return claims if idx.numel() == n else torch.zeros(n, dtype=torch.bool, device=idx.device).index_copy_(0, idx, claims)
 
 
 def _cell_centres(cells: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:

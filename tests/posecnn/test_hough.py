@@ -452,3 +452,57 @@ def test_the_compiled_ray_intersection_is_torchs_bit_for_bit():
     assert torch.equal(moved, expected)
     kept = (expected == c).all(1)
     assert 0.2 < float(kept[which].float().mean()) < 0.8  # both branches, many times
+
+
+def test_the_compiled_peaks_tops_and_bounds_are_torchs():
+    """The search's small steps, compiled: a cell is a peak where it is the largest of its window (torch:
+    ``acc >= max_pool2d(acc)``, with -inf padding at the borders), ties included; each row's top, a place
+    of it and its ties; each group's least and largest coordinate."""
+    pytest.importorskip("numba")
+    from posecnn import _hough_kernels as kernels
+
+    g = torch.Generator().manual_seed(3)
+    acc = torch.randint(0, 6, (4, 13, 17), generator=g).float()  # few values: many ties, peaks at the borders
+    acc[2] = 0
+    least = np.array([0.0, 3.0, 1.0, 5.0], dtype=np.float32)
+    for r in (0, 1, 2, 4):
+        pooled = torch.nn.functional.max_pool2d(acc[:, None], 2 * r + 1, stride=1, padding=r)[:, 0]
+        expected = (acc >= pooled) & (acc > 0) & (acc >= torch.from_numpy(least)[:, None, None])
+        got = torch.from_numpy(kernels.window_peaks(acc.numpy(), r, least))
+        assert torch.equal(got, expected) and 0 < int(got.sum()) < int((acc > 0).sum())
+    rows = acc.view(4, -1)
+    top, at, ties = kernels.row_tops(rows.numpy())
+    assert torch.equal(torch.from_numpy(top), rows.max(dim=1).values)
+    assert torch.equal(torch.from_numpy(ties), (rows == rows.max(dim=1).values[:, None]).sum(1))
+    assert all(rows[i, at[i]] == top[i] for i in range(4))
+    group = torch.randint(0, 5, (1000,), generator=g)
+    group[group == 3] = 4  # group 3 empty
+    for x, big in ((torch.randn(1000, generator=g), float("inf")), (torch.randint(-50, 50, (1000,), generator=g), 1 << 40)):
+        lo, hi = kernels.group_bounds(group.numpy(), x.numpy(), 5, big)
+        for k in range(5):
+            part = x[group == k]
+            assert (lo[k], hi[k]) == ((part.min(), part.max()) if part.numel() else (big, -big))
+
+
+def test_the_compiled_votes_are_the_torch_walks():
+    """The vote walk set up in one compiled pass (start, exit, steps) gives the torch path's grids, for a
+    subset of the rays, in float32 and float64, with a margin and rays leaving at every side."""
+    pytest.importorskip("numba")
+    import posecnn.hough as hough
+
+    g = torch.Generator().manual_seed(5)
+    n = 3000
+    ang = torch.rand(n, generator=g) * 2 * np.pi
+    ang[:8] = torch.tensor([0, np.pi / 2, np.pi, 3 * np.pi / 2] * 2)  # axis-aligned: a direction's zero part
+    rays = hough._Rays(torch.rand(n, generator=g) * (W - 1), torch.rand(n, generator=g) * (H - 1), torch.cos(ang),
+                       torch.sin(ang))
+    group = torch.randint(0, 3, (n,), generator=g)
+    sel = torch.sort(torch.randperm(n, generator=g)[: n // 2]).values
+    for dtype in (torch.float32, torch.float64):
+        r = hough._Rays(*(x.to(dtype) for x in (rays.u, rays.v, rays.nx, rays.ny)))
+        for margin, length in ((0, None), (8, 40.0)):
+            compiled = hough._vote_grids(r, sel, group, 3, H, W, 4, margin, length)
+            with pytest.MonkeyPatch.context() as m:
+                m.setattr(hough, "_kernels", lambda device: None)
+                torch_path = hough._vote_grids(r, sel, group, 3, H, W, 4, margin, length)
+            assert torch.equal(compiled, torch_path) and float(compiled.sum()) > n
