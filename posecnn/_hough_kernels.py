@@ -555,3 +555,61 @@ def row_tops(a):
             n += a[i, j] == best
         top[i], ties[i] = best, n
     return top, at, ties
+
+
+@nb.njit(cache=True, error_model="numpy")
+def pixel_rays(flat, width, nx, ny):
+    """The (M,) pixels ``flat`` (raster indices in rows of ``width``) with their (M,) float32 unit directions:
+    ((M,) int64 columns u and rows v, the same as float32, (M, 5) float32 their lines (a, b, d, a u + b v,
+    b u + d v), [[a, b], [b, d]] = I - n n^T: posecnn.hough._Rays.with_lines' float32 operations)."""
+    m = flat.shape[0]
+    u, v = np.empty(m, np.int64), np.empty(m, np.int64)
+    uf, vf = np.empty(m, np.float32), np.empty(m, np.float32)
+    lines = np.empty((m, 5), np.float32)
+    one = np.float32(1.0)
+    for i in range(m):
+        v[i] = flat[i] // width
+        u[i] = flat[i] - v[i] * width
+        x, y = np.float32(u[i]), np.float32(v[i])
+        a, b, d = one - nx[i] * nx[i], -(nx[i] * ny[i]), one - ny[i] * ny[i]
+        uf[i], vf[i] = x, y
+        lines[i, 0], lines[i, 1], lines[i, 2] = a, b, d
+        lines[i, 3], lines[i, 4] = a * x + b * y, b * x + d * y
+    return u, v, uf, vf, lines
+
+
+@nb.njit(cache=True, error_model="numpy")
+def owned(idx, owner, k):
+    """((k,) int64 the number of the (M,) pixels ``idx`` whose ``owner`` ((M,) int64, -1: none) is each of
+    0..k-1, (N,) int64 those pixels in their order)."""
+    counts = np.zeros(k, np.int64)
+    for i in range(owner.shape[0]):
+        if owner[i] >= 0:
+            counts[owner[i]] += 1
+    out, n = np.empty(counts.sum(), np.int64), 0
+    for i in range(owner.shape[0]):
+        if owner[i] >= 0:
+            out[n] = idx[i]
+            n += 1
+    return counts, out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def centre_stats(owner, depth, u, v, k):
+    """Per centre 0..k-1 over the (P,) pixels it owns (``owner``, -1: none): ((k,) int64 their number, (k,)
+    float32 their mean ``depth`` (the float32 sum in pixel order over max(n, 1)), (k, 2) float32 the least
+    and (k, 2) the largest (u, v); inf and -inf without pixels)."""
+    n = np.zeros(k, np.int64)
+    total = np.zeros(k, np.float32)
+    lo, hi = np.full((k, 2), np.inf, np.float32), np.full((k, 2), -np.inf, np.float32)
+    for p in range(owner.shape[0]):
+        o = owner[p]
+        if o >= 0:
+            n[o] += 1
+            total[o] += depth[p]
+            lo[o, 0], hi[o, 0] = min(lo[o, 0], u[p]), max(hi[o, 0], u[p])
+            lo[o, 1], hi[o, 1] = min(lo[o, 1], v[p]), max(hi[o, 1], v[p])
+    mean = np.empty(k, np.float32)
+    for o in range(k):
+        mean[o] = total[o] / np.float32(max(n[o], 1))
+    return n, mean, lo, hi

@@ -840,14 +840,14 @@ def _search(classes: _Classes, all_counts: torch.Tensor, height: int, width: int
         if not st.live:
             break
         idx, owner, c, fixed = _refine_candidates(st, cells)
-        n_in = torch.bincount(owner + 1, minlength=len(st.live) + 1)[1:].tolist()
+        n_in, owned = _owned(idx, owner, len(st.live))
         far = _apart(st, c)
         ask = [i for i in range(len(st.live)) if far[i] and n_in[i] >= cfg.min_inliers and n_in[i] > 0]
         agree = _agreements(st, idx, owner, ask) if ask else {}  # (0, 0) without inliers
         good = [far[i] and n_in[i] >= cfg.min_inliers and agree.get(i, (0.0, 0.0))[0] >= cfg.min_agreement
                 for i in range(len(st.live))]
         # each candidate's inliers, in order: its class's pixels are one stretch of idx
-        inliers = _at(idx, _where(owner >= 0)).split(n_in)
+        inliers = owned.split(n_in)
         for i, s in enumerate(st.live):
             if good[i]:
                 st.rejected[s] = 0
@@ -894,6 +894,31 @@ def _claimed(n: int, idx: torch.Tensor, owner: torch.Tensor, good: list[bool]) -
         return torch.from_numpy(kernels.claimed_pixels(n, idx.numpy(), owner.numpy(), np.array(good, dtype=np.bool_)))
     claims = _at(torch.tensor([False] + good, device=idx.device), owner + 1)  # -1: no one's
     return claims if idx.numel() == n else torch.zeros(n, dtype=torch.bool, device=idx.device).index_copy_(0, idx, claims)
+
+
+def _owned(idx: torch.Tensor, owner: torch.Tensor, k: int) -> tuple[list[int], torch.Tensor]:
+    """((k,) the number of the (M,) pixels ``idx`` owned by each of the candidates 0..k-1 (``owner``: (M,), -1:
+    none), (N,) those pixels in their order)."""
+    kernels = _kernels(idx.device)
+    if kernels is not None:
+        counts, pixels = kernels.owned(idx.numpy(), owner.numpy(), k)
+        return counts.tolist(), torch.from_numpy(pixels)
+    return torch.bincount(owner + 1, minlength=k + 1)[1:].tolist(), _at(idx, _where(owner >= 0))
+
+
+def _centre_stats(owner: torch.Tensor, found: "_Classes", k: int) -> tuple[torch.Tensor, ...]:
+    """Of each of the k centres over the pixels it owns (``owner``: (P,), -1: none): ((k,) int64 their number,
+    (k,) float32 their mean predicted depth, (k, 2) the least and (k, 2) the largest (u, v); inf and -inf
+    without pixels)."""
+    kernels = _kernels(owner.device)
+    if kernels is not None:  # one pass (the depths summed in pixel order, as index_add_ sums them)
+        stats = kernels.centre_stats(owner.numpy(), found.depth.numpy(), found.rays.u.numpy(), found.rays.v.numpy(), k)
+        return tuple(torch.from_numpy(x) for x in stats)
+    sel = _where(owner >= 0)
+    mine = _at(owner, sel)
+    n_in = torch.bincount(mine, minlength=k)
+    depths = torch.zeros(k, device=owner.device).index_add_(0, mine, _at(found.depth, sel)) / n_in.clamp_min(1)
+    return (n_in, depths, *_bounds(mine, [_at(found.rays.u, sel), _at(found.rays.v, sel)], k, float("inf")))
 
 
 def _cell_centres(cells: torch.Tensor, cfg: HoughConfig, dtype: torch.dtype) -> torch.Tensor:
@@ -1060,11 +1085,7 @@ def hough_voting(label: torch.Tensor, center: torch.Tensor, K: torch.Tensor | np
         votes = torch.stack([v for part in instances for _, v in part])
         center_slot = torch.tensor([s for s, part in enumerate(instances) for _ in part], device=device)
         centers, owner = _refine_jointly(found, all_counts, centers, center_slot, settled, cfg)
-        k, sel = centers.shape[0], _where(owner >= 0)
-        mine = _at(owner, sel)
-        n_in = torch.bincount(mine, minlength=k)
-        depths = torch.zeros(k, device=device).index_add_(0, mine, _at(found.depth, sel)) / n_in.clamp_min(1)
-        lo, hi = _bounds(mine, [_at(found.rays.u, sel), _at(found.rays.v, sel)], k, float("inf"))
+        n_in, depths, lo, hi = _centre_stats(owner, found, centers.shape[0])
         good = n_in > 0
         ids = torch.tensor(found.ids, dtype=torch.long, device=device)
         return HoughDetections(
@@ -1178,10 +1199,9 @@ def _labelled_compiled(kernels: ModuleType, label: torch.Tensor, center: torch.T
                                                                    max(cfg.min_pixels, 1), f32(1e-3))
     if not keep.any():
         return None
-    flat, slot, counts = torch.from_numpy(flat), torch.from_numpy(slot), counts.tolist()
-    v = flat // label.shape[1]
-    u = flat - v * label.shape[1]
-    rays = _Rays(u.float(), v.float(), torch.from_numpy(nx), torch.from_numpy(ny)).with_lines()
+    slot, counts = torch.from_numpy(slot), counts.tolist()
+    u, v, uf, vf, lines = (torch.from_numpy(x) for x in kernels.pixel_rays(flat, label.shape[1], nx, ny))
+    rays = _Rays(uf, vf, torch.from_numpy(nx), torch.from_numpy(ny), lines)
     return _Classes(np.flatnonzero(keep).tolist(), counts, rays,
                     _Canvas.of(u, v, slot, counts, cfg.agreement_window // 2), slot, torch.from_numpy(depth))
 
