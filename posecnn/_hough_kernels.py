@@ -56,14 +56,14 @@ def window_counts(pos, r, full, grid):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def unclaim(pos, free, gone, r, full, grid, counts):
+def unclaim(pos, gone, r, full, grid, counts):
     """``counts`` ((P,) int64, each free pixel's number of free pixels of its class in its window) after the
-    pixels ``gone`` ((G,) int64, indices) were claimed: each free pixel (``free``, (F,) int64) loses one for
-    each pixel gone in its window, the pixels gone go to 0; what counting the windows anew gives, at the
-    cost of the windows of the pixels gone. ``pos``: (P,) int64 the pixels' canvas cells (rows of ``full``);
-    ``grid``: int32 zeros of the canvas's size, left zero."""
-    for i in free:
-        grid[pos[i]] = i + 1
+    pixels ``gone`` ((G,) int64, indices) were claimed: each free pixel loses one for each pixel gone in its
+    window, the pixels gone go to 0; what counting the windows anew gives, at the cost of the windows of the
+    pixels gone. ``pos``: (P,) int64 the pixels' canvas cells (rows of ``full``); ``grid``: (canvas,) int32
+    i + 1 at each free pixel i's cell, else 0, kept from call to call: the pixels gone leave it first."""
+    for q in gone:
+        grid[pos[q]] = 0
     for q in gone:
         for dr in range(-r, r + 1):
             row = pos[q] + dr * full
@@ -73,8 +73,6 @@ def unclaim(pos, free, gone, r, full, grid, counts):
                     counts[j - 1] -= 1
     for q in gone:
         counts[q] = 0
-    for i in free:
-        grid[pos[i]] = 0
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -388,22 +386,19 @@ def claim_tallies(starts, taken, free, claimed, voter):
 def claim_sets(starts, taken, anew, free, claimed, voter):
     """The pixels (ascending indices) of the classes ``taken`` ((T,) int64 slots, ascending): (the voters whose
     votes are counted, the free voters of the classes ``anew`` ((T,) bool) and the claimed ones of the
-    others; the free pixels; the claimed pixels)."""
+    others; the claimed pixels)."""
     n = starts[taken[-1] + 1] - starts[taken[0]] if taken.shape[0] else 0
-    voters, keep, gone = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
-    a = b = c = 0
+    voters, gone = np.empty(n, np.int64), np.empty(n, np.int64)
+    a = c = 0
     for k in range(taken.shape[0]):
         for p in range(starts[taken[k]], starts[taken[k] + 1]):
             if voter[p] and (free[p] if anew[k] else claimed[p]):
                 voters[a] = p
                 a += 1
-            if free[p]:
-                keep[b] = p
-                b += 1
             if claimed[p]:
                 gone[c] = p
                 c += 1
-    return voters[:a], keep[:b], gone[:c]
+    return voters[:a], gone[:c]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -521,21 +516,31 @@ def agreements(idx, owner, tile_of, tiles, pos, free_counts, r, full, grid):
             sizes[tile[k]] += 1
             k += 1
     mine = window_counts(on, r, full, grid)
-    first = np.zeros(tiles + 1, np.int64)
-    for j in range(tiles):
-        first[j + 1] = first[j] + sizes[j]
-    shares, fill = np.empty(m, np.float32), first[:-1].copy()
+    # a share n / f takes few values (0 <= n <= f <= the window's cells): each tile's pairs (n, f) counted,
+    # the pairs walked by their float32 share
+    most = (2 * r + 1) ** 2
+    pairs = np.zeros((tiles, (most + 1) * (most + 1)), np.int64)
     k = 0
     for i in range(idx.shape[0]):
         if owner[i] >= 0 and tile_of[owner[i]] >= 0:
-            shares[fill[tile[k]]] = np.float32(mine[k]) / np.float32(free_counts[idx[i]])
-            fill[tile[k]] += 1
+            pairs[tile[k], mine[k] * (most + 1) + free_counts[idx[i]]] += 1
             k += 1
+    value = np.full((most + 1) * (most + 1), np.inf, np.float32)
+    for n in range(most + 1):
+        for f in range(1, most + 1):
+            value[n * (most + 1) + f] = np.float32(n) / np.float32(f)
+    order = np.argsort(value)
     median, least = np.zeros(tiles, np.float32), np.zeros(tiles, np.float32)
     for j in range(tiles):
-        if sizes[j]:
-            ordered = np.sort(shares[first[j]: first[j + 1]])
-            median[j], least[j] = ordered[(sizes[j] - 1) // 2], ordered[0]
+        below, half, seen = 0, (sizes[j] - 1) // 2, False
+        for q in order:
+            if pairs[j, q]:
+                if not seen:
+                    least[j], seen = value[q], True
+                below += pairs[j, q]
+                if below > half:
+                    median[j] = value[q]
+                    break
     return median, least
 
 

@@ -558,6 +558,8 @@ class _Search:
             ended at a fixed point and none of them is a stray (each has ``min_agreement`` in its window):
             for a class with that one instance the joint refinement would repeat the search (the same
             inliers, the same ray intersection), so it takes these as they are.
+        free_cells: on the compiled path, the canvas (``_Canvas``'s cells, int32) with i + 1 at each free
+            pixel i's cell of the classes still searching, else 0 (``_claim_compiled`` keeps it); else None.
     """
 
     classes: _Classes
@@ -573,6 +575,7 @@ class _Search:
     rejected: list[int]
     live: list[int]
     settled: dict[int, torch.Tensor]
+    free_cells: np.ndarray | None = None
 
     def votes_of(self, sel: torch.Tensor) -> torch.Tensor:
         """(C, Hc, Wc) the votes of the pixels ``sel`` ((M,) indices), per class."""
@@ -594,6 +597,10 @@ def _start_search(classes: _Classes, all_counts: torch.Tensor, height: int, widt
     st = _Search(classes, cfg, height, width, torch.zeros(0), is_voter, min_score, torch.ones_like(is_voter),
                  all_counts.clone(), [[] for _ in range(C)], [0] * C, list(range(C)), {})
     st.acc = st.votes_of(voters)
+    if _kernels(dev) is not None:
+        canvas = classes.canvas
+        st.free_cells = np.zeros(canvas.height * (canvas.width + 2 * canvas.r), dtype=np.int32)
+        st.free_cells[canvas.pos.numpy()] = np.arange(1, canvas.pos.shape[0] + 1, dtype=np.int32)
     return st
 
 
@@ -812,12 +819,11 @@ def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed:
     taken = sorted(less + anew)  # the kernels walk the classes' stretches in order
     if not taken:
         return
-    voters, keep, lost = kernels.claim_sets(starts, np.array(taken, dtype=np.int64),
-                                            np.array([s in anew for s in taken]), free, gone, voter)
+    voters, lost = kernels.claim_sets(starts, np.array(taken, dtype=np.int64), np.array([s in anew for s in taken]),
+                                      free, gone, voter)
     _take_votes(st, less, anew, st.votes_of(torch.from_numpy(voters)))
     canvas = st.classes.canvas
-    full = canvas.width + 2 * canvas.r
-    kernels.unclaim(canvas.pos.numpy(), keep, lost, canvas.r, full, np.zeros(canvas.height * full, dtype=np.int32),
+    kernels.unclaim(canvas.pos.numpy(), lost, canvas.r, canvas.width + 2 * canvas.r, st.free_cells,
                     st.free_counts.numpy())
 
 

@@ -506,3 +506,27 @@ def test_the_compiled_votes_are_the_torch_walks():
                 m.setattr(hough, "_kernels", lambda device: None)
                 torch_path = hough._vote_grids(r, sel, group, 3, H, W, 4, margin, length)
             assert torch.equal(compiled, torch_path) and float(compiled.sum()) > n
+
+
+@pytest.mark.parametrize("window", (5, 7))
+def test_the_compiled_agreements_are_the_torch_medians(monkeypatch, window):
+    """Each candidate's lower median and least share of agreeing pixels, compiled (the window counts and a
+    histogram of the shares' pairs) and in torch (box sums and ``_lower_medians``), on a frame's classes with
+    half their pixels inliers and some pixels claimed already: the same values."""
+    pytest.importorskip("numba")
+    import posecnn.hough as hough
+
+    label, center = random_frame(8)
+    cfg = HoughConfig(agreement_window=window)
+    found = hough._labelled_classes(label, center, None, cfg)
+    st = hough._start_search(found, hough._window_counts(found.canvas, None), H, W, cfg)
+    g = torch.Generator().manual_seed(window)
+    C = len(found.ids)
+    st.free_counts -= torch.randint(0, 3, st.free_counts.shape, generator=g)  # as after claims
+    st.free_counts.clamp_(min=1)
+    idx = torch.arange(found.slot.numel())
+    owner = torch.where(torch.rand(idx.numel(), generator=g) < 0.5, found.slot, -1)
+    ask = [s for s in range(C) if s % 3 != 1 and int((owner == s).sum())]
+    compiled = hough._agreements(st, idx, owner, ask)
+    monkeypatch.setattr(hough, "_kernels", lambda device: None)
+    assert compiled == hough._agreements(st, idx, owner, ask) and len(ask) >= 3
