@@ -15,6 +15,9 @@ so its results are the torch path's bit for bit:
   solve's float32 operations;
 - ``window_counts`` counts the pixels' windows in the canvas as sums of row sums at the pixels only (no
   box sums over the whole grid);
+- the kernels that read windows take the window as ``window``, the tuple of its offsets (0, 1, .., 2 r):
+  its length is part of the type, so each window size is compiled on its own with its loops unrolled
+  (the stray count 1.35x faster than over ``range(-r, r + 1)``);
 - ``walk_votes`` walks each ray's steps inside the grid (no steps past the exit, no sort by length);
 - ``label_sizes`` and ``class_pixels`` find the labelled pixels id by id (a bucket per id in raster order:
   the stable sort's order), ``candidate_pixels``, ``claim_tallies`` and ``claim_sets`` the search's pixel
@@ -33,41 +36,44 @@ import numpy as np
 
 
 @nb.njit(cache=True, error_model="numpy")
-def window_counts(pos, r, full, grid):
+def window_counts(pos, window, full, grid):
     """(M,) int64 for each of the M pixels at canvas cells ``pos`` ((M,) int64, distinct, each at least r rows
-    and columns inside ``grid``, rows of ``full`` cells), the number of them in its window (2 r + 1 cells
-    square), itself included: each pixel adds one to the 2 r + 1 cells of its row around it, and a pixel's
-    count is the sum of the 2 r + 1 cells of its column around it (15 steps a pixel where reading the
+    and columns inside ``grid``, rows of ``full`` cells), the number of them in its window (``window``: the
+    offsets 0..2 r), itself included: each pixel adds one to the 2 r + 1 cells of its row around it, and a
+    pixel's count is the sum of the 2 r + 1 cells of its column around it (15 steps a pixel where reading the
     window takes 25). ``grid``: zeros (integers holding 2 r + 1), left zero."""
-    m = pos.shape[0]
+    m, r = pos.shape[0], len(window) // 2
     for i in range(m):
-        for dc in range(-r, r + 1):
-            grid[pos[i] + dc] += 1
+        for dc in window:
+            grid[pos[i] + dc - r] += 1
     out = np.empty(m, np.int64)
     for i in range(m):
         k = 0
-        for dr in range(-r, r + 1):
-            k += grid[pos[i] + dr * full]
+        for dr in window:
+            k += grid[pos[i] + (dr - r) * full]
         out[i] = k
     for i in range(m):
-        for dc in range(-r, r + 1):
-            grid[pos[i] + dc] = 0
+        for dc in window:
+            grid[pos[i] + dc - r] = 0
     return out
 
 
 @nb.njit(cache=True, error_model="numpy")
-def unclaim(pos, gone, r, full, grid, counts):
+def unclaim(pos, gone, window, full, grid, counts):
     """``counts`` ((P,) int64, each free pixel's number of free pixels of its class in its window) after the
     pixels ``gone`` ((G,) int64, indices) were claimed: each free pixel loses one for each pixel gone in its
     window, the pixels gone go to 0; what counting the windows anew gives, at the cost of the windows of the
-    pixels gone. ``pos``: (P,) int64 the pixels' canvas cells (rows of ``full``); ``grid``: (canvas,) int32
-    i + 1 at each free pixel i's cell, else 0, kept from call to call: the pixels gone leave it first."""
+    pixels gone. ``pos``: (P,) int64 the pixels' canvas cells (rows of ``full``); ``window``: the window's
+    offsets 0..2 r; ``grid``: (canvas,) int32 i + 1 at each free pixel i's cell, else 0, kept from call to
+    call: the pixels gone leave it first."""
+    r = len(window) // 2
     for q in gone:
         grid[pos[q]] = 0
     for q in gone:
-        for dr in range(-r, r + 1):
-            row = pos[q] + dr * full
-            for dc in range(-r, r + 1):
+        corner = pos[q] - r * full - r
+        for dr in window:
+            row = corner + dr * full
+            for dc in window:
                 j = grid[row + dc]
                 if j > 0:
                     counts[j - 1] -= 1
@@ -92,13 +98,13 @@ def walk_votes(sx, sy, nx, ny, base, steps, t, wc, cells):
 
 @nb.njit(cache=True, error_model="numpy")
 def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half,
-                 tiny, pos, all_counts, r, full, grid, min_agreement, owner, lines):
+                 tiny, pos, all_counts, window, full, grid, min_agreement, owner, lines):
     """One pass of the joint refinement over the pixels of the classes ``busy`` ((B,) int64 slots; class s
     holds pixels ``starts[s]:starts[s + 1]`` and may take the centres ``centre_ids[first[s]: first[s] +
     count[s]]`` of the (R,) float32 ``cx``, ``cy``): each pixel's centre (the inlier test above), less the strays
     (inliers whose window holds fewer inliers of their centre than ``min_agreement`` of the (P,)
     ``all_counts`` pixels of their class; ``rank``: (R,) each centre's place in its class, the mark of its
-    inliers in ``grid``), written into ``owner`` (P,) int64.
+    inliers in ``grid``; ``window``: the window's offsets 0..2 r), written into ``owner`` (P,) int64.
     ``grid``: zeros of the canvas's size (integers), left zero. Returns ((C,) int64 the pixels of each class
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
@@ -106,7 +112,7 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
     fresh, layer = _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy,
                                   inlier_cos, half, tiny)
     _mark(busy, starts, fresh, layer, pos, grid)  # every inlier marked, then the strays counted
-    stray = _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement)
+    stray = _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement)
     changed = _settle(busy, starts, fresh, stray, pos, grid, owner)
     sums, inliers = _class_line_sums(busy, starts, owner, lines, cx.shape[0])
     return changed, sums, inliers
@@ -191,11 +197,13 @@ def _nearer_inliers(u, v, nx, ny, ccx, ccy, c, first, inlier_cos, half, tiny, be
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agreement):
-    """(P,) bool the inliers (``fresh`` >= 0) whose window in ``grid`` (each inlier marked layer + 1) holds
-    less than ``min_agreement`` of ``all_counts`` marks of their layer (the float32 share n / all below it).
-    The share grows with n: each pixel's count stops at the least n that is no stray (a table by ``all``)."""
-    side = 2 * r + 1
+def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement):
+    """(P,) bool the inliers (``fresh`` >= 0) whose window (``window``: its offsets 0..2 r) in ``grid`` (each
+    inlier marked layer + 1) holds less than ``min_agreement`` of ``all_counts`` marks of their layer (the
+    float32 share n / all below it). The share grows with n: each pixel's count stops, row by row, at the
+    least n that is no stray (a table by ``all``)."""
+    side = len(window)
+    r = side // 2
     enough = np.empty(side * side + 1, np.int64)  # the least n whose share reaches min_agreement, per all
     for a in range(side * side + 1):
         n = 0
@@ -206,11 +214,11 @@ def _strays(busy, starts, fresh, layer, pos, all_counts, r, full, grid, min_agre
     for s in busy:
         for p in range(starts[s], starts[s + 1]):
             if fresh[p] >= 0:
-                mark, need = layer[p] + 1, enough[all_counts[p]]
-                n = 0
-                for dr in range(-r, r + 1):
-                    row = pos[p] + dr * full
-                    for dc in range(-r, r + 1):
+                mark, need = grid[pos[p]], enough[all_counts[p]]  # its own mark, in the grid's type
+                corner, n = pos[p] - r * full - r, 0
+                for dr in range(side):
+                    row = corner + dr * full
+                    for dc in window:
                         n += grid[row + dc] == mark
                     if n >= need:
                         break
@@ -497,12 +505,13 @@ def ray_votes(sel, u, v, nx, ny, group, groups, hc, wc, t, cell, margin, half, e
 
 
 @nb.njit(cache=True, error_model="numpy")
-def agreements(idx, owner, tile_of, tiles, pos, free_counts, r, full, grid):
+def agreements(idx, owner, tile_of, tiles, pos, free_counts, window, full, grid):
     """posecnn.hough._agreements' shares: for each of the ``tiles`` candidates asked (``tile_of``: (L,) int64
     each candidate's tile, -1: not asked), (T,) float32 the lower median and (T,) float32 the least over its
     inliers (the pixels ``idx[i]`` whose ``owner[i]`` it is) of the float32 share n / f: n the inliers of the
     asked candidates in the pixel's window (``window_counts``: one candidate per class), f its
-    ``free_counts``. ``pos``: (P,) canvas cells; ``grid``: zeros of the canvas's size, left zero."""
+    ``free_counts``. ``pos``: (P,) canvas cells; ``window``: the window's offsets 0..2 r; ``grid``: zeros of
+    the canvas's size, left zero."""
     m = 0
     for i in range(idx.shape[0]):
         if owner[i] >= 0 and tile_of[owner[i]] >= 0:
@@ -515,10 +524,10 @@ def agreements(idx, owner, tile_of, tiles, pos, free_counts, r, full, grid):
             on[k], tile[k] = pos[idx[i]], tile_of[owner[i]]
             sizes[tile[k]] += 1
             k += 1
-    mine = window_counts(on, r, full, grid)
+    mine = window_counts(on, window, full, grid)
     # a share n / f takes few values (0 <= n <= f <= the window's cells): each tile's pairs (n, f) counted,
     # the pairs walked by their float32 share
-    most = (2 * r + 1) ** 2
+    most = len(window) ** 2
     pairs = np.zeros((tiles, (most + 1) * (most + 1)), np.int64)
     k = 0
     for i in range(idx.shape[0]):

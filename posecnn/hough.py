@@ -444,6 +444,11 @@ class _Canvas:
     width: int
     pos: torch.Tensor
 
+    @property
+    def window(self) -> tuple[int, ...]:
+        """The window's offsets (0, 1, .., 2 r), as the compiled kernels take it (a size each)."""
+        return tuple(range(2 * self.r + 1))
+
     @classmethod
     def of(cls, u: torch.Tensor, v: torch.Tensor, slot: torch.Tensor, sizes: list[int], r: int) -> "_Canvas":
         """From the P pixels' (P,) int64 columns ``u`` and rows ``v`` and their (P,) classes 0..C-1, class
@@ -490,7 +495,7 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
     kernels = _kernels(dev)
     if kernels is not None and layer is None:  # the windows counted at the pixels only
         grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * r + 1 < 127 else np.int32)
-        return torch.from_numpy(kernels.window_counts(pos.numpy(), r, full, grid))
+        return torch.from_numpy(kernels.window_counts(pos.numpy(), canvas.window, full, grid))
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
         pos, rows = pos - first * full, last - first + 1
@@ -746,7 +751,7 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
         full = canvas.width + 2 * canvas.r
         grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * canvas.r + 1 < 127 else np.int32)
         shares = kernels.agreements(idx.numpy(), owner.numpy(), tile_of.numpy(), len(ask), canvas.pos.numpy(),
-                                    st.free_counts.numpy(), canvas.r, full, grid)
+                                    st.free_counts.numpy(), canvas.window, full, grid)
         return dict(zip(ask, zip(*(x.tolist() for x in shares))))
     inl = _where(owner >= 0)
     tile = _at(tile_of, _at(owner, inl))
@@ -823,7 +828,7 @@ def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed:
                                       free, gone, voter)
     _take_votes(st, less, anew, st.votes_of(torch.from_numpy(voters)))
     canvas = st.classes.canvas
-    kernels.unclaim(canvas.pos.numpy(), lost, canvas.r, canvas.width + 2 * canvas.r, st.free_cells,
+    kernels.unclaim(canvas.pos.numpy(), lost, canvas.window, canvas.width + 2 * canvas.r, st.free_cells,
                     st.free_counts.numpy())
 
 
@@ -1038,7 +1043,7 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         pixels changed per class, (R, 5) line sums, (R,) inliers)."""
         at = np.array(which, dtype=np.int64)
         changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds,
-                                             pos, counts, canvas.r, full, grid, f32(cfg.min_agreement), owner.numpy(),
+                                             pos, counts, canvas.window, full, grid, f32(cfg.min_agreement), owner.numpy(),
                                              rays.lines.numpy())
         return changed.tolist(), S, n
 
