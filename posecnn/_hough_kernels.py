@@ -153,9 +153,19 @@ def _class_line_sums(busy, starts, owner, lines, k):
             o = owner[p]
             if o >= 0:
                 inliers[o] += 1
-                for m in range(lines.shape[1]):
-                    sums[o, m] += lines[p, m]
+                _add_line(sums, o, lines, p)
     return sums, inliers
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _add_line(sums, o, lines, p):
+    """Row p of the (P, 5) ``lines`` added to row o of ``sums`` (the 5 terms written out: a loop over the
+    columns ran 1.6x slower)."""
+    sums[o, 0] += lines[p, 0]
+    sums[o, 1] += lines[p, 1]
+    sums[o, 2] += lines[p, 2]
+    sums[o, 3] += lines[p, 3]
+    sums[o, 4] += lines[p, 4]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -238,14 +248,30 @@ def candidate_owners(idx, mine, moving, u, v, nx, ny, cx, cy, inlier_cos, half, 
     k = cx.shape[0]
     sums = np.zeros((k, lines.shape[1]), np.float32)
     inliers = np.zeros(k, np.int64)
-    for i in range(idx.shape[0]):  # apart from the test (a function of its own: 4x faster here than inline)
-        o = owner[i]
-        if o >= 0 and moving[o]:
-            p = idx[i]
-            inliers[o] += 1
-            for m in range(lines.shape[1]):
-                sums[o, m] += lines[p, m]
+    i, m = 0, mine.shape[0]
+    while i < m:  # run after run of one candidate, apart from the test (inline, 4x slower)
+        c, e = mine[i], i + 1
+        while e < m and mine[e] == c:
+            e += 1
+        if moving[c]:
+            inliers[c] += _run_line_sums(idx[i:e], owner[i:e], c, lines, sums[c])
+        i = e
     return changed, sums, inliers
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _run_line_sums(idx, owner, c, lines, out):
+    """The number of the pixels ``idx`` whose ``owner`` is c; their (P, 5) ``lines`` added to the (5,) ``out``
+    in their order (float32, in registers)."""
+    a, b, d, e, f = out[0], out[1], out[2], out[3], out[4]
+    n = 0
+    for i in range(idx.shape[0]):
+        if owner[i] == c:
+            p = idx[i]
+            a, b, d, e, f = a + lines[p, 0], b + lines[p, 1], d + lines[p, 2], e + lines[p, 3], f + lines[p, 4]
+            n += 1
+    out[0], out[1], out[2], out[3], out[4] = a, b, d, e, f
+    return n
 
 
 @nb.njit(cache=True, error_model="numpy")
