@@ -537,7 +537,8 @@ def agreements(idx, owner, tile_of, tiles, pos, free_counts, window, full, grid)
     inliers (the pixels ``idx[i]`` whose ``owner[i]`` it is) of the float32 share n / f: n the inliers of the
     asked candidates in the pixel's window (``window_counts``: one candidate per class), f its
     ``free_counts``. ``pos``: (P,) canvas cells; ``window``: the window's offsets 0..2 r; ``grid``: zeros of
-    the canvas's size, left zero."""
+    the canvas's size, left zero. The shares' pairs (n, f) are counted where a table of them per tile stays
+    small (2^20 entries in all), else each tile's shares are sorted."""
     m = 0
     for i in range(idx.shape[0]):
         if owner[i] >= 0 and tile_of[owner[i]] >= 0:
@@ -551,9 +552,25 @@ def agreements(idx, owner, tile_of, tiles, pos, free_counts, window, full, grid)
             sizes[tile[k]] += 1
             k += 1
     mine = window_counts(on, window, full, grid)
+    most = len(window) ** 2
+    median, least = np.zeros(tiles, np.float32), np.zeros(tiles, np.float32)
+    if tiles * (most + 1) * (most + 1) > 1 << 20:  # large windows: each tile's shares sorted
+        first = np.zeros(tiles + 1, np.int64)
+        for j in range(tiles):
+            first[j + 1] = first[j] + sizes[j]
+        shares, fill, k = np.empty(m, np.float32), first[:-1].copy(), 0
+        for i in range(idx.shape[0]):
+            if owner[i] >= 0 and tile_of[owner[i]] >= 0:
+                shares[fill[tile[k]]] = np.float32(mine[k]) / np.float32(free_counts[idx[i]])
+                fill[tile[k]] += 1
+                k += 1
+        for j in range(tiles):
+            if sizes[j]:
+                ordered = np.sort(shares[first[j]: first[j + 1]])
+                median[j], least[j] = ordered[(sizes[j] - 1) // 2], ordered[0]
+        return median, least
     # a share n / f takes few values (0 <= n <= f <= the window's cells): each tile's pairs (n, f) counted,
     # the pairs walked by their float32 share
-    most = len(window) ** 2
     pairs = np.zeros((tiles, (most + 1) * (most + 1)), np.int64)
     k = 0
     for i in range(idx.shape[0]):
@@ -565,7 +582,6 @@ def agreements(idx, owner, tile_of, tiles, pos, free_counts, window, full, grid)
         for f in range(1, most + 1):
             value[n * (most + 1) + f] = np.float32(n) / np.float32(f)
     order = np.argsort(value)
-    median, least = np.zeros(tiles, np.float32), np.zeros(tiles, np.float32)
     for j in range(tiles):
         below, half, seen = 0, (sizes[j] - 1) // 2, False
         for q in order:

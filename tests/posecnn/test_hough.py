@@ -508,11 +508,12 @@ def test_the_compiled_votes_are_the_torch_walks():
             assert torch.equal(compiled, torch_path) and float(compiled.sum()) > n
 
 
-@pytest.mark.parametrize("window", (5, 7))
+@pytest.mark.parametrize("window", (5, 7, 33))
 def test_the_compiled_agreements_are_the_torch_medians(monkeypatch, window):
-    """Each candidate's lower median and least share of agreeing pixels, compiled (the window counts and a
-    histogram of the shares' pairs) and in torch (box sums and ``_lower_medians``), on a frame's classes with
-    half their pixels inliers and some pixels claimed already: the same values."""
+    """Each candidate's lower median and least share of agreeing pixels, compiled (the window counts, and a
+    histogram of the shares' pairs or, for a large window, a sort) and in torch (box sums and
+    ``_lower_medians``), on a frame's classes with half their pixels inliers and some pixels claimed already:
+    the same values."""
     pytest.importorskip("numba")
     import posecnn.hough as hough
 
