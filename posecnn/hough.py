@@ -21,10 +21,11 @@ point, no stray inliers) keeps it without the joint refinement, which would give
 the one class after class would give, bit for bit (tests/posecnn/hough_reference.py is that computation).
 
 On the CPU with numba installed (the ``fast`` extra), the loops over pixels x centres are compiled
-(posecnn._hough_kernels): the labelled pixels, the vote walk, the window counts, the search's candidate
-rounds and claims (over the stretches of the classes concerned), and the joint refinement's passes, each
-with the torch path's float32 operations in its order (the distances' roots correctly rounded in both),
-so the detections are the same bit for bit; without numba, or on a GPU, the torch path runs.
+(posecnn._hough_kernels): the labelled pixels and their rays, the vote walk, the window counts, the
+search's peaks, candidate rounds, agreements and claims (over the stretches of the classes concerned), the
+joint refinement's passes and the centres' counts, depths and boxes, each with the torch path's float32
+operations in its order (the distances' roots correctly rounded in both), so the detections are the same
+bit for bit; without numba, or on a GPU, the torch path runs.
 
 Pixel coordinates (u, v) = (column, row), pixel centres at integer coordinates; depths in metres.
 The centre map has 3 channels per class: ``3c`` nx, ``3c+1`` ny, ``3c+2`` Tz (the network's layout), or,
