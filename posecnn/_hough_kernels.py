@@ -98,21 +98,24 @@ def walk_votes(sx, sy, nx, ny, base, steps, t, wc, cells):
 
 @nb.njit(cache=True, error_model="numpy")
 def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half,
-                 tiny, pos, all_counts, window, full, grid, min_agreement, owner, lines):
+                 tiny, pos, all_counts, window, full, grid, min_agreement, owner, lines, scratch):
     """One pass of the joint refinement over the pixels of the classes ``busy`` ((B,) int64 slots; class s
     holds pixels ``starts[s]:starts[s + 1]`` and may take the centres ``centre_ids[first[s]: first[s] +
     count[s]]`` of the (R,) float32 ``cx``, ``cy``): each pixel's centre (the inlier test above), less the strays
     (inliers whose window holds fewer inliers of their centre than ``min_agreement`` of the (P,)
     ``all_counts`` pixels of their class; ``rank``: (R,) each centre's place in its class, the mark of its
     inliers in ``grid``; ``window``: the window's offsets 0..2 r), written into ``owner`` (P,) int64.
-    ``grid``: zeros of the canvas's size (integers), left zero. Returns ((C,) int64 the pixels of each class
+    ``grid``: zeros of the canvas's size (integers), left zero. ``scratch``: (P,) int32, float32, int64 and
+    bool arrays for the passes' own use (their contents ignored: each pass writes the busy classes' stretches
+    before it reads them), allocated once for a frame's passes. Returns ((C,) int64 the pixels of each class
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
     Each step a function of its own: fused, LLVM compiled them 1.5-4x slower."""
-    fresh, layer = _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy,
-                                  inlier_cos, half, tiny)
+    fresh, near, layer, stray = scratch
+    _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny,
+                   fresh, near, layer)
     _mark(busy, starts, fresh, layer, pos, grid)  # every inlier marked, then the strays counted
-    stray = _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement)
+    _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement, stray)
     changed = _settle(busy, starts, fresh, stray, pos, grid, owner)
     sums, inliers = _class_line_sums(busy, starts, owner, lines, cx.shape[0])
     return changed, sums, inliers
@@ -169,13 +172,12 @@ def _add_line(sums, o, lines, p):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny):
-    """((P,) int32 ``class_owners``' inlier test, -1: none, and for the pixels of the other classes; (P,) int64
-    the rank of each inlier's centre). Centre after centre over a class's pixels (loops without branches,
-    which LLVM vectorises: 3x faster here than pixel after pixel)."""
-    fresh = np.full(starts[-1], -1, np.int32)
-    near = np.empty(starts[-1], np.float32)
-    layer = np.zeros(starts[-1], np.int64)
+def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny,
+                   fresh, near, layer):
+    """Over the busy classes' pixels, into (P,) ``fresh`` (int32) ``class_owners``' inlier test, -1: none, and
+    into (P,) ``layer`` (int64) the rank of each inlier's centre (``near``: (P,) float32 room for the
+    distances). Centre after centre over a class's pixels (loops without branches, which LLVM vectorises: 3x
+    faster here than pixel after pixel); a class's first centre writes every pixel of its stretch."""
     for s in busy:
         a, b = starts[s], starts[s + 1]
         for j in range(count[s]):
@@ -185,7 +187,6 @@ def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, c
         for p in range(a, b):
             if fresh[p] >= 0:
                 layer[p] = rank[fresh[p]]
-    return fresh, layer
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -207,11 +208,12 @@ def _nearer_inliers(u, v, nx, ny, ccx, ccy, c, first, inlier_cos, half, tiny, be
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement):
-    """(P,) bool the inliers (``fresh`` >= 0) whose window (``window``: its offsets 0..2 r) in ``grid`` (each
-    inlier marked layer + 1) holds less than ``min_agreement`` of ``all_counts`` marks of their layer (the
-    float32 share n / all below it). The share grows with n: each pixel's count stops, row by row, at the
-    least n that is no stray (a table by ``all``)."""
+def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement, stray):
+    """Into (P,) bool ``stray``, over the busy classes' pixels: the inliers (``fresh`` >= 0) whose window
+    (``window``: its offsets 0..2 r) in ``grid`` (each inlier marked layer + 1) holds less than
+    ``min_agreement`` of ``all_counts`` marks of their layer (the float32 share n / all below it); False for
+    the other pixels. The share grows with n: each pixel's count stops, row by row, at the least n that is no
+    stray (a table by ``all``)."""
     side = len(window)
     r = side // 2
     enough = np.empty(side * side + 1, np.int64)  # the least n whose share reaches min_agreement, per all
@@ -220,9 +222,9 @@ def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreem
         while n <= a and np.float32(n) / np.float32(max(a, 1)) < min_agreement:
             n += 1
         enough[a] = n
-    stray = np.zeros(starts[-1], np.bool_)
     for s in busy:
         for p in range(starts[s], starts[s + 1]):
+            stray[p] = False
             if fresh[p] >= 0:
                 mark, need = grid[pos[p]], enough[all_counts[p]]  # its own mark, in the grid's type
                 corner, n = pos[p] - r * full - r, 0
@@ -233,7 +235,6 @@ def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreem
                     if n >= need:
                         break
                 stray[p] = n < need
-    return stray
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -707,7 +707,9 @@ def _candidate_rounds(kernels: ModuleType, rays: _Rays, idx: torch.Tensor, mine:
     moved (a fixed point's round would give it again); each pass one kernel."""
     f32, L = rays.u.numpy().dtype.type, c.shape[0]
     at, cand = idx.numpy(), mine.numpy()
-    cols = kernels.rays_at(at, *(x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)))  # the pixels' own, once
+    cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
+    if at.shape[0] < cols[0].shape[0]:  # (else idx is every pixel, in order)
+        cols = kernels.rays_at(at, *cols)  # the pixels' own, gathered once
     lines = rays.lines.numpy()
     owner = np.full(at.shape[0], -1, dtype=np.int32)  # the kernels' (their loops vectorise)
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
@@ -1038,6 +1040,8 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
 
     cx, cy = (x.contiguous().numpy().copy() for x in centers.T)
     centre_slot = center_slot.numpy()
+    P = int(starts[-1])
+    scratch = np.empty(P, np.int32), np.empty(P, f32), np.empty(P, np.int64), np.empty(P, np.bool_)
 
     def one_pass(which: list[int]) -> tuple[list[int], np.ndarray, np.ndarray]:
         """The owners of the classes ``which``'s pixels with the centres (cx, cy), into ``owner``: ((C,)
@@ -1045,7 +1049,7 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         at = np.array(which, dtype=np.int64)
         changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds,
                                              pos, counts, canvas.window, full, grid, f32(cfg.min_agreement), owner.numpy(),
-                                             rays.lines.numpy())
+                                             rays.lines.numpy(), scratch)
         return changed.tolist(), S, n
 
     _, S, n = one_pass(busy)
