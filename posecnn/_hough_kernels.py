@@ -105,35 +105,28 @@ def class_owners(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx,
     (inliers whose window holds fewer inliers of their centre than ``min_agreement`` of the (P,)
     ``all_counts`` pixels of their class; ``rank``: (R,) each centre's place in its class, the mark of its
     inliers in ``grid``; ``window``: the window's offsets 0..2 r), written into ``owner`` (P,) int64.
-    ``grid``: zeros of the canvas's size (integers), left zero. ``scratch``: (P,) int32, float32, int64 and
-    bool arrays for the passes' own use (their contents ignored: each pass writes the busy classes' stretches
+    ``grid``: zeros of the canvas's size (integers), left zero. ``scratch``: (P,) int32, float32 and bool
+    arrays for the passes' own use (their contents ignored: each pass writes the busy classes' stretches
     before it reads them), allocated once for a frame's passes. Returns ((C,) int64 the pixels of each class
     whose owner changed, (R, 5) float32 the sums of the (P, 5) ``lines`` over each centre's new inliers
     (pixel order), (R,) int64 their numbers).
-    Each step a function of its own: fused, LLVM compiled them 1.5-4x slower."""
-    fresh, near, layer, stray = scratch
+    The test, the stray count and the settling (with the line sums) are functions of their own: fused into
+    one loop, LLVM compiled them 1.5-4x slower."""
+    fresh, near, stray = scratch
     _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny,
-                   fresh, near, layer)
-    _mark(busy, starts, fresh, layer, pos, grid)  # every inlier marked, then the strays counted
+                   pos, grid, fresh, near)  # every inlier marked, then the strays counted
     _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement, stray)
-    changed = _settle(busy, starts, fresh, stray, pos, grid, owner)
-    sums, inliers = _class_line_sums(busy, starts, owner, lines, cx.shape[0])
-    return changed, sums, inliers
+    return _settle(busy, starts, fresh, stray, pos, grid, owner, lines, cx.shape[0])
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _mark(busy, starts, fresh, layer, pos, grid):
-    """Each inlier's canvas cell (``fresh`` >= 0) in ``grid`` marked with its layer + 1."""
-    for s in busy:
-        for p in range(starts[s], starts[s + 1]):
-            if fresh[p] >= 0:
-                grid[pos[p]] = layer[p] + 1
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _settle(busy, starts, fresh, stray, pos, grid, owner):
-    """The inliers less the strays into ``owner``, their marks cleared; (C,) int64 the owners changed per class."""
+def _settle(busy, starts, fresh, stray, pos, grid, owner, lines, k):
+    """The inliers less the strays into ``owner``, their marks cleared: ((C,) int64 the owners changed per
+    class, (k, 5) float32 the sums of the ``lines`` of each centre's pixels among the classes ``busy``, in
+    pixel order, (k,) int64 their numbers)."""
     changed = np.zeros(starts.shape[0] - 1, np.int64)
+    sums = np.zeros((k, lines.shape[1]), np.float32)
+    inliers = np.zeros(k, np.int64)
     for s in busy:
         for p in range(starts[s], starts[s + 1]):
             if fresh[p] >= 0:
@@ -142,22 +135,10 @@ def _settle(busy, starts, fresh, stray, pos, grid, owner):
             if o != owner[p]:
                 changed[s] += 1
                 owner[p] = o
-    return changed
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _class_line_sums(busy, starts, owner, lines, k):
-    """((k, 5) float32 the sums of the ``lines`` of each centre's pixels among the classes ``busy``, in pixel
-    order; (k,) int64 their numbers)."""
-    sums = np.zeros((k, lines.shape[1]), np.float32)
-    inliers = np.zeros(k, np.int64)
-    for s in busy:
-        for p in range(starts[s], starts[s + 1]):
-            o = owner[p]
             if o >= 0:
                 inliers[o] += 1
                 _add_line(sums, o, lines, p)
-    return sums, inliers
+    return changed, sums, inliers
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -173,11 +154,11 @@ def _add_line(sums, o, lines, p):
 
 @nb.njit(cache=True, error_model="numpy")
 def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, cx, cy, inlier_cos, half, tiny,
-                   fresh, near, layer):
+                   pos, grid, fresh, near):
     """Over the busy classes' pixels, into (P,) ``fresh`` (int32) ``class_owners``' inlier test, -1: none, and
-    into (P,) ``layer`` (int64) the rank of each inlier's centre (``near``: (P,) float32 room for the
-    distances). Centre after centre over a class's pixels (loops without branches, which LLVM vectorises: 3x
-    faster here than pixel after pixel); a class's first centre writes every pixel of its stretch."""
+    each inlier's canvas cell in ``grid`` marked with its centre's rank + 1 (``near``: (P,) float32 room for
+    the distances). Centre after centre over a class's pixels (loops without branches, which LLVM vectorises:
+    3x faster here than pixel after pixel); a class's first centre writes every pixel of its stretch."""
     for s in busy:
         a, b = starts[s], starts[s + 1]
         for j in range(count[s]):
@@ -186,7 +167,7 @@ def _class_inliers(busy, starts, first, count, centre_ids, rank, u, v, nx, ny, c
                             tiny, fresh[a:b], near[a:b])
         for p in range(a, b):
             if fresh[p] >= 0:
-                layer[p] = rank[fresh[p]]
+                grid[pos[p]] = rank[fresh[p]] + 1
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -210,8 +191,8 @@ def _nearer_inliers(u, v, nx, ny, ccx, ccy, c, first, inlier_cos, half, tiny, be
 @nb.njit(cache=True, error_model="numpy")
 def _strays(busy, starts, fresh, pos, all_counts, window, full, grid, min_agreement, stray):
     """Into (P,) bool ``stray``, over the busy classes' pixels: the inliers (``fresh`` >= 0) whose window
-    (``window``: its offsets 0..2 r) in ``grid`` (each inlier marked layer + 1) holds less than
-    ``min_agreement`` of ``all_counts`` marks of their layer (the float32 share n / all below it); False for
+    (``window``: its offsets 0..2 r) in ``grid`` (each inlier marked with its centre's rank + 1) holds less
+    than ``min_agreement`` of ``all_counts`` marks of its own (the float32 share n / all below it); False for
     the other pixels. The share grows with n: each pixel's count stops, row by row, at the least n that is no
     stray (a table by ``all``)."""
     side = len(window)

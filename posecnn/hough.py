@@ -1041,7 +1041,7 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
     cx, cy = (x.contiguous().numpy().copy() for x in centers.T)
     centre_slot = center_slot.numpy()
     P = int(starts[-1])
-    scratch = np.empty(P, np.int32), np.empty(P, f32), np.empty(P, np.int64), np.empty(P, np.bool_)
+    scratch = np.empty(P, np.int32), np.empty(P, f32), np.empty(P, np.bool_)
 
     def one_pass(which: list[int]) -> tuple[list[int], np.ndarray, np.ndarray]:
         """The owners of the classes ``which``'s pixels with the centres (cx, cy), into ``owner``: ((C,)
