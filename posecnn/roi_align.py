@@ -14,12 +14,18 @@ Bilinear sampling is separable, and so is the bins' mean: each box's bins are on
 weights and one (P, w) matrix of column weights (each bin's mean tap weights along that axis), and the pooled
 features are ``rows @ F @ columns^T`` per channel, two matrix products (the same values as
 summing the S x S samples' four taps, to float32 rounding: the sums go in another order); the row products
-are taken for every image of the batch in one and each box's image picked from them.
+are taken for every image of the batch in one and each box's image picked from them. Without gradient on the
+CPU, with numba installed, a compiled loop takes the same two contractions over the taps with a weight only
+(posecnn._roi_kernels: 2-4 pixels a bin), the same values to float32 rounding.
 """
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import torch
+
+from ycbvideo.compiled import kernels_module
 
 
 def _sample_coords(lo: torch.Tensor, hi: torch.Tensor, bins: int, sampling: int) -> torch.Tensor:
@@ -73,6 +79,11 @@ def roi_align(
     ys = _sample_coords(boxes[:, 1] * s, (boxes[:, 3] + 1.0) * s, output_size, sampling) - 0.5
     columns = _axis_weights(xs, w, output_size, sampling)  # (R, P, w)
     rows = _axis_weights(ys, h, output_size, sampling)  # (R, P, h)
+    kernels = _kernels(features)
+    if kernels is not None:  # inference: the taps with a weight only
+        out = kernels.pooled(features.permute(0, 2, 3, 1).contiguous().numpy(), batch_index.long().numpy(),
+                             rows.contiguous().numpy(), columns.contiguous().numpy())
+        return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()  # (R, P, P, C) -> (R, C, P, P)
     # rows first, for every image at once (one product; the boxes' images picked after), then the columns
     B, P = features.shape[0], output_size
     f = features.permute(2, 0, 3, 1).reshape(h, B * w * C)  # (h, B, w, C): a view where B = 1 and channels last
@@ -82,6 +93,14 @@ def roi_align(
     else:
         mine = along_rows[torch.arange(R, device=boxes.device), :, batch_index.long()].view(R, P, w, C)
     return (columns[:, None] @ mine).permute(0, 3, 1, 2).contiguous()  # (R, P, P, C) -> (R, C, P, P)
+
+
+def _kernels(features: torch.Tensor) -> ModuleType | None:
+    """The compiled pooling (posecnn._roi_kernels) for ``features`` without gradient: float32 on the CPU where
+    numba is installed; else None (the matrix products)."""
+    if features.device.type != "cpu" or features.dtype != torch.float32 or torch.is_grad_enabled():
+        return None
+    return kernels_module("._roi_kernels", __package__)
 
 
 def _axis_weights(pos: torch.Tensor, size: int, bins: int, sampling: int) -> torch.Tensor:

@@ -49,3 +49,23 @@ def test_one_image_batches_take_the_rows_as_they_are():
     assert torch.allclose(roi_align(two, bidx + 1, BOXES, 1 / 8, 3, 2), out, atol=1e-6)
     f64 = feat.double().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda f: roi_align(f, bidx, BOXES, 1 / 8, output_size=2, sampling=2), (f64,))
+
+
+def test_inference_without_gradient_gives_the_same_values():
+    """Without gradient (inference) on the CPU the compiled pooling runs where numba is installed (the taps
+    with a weight only): the definition's values to float32 rounding, on several images, boxes reaching
+    past the map and one outside it (zeros)."""
+    torch.manual_seed(6)
+    feat = torch.randn(3, 9, 6, 7).contiguous(memory_format=torch.channels_last)
+    bidx = torch.tensor([2, 0, 2, 1, 0])
+    with torch.no_grad():
+        out = roi_align(feat, bidx, BOXES, 1 / 8, output_size=4, sampling=2)
+        out16 = roi_align(feat, bidx, BOXES * 2, 1 / 16, output_size=3, sampling=3)
+    assert out.shape == (5, 9, 4, 4) and out.is_contiguous()
+    for r in range(len(BOXES)):
+        assert torch.allclose(out[r].double(), brute_roi_align(feat, int(bidx[r]), BOXES[r].tolist(), 1 / 8, 4, 2),
+                              atol=2e-6), r
+        assert torch.allclose(out16[r].double(), brute_roi_align(feat, int(bidx[r]), (BOXES[r] * 2).tolist(), 1 / 16,
+                                                                 3, 3), atol=2e-6), r
+    assert torch.equal(out[4], torch.zeros(9, 4, 4))
+    assert torch.allclose(out, roi_align(feat, bidx, BOXES, 1 / 8, output_size=4, sampling=2).detach(), atol=1e-6)
