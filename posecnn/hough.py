@@ -450,6 +450,15 @@ class _Canvas:
         """The window's offsets (0, 1, .., 2 r), as the compiled kernels take it (a size each)."""
         return tuple(range(2 * self.r + 1))
 
+    @property
+    def full(self) -> int:
+        """The cells of a grid row, margins included (``width + 2 r``)."""
+        return self.width + 2 * self.r
+
+    def zeros(self, most: int) -> np.ndarray:
+        """(height * full,) zeros, the flat grid, in the smallest of int8 and int32 that holds ``most``."""
+        return np.zeros(self.height * self.full, dtype=np.int8 if most < 127 else np.int32)
+
     @classmethod
     def of(cls, u: torch.Tensor, v: torch.Tensor, slot: torch.Tensor, sizes: list[int], r: int) -> "_Canvas":
         """From the P pixels' (P,) int64 columns ``u`` and rows ``v`` and their (P,) classes 0..C-1, class
@@ -495,8 +504,7 @@ def _window_counts(canvas: _Canvas, sel: torch.Tensor | None, layer: torch.Tenso
         return torch.zeros(0, dtype=torch.long, device=dev)
     kernels = _kernels(dev)
     if kernels is not None and layer is None:  # the windows counted at the pixels only
-        grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * r + 1 < 127 else np.int32)
-        return torch.from_numpy(kernels.window_counts(pos.numpy(), canvas.window, full, grid))
+        return torch.from_numpy(kernels.window_counts(pos.numpy(), canvas.window, full, canvas.zeros(2 * r + 1)))
     if layer is None or layer.numel() == 0 or int(layer.max()) == 0:
         first, last = int(pos.min()) // full - r, int(pos.max()) // full + r
         pos, rows = pos - first * full, last - first + 1
@@ -605,7 +613,7 @@ def _start_search(classes: _Classes, all_counts: torch.Tensor, height: int, widt
     st.acc = st.votes_of(voters)
     if _kernels(dev) is not None:
         canvas = classes.canvas
-        st.free_cells = np.zeros(canvas.height * (canvas.width + 2 * canvas.r), dtype=np.int32)
+        st.free_cells = np.zeros(canvas.height * canvas.full, dtype=np.int32)
         st.free_cells[canvas.pos.numpy()] = np.arange(1, canvas.pos.shape[0] + 1, dtype=np.int32)
     return st
 
@@ -751,10 +759,8 @@ def _agreements(st: _Search, idx: torch.Tensor, owner: torch.Tensor, ask: list[i
     kernels = _kernels(dev)
     if kernels is not None:  # the inliers picked, their windows counted and their shares ordered in one call
         canvas = st.classes.canvas
-        full = canvas.width + 2 * canvas.r
-        grid = np.zeros(canvas.height * full, dtype=np.int8 if 2 * canvas.r + 1 < 127 else np.int32)
         shares = kernels.agreements(idx.numpy(), owner.numpy(), tile_of.numpy(), len(ask), canvas.pos.numpy(),
-                                    st.free_counts.numpy(), canvas.window, full, grid)
+                                    st.free_counts.numpy(), canvas.window, canvas.full, canvas.zeros(2 * canvas.r + 1))
         return dict(zip(ask, zip(*(x.tolist() for x in shares))))
     inl = _where(owner >= 0)
     tile = _at(tile_of, _at(owner, inl))
@@ -831,7 +837,7 @@ def _claim_compiled(kernels: ModuleType, st: _Search, taken: list[int], claimed:
                                       free, gone, voter)
     _take_votes(st, less, anew, st.votes_of(torch.from_numpy(voters)))
     canvas = st.classes.canvas
-    kernels.unclaim(canvas.pos.numpy(), lost, canvas.window, canvas.width + 2 * canvas.r, st.free_cells,
+    kernels.unclaim(canvas.pos.numpy(), lost, canvas.window, canvas.full, st.free_cells,
                     st.free_counts.numpy())
 
 
@@ -907,7 +913,9 @@ def _claimed(n: int, idx: torch.Tensor, owner: torch.Tensor, good: list[bool]) -
     if kernels is not None:
         return torch.from_numpy(kernels.claimed_pixels(n, idx.numpy(), owner.numpy(), np.array(good, dtype=np.bool_)))
     claims = _at(torch.tensor([False] + good, device=idx.device), owner + 1)  # -1: no one's
-    return claims if idx.numel() == n else torch.zeros(n, dtype=torch.bool, device=idx.device).index_copy_(0, idx, claims)
+    if idx.numel() == n:
+        return claims
+    return torch.zeros(n, dtype=torch.bool, device=idx.device).index_copy_(0, idx, claims)
 
 
 def _owned(idx: torch.Tensor, owner: torch.Tensor, k: int) -> tuple[list[int], torch.Tensor]:
@@ -1033,8 +1041,7 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
     centre_ids = np.array([i for c in choices for i in c], dtype=np.int64)
     rays, f32 = classes.rays, classes.rays.u.numpy().dtype.type
     cols = [x.numpy() for x in (rays.u, rays.v, rays.nx, rays.ny)]
-    full = canvas.width + 2 * canvas.r
-    grid = np.zeros(canvas.height * full, dtype=np.int8 if int(count.max()) < 127 else np.int32)
+    full, grid = canvas.full, canvas.zeros(int(count.max()))
     rank_, pos, counts = rank.numpy(), canvas.pos.numpy(), all_counts.numpy()
     thresholds = f32(cfg.inlier_cos), f32(0.5), f32(1e-6)
 
@@ -1048,8 +1055,8 @@ def _joint_rounds(kernels: ModuleType, classes: _Classes, all_counts: torch.Tens
         pixels changed per class, (R, 5) line sums, (R,) inliers)."""
         at = np.array(which, dtype=np.int64)
         changed, S, n = kernels.class_owners(at, starts, first, count, centre_ids, rank_, *cols, cx, cy, *thresholds,
-                                             pos, counts, canvas.window, full, grid, f32(cfg.min_agreement), owner.numpy(),
-                                             rays.lines.numpy(), scratch)
+                                             pos, counts, canvas.window, full, grid, f32(cfg.min_agreement),
+                                             owner.numpy(), rays.lines.numpy(), scratch)
         return changed.tolist(), S, n
 
     _, S, n = one_pass(busy)
